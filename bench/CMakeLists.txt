@@ -1,0 +1,1 @@
+# Benchmarks: built with the project, run by bench/run (not by ctest).

@@ -1,0 +1,32 @@
+// vgl: the virtual geotechnical laboratory's one program.
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+#include "vgl/server/http_server.hpp"
+#include "vgl/version.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"vgl - virtual geotechnical laboratory: fluid-coupled DEM triaxial tests"};
+  app.set_version_flag("--version", std::string("vgl ") + vgl::kVersion);
+  app.require_subcommand(1);
+
+  vgl::server::ServerOptions serve_opts;
+  auto* serve = app.add_subcommand("serve", "Run the lab service (REST API and web UI)");
+  serve->add_option("--host", serve_opts.host, "Address to listen on")->capture_default_str();
+  serve->add_option("--port", serve_opts.port, "Port (0 picks a free one)")->capture_default_str();
+  serve->add_option("--db", serve_opts.db_path, "SQLite database file")->capture_default_str();
+  serve->add_option("--workers", serve_opts.workers, "Worker threads running tests")
+      ->check(CLI::Range(1, 64))->capture_default_str();
+  serve->add_option("--token-file", serve_opts.token_file, "Bearer token for mutating requests");
+  serve->add_option("--web-root", serve_opts.web_root, "Folder of the web UI")->capture_default_str();
+  serve->callback([&] {
+    vgl::server::HttpServer server(serve_opts);
+    server.run([&](std::uint16_t port) {
+      std::cerr << "vgl serve: listening on http://" << serve_opts.host << ':' << port << std::endl;
+    });
+  });
+
+  CLI11_PARSE(app, argc, argv);
+  return 0;
+}

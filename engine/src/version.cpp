@@ -1,0 +1,1 @@
+#include "vgl/version.hpp"

@@ -1,0 +1,9 @@
+add_library(vgl_test_main OBJECT test_main.cpp)
+target_link_libraries(vgl_test_main PUBLIC Catch2::Catch2)
+
+# Foundation: the CLI and the service answer.
+add_executable(test_foundation test_foundation.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_foundation PRIVATE vgl_server vgl_version vgl_warnings Catch2::Catch2 Boost::headers Threads::Threads nlohmann_json::nlohmann_json)
+target_compile_definitions(test_foundation PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>")
+add_dependencies(test_foundation vgl)
+add_test(NAME foundation COMMAND test_foundation)
