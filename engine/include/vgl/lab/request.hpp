@@ -1,0 +1,152 @@
+#pragma once
+// The test request: the public contract shared by `vgl run`, the server, the UI and the tests.
+// Parsed and validated in request.cpp; documented in docs/request.md. Every field has a value
+// after parsing (defaults and the quality level filled in), so the engine never sees "unset".
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace vgl::lab {
+
+enum class Quality { fast, balanced, accurate };
+enum class SpecimenShape { cylinder, cuboid };
+enum class Drainage { drained, undrained, constant_volume };
+// Where a drained test (or the fluid of any test) meets the back pressure.
+enum class DrainageBoundary { platens, all_sides };
+enum class LoadingType { monotonic, cyclic };
+enum class FluidSolver { implicit, explicit_ };
+
+struct SpecimenSpec {
+  SpecimenShape shape = SpecimenShape::cylinder;
+  double diameter_m = 0.05;  // cylinder
+  double width_m = 0.05;     // cuboid (square cross-section)
+  double height_m = 0.10;
+  int particles = 5000;
+  double radius_min_m = 0.0012;
+  double radius_max_m = 0.0018;
+  // Alternative to the radius range: [[size_m, percent_passing], ...], sizes are diameters,
+  // multiplied by gradation_scale (to scale a real soil's curve up to DEM grain sizes).
+  std::vector<std::pair<double, double>> gradation;
+  double gradation_scale = 1.0;
+  double porosity = 0.42;             // target after preparation, before consolidation
+  double preparation_friction = 0.1;  // low: dense, high: loose
+  std::uint64_t seed = 1;
+};
+
+struct MaterialSpec {
+  double density_kg_m3 = 2650;
+  // Stiffness: either the contact modulus (YADE: K^n = 2 E_c r1 r2/(r1+r2), k^s = ratio k^n)
+  // or per-particle stiffnesses in series (PFC). Exactly one is used.
+  bool per_particle_stiffness = false;
+  double contact_modulus_pa = 5e7;
+  double stiffness_ratio = 0.5;
+  double kn_n_per_m = 1e5;
+  double ks_n_per_m = 5e4;
+  double friction = 0.5;
+  double rolling_friction = 0.0;
+  double local_damping = 0.7;
+  double viscous_damping = 0.0;  // fraction of critical, normal direction
+  double bond_normal_strength_n = 0;
+  double bond_shear_strength_n = 0;
+  bool bonded() const { return bond_normal_strength_n > 0 || bond_shear_strength_n > 0; }
+};
+
+struct FluidSpec {
+  double bulk_modulus_pa = 2.2e9;
+  double viscosity_pa_s = 1e-3;
+  double kozeny_carman_factor = 1.0;
+  std::optional<double> permeability_m2;  // constant intrinsic permeability instead of Kozeny-Carman
+  std::optional<double> cell_size_m;      // default: about 4 mean grain diameters
+  FluidSolver solver = FluidSolver::implicit;
+  // K_f may be reduced to at most this multiple of the skeleton's bulk modulus to keep the
+  // DEM step practical; 0 = never reduce. The reduction and its B are reported.
+  double max_bulk_modulus_ratio = 0;
+};
+
+struct ConsolidationSpec {
+  double stress_tolerance = 0.005;     // every wall within 0.5% of target
+  double unbalanced_force_max = 1e-3;  // unbalanced force ratio
+};
+
+struct BCheckSpec {
+  double increment_pa = 10e3;
+};
+
+struct LoadingSpec {
+  LoadingType type = LoadingType::monotonic;
+  double axial_strain_rate_per_s = 0.5;
+  double max_axial_strain = 0.15;
+  // cyclic: stress control (deviator_amplitude_pa) or strain control (axial_strain_amplitude)
+  std::optional<double> deviator_amplitude_pa;
+  std::optional<double> axial_strain_amplitude;
+  int cycles = 20;
+  double frequency_hz = 1.0;
+  double stop_double_amplitude_strain = 0.05;
+  double stop_pore_pressure_ratio = 0.95;
+};
+
+struct TestSpec {
+  Drainage drainage = Drainage::drained;
+  DrainageBoundary drainage_boundary = DrainageBoundary::platens;
+  double confining_pressure_pa = 100e3;  // one value per test; a list in JSON makes a series
+  double back_pressure_pa = 0;
+  std::optional<BCheckSpec> b_check;
+  ConsolidationSpec consolidation;
+  LoadingSpec loading;
+};
+
+struct NumericsSpec {
+  double time_step_safety = 0.5;  // fraction of the critical step sqrt(m / k_sum)
+  double density_scaling = 1.0;   // mass multiplier for quasi-static runs; reported
+  double skin_fraction = 0.3;     // Verlet skin as a fraction of the mean radius
+};
+
+struct OutputSpec {
+  double record_every_axial_strain = 0.001;
+  std::vector<double> snapshot_axial_strains{0.0, 0.05, 0.10, 0.15};
+};
+
+struct TestRequest {
+  std::string name = "triaxial test";
+  Quality quality = Quality::balanced;
+  SpecimenSpec specimen;
+  MaterialSpec material;
+  std::optional<FluidSpec> fluid;  // present when the test has a pore fluid
+  TestSpec test;
+  NumericsSpec numerics;
+  OutputSpec output;
+
+  // The pore fluid is modelled only where the test needs it (not at constant volume).
+  bool models_pore_fluid() const { return fluid.has_value() && test.drainage != Drainage::constant_volume; }
+};
+
+struct ValidationError {
+  std::string path;     // e.g. "specimen.porosity"
+  std::string message;  // what is wrong, with the allowed range
+};
+
+// A parsed request: one test, or a series (a list of confining pressures) of several.
+struct ParsedRequest {
+  std::vector<TestRequest> tests;  // empty when errors is not
+  bool is_series = false;
+  std::vector<ValidationError> errors;
+  bool ok() const { return errors.empty(); }
+};
+
+ParsedRequest parse_request(const nlohmann::json& body);
+// The resolved request (every default filled in), as written to result.json.
+nlohmann::json to_json(const TestRequest& request);
+nlohmann::json to_json(const std::vector<ValidationError>& errors);
+
+std::string_view name_of(Quality);
+std::string_view name_of(SpecimenShape);
+std::string_view name_of(Drainage);
+std::string_view name_of(DrainageBoundary);
+std::string_view name_of(LoadingType);
+std::string_view name_of(FluidSolver);
+
+}  // namespace vgl::lab
