@@ -1,5 +1,9 @@
 add_library(vgl_engine
-  src/version.cpp)
+  src/engine/grains.cpp
+  src/engine/walls.cpp
+  src/engine/neighbour_search.cpp
+  src/engine/scene.cpp
+  src/engine/packing.cpp)
 target_include_directories(vgl_engine PUBLIC include)
 target_link_libraries(vgl_engine
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json

@@ -1,0 +1,102 @@
+#pragma once
+// A DEM scene and its time step. Scene::step() is the list of stages; each stage is a free
+// function over whole arrays, and a stage runs only when the scene needs it.
+#include <cstdint>
+#include <functional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "vgl/engine/contact_law.hpp"
+#include "vgl/engine/grains.hpp"
+#include "vgl/engine/pair_list.hpp"
+#include "vgl/engine/walls.hpp"
+
+namespace vgl::engine {
+
+// Raised when a run goes wrong; the message names what happened and the likely cause.
+struct SimulationFailure : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct SceneSettings {
+  Vec3 gravity{0, 0, 0};
+  double local_damping = 0.7;      // PFC's alpha
+  double time_step_safety = 0.5;   // fraction of min sqrt(m / k_sum)
+  double skin = 0;                 // Verlet skin, m (0: 0.3 of the mean radius)
+  double max_time_step = 0;        // optional cap, s (0: none)
+  int energy_check_interval = 200; // steps between runaway-energy checks
+};
+
+struct StepStats {
+  std::uint64_t steps = 0;
+  std::uint64_t neighbour_builds = 0;
+  std::uint64_t particle_steps = 0;
+};
+
+class Scene {
+ public:
+  Grains grains;
+  std::vector<Wall> walls;
+  ContactLaw law;
+  SceneSettings settings;
+  PairList pairs;
+  // Optional stage: extra forces on grains (the pore fluid), called after contacts, before
+  // integration. Returns the power it puts into the grains (W), for the energy guard.
+  std::function<double(Scene&)> extra_forces;
+
+  double time = 0;
+  double dt = 0;
+  StepStats stats;
+
+  // Call after grains, walls and the law are set (and after any radius change made outside
+  // scale_radii): builds the neighbour list and the time step.
+  void initialise();
+  void step();
+  void run(std::uint64_t n) { for (std::uint64_t k = 0; k < n; ++k) step(); }
+
+  // Multiplies all radii (preparation by radius expansion), masses follow the density.
+  void scale_radii(double factor, double density_kg_m3, double mass_scaling);
+  // Installs bonds on every touching pair (contact bond); returns how many.
+  std::size_t install_bonds();
+  void request_rebuild() { force_rebuild_ = true; }
+  // Call after changing the law or the grains by hand: the energy guard starts afresh.
+  void reset_energy_reference();
+  // Added to every grain's stiffness sum for the critical step (the pore fluid's stiffness).
+  double extra_stiffness_per_grain = 0;
+
+  // Diagnostics, computed on demand from the last step's forces.
+  double kinetic_energy() const;
+  double elastic_energy() const;
+  double unbalanced_force_ratio() const;  // mean |net force| / mean |contact force|
+  double coordination_number() const;     // 2 * contacts / grains (grain-grain)
+  std::size_t contact_count() const;
+  std::size_t bond_count() const;
+  std::uint64_t bonds_broken() const { return bonds_broken_; }
+  double critical_time_step() const { return dt_critical_; }
+  double external_work() const { return external_work_ + external_work_walls_; }
+  double max_speed() const;
+
+ private:
+  void rebuild_neighbours();
+  bool needs_rebuild() const;
+  void check_escape() const;
+  void check_energy();
+  void update_time_step();
+
+  std::vector<Vec3> position_at_build_;
+  std::vector<double> wall_ref_at_build_;
+  std::vector<std::vector<std::uint32_t>> wall_candidates_;
+  double radius_growth_ = 0;       // max radius increase since the last build, m
+  double max_displacement_ = 0;    // max grain displacement since the last build, m
+  double skin_ = 0;
+  double dt_critical_ = 0;
+  bool force_rebuild_ = true;
+  std::uint64_t bonds_broken_ = 0;
+  double external_work_ = 0;       // by gravity and extra forces, J
+  double external_work_walls_ = 0; // by the walls, J
+  double energy_reference_ = -1;   // kinetic + elastic at the first check
+  double work_at_reference_ = 0;
+};
+
+}  // namespace vgl::engine

@@ -1,0 +1,197 @@
+#include "vgl/engine/neighbour_search.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <utility>
+
+namespace vgl::engine {
+
+namespace {
+
+struct CellGrid {
+  Vec3 origin;
+  double inv_cell = 1;
+  int nx = 1, ny = 1, nz = 1;
+  std::vector<std::uint32_t> start;   // per cell, into sorted
+  std::vector<std::uint32_t> sorted;  // grain indices by cell
+  std::vector<std::uint32_t> cell_of;
+
+  int clamp_index(double v, int n) const { return std::clamp(static_cast<int>(v * inv_cell), 0, n - 1); }
+  std::uint32_t cell(const Vec3& p) const {
+    const int cx = clamp_index(p.x - origin.x, nx), cy = clamp_index(p.y - origin.y, ny),
+              cz = clamp_index(p.z - origin.z, nz);
+    return static_cast<std::uint32_t>((cz * ny + cy) * nx + cx);
+  }
+};
+
+CellGrid make_grid(const Grains& g, double skin) {
+  CellGrid grid;
+  const std::size_t n = g.size();
+  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  double rmax = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const Vec3& p = g.position[k];
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+    rmax = std::max(rmax, g.radius[k]);
+  }
+  double cell = 2 * rmax + skin;
+  // Bound the grid to a few cells per grain so a stray grain cannot blow up memory.
+  const auto cells_for = [&](double c) {
+    return (std::floor((hi.x - lo.x) / c) + 1) * (std::floor((hi.y - lo.y) / c) + 1) *
+           (std::floor((hi.z - lo.z) / c) + 1);
+  };
+  while (cells_for(cell) > 4.0 * static_cast<double>(n) + 64) cell *= 1.5;
+  grid.origin = lo;
+  grid.inv_cell = 1.0 / cell;
+  grid.nx = static_cast<int>(std::floor((hi.x - lo.x) / cell)) + 1;
+  grid.ny = static_cast<int>(std::floor((hi.y - lo.y) / cell)) + 1;
+  grid.nz = static_cast<int>(std::floor((hi.z - lo.z) / cell)) + 1;
+  const std::size_t ncell = static_cast<std::size_t>(grid.nx) * grid.ny * grid.nz;
+  grid.start.assign(ncell + 1, 0);
+  grid.cell_of.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    grid.cell_of[k] = grid.cell(g.position[k]);
+    ++grid.start[grid.cell_of[k] + 1];
+  }
+  for (std::size_t c = 0; c < ncell; ++c) grid.start[c + 1] += grid.start[c];
+  grid.sorted.resize(n);
+  std::vector<std::uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
+  for (std::size_t k = 0; k < n; ++k) grid.sorted[fill[grid.cell_of[k]]++] = static_cast<std::uint32_t>(k);
+  return grid;
+}
+
+// Candidate j > i of each grain, rows in order of i, each row sorted.
+void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::vector<std::uint32_t>& row_start,
+                     std::vector<std::uint32_t>& js) {
+  const std::size_t n = g.size();
+  row_start.assign(n + 1, 0);
+  const int nthreads = omp_get_max_threads();
+  std::vector<std::vector<std::uint32_t>> local(nthreads);
+#pragma omp parallel num_threads(nthreads)
+  {
+    const int t = omp_get_thread_num();
+    const std::size_t chunk = (n + nthreads - 1) / nthreads;
+    const std::size_t i0 = std::min(n, chunk * t), i1 = std::min(n, i0 + chunk);
+    auto& out = local[t];
+    out.reserve((i1 - i0) * 8);
+    for (std::size_t i = i0; i < i1; ++i) {
+      const Vec3 pi = g.position[i];
+      const double ri = g.radius[i];
+      const std::uint32_t c = grid.cell_of[i];
+      const int cx = static_cast<int>(c % grid.nx), cy = static_cast<int>((c / grid.nx) % grid.ny),
+                cz = static_cast<int>(c / (grid.nx * grid.ny));
+      const std::size_t row0 = out.size();
+      for (int z = std::max(cz - 1, 0); z <= std::min(cz + 1, grid.nz - 1); ++z)
+        for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.ny - 1); ++y)
+          for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, grid.nx - 1); ++x) {
+            const std::size_t cell = (static_cast<std::size_t>(z) * grid.ny + y) * grid.nx + x;
+            for (std::uint32_t s = grid.start[cell]; s < grid.start[cell + 1]; ++s) {
+              const std::uint32_t j = grid.sorted[s];
+              if (j <= i) continue;
+              const double reach = ri + g.radius[j] + skin;
+              if (norm2(g.position[j] - pi) < reach * reach) out.push_back(j);
+            }
+          }
+      std::sort(out.begin() + static_cast<std::ptrdiff_t>(row0), out.end());
+      row_start[i + 1] = static_cast<std::uint32_t>(out.size() - row0);
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) row_start[i + 1] += row_start[i];
+  js.clear();
+  js.reserve(row_start[n]);
+  for (auto& v : local) js.insert(js.end(), v.begin(), v.end());
+}
+
+void carry_history(const PairList& old, PairList& out, PairFeatures features,
+                   std::vector<std::pair<std::uint32_t, std::uint32_t>>& lost_bonds) {
+  const std::size_t n = out.row_start.size() - 1;
+  const std::size_t np = out.size();
+  out.shear_force.assign(np, {});
+  out.rolling_moment.assign(features.rolling ? np : 0, {});
+  out.bonded.assign(features.bonds ? np : 0, 0);
+  if (old.row_start.size() != n + 1) return;  // grain count changed: no history to keep
+  const bool old_rolling = old.rolling_moment.size() == old.size();
+  const bool old_bonds = old.bonded.size() == old.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint32_t a = old.row_start[i], ae = old.row_start[i + 1];
+    std::uint32_t b = out.row_start[i], be = out.row_start[i + 1];
+    while (a < ae) {
+      while (b < be && out.j[b] < old.j[a]) ++b;
+      if (b < be && out.j[b] == old.j[a]) {
+        out.shear_force[b] = old.shear_force[a];
+        if (features.rolling && old_rolling) out.rolling_moment[b] = old.rolling_moment[a];
+        if (features.bonds && old_bonds) out.bonded[b] = old.bonded[a];
+      } else if (features.bonds && old_bonds && old.bonded[a]) {
+        lost_bonds.emplace_back(static_cast<std::uint32_t>(i), old.j[a]);
+      }
+      ++a;
+    }
+  }
+}
+
+void build_incidence(std::size_t n, PairList& p) {
+  p.incident_start.assign(n + 1, 0);
+  for (std::size_t k = 0; k < p.size(); ++k) {
+    ++p.incident_start[p.i[k] + 1];
+    ++p.incident_start[p.j[k] + 1];
+  }
+  for (std::size_t g = 0; g < n; ++g) p.incident_start[g + 1] += p.incident_start[g];
+  p.incident.resize(p.incident_start[n]);
+  std::vector<std::uint32_t> fill(p.incident_start.begin(), p.incident_start.end() - 1);
+  for (std::size_t k = 0; k < p.size(); ++k) {
+    p.incident[fill[p.i[k]]++] = static_cast<std::uint32_t>(k) | kIncidentIsI;
+    p.incident[fill[p.j[k]]++] = static_cast<std::uint32_t>(k);
+  }
+}
+
+}  // namespace
+
+void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
+                     PairList& out) {
+  const std::size_t n = grains.size();
+  out = PairList{};
+  if (n == 0) {
+    out.row_start.assign(1, 0);
+    return;
+  }
+  const CellGrid grid = make_grid(grains, skin);
+  find_candidates(grains, grid, skin, out.row_start, out.j);
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> lost;
+  const auto fill_i = [&] {
+    out.i.resize(out.j.size());
+    for (std::size_t g = 0; g < n; ++g)
+      for (std::uint32_t k = out.row_start[g]; k < out.row_start[g + 1]; ++k) out.i[k] = static_cast<std::uint32_t>(g);
+  };
+  fill_i();
+  carry_history(old, out, features, lost);
+  if (!lost.empty()) {
+    // Rare path: bonded pairs stretched beyond the skin stay in the list until the bond breaks.
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> all;
+    all.reserve(out.size() + lost.size());
+    for (std::size_t k = 0; k < out.size(); ++k) all.emplace_back(out.i[k], out.j[k]);
+    all.insert(all.end(), lost.begin(), lost.end());
+    std::sort(all.begin(), all.end());
+    out.row_start.assign(n + 1, 0);
+    out.j.clear();
+    for (auto [a, b] : all) {
+      ++out.row_start[a + 1];
+      out.j.push_back(b);
+    }
+    for (std::size_t g = 0; g < n; ++g) out.row_start[g + 1] += out.row_start[g];
+    fill_i();
+    lost.clear();
+    carry_history(old, out, features, lost);
+  }
+  const std::size_t np = out.size();
+  out.force.assign(np, {});
+  out.n_cross_fs.assign(np, {});
+  out.normal_force.assign(np, 0);
+  out.active.assign(np, 0);
+  build_incidence(n, out);
+}
+
+}  // namespace vgl::engine

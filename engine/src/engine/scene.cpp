@@ -1,0 +1,517 @@
+#include "vgl/engine/scene.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "vgl/engine/neighbour_search.hpp"
+
+namespace vgl::engine {
+
+namespace {
+
+// ---- Stage: pair forces (seed eqs 3-5, contact bond, rolling resistance, viscous damping) ----
+
+struct PairKernelArgs {
+  const Grains& g;
+  const ContactLaw& law;
+  PairList& p;
+  double dt;
+};
+
+template <bool kPerParticle>
+inline PairStiffness pair_stiffness(const Grains& g, const ContactLaw& law, std::uint32_t i, std::uint32_t j) {
+  if constexpr (kPerParticle)
+    return series_stiffness(g.kn[i], g.kn[j], g.ks[i], g.ks[j]);
+  else
+    return modulus_stiffness(law, g.radius[i], g.radius[j]);
+}
+
+// Returns the number of bonds broken in this step.
+template <bool kPerParticle, bool kBonds, bool kRolling, bool kViscous>
+std::uint64_t pair_forces(PairKernelArgs a) {
+  const Grains& g = a.g;
+  const ContactLaw& law = a.law;
+  PairList& p = a.p;
+  const double dt = a.dt;
+  const double mu = law.friction;
+  // A bond strength of 0 beside a positive other strength means that mode never breaks.
+  const double bond_sn = law.bond_normal_strength_n > 0 ? law.bond_normal_strength_n : 1e300;
+  const double bond_ss = law.bond_shear_strength_n > 0 ? law.bond_shear_strength_n : 1e300;
+  const std::int64_t np = static_cast<std::int64_t>(p.size());
+  std::uint64_t broken = 0;
+
+#pragma omp parallel for schedule(static) reduction(+ : broken)
+  for (std::int64_t k = 0; k < np; ++k) {
+    const std::uint32_t i = p.i[k], j = p.j[k];
+    const Vec3 d = g.position[j] - g.position[i];
+    const double ri = g.radius[i], rj = g.radius[j];
+    const double rsum = ri + rj;
+    const double dist2 = norm2(d);
+    bool bonded = false;
+    if constexpr (kBonds) bonded = p.bonded[k] != 0;
+    if (!bonded && dist2 >= rsum * rsum) {
+      p.force[k] = {};
+      p.n_cross_fs[k] = {};
+      p.normal_force[k] = 0;
+      p.shear_force[k] = {};
+      if constexpr (kRolling) p.rolling_moment[k] = {};
+      p.active[k] = 0;
+      continue;
+    }
+    const double dist = std::sqrt(dist2);
+    const Vec3 n = d * (1.0 / dist);
+    const double overlap = rsum - dist;
+    const PairStiffness st = pair_stiffness<kPerParticle>(g, law, i, j);
+    double fn = st.kn * overlap;  // > 0 compression; < 0 tension (bonded only)
+
+    // Relative velocity of j's contact point against i's.
+    const Vec3 vrel = g.velocity[j] - g.velocity[i] - cross(g.angular_velocity[i] * ri + g.angular_velocity[j] * rj, n);
+    const double vn = dot(vrel, n);
+    const Vec3 vt = vrel - n * vn;
+
+    // Rotate the stored shear force into the current contact plane, keep its magnitude.
+    Vec3 fs = p.shear_force[k];
+    const double fs_old2 = norm2(fs);
+    if (fs_old2 > 0) {
+      fs -= n * dot(fs, n);
+      const double fs_new2 = norm2(fs);
+      if (fs_new2 > 0) fs *= std::sqrt(fs_old2 / fs_new2);
+    }
+    fs -= vt * (st.ks * dt);  // eq. 4
+
+    const auto cap_slip = [&](double normal) {
+      const double fmax = mu * std::max(normal, 0.0);
+      const double f2 = norm2(fs);
+      if (f2 > fmax * fmax) fs *= (f2 > 0 ? fmax / std::sqrt(f2) : 0.0);  // eq. 5
+    };
+    if constexpr (kBonds) {
+      if (bonded) {
+        if (-fn >= bond_sn) {  // tension reached the normal strength: both forces vanish
+          p.bonded[k] = 0;
+          bonded = false;
+          ++broken;
+          fn = 0;
+          fs = {};
+        } else if (norm2(fs) >= bond_ss * bond_ss) {  // shear strength: forces kept if admissible
+          p.bonded[k] = 0;
+          bonded = false;
+          ++broken;
+          if (fn <= 0) {
+            fn = 0;
+            fs = {};
+          } else {
+            cap_slip(fn);
+          }
+        }
+      } else {
+        cap_slip(fn);
+      }
+    } else {
+      cap_slip(fn);
+    }
+    if (!bonded && fn < 0) fn = 0;  // an unbonded contact carries no tension
+
+    double fn_total = fn;
+    if constexpr (kViscous) {
+      const double m_eff = g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]);
+      fn_total -= 2.0 * law.viscous_damping * std::sqrt(m_eff * st.kn) * vn;
+    }
+    p.shear_force[k] = fs;
+    p.normal_force[k] = fn;
+    p.force[k] = n * fn_total + fs;
+    p.n_cross_fs[k] = cross(n, fs);
+    p.active[k] = 1;
+
+    if constexpr (kRolling) {
+      const double r_eff = ri * rj / rsum;
+      Vec3 wr = g.angular_velocity[j] - g.angular_velocity[i];
+      wr -= n * dot(wr, n);  // rolling, not twisting
+      Vec3 mr = p.rolling_moment[k];
+      mr -= n * dot(mr, n);
+      mr -= wr * (st.ks * r_eff * r_eff * dt);
+      const double mmax = law.rolling_friction * std::max(fn, 0.0) * r_eff;
+      const double m2 = norm2(mr);
+      if (m2 > mmax * mmax) mr *= (m2 > 0 ? mmax / std::sqrt(m2) : 0.0);
+      p.rolling_moment[k] = mr;
+    }
+  }
+  return broken;
+}
+
+using PairKernel = std::uint64_t (*)(PairKernelArgs);
+
+template <bool A, bool B, bool C>
+PairKernel pick_viscous(bool viscous) {
+  return viscous ? &pair_forces<A, B, C, true> : &pair_forces<A, B, C, false>;
+}
+template <bool A, bool B>
+PairKernel pick_rolling(bool rolling, bool viscous) {
+  return rolling ? pick_viscous<A, B, true>(viscous) : pick_viscous<A, B, false>(viscous);
+}
+template <bool A>
+PairKernel pick_bonds(bool bonds, bool rolling, bool viscous) {
+  return bonds ? pick_rolling<A, true>(rolling, viscous) : pick_rolling<A, false>(rolling, viscous);
+}
+PairKernel pick_pair_kernel(bool per_particle, bool bonds, bool rolling, bool viscous) {
+  return per_particle ? pick_bonds<true>(bonds, rolling, viscous) : pick_bonds<false>(bonds, rolling, viscous);
+}
+
+// ---- Stage: gather pair results per grain (race-free, same sums for any thread count) ----
+
+void gather_grain_forces(Grains& g, const PairList& p, bool rolling, const Vec3& gravity) {
+  const std::int64_t n = static_cast<std::int64_t>(g.size());
+#pragma omp parallel for schedule(static)
+  for (std::int64_t a = 0; a < n; ++a) {
+    Vec3 f = gravity * g.mass[a], t{}, mr{};
+    for (std::uint32_t s = p.incident_start[a]; s < p.incident_start[a + 1]; ++s) {
+      const std::uint32_t e = p.incident[s];
+      const std::uint32_t k = e & ~kIncidentIsI;
+      if (e & kIncidentIsI) {
+        f -= p.force[k];
+        if (rolling) mr -= p.rolling_moment[k];
+      } else {
+        f += p.force[k];
+        if (rolling) mr += p.rolling_moment[k];
+      }
+      t += p.n_cross_fs[k];
+    }
+    g.force[a] = f;
+    g.moment[a] = mr - t * g.radius[a];
+  }
+}
+
+// ---- Stage: wall contacts (normal only: walls are frictionless) ----
+
+double wall_stiffness(const Grains& g, const ContactLaw& law, std::uint32_t k) {
+  if (law.stiffness == StiffnessMode::per_particle) {
+    const double kw = law.wall_kn_n_per_m > 0 ? law.wall_kn_n_per_m : g.kn[k];
+    return g.kn[k] * kw / (g.kn[k] + kw);
+  }
+  return 2.0 * law.contact_modulus_pa * g.radius[k];  // a wall is a sphere of infinite radius
+}
+
+void wall_forces(Grains& g, std::vector<Wall>& walls, const std::vector<std::vector<std::uint32_t>>& candidates,
+                 const ContactLaw& law, double dt) {
+  for (std::size_t w = 0; w < walls.size(); ++w) {
+    Wall& wall = walls[w];
+    wall.force = {};
+    wall.normal_force = 0;
+    wall.stiffness_sum = 0;
+    wall.contacts = 0;
+    for (std::uint32_t k : candidates[w]) {
+      const double overlap = g.radius[k] - wall.distance(g.position[k]);
+      if (overlap <= 0) continue;
+      const double kw = wall_stiffness(g, law, k);
+      const double fn = kw * overlap;
+      const Vec3 f = wall.inward_normal(g.position[k]) * fn;
+      g.force[k] += f;
+      wall.force -= f;
+      wall.normal_force += fn;
+      wall.stiffness_sum += kw;
+      ++wall.contacts;
+    }
+    // Power of the wall on the grains: the face moves along +normal (plane) or outward (cylinder).
+    const double power = (wall.kind == WallKind::plane ? 1.0 : -1.0) * wall.normal_force * wall.velocity;
+    wall.work_on_grains += power * dt;
+  }
+}
+
+// ---- Stage: local damping and central-difference integration ----
+
+struct IntegrateResult {
+  double max_displacement2 = 0;
+  bool finite = true;
+  double gravity_power = 0;
+};
+
+inline double damp(double f, double v, double alpha) {
+  return f - alpha * std::abs(f) * (v > 0 ? 1.0 : (v < 0 ? -1.0 : 0.0));
+}
+
+IntegrateResult integrate(Grains& g, const std::vector<Vec3>& position_at_build, double alpha, double dt,
+                          const Vec3& gravity) {
+  const std::int64_t n = static_cast<std::int64_t>(g.size());
+  double max_d2 = 0, gpow = 0;
+  int bad = 0;
+#pragma omp parallel for schedule(static) reduction(max : max_d2) reduction(+ : bad, gpow)
+  for (std::int64_t a = 0; a < n; ++a) {
+    if (g.fixed[a]) {
+      g.velocity[a] = {};
+      g.angular_velocity[a] = {};
+      continue;
+    }
+    Vec3& v = g.velocity[a];
+    Vec3& w = g.angular_velocity[a];
+    const Vec3& f = g.force[a];
+    const Vec3& m = g.moment[a];
+    const Vec3 fd{damp(f.x, v.x, alpha), damp(f.y, v.y, alpha), damp(f.z, v.z, alpha)};
+    const Vec3 md{damp(m.x, w.x, alpha), damp(m.y, w.y, alpha), damp(m.z, w.z, alpha)};
+    v += fd * (g.inv_mass[a] * dt);
+    w += md * (g.inv_inertia[a] * dt);
+    g.position[a] += v * dt;
+    gpow += g.mass[a] * dot(gravity, v);
+    max_d2 = std::max(max_d2, norm2(g.position[a] - position_at_build[a]));
+    bad += is_finite(g.position[a]) && is_finite(w) ? 0 : 1;
+  }
+  return {max_d2, bad == 0, gpow};
+}
+
+std::string describe(double v) {
+  std::ostringstream s;
+  s.precision(4);
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+// ---- The step ----
+
+void Scene::initialise() {
+  if (law.stiffness == StiffnessMode::per_particle && (grains.kn.size() != grains.size() || grains.ks.size() != grains.size()))
+    throw std::invalid_argument("per-particle stiffness needs kn and ks for every grain");
+  if (settings.skin > 0) {
+    skin_ = settings.skin;
+  } else {
+    double rsum = 0;
+    for (double r : grains.radius) rsum += r;
+    skin_ = grains.size() ? 0.3 * rsum / static_cast<double>(grains.size()) : 0;
+  }
+  force_rebuild_ = true;
+  energy_reference_ = -1;
+  rebuild_neighbours();
+}
+
+bool Scene::needs_rebuild() const {
+  if (force_rebuild_) return true;
+  double wall_moved = 0;
+  for (std::size_t w = 0; w < walls.size(); ++w)
+    wall_moved = std::max(wall_moved, walls[w].displacement_since(wall_ref_at_build_[w]));
+  return 2 * (max_displacement_ + radius_growth_) > skin_ || max_displacement_ + radius_growth_ + wall_moved > skin_;
+}
+
+void Scene::rebuild_neighbours() {
+  check_escape();
+  PairList next;
+  build_pair_list(grains, skin_, {law.rolling(), pairs.bonded.size() == pairs.size() && !pairs.bonded.empty()}, pairs, next);
+  pairs = std::move(next);
+  position_at_build_ = grains.position;
+  wall_ref_at_build_.resize(walls.size());
+  wall_candidates_.assign(walls.size(), {});
+  for (std::size_t w = 0; w < walls.size(); ++w) {
+    wall_ref_at_build_[w] = walls[w].reference();
+    for (std::size_t k = 0; k < grains.size(); ++k)
+      if (walls[w].distance(grains.position[k]) < grains.radius[k] + skin_)
+        wall_candidates_[w].push_back(static_cast<std::uint32_t>(k));
+  }
+  radius_growth_ = 0;
+  max_displacement_ = 0;
+  force_rebuild_ = false;
+  ++stats.neighbour_builds;
+  update_time_step();
+}
+
+void Scene::update_time_step() {
+  // Conservative: every candidate pair and wall within the skin counts as a contact.
+  const std::size_t n = grains.size();
+  std::vector<double> kt(n, 0), kr(n, 0);
+  const bool pp = law.stiffness == StiffnessMode::per_particle;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const std::uint32_t i = pairs.i[k], j = pairs.j[k];
+    const PairStiffness st = pp ? series_stiffness(grains.kn[i], grains.kn[j], grains.ks[i], grains.ks[j])
+                                : modulus_stiffness(law, grains.radius[i], grains.radius[j]);
+    kt[i] += st.kn + st.ks;
+    kt[j] += st.kn + st.ks;
+    kr[i] += st.ks;
+    kr[j] += st.ks;
+  }
+  for (const auto& cands : wall_candidates_)
+    for (std::uint32_t k : cands) kt[k] += wall_stiffness(grains, law, k);
+  double dt_min = 1e300;
+  for (std::size_t a = 0; a < n; ++a) {
+    const double k_extra = extra_stiffness_per_grain;
+    const double m = grains.mass[a];
+    if (kt[a] + k_extra > 0) dt_min = std::min(dt_min, std::sqrt(m / (kt[a] + k_extra)));
+    if (kr[a] > 0) {
+      const double inertia = 1.0 / grains.inv_inertia[a];
+      dt_min = std::min(dt_min, std::sqrt(inertia / (kr[a] * grains.radius[a] * grains.radius[a])));
+    }
+  }
+  if (dt_min == 1e300) {
+    // No contact anywhere: bound the step by a free grain meeting one neighbour.
+    for (std::size_t a = 0; a < n; ++a) {
+      const double kn = pp ? grains.kn[a] : 2.0 * law.contact_modulus_pa * grains.radius[a];
+      dt_min = std::min(dt_min, std::sqrt(grains.mass[a] / (2.0 * kn)));
+    }
+  }
+  dt_critical_ = dt_min;
+  dt = settings.time_step_safety * dt_min;
+  if (settings.max_time_step > 0) dt = std::min(dt, settings.max_time_step);
+}
+
+void Scene::step() {
+  if (needs_rebuild()) rebuild_neighbours();
+  const PairKernel kernel = pick_pair_kernel(law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(),
+                                             law.rolling(), law.viscous());
+  bonds_broken_ += kernel({grains, law, pairs, dt});
+  gather_grain_forces(grains, pairs, law.rolling(), settings.gravity);
+  wall_forces(grains, walls, wall_candidates_, law, dt);
+  double extra_power = 0;
+  if (extra_forces) extra_power = extra_forces(*this);
+  const IntegrateResult r = integrate(grains, position_at_build_, settings.local_damping, dt, settings.gravity);
+  if (!r.finite)
+    throw SimulationFailure("a grain's position or spin became NaN or infinite at t=" + describe(time) +
+                            " s: the time step (" + describe(dt) + " s, safety " + describe(settings.time_step_safety) +
+                            ") is too large for the contact stiffness, or grains started with very large overlaps");
+  for (auto& w : walls) w.advance(dt);
+  double wall_work = 0;
+  for (const auto& w : walls) wall_work += w.work_on_grains;
+  external_work_ += (r.gravity_power + extra_power) * dt;
+  external_work_walls_ = wall_work;
+  max_displacement_ = std::sqrt(r.max_displacement2);
+  time += dt;
+  ++stats.steps;
+  stats.particle_steps += grains.size();
+  if (settings.energy_check_interval > 0 && stats.steps % static_cast<std::uint64_t>(settings.energy_check_interval) == 0)
+    check_energy();
+}
+
+// ---- Guards ----
+
+void Scene::check_escape() const {
+  for (std::size_t w = 0; w < walls.size(); ++w)
+    for (std::size_t k = 0; k < grains.size(); ++k)
+      if (walls[w].distance(grains.position[k]) < -grains.radius[k])
+        throw SimulationFailure("grain " + std::to_string(k) + " escaped through wall " + std::to_string(w) +
+                                " at t=" + describe(time) +
+                                " s: a wall moved faster than the grains could follow, or the time step (" +
+                                describe(dt) + " s) is too large for the stiffness so overlaps grew too deep");
+}
+
+void Scene::check_energy() {
+  const double e = kinetic_energy() + elastic_energy();
+  const double w = external_work_ + external_work_walls_;
+  if (energy_reference_ < 0) {
+    energy_reference_ = e;
+    work_at_reference_ = w;
+    return;
+  }
+  const double supplied = energy_reference_ + std::abs(w - work_at_reference_);
+  double mass = 0;
+  for (double m : grains.mass) mass += m;
+  const double floor_j = 1e-6 * mass * 1.0 + 1e-12;  // 1 micro-joule per kg: numerical noise
+  if (!std::isfinite(e) || e > 2.0 * supplied + floor_j)
+    throw SimulationFailure("runaway energy at t=" + describe(time) + " s: kinetic + elastic energy " + describe(e) +
+                            " J exceeds twice the energy supplied (" + describe(supplied) +
+                            " J) with no work to explain it: the time step (" + describe(dt) + " s, safety " +
+                            describe(settings.time_step_safety) + ") is too large for the stiffness");
+}
+
+void Scene::reset_energy_reference() { energy_reference_ = -1; }
+
+// ---- Operations used by the laboratory procedure ----
+
+void Scene::scale_radii(double factor, double density_kg_m3, double mass_scaling) {
+  double growth = 0;
+  for (std::size_t k = 0; k < grains.size(); ++k) {
+    const double r0 = grains.radius[k];
+    grains.radius[k] = r0 * factor;
+    growth = std::max(growth, grains.radius[k] - r0);
+    grains.update_mass(k, density_kg_m3, mass_scaling);
+  }
+  radius_growth_ += growth;
+  skin_ *= factor;
+  force_rebuild_ = force_rebuild_ || factor < 1.0;
+  energy_reference_ = -1;  // the expansion itself puts energy in
+}
+
+std::size_t Scene::install_bonds() {
+  pairs.bonded.assign(pairs.size(), 0);
+  std::size_t n = 0;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const std::uint32_t i = pairs.i[k], j = pairs.j[k];
+    const double rsum = grains.radius[i] + grains.radius[j];
+    if (norm2(grains.position[j] - grains.position[i]) < rsum * rsum) {
+      pairs.bonded[k] = 1;
+      ++n;
+    }
+  }
+  energy_reference_ = -1;
+  return n;
+}
+
+// ---- Diagnostics ----
+
+double Scene::kinetic_energy() const {
+  double e = 0;
+  for (std::size_t k = 0; k < grains.size(); ++k) {
+    const double inertia = 1.0 / grains.inv_inertia[k];
+    e += 0.5 * grains.mass[k] * norm2(grains.velocity[k]) + 0.5 * inertia * norm2(grains.angular_velocity[k]);
+  }
+  return e;
+}
+
+double Scene::elastic_energy() const {
+  const bool pp = law.stiffness == StiffnessMode::per_particle;
+  double e = 0;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    if (!pairs.active[k]) continue;
+    const std::uint32_t i = pairs.i[k], j = pairs.j[k];
+    const PairStiffness st = pp ? series_stiffness(grains.kn[i], grains.kn[j], grains.ks[i], grains.ks[j])
+                                : modulus_stiffness(law, grains.radius[i], grains.radius[j]);
+    const double fn = pairs.normal_force[k];
+    e += 0.5 * fn * fn / st.kn + 0.5 * norm2(pairs.shear_force[k]) / st.ks;
+  }
+  for (std::size_t w = 0; w < walls.size(); ++w)
+    for (std::uint32_t k : wall_candidates_[w]) {
+      const double overlap = grains.radius[k] - walls[w].distance(grains.position[k]);
+      if (overlap > 0) e += 0.5 * wall_stiffness(grains, law, k) * overlap * overlap;
+    }
+  return e;
+}
+
+std::size_t Scene::contact_count() const {
+  std::size_t c = 0;
+  for (auto a : pairs.active) c += a;
+  return c;
+}
+
+std::size_t Scene::bond_count() const {
+  std::size_t c = 0;
+  for (auto b : pairs.bonded) c += b;
+  return c;
+}
+
+double Scene::coordination_number() const {
+  return grains.size() ? 2.0 * static_cast<double>(contact_count()) / static_cast<double>(grains.size()) : 0;
+}
+
+double Scene::unbalanced_force_ratio() const {
+  double net = 0, contact = 0;
+  std::size_t nfree = 0, ncontact = 0;
+  for (std::size_t k = 0; k < grains.size(); ++k)
+    if (!grains.fixed[k]) {
+      net += norm(grains.force[k]);
+      ++nfree;
+    }
+  for (std::size_t k = 0; k < pairs.size(); ++k)
+    if (pairs.active[k]) {
+      contact += norm(pairs.force[k]);
+      ++ncontact;
+    }
+  for (const auto& w : walls) {
+    contact += w.normal_force;
+    ncontact += static_cast<std::size_t>(w.contacts);
+  }
+  if (ncontact == 0 || contact <= 0) return nfree ? 1.0 : 0.0;
+  return (net / static_cast<double>(std::max<std::size_t>(nfree, 1))) / (contact / static_cast<double>(ncontact));
+}
+
+double Scene::max_speed() const {
+  double v2 = 0;
+  for (const auto& v : grains.velocity) v2 = std::max(v2, norm2(v));
+  return std::sqrt(v2);
+}
+
+}  // namespace vgl::engine

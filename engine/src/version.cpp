@@ -1,1 +1,0 @@
-#include "vgl/version.hpp"

@@ -1,0 +1,233 @@
+// The contact law against known answers (docs/model.md section 6 and the seed's eqs 3-5).
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <numbers>
+
+#include "vgl/engine/scene.hpp"
+
+using namespace vgl::engine;
+
+namespace {
+
+constexpr double kDensity = 2650;
+
+Scene two_grains(double r, double gap, const ContactLaw& law) {
+  Scene s;
+  s.law = law;
+  s.settings.local_damping = 0;
+  s.settings.gravity = {};
+  s.settings.energy_check_interval = 0;  // kinematic driving puts in work the guard cannot see
+  s.grains.add({0, 0, 0}, r, kDensity);
+  s.grains.add({2 * r + gap, 0, 0}, r, kDensity);
+  return s;
+}
+
+// Holds grain 1 on a prescribed path (kinematic control) while the contact law acts.
+struct Kinematic {
+  Vec3 position, velocity, spin;
+};
+void drive(Scene& s, std::size_t g, const Kinematic& k) {
+  s.grains.position[g] = k.position;
+  s.grains.velocity[g] = k.velocity;
+  s.grains.angular_velocity[g] = k.spin;
+}
+
+}  // namespace
+
+TEST_CASE("two grains collide elastically: duration pi sqrt(m_eff/Kn), no energy loss", "[engine][contact]") {
+  ContactLaw law;
+  law.contact_modulus_pa = 1e8;
+  law.friction = 0.5;
+  const double r = 1e-3;
+  Scene s = two_grains(r, 1e-5, law);
+  s.grains.fixed[0] = 0;
+  const double v0 = 0.05;
+  s.grains.velocity[0] = {v0, 0, 0};
+  s.grains.velocity[1] = {-v0, 0, 0};
+  s.settings.time_step_safety = 0.02;  // resolve the contact with ~150 steps
+  s.initialise();
+  const double ke0 = s.kinetic_energy();
+  const double kn = modulus_stiffness(law, r, r).kn;
+  const double m_eff = 0.5 * s.grains.mass[0];
+  const double expected = std::numbers::pi * std::sqrt(m_eff / kn);
+
+  double t_start = -1, t_end = -1;
+  for (int k = 0; k < 200000 && t_end < 0; ++k) {
+    s.step();
+    const bool touching = s.contact_count() > 0;
+    if (touching && t_start < 0) t_start = s.time - s.dt;
+    if (!touching && t_start >= 0) t_end = s.time - s.dt;
+  }
+  REQUIRE(t_start >= 0);
+  REQUIRE(t_end > t_start);
+  const double duration = t_end - t_start;
+  INFO("duration " << duration << " s, expected " << expected << " s, dt " << s.dt);
+  CHECK(std::abs(duration - expected) / expected < 0.01);
+  const double ke1 = s.kinetic_energy();
+  INFO("kinetic energy before " << ke0 << " J, after " << ke1 << " J");
+  CHECK(std::abs(ke1 - ke0) / ke0 < 1e-3);
+  CHECK(s.grains.velocity[0].x < 0);  // rebounded
+}
+
+TEST_CASE("a grain sliding on a grain: the shear force stops at mu |Fn|", "[engine][contact]") {
+  ContactLaw law;
+  law.contact_modulus_pa = 1e8;
+  law.friction = 0.3;
+  const double r = 1e-3;
+  Scene s = two_grains(r, 0, law);
+  const double overlap = 2e-5, dist = 2 * r - overlap;
+  s.grains.position[1] = {dist, 0, 0};
+  s.grains.fixed[0] = 1;
+  s.settings.time_step_safety = 0.1;
+  s.initialise();
+  const PairStiffness st = modulus_stiffness(law, r, r);
+  const double fn = st.kn * overlap;
+  const double vt = 1e-3;  // grain 1 slides around grain 0 on a circle: the overlap stays exact
+  double angle = 0, max_fs = 0;
+  bool reached = false;
+  for (int k = 0; k < 20000; ++k) {
+    const Vec3 p{dist * std::cos(angle), dist * std::sin(angle), 0};
+    const Vec3 v{-vt * std::sin(angle), vt * std::cos(angle), 0};
+    drive(s, 1, {p, v, {}});
+    s.step();
+    angle += vt * s.dt / dist;
+    const double fs = norm(s.pairs.shear_force[0]);
+    REQUIRE(s.pairs.normal_force[0] == Approx(fn).epsilon(1e-6));
+    max_fs = std::max(max_fs, fs);
+    if (fs >= 0.999999 * law.friction * fn) reached = true;
+    // Below the limit the force grows by ks * vt * dt per step (eq. 4).
+    if (k < 5) CHECK(fs == Approx(st.ks * vt * s.dt * (k + 1)).epsilon(1e-6));
+  }
+  CHECK(reached);
+  CHECK(max_fs <= law.friction * fn * (1 + 1e-12));
+  CHECK(norm(s.pairs.shear_force[0]) == Approx(law.friction * fn).epsilon(1e-9));
+  // The shear force stays in the contact plane and opposes the sliding of grain 1.
+  const Vec3 n{std::cos(angle), std::sin(angle), 0};
+  const Vec3 t{-std::sin(angle), std::cos(angle), 0};
+  CHECK(std::abs(dot(s.pairs.shear_force[0], n)) < 1e-6 * fn);
+  CHECK(dot(s.pairs.shear_force[0], t) < 0);
+}
+
+TEST_CASE("contact bond: carries tension and breaks at the normal strength, forces zeroed", "[engine][bond]") {
+  ContactLaw law;
+  law.contact_modulus_pa = 1e8;
+  law.friction = 0.5;
+  law.bond_normal_strength_n = 0.5;
+  law.bond_shear_strength_n = 0.5;
+  const double r = 1e-3;
+  Scene s = two_grains(r, 0, law);
+  Vec3 p1{2 * r - 1e-7, 0, 0};
+  s.grains.position[1] = p1;
+  s.grains.fixed[0] = 1;
+  s.settings.time_step_safety = 0.1;
+  s.initialise();
+  REQUIRE(s.install_bonds() == 1);
+  const double kn = modulus_stiffness(law, r, r).kn;
+  const double v = 1e-4;  // pull apart
+  bool saw_tension = false, broke = false;
+  for (int k = 0; k < 200000 && !broke; ++k) {
+    drive(s, 1, {p1, {v, 0, 0}, {}});
+    s.step();
+    const double u = 2 * r - (p1.x);
+    if (s.bond_count() == 1) {
+      CHECK(s.pairs.normal_force[0] == Approx(kn * u).epsilon(1e-9));
+      if (s.pairs.normal_force[0] < 0) saw_tension = true;
+      CHECK(-s.pairs.normal_force[0] < law.bond_normal_strength_n);
+    } else {
+      broke = true;
+      // Broke exactly when the tension reached the strength.
+      CHECK(-kn * u >= law.bond_normal_strength_n);
+      CHECK(-kn * (u + v * s.dt) < law.bond_normal_strength_n);
+      CHECK(s.pairs.normal_force[0] == 0);
+      CHECK(norm(s.pairs.force[0]) == 0);
+      CHECK(s.bonds_broken() == 1);
+    }
+    p1.x += v * s.dt;
+  }
+  CHECK(saw_tension);
+  CHECK(broke);
+}
+
+TEST_CASE("contact bond: shear failure keeps admissible forces, otherwise the friction law takes over", "[engine][bond]") {
+  const double r = 1e-3;
+  const double overlap = 1e-5;
+  auto run_shear = [&](double shear_strength, double friction) {
+    ContactLaw law;
+    law.contact_modulus_pa = 1e8;
+    law.friction = friction;
+    law.bond_normal_strength_n = 100;
+    law.bond_shear_strength_n = shear_strength;
+    Scene s = two_grains(r, 0, law);
+    const double dist = 2 * r - overlap;
+    s.grains.position[1] = {dist, 0, 0};
+    s.grains.fixed[0] = 1;
+    s.settings.time_step_safety = 0.1;
+    s.initialise();
+    REQUIRE(s.install_bonds() == 1);
+    const double vt = 1e-3;  // on a circle around grain 0: the overlap stays exact
+    double angle = 0, fs_before = 0, fs_after = 0;
+    for (int k = 0; k < 400000; ++k) {
+      drive(s, 1, {{dist * std::cos(angle), dist * std::sin(angle), 0}, {-vt * std::sin(angle), vt * std::cos(angle), 0}, {}});
+      const bool bonded = s.bond_count() == 1;
+      s.step();
+      angle += vt * s.dt / dist;
+      if (bonded && s.bond_count() == 0) {
+        fs_after = norm(s.pairs.shear_force[0]);
+        break;
+      }
+      fs_before = norm(s.pairs.shear_force[0]);
+    }
+    return std::tuple{s.bond_count(), fs_before, fs_after, modulus_stiffness(law, r, r).kn * overlap};
+  };
+  SECTION("shear strength below the friction limit: forces kept at break") {
+    auto [bonds, before, after, fn] = run_shear(0.3, 0.5);  // mu Fn = 0.5
+    REQUIRE(fn == Approx(1.0));
+    CHECK(bonds == 0);
+    CHECK(before < 0.3);
+    CHECK(after >= 0.3);
+    CHECK(after < 0.3 + 1e-3);  // kept, not capped
+  }
+  SECTION("bonded contacts do not slip; past the friction limit the force is capped at break") {
+    auto [bonds, before, after, fn] = run_shear(0.8, 0.5);  // mu Fn = 0.5 < strength
+    CHECK(bonds == 0);
+    CHECK(before > 0.5);   // exceeded mu Fn while bonded: no slip
+    CHECK(after == Approx(0.5 * fn).epsilon(1e-9));
+  }
+}
+
+TEST_CASE("rolling resistance caps the rolling moment at mu_r |Fn| r_eff", "[engine][rolling]") {
+  ContactLaw law;
+  law.contact_modulus_pa = 1e8;
+  law.friction = 0.5;
+  law.rolling_friction = 0.1;
+  const double r = 1e-3, overlap = 1e-5;
+  Scene s = two_grains(r, 0, law);
+  Vec3 p1{2 * r - overlap, 0, 0};
+  s.grains.position[1] = p1;
+  s.grains.fixed[0] = 1;
+  s.settings.time_step_safety = 0.1;
+  s.initialise();
+  const double fn = modulus_stiffness(law, r, r).kn * overlap;
+  const double limit = law.rolling_friction * fn * (r * r / (2 * r));
+  double max_m = 0;
+  for (int k = 0; k < 20000; ++k) {
+    drive(s, 1, {p1, {}, {0, 0, 1.0}});  // rolls about z
+    s.step();
+    max_m = std::max(max_m, norm(s.pairs.rolling_moment[0]));
+  }
+  CHECK(max_m <= limit * (1 + 1e-12));
+  CHECK(norm(s.pairs.rolling_moment[0]) == Approx(limit).epsilon(1e-9));
+  CHECK(s.pairs.rolling_moment[0].z < 0);  // opposes the rolling of grain 1
+}
+
+TEST_CASE("per-particle stiffness combines in series (PFC), the modulus scales with size (YADE)", "[engine][contact]") {
+  ContactLaw law;
+  const auto a = modulus_stiffness(law, 1e-3, 1e-3);
+  const auto b = modulus_stiffness(law, 2e-3, 2e-3);
+  CHECK(b.kn == Approx(2 * a.kn));  // K ~ r: stress-strain independent of grain scale
+  CHECK(a.ks == Approx(law.stiffness_ratio * a.kn));
+  const auto c = series_stiffness(1e5, 3e5, 2e4, 2e4);
+  CHECK(c.kn == Approx(1e5 * 3e5 / 4e5));
+  CHECK(c.ks == Approx(1e4));
+}

@@ -1,0 +1,184 @@
+// Whole scenes: gravity settling, walls, neighbour search, reproducibility, guards.
+#include <catch2/catch.hpp>
+#include <omp.h>
+
+#include <cmath>
+#include <random>
+
+#include "vgl/engine/neighbour_search.hpp"
+#include "vgl/engine/packing.hpp"
+#include "vgl/engine/scene.hpp"
+
+using namespace vgl::engine;
+
+namespace {
+
+constexpr double kDensity = 2650;
+
+// A box [0,L]^2 x [0,H] with frictionless walls and grains placed at random.
+Scene box_scene(int n, double L, double H, double rmin, double rmax, std::uint64_t seed) {
+  Scene s;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(rmin, rmax);
+  std::vector<double> radii(n);
+  for (auto& r : radii) r = u(rng);
+  PlacementRegion region{false, {0, 0, 0}, {L, L, H}, 0};
+  const auto pos = place_without_overlap(radii, region, seed);
+  for (int k = 0; k < n; ++k) s.grains.add(pos[k], radii[k], kDensity);
+  s.walls = {make_plane({0, 0, 0}, {0, 0, 1}), make_plane({0, 0, H}, {0, 0, -1}), make_plane({0, 0, 0}, {1, 0, 0}),
+             make_plane({L, 0, 0}, {-1, 0, 0}),  make_plane({0, 0, 0}, {0, 1, 0}),  make_plane({0, L, 0}, {0, -1, 0})};
+  s.law.contact_modulus_pa = 2e7;
+  s.law.friction = 0.5;
+  return s;
+}
+
+}  // namespace
+
+TEST_CASE("a packing settled under gravity presses on the floor with its weight", "[engine][walls]") {
+  const double L = 0.02;
+  Scene s = box_scene(400, L, 0.035, 0.8e-3, 1.2e-3, 7);
+  s.settings.gravity = {0, 0, -9.81};
+  // Viscous contact damping settles the pile without slowing the free fall (local damping would).
+  s.settings.local_damping = 0;
+  s.law.viscous_damping = 0.5;
+  s.initialise();
+  double weight = 0;
+  for (double m : s.grains.mass) weight += m * 9.81;
+  s.run(100000);  // ~0.25 s: the pile has landed (see the kinetic energy check below)
+  const double ke_landed = s.kinetic_energy();
+  // Momentum balance: over a window the floor carries the weight, less the change of momentum.
+  double floor_sum = 0, lid = 0;
+  const int window = 40000;
+  for (int k = 0; k < window; ++k) {
+    s.step();
+    floor_sum += s.walls[0].normal_force;
+    lid += s.walls[1].normal_force;
+  }
+  const double floor_pressure = floor_sum / window / (L * L);
+  const double expected = weight / (L * L);
+  INFO("floor pressure " << floor_pressure << " Pa, weight over area " << expected << " Pa, kinetic energy "
+                         << ke_landed << " J against potential scale " << weight * 0.01 << " J");
+  CHECK(ke_landed < 1e-3 * weight * 0.01);
+  CHECK(std::abs(floor_pressure - expected) / expected < 0.01);
+  CHECK(lid == 0);  // the lid is not touched
+}
+
+TEST_CASE("the force on each wall equals and opposes the sum of its contacts", "[engine][walls]") {
+  Scene s = box_scene(300, 0.016, 0.016, 0.9e-3, 1.1e-3, 3);
+  s.initialise();
+  // Squeeze slowly: all walls move inwards until each one carries load.
+  for (auto& w : s.walls) w.velocity = 0.02;
+  for (int k = 0; k < 400000; ++k) {
+    s.step();
+    bool loaded = true;  // about 100 kPa on every wall
+    for (const auto& w : s.walls) loaded = loaded && w.normal_force > 1e5 * 0.016 * 0.016;
+    if (loaded) break;
+  }
+  for (auto& w : s.walls) w.velocity = 0;
+  s.step();
+  // Wall contributions per grain = grain force minus its pair contributions (the gather's other input).
+  std::vector<Vec3> from_pairs(s.grains.size());
+  for (std::size_t k = 0; k < s.pairs.size(); ++k) {
+    from_pairs[s.pairs.j[k]] += s.pairs.force[k];
+    from_pairs[s.pairs.i[k]] -= s.pairs.force[k];
+  }
+  Vec3 wall_on_grains{};
+  for (std::size_t g = 0; g < s.grains.size(); ++g) wall_on_grains += s.grains.force[g] - from_pairs[g];
+  Vec3 grains_on_walls{};
+  int touching = 0;
+  for (const auto& w : s.walls) {
+    grains_on_walls += w.force;
+    touching += w.contacts;
+    CHECK(w.contacts > 0);
+    // A plane wall's force is along its normal, and equals its summed normal force.
+    CHECK(dot(w.force, w.normal) == Approx(-w.normal_force).epsilon(1e-12));
+  }
+  const double scale = s.walls[0].normal_force;
+  CHECK(norm(wall_on_grains + grains_on_walls) < 1e-9 * scale);
+  // Opposite walls of a box at rest carry equal forces.
+  for (int k = 0; k < 20000; ++k) s.step();
+  for (int pair = 0; pair < 3; ++pair) {
+    const double a = s.walls[2 * pair].normal_force, b = s.walls[2 * pair + 1].normal_force;
+    CHECK(std::abs(a - b) / std::max(a, b) < 0.05);
+  }
+}
+
+TEST_CASE("the cell-grid pair list finds exactly the brute-force pairs", "[engine][neighbours]") {
+  Grains g;
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0, 1), ur(0.005, 0.05);  // radius ratio 10
+  for (int k = 0; k < 2000; ++k) g.add({u(rng), u(rng), u(rng)}, ur(rng), kDensity);
+  const double skin = 0.01;
+  PairList empty, out;
+  build_pair_list(g, skin, {}, empty, out);
+  std::size_t brute = 0;
+  for (std::size_t i = 0; i < g.size(); ++i)
+    for (std::size_t j = i + 1; j < g.size(); ++j) {
+      const double reach = g.radius[i] + g.radius[j] + skin;
+      if (norm2(g.position[i] - g.position[j]) < reach * reach) ++brute;
+    }
+  CHECK(out.size() == brute);
+  for (std::size_t k = 1; k < out.size(); ++k)
+    CHECK((out.i[k - 1] < out.i[k] || (out.i[k - 1] == out.i[k] && out.j[k - 1] < out.j[k])));
+}
+
+TEST_CASE("the same scene gives bitwise the same run, on one thread and on two", "[engine][reproducible]") {
+  auto run = [](int threads) {
+    omp_set_num_threads(threads);
+    Scene s = box_scene(500, 0.02, 0.04, 0.8e-3, 1.2e-3, 5);
+    s.settings.gravity = {0, 0, -9.81};
+    s.initialise();
+    for (int k = 0; k < 3000; ++k) s.step();
+    return s.grains.position;
+  };
+  const auto a = run(1), b = run(1), c = run(2);
+  omp_set_num_threads(1);
+  REQUIRE(a.size() == b.size());
+  bool same_ab = true, same_ac = true;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    same_ab = same_ab && a[k].x == b[k].x && a[k].y == b[k].y && a[k].z == b[k].z;
+    same_ac = same_ac && a[k].x == c[k].x && a[k].y == c[k].y && a[k].z == c[k].z;
+  }
+  CHECK(same_ab);
+  CHECK(same_ac);
+}
+
+TEST_CASE("a time step far above the critical one stops with an error naming the time step", "[engine][guards]") {
+  Scene s = box_scene(300, 0.02, 0.02, 0.9e-3, 1.1e-3, 3);
+  s.settings.time_step_safety = 4.0;
+  s.initialise();
+  for (auto& w : s.walls) w.velocity = 0.05;
+  bool failed = false;
+  try {
+    for (int k = 0; k < 20000; ++k) s.step();
+  } catch (const SimulationFailure& e) {
+    failed = true;
+    const std::string msg = e.what();
+    INFO(msg);
+    CHECK(msg.find("time step") != std::string::npos);
+  }
+  CHECK(failed);
+}
+
+TEST_CASE("a grain outside every wall stops the run with an error naming the escape", "[engine][guards]") {
+  Scene s = box_scene(50, 0.02, 0.02, 0.9e-3, 1.1e-3, 3);
+  s.initialise();
+  s.grains.velocity[0] = {0, 0, -1e3};  // shot through the floor
+  bool failed = false;
+  try {
+    for (int k = 0; k < 20000; ++k) s.step();
+  } catch (const SimulationFailure& e) {
+    failed = true;
+    CHECK(std::string(e.what()).find("escaped") != std::string::npos);
+  }
+  CHECK(failed);
+}
+
+TEST_CASE("stable runs keep the energy guard quiet and lose energy to damping", "[engine][guards]") {
+  Scene s = box_scene(300, 0.02, 0.02, 0.9e-3, 1.1e-3, 3);
+  s.initialise();
+  for (auto& v : s.grains.velocity) v = {0.1, -0.05, 0.02};
+  const double ke0 = s.kinetic_energy();
+  REQUIRE_NOTHROW(s.run(5000));
+  CHECK(s.kinetic_energy() < ke0);
+}
