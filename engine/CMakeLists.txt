@@ -3,7 +3,9 @@ add_library(vgl_engine
   src/engine/walls.cpp
   src/engine/neighbour_search.cpp
   src/engine/scene.cpp
-  src/engine/packing.cpp)
+  src/engine/packing.cpp
+  src/lab/triaxial_cell.cpp
+  src/lab/run.cpp)
 target_include_directories(vgl_engine PUBLIC include)
 target_link_libraries(vgl_engine
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json

@@ -1,0 +1,62 @@
+#pragma once
+// The triaxial cell around a DEM specimen: two platens and a lateral wall (a cylinder, or four
+// planes of a cuboid), the measurements a lab reads off it, and the controls that move it.
+#include <functional>
+#include <vector>
+
+#include "vgl/engine/scene.hpp"
+#include "vgl/lab/request.hpp"
+
+namespace vgl::lab {
+
+class TriaxialCell {
+ public:
+  explicit TriaxialCell(const TestRequest& request);
+
+  engine::Scene scene;
+  bool cylinder() const { return cylinder_; }
+
+  // Geometry from the wall positions.
+  double height_m() const;
+  double radius_m() const;               // cylinder
+  double width_x_m() const;              // cuboid
+  double width_y_m() const;
+  double volume_m3() const;
+  double solid_volume_m3() const { return solid_volume_; }
+  double porosity() const { return 1.0 - solid_volume_ / volume_m3(); }
+  double mean_diameter_m() const { return mean_diameter_; }
+
+  // Stresses the grains put on the walls (effective without fluid), compression positive.
+  double axial_stress_pa() const;        // mean of the two platens
+  double lateral_stress_pa() const;      // cylinder, or mean of the four sides
+  double wall_stress_pa(std::size_t wall) const;
+
+  // Wall controls for the next step (set velocities).
+  void servo_axial(double target_pa, double max_speed_m_s);
+  void servo_lateral(double target_pa, double max_speed_m_s);
+  void move_platens(double closing_speed_m_s);  // both platens, total closing speed
+  void hold_volume(double volume_m3);           // lateral wall keeps this volume after the step
+  void stop_walls();
+
+  std::size_t bottom() const { return 0; }
+  std::size_t top() const { return 1; }
+  const std::vector<std::size_t>& lateral() const { return lateral_; }
+
+  double radius_scale() const { return radius_scale_; }
+  double mass_scaling() const { return mass_scaling_; }
+
+  // Preparation by radius expansion to the request's porosity; returns the porosity reached.
+  double prepare(const std::function<void(double)>& progress, const std::function<bool()>& cancelled);
+
+ private:
+  double servo_speed(std::size_t wall, double target_pa, double area, double max_speed) const;
+  const TestRequest& request_;
+  bool cylinder_;
+  std::vector<std::size_t> lateral_;
+  double solid_volume_ = 0;
+  double mean_diameter_ = 0;
+  double radius_scale_ = 1;
+  double mass_scaling_ = 1;
+};
+
+}  // namespace vgl::lab

@@ -1,0 +1,446 @@
+// The laboratory procedure: preparation, isotropic consolidation, (bonds), shearing.
+#include "vgl/lab/run.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+
+#include "vgl/lab/triaxial_cell.hpp"
+
+namespace vgl::lab {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s.precision(4);
+  s << v;
+  return s.str();
+}
+
+// Shares of the whole test's work, for progress and the ETA.
+struct PhasePlan {
+  double preparation = 0.15, consolidation = 0.15, shearing = 0.70;
+};
+
+class Run {
+ public:
+  Run(const TestRequest& r, TestSink& sink) : req_(r), sink_(sink), cell_(r) {}
+
+  TestResult execute();
+
+ private:
+  void report(const std::string& phase, double phase_start, double phase_share, double phase_fraction);
+  void poll_cancel() const {
+    if (sink_.cancelled()) throw TestCancelled();
+  }
+  void consolidate();
+  void shear();
+  void shear_monotonic();
+  void shear_cyclic();
+  void lateral_control();
+  TriaxialRecord measure() const;
+  void take_snapshot(double axial_strain);
+  void check_specimen() const;
+  void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0);
+
+  const TestRequest& req_;
+  TestSink& sink_;
+  TriaxialCell cell_;
+  PhasePlan plan_;
+  Clock::time_point start_ = Clock::now();
+  nlohmann::json cost_phases_ = nlohmann::json::object();
+  nlohmann::json notes_ = nlohmann::json::array();
+  std::vector<TriaxialRecord> records_;
+  int snapshot_index_ = 0;
+  std::size_t next_snapshot_ = 0;
+
+  // State at the start of shearing.
+  double h0_ = 0, r0_ = 0, wx0_ = 0, wy0_ = 0, v0_ = 0;
+  double confining_ = 0;
+  double time0_ = 0;
+  double porosity_prepared_ = 0, porosity_consolidated_ = 0;
+  std::size_t bonds_installed_ = 0;
+  int cycles_done_ = 0;
+  std::optional<double> cycles_to_liquefaction_;
+  double max_volume_error_ = 0;
+};
+
+void Run::report(const std::string& phase, double phase_start, double phase_share, double phase_fraction) {
+  Progress p;
+  p.phase = phase;
+  p.fraction = std::clamp(phase_start + phase_share * std::clamp(phase_fraction, 0.0, 1.0), 0.0, 1.0);
+  const double elapsed = seconds_since(start_);
+  p.eta_s = p.fraction > 1e-3 ? elapsed * (1 - p.fraction) / p.fraction : 0;
+  sink_.on_progress(p);
+}
+
+void Run::count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0) {
+  const double wall = seconds_since(t0);
+  const std::uint64_t steps = cell_.scene.stats.steps - steps0;
+  const double ps = static_cast<double>(steps) * static_cast<double>(cell_.scene.grains.size());
+  cost_phases_[name] = {{"wall_s", wall}, {"steps", steps}, {"particle_steps_per_s", wall > 0 ? ps / wall : 0}};
+}
+
+void Run::check_specimen() const {
+  // A triaxial specimen whose grains all lost contact, or whose stresses are not finite, has gone wrong.
+  const double s1 = cell_.axial_stress_pa(), s3 = cell_.lateral_stress_pa();
+  if (!std::isfinite(s1) || !std::isfinite(s3))
+    throw SimulationError("wall stresses became non-finite: the time step is too large for the stiffness");
+}
+
+void Run::consolidate() {
+  auto& scene = cell_.scene;
+  const auto& c = req_.test.consolidation;
+  const double target = req_.test.confining_pressure_pa;
+  // The servo may move a wall at most at a strain rate of 1 /s: fast, yet quasi-static.
+  const double max_speed = 1.0 * cell_.height_m();
+  const std::uint64_t max_steps = 2'000'000;
+  const std::uint64_t step0 = scene.stats.steps;
+  int converged_checks = 0;
+  double worst = 1;
+  for (std::uint64_t k = 0;; ++k) {
+    cell_.servo_axial(target, max_speed);
+    cell_.servo_lateral(target, max_speed);
+    scene.step();
+    if (k % 100 != 0) continue;
+    poll_cancel();
+    worst = 0;
+    for (std::size_t w = 0; w < scene.walls.size(); ++w)
+      worst = std::max(worst, std::abs(cell_.wall_stress_pa(w) - target) / target);
+    const double unbalanced = scene.unbalanced_force_ratio();
+    converged_checks = (worst < c.stress_tolerance && unbalanced < c.unbalanced_force_max) ? converged_checks + 1 : 0;
+    if (k % 1000 == 0) report("consolidation", plan_.preparation, plan_.consolidation, std::min(1.0, 0.1 / std::max(worst, 0.1 * c.stress_tolerance)));
+    if (converged_checks >= 3) break;
+    if (k >= max_steps)
+      throw SimulationError("consolidation did not converge in " + std::to_string(max_steps) +
+                            " steps: worst wall stress error " + fmt(100 * worst) + "% (tolerance " +
+                            fmt(100 * c.stress_tolerance) + "%), unbalanced force " + fmt(unbalanced) +
+                            " (limit " + fmt(c.unbalanced_force_max) +
+                            "); likely cause: a specimen too loose to carry the confining pressure, or too low a damping");
+  }
+  cell_.stop_walls();
+  (void)step0;
+}
+
+TriaxialRecord Run::measure() const {
+  const auto& scene = cell_.scene;
+  TriaxialRecord r;
+  r.time_s = scene.time - time0_;
+  const double h = cell_.height_m();
+  r.axial_strain = (h0_ - h) / h0_;
+  r.radial_strain = cell_.cylinder() ? (r0_ - cell_.radius_m()) / r0_
+                                     : 0.5 * ((wx0_ - cell_.width_x_m()) / wx0_ + (wy0_ - cell_.width_y_m()) / wy0_);
+  const double v = cell_.volume_m3();
+  r.volumetric_strain = (v0_ - v) / v0_;
+  const double s1_eff = cell_.axial_stress_pa(), s3_eff = cell_.lateral_stress_pa();
+  double u = 0;
+  if (req_.test.drainage == Drainage::constant_volume) u = confining_ - s3_eff;  // equivalent pore pressure
+  r.pore_pressure_pa = u;
+  r.pore_pressure_center_pa = u;
+  r.pore_pressure_max_pa = u;
+  r.sigma1_pa = s1_eff + u;
+  r.sigma3_pa = s3_eff + u;
+  r.q_pa = r.sigma1_pa - r.sigma3_pa;
+  r.p_pa = (r.sigma1_pa + 2 * r.sigma3_pa) / 3;
+  r.p_eff_pa = r.p_pa - u;
+  r.stress_ratio = r.p_eff_pa > 0 ? r.q_pa / r.p_eff_pa : 0;
+  r.porosity = cell_.porosity();
+  r.void_ratio = r.porosity / (1 - r.porosity);
+  r.coordination = scene.coordination_number();
+  r.bonds_broken = static_cast<double>(scene.bonds_broken());
+  r.unbalanced_force = scene.unbalanced_force_ratio();
+  const double rate = req_.test.loading.type == LoadingType::monotonic ? req_.test.loading.axial_strain_rate_per_s : 0;
+  const double rho = req_.material.density_kg_m3 * cell_.mass_scaling();
+  r.inertial_number = r.p_eff_pa > 0 ? rate * cell_.mean_diameter_m() * std::sqrt(rho / r.p_eff_pa) : 0;
+  r.fluid_mass_error = 0;
+  return r;
+}
+
+void Run::take_snapshot(double axial_strain) {
+  const auto& g = cell_.scene.grains;
+  Snapshot s;
+  s.index = snapshot_index_++;
+  s.axial_strain = axial_strain;
+  s.shape = cell_.cylinder() ? "cylinder" : "cuboid";
+  const std::size_t n = g.size();
+  s.x.resize(n);
+  s.y.resize(n);
+  s.z.resize(n);
+  s.radius = g.radius;
+  s.speed_m_s.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    s.x[k] = g.position[k].x;
+    s.y[k] = g.position[k].y;
+    s.z[k] = g.position[k].z;
+    s.speed_m_s[k] = engine::norm(g.velocity[k]);
+  }
+  const auto& w = cell_.scene.walls;
+  if (cell_.cylinder()) {
+    const double R = cell_.radius_m();
+    s.bounds[0] = -R; s.bounds[1] = R; s.bounds[2] = -R; s.bounds[3] = R;
+  } else {
+    s.bounds[0] = w[2].point.x; s.bounds[1] = w[3].point.x; s.bounds[2] = w[4].point.y; s.bounds[3] = w[5].point.y;
+  }
+  s.bounds[4] = w[0].point.z;
+  s.bounds[5] = w[1].point.z;
+  sink_.on_snapshot(s);
+}
+
+void Run::lateral_control() {
+  const double max_speed = 1.0 * cell_.height_m();
+  if (req_.test.drainage == Drainage::constant_volume)
+    cell_.hold_volume(v0_);
+  else
+    cell_.servo_lateral(confining_, max_speed);
+}
+
+void Run::shear() {
+  auto& scene = cell_.scene;
+  scene.law.friction = req_.material.friction;  // preparation friction ends with consolidation
+  scene.reset_energy_reference();
+  h0_ = cell_.height_m();
+  v0_ = cell_.volume_m3();
+  if (cell_.cylinder()) {
+    r0_ = cell_.radius_m();
+  } else {
+    wx0_ = cell_.width_x_m();
+    wy0_ = cell_.width_y_m();
+  }
+  confining_ = req_.test.confining_pressure_pa;
+  time0_ = scene.time;
+  if (req_.test.loading.type == LoadingType::monotonic)
+    shear_monotonic();
+  else
+    shear_cyclic();
+}
+
+void Run::shear_monotonic() {
+  auto& scene = cell_.scene;
+  const auto& L = req_.test.loading;
+  const auto& out = req_.output;
+  const double closing = L.axial_strain_rate_per_s * h0_;
+  double next_record = 0;
+  const auto& snaps = out.snapshot_axial_strains;
+  for (std::uint64_t k = 0;; ++k) {
+    const double eps = (h0_ - cell_.height_m()) / h0_;
+    if (eps >= next_record - 1e-12) {
+      records_.push_back(measure());
+      sink_.on_record(records_.back());
+      next_record += out.record_every_axial_strain;
+      check_specimen();
+    }
+    while (next_snapshot_ < snaps.size() && eps >= snaps[next_snapshot_] - 1e-12) {
+      take_snapshot(eps);
+      ++next_snapshot_;
+    }
+    if (eps >= L.max_axial_strain) break;
+    if (k % 500 == 0) {
+      poll_cancel();
+      report("shearing", plan_.preparation + plan_.consolidation, plan_.shearing, eps / L.max_axial_strain);
+    }
+    cell_.move_platens(closing);
+    lateral_control();
+    scene.step();
+    if (req_.test.drainage == Drainage::constant_volume)
+      max_volume_error_ = std::max(max_volume_error_, std::abs(cell_.volume_m3() - v0_) / v0_);
+  }
+  cell_.stop_walls();
+}
+
+void Run::shear_cyclic() {
+  auto& scene = cell_.scene;
+  const auto& L = req_.test.loading;
+  const double period = 1.0 / L.frequency_hz;
+  const int samples_per_cycle = 50;
+  const double record_dt = period / samples_per_cycle;
+  double next_record = 0;
+  const double max_speed = 1.0 * h0_;
+  double cycle_min = 1e300, cycle_max = -1e300;
+  int cycle = 0;
+  const double sigma3_eff0 = cell_.lateral_stress_pa();
+  for (std::uint64_t k = 0;; ++k) {
+    const double t = scene.time - time0_;
+    const double eps = (h0_ - cell_.height_m()) / h0_;
+    cycle_min = std::min(cycle_min, eps);
+    cycle_max = std::max(cycle_max, eps);
+    if (t >= next_record) {
+      records_.push_back(measure());
+      sink_.on_record(records_.back());
+      next_record += record_dt;
+      check_specimen();
+      const auto& r = records_.back();
+      const double ru = sigma3_eff0 > 0 ? r.pore_pressure_pa / sigma3_eff0 : 0;
+      if (!cycles_to_liquefaction_ && (ru >= L.stop_pore_pressure_ratio || cycle_max - cycle_min >= L.stop_double_amplitude_strain)) {
+        cycles_to_liquefaction_ = t / period;
+        take_snapshot(eps);
+        break;
+      }
+    }
+    const int c = static_cast<int>(t / period);
+    if (c > cycle) {  // a new cycle: the double amplitude is measured over each cycle
+      cycle = c;
+      cycles_done_ = c;
+      cycle_min = cycle_max = eps;
+      if (cycle >= L.cycles) break;
+    }
+    if (k % 500 == 0) {
+      poll_cancel();
+      report("shearing", plan_.preparation + plan_.consolidation, plan_.shearing, t / (period * L.cycles));
+    }
+    const double phase = std::sin(2 * std::numbers::pi * t / period);
+    if (L.deviator_amplitude_pa) {
+      cell_.servo_axial(cell_.lateral_stress_pa() + *L.deviator_amplitude_pa * phase, max_speed);
+    } else {
+      // Strain control: platens follow eps(t) = amplitude sin(2 pi f t).
+      const double omega = 2 * std::numbers::pi / period;
+      const double target_eps = *L.axial_strain_amplitude * std::sin(omega * (t + scene.dt));
+      cell_.move_platens((target_eps - eps) * h0_ / scene.dt);
+    }
+    lateral_control();
+    scene.step();
+    if (req_.test.drainage == Drainage::constant_volume)
+      max_volume_error_ = std::max(max_volume_error_, std::abs(cell_.volume_m3() - v0_) / v0_);
+  }
+  cell_.stop_walls();
+}
+
+nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_like) {
+  nlohmann::json s = nlohmann::json::object();
+  if (rec.empty()) return s;
+  std::size_t ipeak = 0;
+  for (std::size_t k = 0; k < rec.size(); ++k)
+    if (rec[k].q_pa > rec[ipeak].q_pa) ipeak = k;
+  const auto phi = [](const TriaxialRecord& r) {
+    const double s1 = r.sigma1_pa - r.pore_pressure_pa, s3 = r.sigma3_pa - r.pore_pressure_pa;
+    return s1 + s3 > 0 ? std::asin(std::clamp((s1 - s3) / (s1 + s3), -1.0, 1.0)) * 180 / std::numbers::pi : 0.0;
+  };
+  const auto& last = rec.back();
+  s["peak_q_pa"] = rec[ipeak].q_pa;
+  s["peak_axial_strain"] = rec[ipeak].axial_strain;
+  s["end_q_pa"] = last.q_pa;
+  s["end_p_eff_pa"] = last.p_eff_pa;
+  s["end_volumetric_strain"] = last.volumetric_strain;
+  s["friction_angle_peak_deg"] = phi(rec[ipeak]);
+  s["friction_angle_end_deg"] = phi(last);
+  if (undrained_like) {
+    // Phase transformation: where p' stops falling and starts to rise (the minimum of p').
+    std::size_t imin = 0;
+    for (std::size_t k = 0; k < rec.size(); ++k)
+      if (rec[k].p_eff_pa < rec[imin].p_eff_pa) imin = k;
+    if (imin > 0 && imin + 1 < rec.size())
+      s["phase_transformation"] = {{"axial_strain", rec[imin].axial_strain}, {"q_pa", rec[imin].q_pa}, {"p_eff_pa", rec[imin].p_eff_pa}};
+    else
+      s["phase_transformation"] = nullptr;
+    double umax = rec[0].pore_pressure_pa;
+    for (const auto& r : rec) umax = std::max(umax, r.pore_pressure_pa);
+    s["max_pore_pressure_pa"] = umax;
+  }
+  return s;
+}
+
+TestResult Run::execute() {
+  if (req_.test.drainage == Drainage::undrained)
+    throw SimulationError("drainage \"undrained\" needs the coupled pore fluid, which this build does not have yet; "
+                          "use \"constant_volume\" for the undrained reference");
+  auto& scene = cell_.scene;
+  // Preparation.
+  auto t0 = Clock::now();
+  report("preparation", 0, plan_.preparation, 0);
+  try {
+    porosity_prepared_ = cell_.prepare([&](double f) { report("preparation", 0, plan_.preparation, f); },
+                                       [&] { return sink_.cancelled(); });
+  } catch (const engine::SimulationFailure& e) {
+    throw SimulationError(std::string("preparation: ") + e.what());
+  } catch (const std::runtime_error& e) {
+    if (dynamic_cast<const TestCancelled*>(&e)) throw;
+    throw SimulationError(std::string("preparation: ") + e.what());
+  }
+  count_phase("preparation", t0, 0);
+  // Consolidation.
+  t0 = Clock::now();
+  std::uint64_t s0 = scene.stats.steps;
+  try {
+    consolidate();
+  } catch (const engine::SimulationFailure& e) {
+    throw SimulationError(std::string("consolidation: ") + e.what());
+  }
+  count_phase("consolidation", t0, s0);
+  porosity_consolidated_ = cell_.porosity();
+  if (req_.material.bonded()) {
+    bonds_installed_ = scene.install_bonds();
+  }
+  // Shearing.
+  t0 = Clock::now();
+  s0 = scene.stats.steps;
+  try {
+    shear();
+  } catch (const engine::SimulationFailure& e) {
+    throw SimulationError(std::string("shearing: ") + e.what());
+  }
+  count_phase("shearing", t0, s0);
+  report("done", 1, 0, 1);
+
+  TestResult result;
+  const bool undrained_like = req_.test.drainage != Drainage::drained;
+  result.summary = summarise(records_, undrained_like);
+  result.summary["porosity_after_preparation"] = porosity_prepared_;
+  result.summary["porosity_target"] = req_.specimen.porosity;
+  result.summary["porosity_after_consolidation"] = porosity_consolidated_;
+  result.summary["void_ratio_after_consolidation"] = porosity_consolidated_ / (1 - porosity_consolidated_);
+  result.summary["grains"] = scene.grains.size();
+  result.summary["radius_scale"] = cell_.radius_scale();
+  result.summary["mean_diameter_m"] = cell_.mean_diameter_m();
+  result.summary["bonds_installed"] = bonds_installed_;
+  result.summary["bonds_broken"] = scene.bonds_broken();
+  result.summary["skempton_b"] = nullptr;
+  if (req_.test.loading.type == LoadingType::cyclic) {
+    result.summary["cycles_done"] = cycles_done_;
+    result.summary["cycles_to_liquefaction"] = cycles_to_liquefaction_ ? nlohmann::json(*cycles_to_liquefaction_) : nlohmann::json(nullptr);
+  }
+  // Error indicators.
+  double max_unbalanced = 0, max_inertial = 0;
+  for (const auto& r : records_) {
+    max_unbalanced = std::max(max_unbalanced, r.unbalanced_force);
+    max_inertial = std::max(max_inertial, r.inertial_number);
+  }
+  result.summary["error_indicators"] = {{"max_unbalanced_force", max_unbalanced},
+                                        {"max_inertial_number", max_inertial},
+                                        {"max_volume_error", max_volume_error_}};
+  const double wall = seconds_since(start_);
+  const double ps = static_cast<double>(scene.stats.particle_steps);
+  result.cost = {{"wall_s", wall},
+                 {"steps", scene.stats.steps},
+                 {"neighbour_builds", scene.stats.neighbour_builds},
+                 {"particle_steps_per_s", wall > 0 ? ps / wall : 0},
+                 {"time_step_s", scene.dt},
+                 {"critical_time_step_s", scene.critical_time_step()},
+                 {"threads", omp_get_max_threads()},
+                 {"phases", cost_phases_}};
+  if (req_.numerics.density_scaling != 1.0)
+    notes_.push_back("density scaling x" + fmt(req_.numerics.density_scaling) +
+                     " applied to grain masses (quasi-static assumption; check the inertial number)");
+  if (cell_.radius_scale() < 0.98 || cell_.radius_scale() > 1.02)
+    notes_.push_back("grain radii scaled by " + fmt(cell_.radius_scale()) +
+                     " so that the requested particle count fills the specimen at the target porosity");
+  result.notes = notes_;
+  return result;
+}
+
+}  // namespace
+
+TestResult run_triaxial(const TestRequest& request, TestSink& sink, int threads) {
+  if (threads > 0) omp_set_num_threads(threads);
+  Run run(request, sink);
+  return run.execute();
+}
+
+}  // namespace vgl::lab

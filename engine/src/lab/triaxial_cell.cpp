@@ -1,0 +1,224 @@
+#include "vgl/lab/triaxial_cell.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <stdexcept>
+
+#include "vgl/engine/packing.hpp"
+#include "vgl/lab/run.hpp"
+
+namespace vgl::lab {
+
+using engine::Vec3;
+
+namespace {
+
+constexpr double kPlacementSolidFraction = 0.22;  // random placement is easy below ~0.3
+
+// Radii by number: uniform in [r_min, r_max], or sampled so that the mass follows the gradation.
+std::vector<double> draw_radii(const SpecimenSpec& s, std::mt19937_64& rng) {
+  std::vector<double> radii(static_cast<std::size_t>(s.particles));
+  if (s.gradation.empty()) {
+    std::uniform_real_distribution<double> u(s.radius_min_m, s.radius_max_m);
+    for (auto& r : radii) r = u(rng);
+    return radii;
+  }
+  // Segment k between sizes d_k and d_k+1 holds a mass fraction; by number it weighs mass / d^3.
+  std::vector<double> weight;
+  for (std::size_t k = 0; k + 1 < s.gradation.size(); ++k) {
+    const double d = 0.5 * (s.gradation[k].first + s.gradation[k + 1].first) * s.gradation_scale;
+    const double mass = (s.gradation[k + 1].second - s.gradation[k].second) / 100.0;
+    weight.push_back(mass / (d * d * d));
+  }
+  std::discrete_distribution<std::size_t> pick(weight.begin(), weight.end());
+  std::uniform_real_distribution<double> u(0, 1);
+  for (auto& r : radii) {
+    const std::size_t k = pick(rng);
+    const double d0 = s.gradation[k].first * s.gradation_scale, d1 = s.gradation[k + 1].first * s.gradation_scale;
+    r = 0.5 * (d0 + (d1 - d0) * u(rng));
+  }
+  return radii;
+}
+
+double sphere_volume(double r) { return 4.0 / 3.0 * std::numbers::pi * r * r * r; }
+
+}  // namespace
+
+TriaxialCell::TriaxialCell(const TestRequest& request)
+    : request_(request), cylinder_(request.specimen.shape == SpecimenShape::cylinder) {
+  const auto& sp = request.specimen;
+  const auto& mat = request.material;
+  const double H = sp.height_m;
+  if (cylinder_) {
+    const double R = 0.5 * sp.diameter_m;
+    scene.walls = {engine::make_plane({0, 0, 0}, {0, 0, 1}), engine::make_plane({0, 0, H}, {0, 0, -1}),
+                   engine::make_cylinder(0, 0, R)};
+    lateral_ = {2};
+  } else {
+    const double h = 0.5 * sp.width_m;
+    scene.walls = {engine::make_plane({0, 0, 0}, {0, 0, 1}),  engine::make_plane({0, 0, H}, {0, 0, -1}),
+                   engine::make_plane({-h, 0, 0}, {1, 0, 0}), engine::make_plane({h, 0, 0}, {-1, 0, 0}),
+                   engine::make_plane({0, -h, 0}, {0, 1, 0}), engine::make_plane({0, h, 0}, {0, -1, 0})};
+    lateral_ = {2, 3, 4, 5};
+  }
+  auto& law = scene.law;
+  law.stiffness = mat.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus;
+  law.contact_modulus_pa = mat.contact_modulus_pa;
+  law.stiffness_ratio = mat.stiffness_ratio;
+  law.friction = sp.preparation_friction;
+  law.rolling_friction = mat.rolling_friction;
+  law.viscous_damping = mat.viscous_damping;
+  law.bond_normal_strength_n = mat.bond_normal_strength_n;
+  law.bond_shear_strength_n = mat.bond_shear_strength_n;
+  scene.settings.local_damping = mat.local_damping;
+  scene.settings.time_step_safety = request.numerics.time_step_safety;
+  scene.settings.gravity = {0, 0, 0};  // a triaxial cell's stresses dwarf the grains' weight
+  mass_scaling_ = request.numerics.density_scaling;
+}
+
+double TriaxialCell::height_m() const { return scene.walls[top()].point.z - scene.walls[bottom()].point.z; }
+double TriaxialCell::radius_m() const { return scene.walls[2].radius; }
+double TriaxialCell::width_x_m() const { return scene.walls[3].point.x - scene.walls[2].point.x; }
+double TriaxialCell::width_y_m() const { return scene.walls[5].point.y - scene.walls[4].point.y; }
+
+double TriaxialCell::volume_m3() const {
+  const double area = cylinder_ ? std::numbers::pi * radius_m() * radius_m() : width_x_m() * width_y_m();
+  return area * height_m();
+}
+
+double TriaxialCell::wall_stress_pa(std::size_t w) const {
+  const double H = height_m();
+  double area;
+  if (w == bottom() || w == top())
+    area = cylinder_ ? std::numbers::pi * radius_m() * radius_m() : width_x_m() * width_y_m();
+  else if (cylinder_)
+    area = 2 * std::numbers::pi * radius_m() * H;
+  else
+    area = (w == 2 || w == 3 ? width_y_m() : width_x_m()) * H;
+  return scene.walls[w].normal_force / area;
+}
+
+double TriaxialCell::axial_stress_pa() const { return 0.5 * (wall_stress_pa(bottom()) + wall_stress_pa(top())); }
+
+double TriaxialCell::lateral_stress_pa() const {
+  double s = 0;
+  for (std::size_t w : lateral_) s += wall_stress_pa(w);
+  return s / static_cast<double>(lateral_.size());
+}
+
+// PFC-style servo: closes a fraction of the force error per step, G = alpha A / (k_wall dt).
+double TriaxialCell::servo_speed(std::size_t w, double target_pa, double area, double max_speed) const {
+  constexpr double kRelaxation = 0.3;
+  const double k = scene.walls[w].stiffness_sum;
+  const double error_pa = wall_stress_pa(w) - target_pa;  // > 0: too much stress, open up
+  double speed = k > 0 ? kRelaxation * error_pa * area / (k * scene.dt) : (error_pa > 0 ? max_speed : -max_speed);
+  return std::clamp(speed, -max_speed, max_speed);
+}
+
+void TriaxialCell::servo_axial(double target_pa, double max_speed) {
+  const double area = cylinder_ ? std::numbers::pi * radius_m() * radius_m() : width_x_m() * width_y_m();
+  for (std::size_t w : {bottom(), top()}) scene.walls[w].velocity = -servo_speed(w, target_pa, area, max_speed);
+}
+
+void TriaxialCell::servo_lateral(double target_pa, double max_speed) {
+  const double H = height_m();
+  for (std::size_t w : lateral_) {
+    const double area = cylinder_ ? 2 * std::numbers::pi * radius_m() * H : (w == 2 || w == 3 ? width_y_m() : width_x_m()) * H;
+    const double s = servo_speed(w, target_pa, area, max_speed);
+    scene.walls[w].velocity = cylinder_ ? s : -s;  // the cylinder's velocity opens it
+  }
+}
+
+void TriaxialCell::move_platens(double closing_speed) {
+  scene.walls[bottom()].velocity = 0.5 * closing_speed;
+  scene.walls[top()].velocity = 0.5 * closing_speed;
+}
+
+void TriaxialCell::hold_volume(double volume) {
+  const double dt = scene.dt;
+  const double h_next = height_m() - (scene.walls[bottom()].velocity + scene.walls[top()].velocity) * dt;
+  if (cylinder_) {
+    const double r_target = std::sqrt(volume / (std::numbers::pi * h_next));
+    scene.walls[2].velocity = (r_target - radius_m()) / dt;
+  } else {
+    // Keep the cross-section's aspect, scale both widths.
+    const double ratio = std::sqrt(volume / (h_next * width_x_m() * width_y_m()));
+    const double dx = (width_x_m() * ratio - width_x_m()) / dt, dy = (width_y_m() * ratio - width_y_m()) / dt;
+    scene.walls[2].velocity = scene.walls[3].velocity = -0.5 * dx;
+    scene.walls[4].velocity = scene.walls[5].velocity = -0.5 * dy;
+  }
+}
+
+void TriaxialCell::stop_walls() {
+  for (auto& w : scene.walls) w.velocity = 0;
+}
+
+double TriaxialCell::prepare(const std::function<void(double)>& progress, const std::function<bool()>& cancelled) {
+  const auto& sp = request_.specimen;
+  const double density = request_.material.density_kg_m3;
+  std::mt19937_64 rng(sp.seed);
+  std::vector<double> radii = draw_radii(sp, rng);
+  double vs = 0;
+  for (double r : radii) vs += sphere_volume(r);
+  const double V = volume_m3();
+  // The radii keep their distribution's shape and are scaled so that the grains fill the cell
+  // to the target porosity: first placed at a small solid fraction, then expanded.
+  radius_scale_ = std::cbrt((1 - sp.porosity) * V / vs);
+  const double place_scale = std::cbrt(kPlacementSolidFraction * V / vs);
+  for (auto& r : radii) r *= place_scale;
+  engine::PlacementRegion region;
+  if (cylinder_) {
+    region = {true, {-radius_m(), -radius_m(), 0}, {radius_m(), radius_m(), height_m()}, radius_m()};
+  } else {
+    region = {false, {-0.5 * width_x_m(), -0.5 * width_y_m(), 0}, {0.5 * width_x_m(), 0.5 * width_y_m(), height_m()}, 0};
+  }
+  const auto positions = engine::place_without_overlap(radii, region, sp.seed ^ 0x9e3779b97f4a7c15ull);
+  auto& g = scene.grains;
+  g = {};
+  g.reserve(radii.size());
+  double dsum = 0;
+  for (std::size_t k = 0; k < radii.size(); ++k) {
+    g.add(positions[k], radii[k], density);
+    g.update_mass(k, density, mass_scaling_);
+    dsum += 2 * radii[k] * radius_scale_ / place_scale;
+  }
+  mean_diameter_ = dsum / static_cast<double>(radii.size());
+  if (request_.material.per_particle_stiffness) {
+    g.kn.assign(g.size(), request_.material.kn_n_per_m);
+    g.ks.assign(g.size(), request_.material.ks_n_per_m);
+  }
+  scene.initialise();
+
+  // Expansion: a geometric growth over a fixed number of steps, then relaxation.
+  constexpr int kExpansionSteps = 4000;
+  const double growth = std::pow(radius_scale_ / place_scale, 1.0 / kExpansionSteps);
+  for (int k = 0; k < kExpansionSteps; ++k) {
+    scene.scale_radii(growth, density, mass_scaling_);
+    scene.step();
+    if (k % 200 == 0) {
+      progress(0.8 * k / kExpansionSteps);
+      if (cancelled()) throw TestCancelled();
+    }
+  }
+  // Exact final radii (the product of the growth factors drifts by rounding).
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    g.radius[k] = radii[k] * radius_scale_ / place_scale;
+    g.update_mass(k, density, mass_scaling_);
+  }
+  solid_volume_ = g.volume();
+  scene.initialise();
+  constexpr int kRelaxSteps = 20000;
+  for (int k = 0; k < kRelaxSteps; ++k) {
+    scene.step();
+    if (k % 200 == 0) {
+      progress(0.8 + 0.2 * k / kRelaxSteps);
+      if (cancelled()) throw TestCancelled();
+      if (k > 1000 && scene.unbalanced_force_ratio() < 1e-2) break;
+    }
+  }
+  return porosity();
+}
+
+}  // namespace vgl::lab
