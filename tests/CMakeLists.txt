@@ -14,3 +14,9 @@ target_link_libraries(test_engine PRIVATE vgl_engine vgl_warnings Catch2::Catch2
 add_test(NAME engine COMMAND test_engine)
 # One engine thread per test process: ctest runs suites side by side on a 2-core machine.
 set_tests_properties(engine PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# Triaxial procedure: drained, constant volume, cyclic.
+add_executable(test_triaxial test_triaxial.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_triaxial PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
+add_test(NAME triaxial COMMAND test_triaxial)
+set_tests_properties(triaxial PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")

@@ -1,0 +1,190 @@
+// The triaxial procedure against what soil mechanics knows of sand (issue 7's checks).
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+#include "vgl/lab/run.hpp"
+
+using namespace vgl::lab;
+
+namespace {
+
+struct CollectingSink : TestSink {
+  std::vector<TriaxialRecord> records;
+  std::vector<Snapshot> snapshots;
+  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
+  void on_progress(const Progress&) override {}
+  void on_snapshot(const Snapshot& s) override { snapshots.push_back(s); }
+};
+
+// A small, fast specimen: 600 grains in a cuboid, sheared at 1 /s (inertial number ~1e-3).
+TestRequest small_test(double porosity, double preparation_friction, Drainage drainage, double confining_pa = 100e3) {
+  TestRequest r;
+  r.specimen.shape = SpecimenShape::cuboid;
+  r.specimen.particles = 600;
+  r.specimen.porosity = porosity;
+  r.specimen.preparation_friction = preparation_friction;
+  r.test.drainage = drainage;
+  r.test.confining_pressure_pa = confining_pa;
+  r.test.loading.axial_strain_rate_per_s = 1.0;
+  r.test.loading.max_axial_strain = 0.10;
+  r.output.record_every_axial_strain = 0.0025;
+  r.output.snapshot_axial_strains = {0.0, 0.05};
+  return r;
+}
+
+const TriaxialRecord& peak(const std::vector<TriaxialRecord>& rec) {
+  return *std::max_element(rec.begin(), rec.end(), [](auto& a, auto& b) { return a.q_pa < b.q_pa; });
+}
+
+// Mean of q over the last few records (smooths the DEM's stick-slip noise).
+double end_q(const std::vector<TriaxialRecord>& rec, std::size_t n = 5) {
+  double s = 0;
+  for (std::size_t k = rec.size() - n; k < rec.size(); ++k) s += rec[k].q_pa;
+  return s / static_cast<double>(n);
+}
+
+}  // namespace
+
+TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one contracts without a marked peak", "[triaxial]") {
+  CollectingSink dense, loose;
+  const auto rd = run_triaxial(small_test(0.36, 0.0, Drainage::drained), dense, 1);
+  const auto rl = run_triaxial(small_test(0.46, 0.5, Drainage::drained), loose, 1);
+  REQUIRE(dense.records.size() > 30);
+  REQUIRE(loose.records.size() > 30);
+  INFO("dense: porosity " << rd.summary["porosity_after_consolidation"] << ", peak q " << peak(dense.records).q_pa
+                          << " at " << peak(dense.records).axial_strain << ", end q " << end_q(dense.records)
+                          << ", end ev " << dense.records.back().volumetric_strain);
+  INFO("loose: porosity " << rl.summary["porosity_after_consolidation"] << ", peak q " << peak(loose.records).q_pa
+                          << ", end q " << end_q(loose.records) << ", end ev " << loose.records.back().volumetric_strain);
+  CHECK(rd.summary["porosity_after_consolidation"].get<double>() < rl.summary["porosity_after_consolidation"].get<double>());
+  // Dense: a peak well inside the test, then softening, and dilation (volumetric strain < 0).
+  CHECK(peak(dense.records).axial_strain < 0.07);
+  CHECK(end_q(dense.records) < 0.9 * peak(dense.records).q_pa);
+  CHECK(dense.records.back().volumetric_strain < -0.01);
+  // Loose: contraction, and q at the end close to its maximum.
+  CHECK(loose.records.back().volumetric_strain > 0.005);
+  CHECK(end_q(loose.records) > 0.85 * peak(loose.records).q_pa);
+  // Dense is stronger.
+  CHECK(peak(dense.records).q_pa > 1.3 * peak(loose.records).q_pa);
+  // Confining pressure held by the lateral servo (total sigma_3, no fluid).
+  for (const auto& r : dense.records) CHECK(r.sigma3_pa == Approx(100e3).epsilon(0.05));
+  // The cost and the error indicators are reported.
+  CHECK(rd.cost["particle_steps_per_s"].get<double>() > 0);
+  CHECK(rd.summary["error_indicators"]["max_inertial_number"].get<double>() < 1e-2);
+  CHECK(dense.snapshots.size() == 2);
+}
+
+TEST_CASE("drained: q at the end rises with the confining pressure, the friction angle stays about the same", "[triaxial]") {
+  std::vector<double> q, phi;
+  for (double pc : {100e3, 200e3, 400e3}) {
+    CollectingSink sink;
+    auto req = small_test(0.40, 0.2, Drainage::drained, pc);
+    req.test.loading.max_axial_strain = 0.08;
+    const auto res = run_triaxial(req, sink, 1);
+    q.push_back(end_q(sink.records));
+    phi.push_back(res.summary["friction_angle_end_deg"].get<double>());
+  }
+  INFO("q_end " << q[0] << ", " << q[1] << ", " << q[2] << " Pa; phi_end " << phi[0] << ", " << phi[1] << ", " << phi[2]);
+  CHECK(q[1] > 1.5 * q[0]);
+  CHECK(q[2] > 1.5 * q[1]);
+  const auto [lo, hi] = std::minmax_element(phi.begin(), phi.end());
+  CHECK(*hi - *lo < 5.0);
+  CHECK(*lo > 12.0);
+  CHECK(*hi < 35.0);
+}
+
+TEST_CASE("constant volume holds the volume within 1e-4; a loose specimen liquefies statically", "[triaxial][cv]") {
+  CollectingSink sink;
+  const auto res = run_triaxial(small_test(0.46, 0.5, Drainage::constant_volume), sink, 1);
+  REQUIRE(!sink.records.empty());
+  double max_ev = 0;
+  for (const auto& r : sink.records) max_ev = std::max(max_ev, std::abs(r.volumetric_strain));
+  CHECK(max_ev < 1e-4);
+  CHECK(res.summary["error_indicators"]["max_volume_error"].get<double>() < 1e-4);
+  const auto& p = peak(sink.records);
+  const auto& last = sink.records.back();
+  INFO("peak q " << p.q_pa << " at " << p.axial_strain << ", end q " << last.q_pa << ", end p' " << last.p_eff_pa
+                 << ", end u " << last.pore_pressure_pa);
+  CHECK(end_q(sink.records) < 0.4 * p.q_pa);
+  CHECK(last.p_eff_pa < 0.25 * sink.records.front().p_eff_pa);
+  // Equivalent pore pressure u = sigma_3 - sigma'_3 rose towards the confining pressure.
+  CHECK(last.pore_pressure_pa > 0.6 * 100e3);
+  CHECK(last.sigma3_pa == Approx(100e3).epsilon(1e-9));
+  CHECK(res.summary.contains("phase_transformation"));
+}
+
+TEST_CASE("constant volume in the cylindrical cell holds its volume too", "[triaxial][cv]") {
+  CollectingSink sink;
+  auto req = small_test(0.40, 0.2, Drainage::constant_volume);
+  req.specimen.shape = SpecimenShape::cylinder;
+  req.test.loading.max_axial_strain = 0.03;
+  run_triaxial(req, sink, 1);
+  double max_ev = 0;
+  for (const auto& r : sink.records) max_ev = std::max(max_ev, std::abs(r.volumetric_strain));
+  CHECK(max_ev < 1e-4);
+  // Radial strain follows: (1 - eps_r)^2 (1 - eps_a) = 1.
+  const auto& last = sink.records.back();
+  CHECK((1 - last.radial_strain) * (1 - last.radial_strain) * (1 - last.axial_strain) == Approx(1.0).epsilon(1e-4));
+}
+
+TEST_CASE("cyclic loading of a loose specimen builds pore pressure cycle by cycle and stops at the criterion", "[triaxial][cyclic]") {
+  CollectingSink sink;
+  auto req = small_test(0.44, 0.5, Drainage::constant_volume);
+  req.test.loading.type = LoadingType::cyclic;
+  req.test.loading.deviator_amplitude_pa = 15e3;
+  req.test.loading.frequency_hz = 10;
+  req.test.loading.cycles = 15;
+  req.test.loading.stop_pore_pressure_ratio = 0.9;
+  req.test.loading.stop_double_amplitude_strain = 0.05;
+  const auto res = run_triaxial(req, sink, 1);
+  REQUIRE(!sink.records.empty());
+  // Pore pressure at the end of each cycle (50 records a cycle).
+  std::vector<double> u_cycle;
+  for (std::size_t k = 50; k < sink.records.size(); k += 50) u_cycle.push_back(sink.records[k].pore_pressure_pa);
+  INFO("cycles to liquefaction " << res.summary["cycles_to_liquefaction"] << ", u per cycle: " << [&] {
+    std::string s;
+    for (double u : u_cycle) s += std::to_string(static_cast<int>(u)) + " ";
+    return s;
+  }());
+  REQUIRE(u_cycle.size() >= 2);
+  for (std::size_t k = 1; k < u_cycle.size(); ++k) CHECK(u_cycle[k] > u_cycle[k - 1] - 2e3);
+  CHECK(u_cycle.back() > u_cycle.front() + 10e3);
+  REQUIRE(!res.summary["cycles_to_liquefaction"].is_null());
+  CHECK(res.summary["cycles_to_liquefaction"].get<double>() < 15);
+  const auto& last = sink.records.back();
+  const bool ru_reached = last.pore_pressure_pa >= 0.9 * sink.records.front().p_eff_pa * 0.99;
+  double emin = 1, emax = -1;
+  for (std::size_t k = sink.records.size() > 50 ? sink.records.size() - 50 : 0; k < sink.records.size(); ++k) {
+    emin = std::min(emin, sink.records[k].axial_strain);
+    emax = std::max(emax, sink.records[k].axial_strain);
+  }
+  CHECK((ru_reached || emax - emin >= 0.05 * 0.99));
+}
+
+TEST_CASE("the same request and seed give the same curve", "[triaxial][reproducible]") {
+  auto req = small_test(0.40, 0.2, Drainage::drained);
+  req.specimen.particles = 300;
+  req.test.loading.max_axial_strain = 0.02;
+  CollectingSink a, b;
+  run_triaxial(req, a, 1);
+  run_triaxial(req, b, 1);
+  REQUIRE(a.records.size() == b.records.size());
+  bool same = true;
+  for (std::size_t k = 0; k < a.records.size(); ++k)
+    for (std::size_t c = 0; c < kRecordColumns.size(); ++c)
+      same = same && column_value(a.records[k], c) == column_value(b.records[k], c);
+  CHECK(same);
+  req.specimen.seed = 2;
+  CollectingSink other;
+  run_triaxial(req, other, 1);
+  CHECK(other.records.back().q_pa != a.records.back().q_pa);
+}
+
+TEST_CASE("a request the engine cannot run yet is refused with a clear error", "[triaxial]") {
+  auto req = small_test(0.40, 0.2, Drainage::undrained);
+  req.fluid = FluidSpec{};
+  CollectingSink sink;
+  CHECK_THROWS_WITH(run_triaxial(req, sink, 1), Catch::Contains("pore fluid"));
+}
