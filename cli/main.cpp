@@ -3,6 +3,7 @@
 
 #include <iostream>
 
+#include "request_commands.hpp"
 #include "vgl/server/http_server.hpp"
 #include "vgl/version.hpp"
 
@@ -27,6 +28,9 @@ int main(int argc, char** argv) {
     });
   });
 
+  int exit_code = 0;
+  vgl::cli::add_request_commands(app, exit_code);
+
   CLI11_PARSE(app, argc, argv);
-  return 0;
+  return exit_code;
 }

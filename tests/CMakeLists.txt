@@ -7,3 +7,10 @@ target_link_libraries(test_foundation PRIVATE vgl_server vgl_version vgl_warning
 target_compile_definitions(test_foundation PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>")
 add_dependencies(test_foundation vgl)
 add_test(NAME foundation COMMAND test_foundation)
+
+# The request contract: parsing, refusals, presets, `vgl validate` / `vgl presets`, docs/request.md.
+add_executable(test_request test_request.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_request PRIVATE vgl_engine vgl_warnings Catch2::Catch2 nlohmann_json::nlohmann_json)
+target_compile_definitions(test_request PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_request vgl)
+add_test(NAME request COMMAND test_request)

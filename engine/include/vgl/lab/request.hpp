@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -25,16 +26,23 @@ struct SpecimenSpec {
   double diameter_m = 0.05;  // cylinder
   double width_m = 0.05;     // cuboid (square cross-section)
   double height_m = 0.10;
-  int particles = 5000;
+  int particles = 5000;  // default: from the quality level
+  // Radii drawn uniformly between min and max. Not given: this range's shape (max/min = 1.5),
+  // scaled so that `particles` grains fill the specimen at the target porosity. Given: grown
+  // by one common factor where needed to reach the porosity (never shrunk); the parsed
+  // request holds the sizes the specimen gets.
   double radius_min_m = 0.0012;
   double radius_max_m = 0.0018;
   // Alternative to the radius range: [[size_m, percent_passing], ...], sizes are diameters,
-  // multiplied by gradation_scale (to scale a real soil's curve up to DEM grain sizes).
+  // multiplied by gradation_scale (to scale a real soil's curve up to DEM grain sizes). When
+  // given, radius_min_m/radius_max_m are half its smallest/largest scaled size.
   std::vector<std::pair<double, double>> gradation;
   double gradation_scale = 1.0;
   double porosity = 0.42;             // target after preparation, before consolidation
   double preparation_friction = 0.1;  // low: dense, high: loose
   std::uint64_t seed = 1;
+
+  bool operator==(const SpecimenSpec&) const = default;
 };
 
 struct MaterialSpec {
@@ -53,6 +61,8 @@ struct MaterialSpec {
   double bond_normal_strength_n = 0;
   double bond_shear_strength_n = 0;
   bool bonded() const { return bond_normal_strength_n > 0 || bond_shear_strength_n > 0; }
+
+  bool operator==(const MaterialSpec&) const = default;
 };
 
 struct FluidSpec {
@@ -65,15 +75,21 @@ struct FluidSpec {
   // K_f may be reduced to at most this multiple of the skeleton's bulk modulus to keep the
   // DEM step practical; 0 = never reduce. The reduction and its B are reported.
   double max_bulk_modulus_ratio = 0;
+
+  bool operator==(const FluidSpec&) const = default;
 };
 
 struct ConsolidationSpec {
   double stress_tolerance = 0.005;     // every wall within 0.5% of target
   double unbalanced_force_max = 1e-3;  // unbalanced force ratio
+
+  bool operator==(const ConsolidationSpec&) const = default;
 };
 
 struct BCheckSpec {
   double increment_pa = 10e3;
+
+  bool operator==(const BCheckSpec&) const = default;
 };
 
 struct LoadingSpec {
@@ -87,6 +103,8 @@ struct LoadingSpec {
   double frequency_hz = 1.0;
   double stop_double_amplitude_strain = 0.05;
   double stop_pore_pressure_ratio = 0.95;
+
+  bool operator==(const LoadingSpec&) const = default;
 };
 
 struct TestSpec {
@@ -97,17 +115,24 @@ struct TestSpec {
   std::optional<BCheckSpec> b_check;
   ConsolidationSpec consolidation;
   LoadingSpec loading;
+
+  bool operator==(const TestSpec&) const = default;
 };
 
 struct NumericsSpec {
   double time_step_safety = 0.5;  // fraction of the critical step sqrt(m / k_sum)
   double density_scaling = 1.0;   // mass multiplier for quasi-static runs; reported
   double skin_fraction = 0.3;     // Verlet skin as a fraction of the mean radius
+
+  bool operator==(const NumericsSpec&) const = default;
 };
 
 struct OutputSpec {
   double record_every_axial_strain = 0.001;
+  // Not given: every 0.05 of axial strain up to max_axial_strain, and max_axial_strain itself.
   std::vector<double> snapshot_axial_strains{0.0, 0.05, 0.10, 0.15};
+
+  bool operator==(const OutputSpec&) const = default;
 };
 
 struct TestRequest {
@@ -122,6 +147,8 @@ struct TestRequest {
 
   // The pore fluid is modelled only where the test needs it (not at constant volume).
   bool models_pore_fluid() const { return fluid.has_value() && test.drainage != Drainage::constant_volume; }
+
+  bool operator==(const TestRequest&) const = default;
 };
 
 struct ValidationError {
@@ -134,8 +161,19 @@ struct ParsedRequest {
   std::vector<TestRequest> tests;  // empty when errors is not
   bool is_series = false;
   std::vector<ValidationError> errors;
+  // Accepted but worth telling the user (a fluid that the test does not model, grains grown
+  // to reach the porosity); never a reason to refuse.
+  std::vector<ValidationError> notes;
   bool ok() const { return errors.empty(); }
 };
+
+// The knobs a quality level fills where the request does not give them (the table is in request.cpp).
+struct QualitySettings {
+  int particles = 0;
+  double axial_strain_rate_per_s = 0;
+  double time_step_safety = 0;
+};
+QualitySettings settings_of(Quality quality);
 
 ParsedRequest parse_request(const nlohmann::json& body);
 // The resolved request (every default filled in), as written to result.json.

@@ -1,0 +1,102 @@
+#include "request_commands.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <memory>
+
+#include "vgl/lab/presets.hpp"
+#include "vgl/lab/request.hpp"
+
+namespace vgl::cli {
+namespace {
+
+// Reads and checks one request file; prints errors (stderr) or the resolved request (stdout).
+int validate(const std::string& file) {
+  std::string text;
+  if (file == "-") {
+    text.assign(std::istreambuf_iterator<char>(std::cin), {});
+  } else {
+    std::ifstream in(file, std::ios::binary);
+    if (!in) {
+      std::cerr << file << ": cannot be read\n";
+      return 1;
+    }
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  nlohmann::json body;
+  try {
+    body = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::parse_error& e) {
+    std::cerr << file << ": not valid JSON (byte " << e.byte << "): " << e.what() << '\n';
+    return 1;
+  } catch (const nlohmann::json::exception& e) {  // e.g. a number too large for a double
+    std::cerr << file << ": not valid JSON: " << e.what() << '\n';
+    return 1;
+  }
+  const auto parsed = lab::parse_request(body);
+  const auto where = [](const lab::ValidationError& e) { return e.path.empty() ? std::string("request") : e.path; };
+  for (const auto& e : parsed.errors) std::cerr << where(e) << ": " << e.message << '\n';
+  for (const auto& n : parsed.notes) std::cerr << "note: " << where(n) << ": " << n.message << '\n';
+  if (!parsed.ok()) {
+    std::cerr << file << ": " << parsed.errors.size() << (parsed.errors.size() == 1 ? " error" : " errors") << '\n';
+    return 1;
+  }
+  if (parsed.is_series) {
+    nlohmann::json all = nlohmann::json::array();
+    for (const auto& t : parsed.tests) all.push_back(lab::to_json(t));
+    std::cout << all.dump(2) << '\n';
+    std::cerr << file << ": valid, a series of " << parsed.tests.size() << " tests:";
+    for (const auto& t : parsed.tests) std::cerr << "\n  " << t.name;
+    std::cerr << '\n';
+  } else {
+    std::cout << lab::to_json(parsed.tests.front()).dump(2) << '\n';
+    std::cerr << file << ": valid, one test\n";
+  }
+  return 0;
+}
+
+int presets(const std::string& dir, const std::string& name) {
+  try {
+    const auto all = lab::load_presets(dir.empty() ? lab::default_presets_dir() : std::filesystem::path(dir));
+    if (name.empty()) {
+      std::size_t width = 0;
+      for (const auto& p : all) width = std::max(width, p.name.size());
+      for (const auto& p : all) std::cout << p.name << std::string(width + 2 - p.name.size(), ' ') << p.description << '\n';
+      return 0;
+    }
+    if (const auto* p = lab::find_preset(all, name)) {
+      std::cout << p->request.dump(2) << '\n';
+      return 0;
+    }
+    std::cerr << "no preset \"" << name << "\"; presets:";
+    for (const auto& p : all) std::cerr << ' ' << p.name;
+    std::cerr << '\n';
+  } catch (const lab::PresetError& e) {
+    std::cerr << e.what() << '\n';
+  }
+  return 1;
+}
+
+}  // namespace
+
+void add_request_commands(CLI::App& app, int& exit_code) {
+  auto file = std::make_shared<std::string>();
+  auto* validate_cmd = app.add_subcommand(
+      "validate", "Check a test request: every error with its field path, or the resolved request (- reads stdin)");
+  validate_cmd->add_option("SPEC.json", *file, "The request file")->required();
+  validate_cmd->callback([file, &exit_code] { exit_code = validate(*file); });
+
+  auto name = std::make_shared<std::string>();
+  auto dir = std::make_shared<std::string>();
+  auto* presets_cmd =
+      app.add_subcommand("presets", "List the ready test requests (one line each), or print one's request");
+  presets_cmd->add_option("NAME", *name, "The preset whose request to print");
+  presets_cmd->add_option("--dir", *dir, "Preset folder (default: $VGL_PRESETS_DIR, else the source tree's presets/)");
+  presets_cmd->callback([name, dir, &exit_code] { exit_code = presets(*dir, *name); });
+}
+
+}  // namespace vgl::cli

@@ -1,0 +1,895 @@
+// The test request: JSON -> TestRequest (every error collected, with its field path), and the
+// resolved request back to JSON. docs/request.md documents the same ranges and defaults.
+#include "vgl/lab/request.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <numbers>
+#include <span>
+#include <stdexcept>
+
+namespace vgl::lab {
+namespace {
+
+using nlohmann::json;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// ---------------------------------------------------------------------------------------------
+// The quality table: the one place where a quality level's knobs are set. Provisional values;
+// the benchmark issue retunes them from measured error against cost.
+struct QualityRow {
+  Quality quality;
+  QualitySettings settings;
+};
+constexpr QualityRow kQualityTable[] = {
+    {Quality::fast, {1500, 2.0, 0.7}},
+    {Quality::balanced, {5000, 0.5, 0.5}},
+    {Quality::accurate, {15000, 0.1, 0.3}},
+};
+
+// Growth factors within this of 1 are 1 (so that a resolved request parses to itself).
+constexpr double kSizeTolerance = 1e-9;
+// The largest grain's diameter must stay below this fraction of the specimen's smallest side.
+constexpr double kLargestGrainFraction = 0.25;
+// Height over diameter (or width): triaxial specimens are about 2; outside this, end effects rule.
+constexpr double kAspectMin = 0.5, kAspectMax = 4.0;
+
+// ---------------------------------------------------------------------------------------------
+// Enum names.
+template <class E>
+struct Named {
+  E value;
+  std::string_view name;
+};
+constexpr Named<Quality> kQualityNames[] = {
+    {Quality::fast, "fast"}, {Quality::balanced, "balanced"}, {Quality::accurate, "accurate"}};
+constexpr Named<SpecimenShape> kShapeNames[] = {{SpecimenShape::cylinder, "cylinder"},
+                                                {SpecimenShape::cuboid, "cuboid"}};
+constexpr Named<Drainage> kDrainageNames[] = {{Drainage::drained, "drained"},
+                                              {Drainage::undrained, "undrained"},
+                                              {Drainage::constant_volume, "constant_volume"}};
+constexpr Named<DrainageBoundary> kBoundaryNames[] = {{DrainageBoundary::platens, "platens"},
+                                                      {DrainageBoundary::all_sides, "all_sides"}};
+constexpr Named<LoadingType> kLoadingNames[] = {{LoadingType::monotonic, "monotonic"},
+                                                {LoadingType::cyclic, "cyclic"}};
+constexpr Named<FluidSolver> kSolverNames[] = {{FluidSolver::implicit, "implicit"},
+                                               {FluidSolver::explicit_, "explicit"}};
+
+std::span<const Named<Quality>> names(Quality) { return kQualityNames; }
+std::span<const Named<SpecimenShape>> names(SpecimenShape) { return kShapeNames; }
+std::span<const Named<Drainage>> names(Drainage) { return kDrainageNames; }
+std::span<const Named<DrainageBoundary>> names(DrainageBoundary) { return kBoundaryNames; }
+std::span<const Named<LoadingType>> names(LoadingType) { return kLoadingNames; }
+std::span<const Named<FluidSolver>> names(FluidSolver) { return kSolverNames; }
+
+template <class E>
+std::string_view name_in(E value) {
+  for (const auto& n : names(value))
+    if (n.value == value) return n.name;
+  return "?";
+}
+
+// ---------------------------------------------------------------------------------------------
+// Message text.
+
+// A number as a person writes it: 6 significant digits, "1e8" rather than "1e+08".
+std::string num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  std::string s(buf);
+  const auto e = s.find('e');
+  if (e == std::string::npos) return s;
+  std::string mantissa = s.substr(0, e), exponent = s.substr(e + 1);
+  const bool negative = exponent[0] == '-';
+  exponent.erase(0, exponent.find_first_not_of("+-"));
+  exponent.erase(0, std::min(exponent.find_first_not_of('0'), exponent.size() - 1));
+  return mantissa + "e" + (negative ? "-" : "") + exponent;
+}
+
+std::string mm(double metres) { return num(metres * 1e3) + " mm"; }
+
+// A received value, short enough for one line.
+std::string shown(const json& v) {
+  std::string s = v.dump();
+  if (s.size() > 60) s = s.substr(0, 57) + "...";
+  if (v.is_string() || v.is_array() || v.is_object() || v.is_null() || v.is_boolean())
+    return std::string(v.type_name()) + " " + s;
+  return s;
+}
+
+template <class E>
+std::string choices(E value) {
+  std::string out;
+  const auto all = names(value);
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    if (i > 0) out += i + 1 == all.size() ? " or " : ", ";
+    out += '"' + std::string(all[i].name) + '"';
+  }
+  return out;
+}
+
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = up;
+    }
+  }
+  return row[b.size()];
+}
+
+// An allowed interval; open ends excluded.
+struct Range {
+  double lo, hi;
+  bool lo_open, hi_open;
+  bool contains(double v) const {
+    return (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
+  }
+  std::string text() const {
+    if (hi == kInf) return std::string(lo_open ? "> " : ">= ") + num(lo);
+    return "in " + std::string(lo_open ? "(" : "[") + num(lo) + ", " + num(hi) + (hi_open ? ")" : "]");
+  }
+};
+constexpr Range closed(double lo, double hi) { return {lo, hi, false, false}; }
+constexpr Range above(double lo, double hi) { return {lo, hi, true, false}; }  // (lo, hi]
+constexpr Range below(double lo, double hi) { return {lo, hi, false, true}; }  // [lo, hi)
+
+// The ranges, named where several fields share one (docs/request.md lists them all).
+constexpr Range kSpecimenSide = closed(0.005, 2.0);
+constexpr Range kRadius = above(0, 0.1);
+constexpr Range kStress = closed(1, 1e8);
+constexpr Range kBondStrength = closed(0, 1e9);
+constexpr Range kStiffness = above(0, 1e12);
+constexpr Range kStrain = above(0, 0.5);
+constexpr Range kSmallFraction = above(0, 0.1);
+constexpr int kParticlesMin = 10, kParticlesMax = 2'000'000;
+
+// ---------------------------------------------------------------------------------------------
+// Reading.
+
+std::string join(std::string_view base, std::string_view key) {
+  return base.empty() ? std::string(key) : std::string(base) + "." + std::string(key);
+}
+std::string item(std::string_view base, std::size_t i) {
+  return std::string(base) + "[" + std::to_string(i) + "]";
+}
+
+struct Issues {
+  std::vector<ValidationError> errors, notes;
+  void error(std::string path, std::string message) {
+    errors.push_back({std::move(path), std::move(message)});
+  }
+  void note(std::string path, std::string message) {
+    notes.push_back({std::move(path), std::move(message)});
+  }
+  // Whether the field at path, or anything inside it, was refused (cross-field checks skip it).
+  bool failed(std::string_view path) const {
+    return std::any_of(errors.begin(), errors.end(), [&](const ValidationError& e) {
+      return e.path.starts_with(path) &&
+             (e.path.size() == path.size() || e.path[path.size()] == '.' || e.path[path.size()] == '[');
+    });
+  }
+  template <class... P>
+  bool any_failed(const P&... paths) const {
+    return (failed(paths) || ...);
+  }
+};
+
+std::optional<double> read_number(Issues& issues, const json& v, const std::string& path, Range range) {
+  if (!v.is_number()) {
+    issues.error(path, "must be a number " + range.text() + ", got " + shown(v));
+    return std::nullopt;
+  }
+  const double x = v.get<double>();
+  if (!range.contains(x)) {
+    issues.error(path, "must be " + range.text() + ", got " + num(x));
+    return std::nullopt;
+  }
+  return x;
+}
+
+// One JSON object of the request. Every key the code asks for is a known key; finish() refuses
+// the others, so a typo is an error rather than a silently ignored field.
+class Fields {
+ public:
+  Fields(Issues& issues, const json* object, std::string path)
+      : issues_(issues), object_(object), path_(std::move(path)) {}
+
+  std::string path(std::string_view key) const { return join(path_, key); }
+
+  const json* get(std::string_view key) {
+    known_.emplace_back(key);
+    if (!object_) return nullptr;
+    const auto it = object_->find(std::string(key));
+    return it == object_->end() ? nullptr : &*it;
+  }
+
+  // Each reader returns whether the key was given (null counts only where the field is optional).
+  bool number(std::string_view key, double& out, Range range) {
+    const json* v = get(key);
+    if (!v) return false;
+    if (auto x = read_number(issues_, *v, path(key), range)) out = *x;
+    return true;
+  }
+
+  bool number(std::string_view key, std::optional<double>& out, Range range) {
+    const json* v = get(key);
+    if (!v || v->is_null()) return false;
+    if (auto x = read_number(issues_, *v, path(key), range)) out = *x;
+    return true;
+  }
+
+  bool integer(std::string_view key, int& out, int lo, int hi) {
+    const json* v = get(key);
+    if (!v) return false;
+    const std::string where = "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+    if (!v->is_number() || std::floor(v->get<double>()) != v->get<double>()) {
+      issues_.error(path(key), "must be " + where + ", got " + shown(*v));
+    } else if (const double x = v->get<double>(); x < lo || x > hi) {
+      issues_.error(path(key), "must be " + where + ", got " + v->dump());
+    } else {
+      out = static_cast<int>(x);
+    }
+    return true;
+  }
+
+  bool seed(std::string_view key, std::uint64_t& out) {
+    const json* v = get(key);
+    if (!v) return false;
+    if (v->is_number_unsigned()) {
+      out = v->get<std::uint64_t>();
+    } else if (v->is_number_float() && v->get<double>() >= 0 && v->get<double>() < 0x1p64 &&
+               std::floor(v->get<double>()) == v->get<double>()) {
+      out = static_cast<std::uint64_t>(v->get<double>());
+    } else {
+      issues_.error(path(key), "must be an integer in [0, 2^64 - 1], got " + shown(*v));
+    }
+    return true;
+  }
+
+  template <class E>
+  bool choice(std::string_view key, E& out) {
+    const json* v = get(key);
+    if (!v) return false;
+    if (v->is_string()) {
+      for (const auto& n : names(out))
+        if (n.name == v->get_ref<const std::string&>()) {
+          out = n.value;
+          return true;
+        }
+    }
+    issues_.error(path(key), "must be " + choices(out) + ", got " + shown(*v));
+    return true;
+  }
+
+  bool text(std::string_view key, std::string& out, std::size_t max_size) {
+    const json* v = get(key);
+    if (!v) return false;
+    if (!v->is_string() || v->get_ref<const std::string&>().empty() ||
+        v->get_ref<const std::string&>().size() > max_size)
+      issues_.error(path(key), "must be a non-empty string of at most " + std::to_string(max_size) +
+                                   " characters, got " + shown(*v));
+    else
+      out = v->get<std::string>();
+    return true;
+  }
+
+  // A nested object; nullptr where absent (or null, for an optional one) or not an object.
+  const json* object(std::string_view key, bool optional = false) {
+    const json* v = get(key);
+    if (!v || (optional && v->is_null())) return nullptr;
+    if (!v->is_object()) {
+      issues_.error(path(key), std::string("must be an object") + (optional ? " or null" : "") + ", got " +
+                                   shown(*v));
+      return nullptr;
+    }
+    return v;
+  }
+
+  void finish() {
+    if (!object_) return;
+    for (const auto& [key, value] : object_->items()) {
+      if (std::find(known_.begin(), known_.end(), key) != known_.end()) continue;
+      std::string message = "unknown field";
+      std::string_view closest;
+      std::size_t best = 3;  // suggest only near misses
+      for (const auto& k : known_)
+        if (const auto d = edit_distance(key, k); d < best) best = d, closest = k;
+      if (!closest.empty()) message += " (did you mean \"" + std::string(closest) + "\"?)";
+      message += "; known fields" + (path_.empty() ? std::string() : " of " + path_) + ": ";
+      for (std::size_t i = 0; i < known_.size(); ++i) message += (i ? ", " : "") + known_[i];
+      issues_.error(path(key), message);
+    }
+  }
+
+ private:
+  Issues& issues_;
+  const json* object_;
+  std::string path_;
+  std::vector<std::string> known_;
+};
+
+// Which fields the request gave (the rest are filled from the quality level or derived).
+struct Given {
+  bool particles = false, radius_min = false, radius_max = false, gradation = false, gradation_scale = false;
+  bool diameter = false, width = false;
+  bool contact_modulus = false, stiffness_ratio = false, kn = false, ks = false;
+  bool kozeny = false, permeability = false;
+  bool rate = false, deviator_amplitude = false, strain_amplitude = false;
+  bool safety = false, snapshots = false;
+  bool sizes() const { return radius_min || radius_max || gradation; }
+};
+
+void read_gradation(Issues& issues, Fields& f, std::vector<std::pair<double, double>>& out, bool& given) {
+  const json* v = f.get("gradation");
+  if (!v) return;
+  given = true;
+  const std::string path = f.path("gradation");
+  if (!v->is_array() || v->size() < 2) {
+    issues.error(path, "must be a list of at least two [size_m, percent_passing] points, got " + shown(*v));
+    return;
+  }
+  std::vector<std::pair<double, double>> points;
+  bool ok = true;
+  for (std::size_t i = 0; i < v->size(); ++i) {
+    const json& p = (*v)[i];
+    const std::string at = item(path, i);
+    if (!p.is_array() || p.size() != 2) {
+      issues.error(at, "must be a point [size_m, percent_passing], got " + shown(p));
+      ok = false;
+      continue;
+    }
+    const auto size = read_number(issues, p[0], at + "[0]", kRadius);  // a diameter, before scaling
+    const auto percent = read_number(issues, p[1], at + "[1]", closed(0, 100));
+    if (!size || !percent) {
+      ok = false;
+      continue;
+    }
+    if (!points.empty() && *size <= points.back().first) {
+      issues.error(at + "[0]", "sizes must increase along the curve, got " + num(*size) + " after " +
+                                   num(points.back().first));
+      ok = false;
+    }
+    if (!points.empty() && *percent < points.back().second) {
+      issues.error(at + "[1]", "percent passing must not decrease along the curve, got " + num(*percent) +
+                                   " after " + num(points.back().second));
+      ok = false;
+    }
+    if (i + 1 < v->size() && *percent >= 100) {
+      issues.error(at + "[1]", "only the last point may reach 100 percent passing, got " + num(*percent));
+      ok = false;
+    }
+    if (i + 1 == v->size() && *percent != 100) {
+      issues.error(at + "[1]", "the last point must be 100 percent passing, got " + num(*percent));
+      ok = false;
+    }
+    points.emplace_back(*size, *percent);
+  }
+  if (ok) out = std::move(points);
+}
+
+void read_specimen(Issues& issues, const json* object, SpecimenSpec& s, Given& g) {
+  Fields f(issues, object, "specimen");
+  f.choice("shape", s.shape);
+  g.diameter = f.number("diameter_m", s.diameter_m, kSpecimenSide);
+  g.width = f.number("width_m", s.width_m, kSpecimenSide);
+  f.number("height_m", s.height_m, kSpecimenSide);
+  g.particles = f.integer("particles", s.particles, kParticlesMin, kParticlesMax);
+  g.radius_min = f.number("radius_min_m", s.radius_min_m, kRadius);
+  g.radius_max = f.number("radius_max_m", s.radius_max_m, kRadius);
+  read_gradation(issues, f, s.gradation, g.gradation);
+  g.gradation_scale = f.number("gradation_scale", s.gradation_scale, above(0, 1e4));
+  f.number("porosity", s.porosity, closed(0.2, 0.7));
+  f.number("preparation_friction", s.preparation_friction, closed(0, 10));
+  f.seed("seed", s.seed);
+  f.finish();
+}
+
+void read_material(Issues& issues, const json* object, MaterialSpec& m, Given& g) {
+  Fields f(issues, object, "material");
+  f.number("density_kg_m3", m.density_kg_m3, closed(100, 25000));
+  g.contact_modulus = f.number("contact_modulus_pa", m.contact_modulus_pa, closed(1e3, 1e12));
+  g.stiffness_ratio = f.number("stiffness_ratio", m.stiffness_ratio, above(0, 2));
+  g.kn = f.number("kn_n_per_m", m.kn_n_per_m, kStiffness);
+  g.ks = f.number("ks_n_per_m", m.ks_n_per_m, kStiffness);
+  f.number("friction", m.friction, closed(0, 10));
+  f.number("rolling_friction", m.rolling_friction, closed(0, 1));
+  f.number("local_damping", m.local_damping, below(0, 1));
+  f.number("viscous_damping", m.viscous_damping, closed(0, 1));
+  f.number("bond_normal_strength_n", m.bond_normal_strength_n, kBondStrength);
+  f.number("bond_shear_strength_n", m.bond_shear_strength_n, kBondStrength);
+  f.finish();
+}
+
+void read_fluid(Issues& issues, const json* object, FluidSpec& fl, Given& g) {
+  Fields f(issues, object, "fluid");
+  f.number("bulk_modulus_pa", fl.bulk_modulus_pa, closed(1e3, 1e10));
+  f.number("viscosity_pa_s", fl.viscosity_pa_s, closed(1e-6, 1e4));
+  g.kozeny = f.number("kozeny_carman_factor", fl.kozeny_carman_factor, above(0, 1e6));
+  g.permeability = f.number("permeability_m2", fl.permeability_m2, closed(1e-20, 1e-6));
+  f.number("cell_size_m", fl.cell_size_m, above(0, 1));
+  f.choice("solver", fl.solver);
+  if (f.number("max_bulk_modulus_ratio", fl.max_bulk_modulus_ratio, closed(0, 1e6)) &&
+      fl.max_bulk_modulus_ratio > 0 && fl.max_bulk_modulus_ratio < 1)
+    issues.error(f.path("max_bulk_modulus_ratio"),
+                 "must be 0 (never reduce K_f) or in [1, 1e6], got " + num(fl.max_bulk_modulus_ratio));
+  f.finish();
+}
+
+// confining_pressure_pa: a number, or a non-empty list of numbers (a series).
+void read_confining(Issues& issues, Fields& f, std::vector<double>& pressures, bool& series) {
+  const json* v = f.get("confining_pressure_pa");
+  if (!v) return;
+  const std::string path = f.path("confining_pressure_pa");
+  if (!v->is_array()) {
+    if (auto x = read_number(issues, *v, path, kStress)) pressures = {*x};
+    else pressures.clear();
+    return;
+  }
+  series = true;
+  pressures.clear();
+  if (v->empty()) {
+    issues.error(path, "must be a number " + kStress.text() + " or a non-empty list of them, got an empty list");
+    return;
+  }
+  for (std::size_t i = 0; i < v->size(); ++i) {
+    const auto x = read_number(issues, (*v)[i], item(path, i), kStress);
+    if (!x) continue;
+    const auto twin = std::find(pressures.begin(), pressures.end(), *x);
+    if (twin != pressures.end())
+      issues.error(item(path, i), "repeats " + num(*x) + " Pa, item [" +
+                                      std::to_string(twin - pressures.begin()) + "]; a series needs distinct pressures");
+    pressures.push_back(*x);
+  }
+}
+
+void read_loading(Issues& issues, const json* object, LoadingSpec& l, Given& g) {
+  Fields f(issues, object, "test.loading");
+  f.choice("type", l.type);
+  g.rate = f.number("axial_strain_rate_per_s", l.axial_strain_rate_per_s, above(0, 100));
+  f.number("max_axial_strain", l.max_axial_strain, kStrain);
+  g.deviator_amplitude = f.number("deviator_amplitude_pa", l.deviator_amplitude_pa, above(0, 1e8));
+  g.strain_amplitude = f.number("axial_strain_amplitude", l.axial_strain_amplitude, kSmallFraction);
+  f.integer("cycles", l.cycles, 1, 100000);
+  f.number("frequency_hz", l.frequency_hz, above(0, 1000));
+  f.number("stop_double_amplitude_strain", l.stop_double_amplitude_strain, kStrain);
+  f.number("stop_pore_pressure_ratio", l.stop_pore_pressure_ratio, above(0, 1));
+  f.finish();
+}
+
+void read_test(Issues& issues, const json* object, TestSpec& t, Given& g, std::vector<double>& pressures,
+               bool& series) {
+  Fields f(issues, object, "test");
+  f.choice("drainage", t.drainage);
+  f.choice("drainage_boundary", t.drainage_boundary);
+  read_confining(issues, f, pressures, series);
+  f.number("back_pressure_pa", t.back_pressure_pa, closed(0, 1e8));
+  if (const json* b = f.object("b_check", true)) {
+    Fields bf(issues, b, f.path("b_check"));
+    t.b_check.emplace();
+    bf.number("increment_pa", t.b_check->increment_pa, above(0, 1e7));
+    bf.finish();
+  }
+  {
+    Fields cf(issues, f.object("consolidation"), f.path("consolidation"));
+    cf.number("stress_tolerance", t.consolidation.stress_tolerance, kSmallFraction);
+    cf.number("unbalanced_force_max", t.consolidation.unbalanced_force_max, kSmallFraction);
+    cf.finish();
+  }
+  read_loading(issues, f.object("loading"), t.loading, g);
+  f.finish();
+}
+
+void read_numerics(Issues& issues, const json* object, NumericsSpec& n, Given& g) {
+  Fields f(issues, object, "numerics");
+  g.safety = f.number("time_step_safety", n.time_step_safety, above(0, 1));
+  f.number("density_scaling", n.density_scaling, closed(1, 1e10));
+  f.number("skin_fraction", n.skin_fraction, above(0, 2));
+  f.finish();
+}
+
+void read_output(Issues& issues, const json* object, OutputSpec& o, Given& g) {
+  Fields f(issues, object, "output");
+  f.number("record_every_axial_strain", o.record_every_axial_strain, kSmallFraction);
+  if (const json* v = f.get("snapshot_axial_strains")) {
+    g.snapshots = true;
+    const std::string path = f.path("snapshot_axial_strains");
+    if (!v->is_array()) {
+      issues.error(path, "must be a list of axial strains, got " + shown(*v));
+    } else {
+      o.snapshot_axial_strains.clear();
+      for (std::size_t i = 0; i < v->size(); ++i) {
+        const auto x = read_number(issues, (*v)[i], item(path, i), closed(0, kStrain.hi));
+        if (!x) continue;
+        if (!o.snapshot_axial_strains.empty() && *x <= o.snapshot_axial_strains.back())
+          issues.error(item(path, i), "strains must increase, got " + num(*x) + " after " +
+                                          num(o.snapshot_axial_strains.back()));
+        o.snapshot_axial_strains.push_back(*x);
+      }
+    }
+  }
+  f.finish();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Resolving (defaults that depend on other fields) and checks across fields.
+
+double specimen_volume(const SpecimenSpec& s) {
+  return s.shape == SpecimenShape::cylinder ? std::numbers::pi / 4 * s.diameter_m * s.diameter_m * s.height_m
+                                            : s.width_m * s.width_m * s.height_m;
+}
+
+const char* side_field(const SpecimenSpec& s) {
+  return s.shape == SpecimenShape::cylinder ? "diameter_m" : "width_m";
+}
+double side(const SpecimenSpec& s) { return s.shape == SpecimenShape::cylinder ? s.diameter_m : s.width_m; }
+
+double sphere_volume(double diameter) { return std::numbers::pi / 6 * diameter * diameter * diameter; }
+
+// Mean grain volume by number: radii uniform in [min, max], or the gradation read as mass
+// fractions (percent passing) with each interval's grains at its geometric-mean size.
+double mean_grain_volume(const SpecimenSpec& s) {
+  if (!s.gradation.empty()) {
+    const double k = s.gradation_scale;
+    double grains_per_solid_volume = s.gradation.front().second / 100 / sphere_volume(k * s.gradation.front().first);
+    for (std::size_t i = 1; i < s.gradation.size(); ++i) {
+      const auto& [d0, p0] = s.gradation[i - 1];
+      const auto& [d1, p1] = s.gradation[i];
+      grains_per_solid_volume += (p1 - p0) / 100 / sphere_volume(k * std::sqrt(d0 * d1));
+    }
+    return 1 / grains_per_solid_volume;
+  }
+  const double a = s.radius_min_m, b = s.radius_max_m;
+  const double mean_r3 = b > a ? (b * b * b * b - a * a * a * a) / (4 * (b - a)) : a * a * a;
+  return 4.0 / 3.0 * std::numbers::pi * mean_r3;
+}
+
+// Half the smallest and largest scaled sizes of the gradation.
+void radii_from_gradation(SpecimenSpec& s) {
+  s.radius_min_m = s.gradation_scale * s.gradation.front().first / 2;
+  s.radius_max_m = s.gradation_scale * s.gradation.back().first / 2;
+}
+
+void scale_sizes(SpecimenSpec& s, double factor) {
+  if (!s.gradation.empty()) {
+    s.gradation_scale *= factor;
+    radii_from_gradation(s);
+  } else {
+    s.radius_min_m *= factor;
+    s.radius_max_m *= factor;
+  }
+}
+
+// Grain sizes: from the gradation, given, or derived from the count. Then they must fit.
+void resolve_specimen(Issues& issues, SpecimenSpec& s, const Given& g) {
+  if (!issues.failed("specimen.shape")) {
+    if (s.shape == SpecimenShape::cuboid && g.diameter)
+      issues.error("specimen.diameter_m", "a cuboid specimen (shape \"cuboid\") takes width_m, not diameter_m");
+    if (s.shape == SpecimenShape::cylinder && g.width)
+      issues.error("specimen.width_m", "a cylindrical specimen (shape \"cylinder\") takes diameter_m, not width_m");
+  }
+  if (g.gradation && (g.radius_min || g.radius_max))
+    issues.error("specimen.gradation", "give gradation or radius_min_m/radius_max_m, not both");
+  if (g.gradation_scale && !g.gradation)
+    issues.error("specimen.gradation_scale", "gradation_scale scales a gradation; give gradation too");
+  if (!g.gradation && g.radius_min != g.radius_max)
+    issues.error(g.radius_min ? "specimen.radius_max_m" : "specimen.radius_min_m",
+                 "give radius_min_m and radius_max_m together (or neither, to derive them from particles)");
+  if (!issues.any_failed("specimen.radius_min_m", "specimen.radius_max_m") && s.radius_max_m < s.radius_min_m)
+    issues.error("specimen.radius_max_m",
+                 "must be >= radius_min_m (" + num(s.radius_min_m) + "), got " + num(s.radius_max_m));
+  if (issues.any_failed("specimen.shape", "specimen.diameter_m", "specimen.width_m", "specimen.height_m"))
+    return;
+  if (const double aspect = s.height_m / side(s); aspect < kAspectMin || aspect > kAspectMax)
+    issues.error("specimen.height_m", "height_m / " + std::string(side_field(s)) + " must be in [" + num(kAspectMin) +
+                                          ", " + num(kAspectMax) + "], got " + num(s.height_m) + " / " +
+                                          num(side(s)) + " = " + num(aspect));
+  if (issues.failed("specimen")) return;  // the sizes below need every specimen field
+  if (g.gradation) radii_from_gradation(s);
+
+  // Preparation grows every grain by one factor until the porosity is reached; given sizes are
+  // never shrunk, derived ones are sized to fit exactly.
+  const double volume = specimen_volume(s);
+  const double solid = (1 - s.porosity) * volume;
+  const double grains = s.particles * mean_grain_volume(s);
+  const double growth = std::cbrt(solid / grains);
+  const std::string sizes = g.gradation ? "the gradation (times gradation_scale)" : "radius_min_m..radius_max_m";
+  if (g.sizes() && growth < 1 - kSizeTolerance) {
+    const auto fit = static_cast<long long>(solid / mean_grain_volume(s));
+    return issues.error("specimen.particles",
+                        std::to_string(s.particles) + " grains of " + sizes + " take " + num(grains) +
+                            " m^3 of solid, more than the " + num(solid) + " m^3 that the specimen (" + num(volume) +
+                            " m^3) holds at porosity " + num(s.porosity) +
+                            "; preparation grows grains to the porosity but never shrinks them: use at most " +
+                            std::to_string(fit) + " particles, smaller grains or a higher porosity");
+  }
+  if (std::abs(growth - 1) > kSizeTolerance) {
+    scale_sizes(s, growth);
+    if (g.sizes())
+      issues.note("specimen", "grain sizes grown by a factor " + num(growth) + " (radius " + mm(s.radius_min_m) +
+                                  " to " + mm(s.radius_max_m) + ") so that " + std::to_string(s.particles) +
+                                  " grains fill the specimen at porosity " + num(s.porosity));
+  }
+
+  const double smallest = std::min(side(s), s.height_m);
+  const std::string smallest_field = side(s) <= s.height_m ? side_field(s) : "height_m";
+  const double limit = kLargestGrainFraction * smallest;
+  if (2 * s.radius_max_m >= limit) {
+    std::string message = "the largest grain (diameter " + mm(2 * s.radius_max_m) +
+                          ") must be smaller than a quarter of the specimen's smallest side (" + smallest_field +
+                          " " + mm(smallest) + ", so below " + mm(limit) + ")";
+    if (!g.sizes()) {
+      const double needed = s.particles * std::pow(2 * s.radius_max_m / limit, 3);
+      message += "; the sizes follow from particles: use at least " +
+                 std::to_string(static_cast<long long>(std::ceil(needed * 1.001))) + " particles";
+    } else if (growth > 1 + kSizeTolerance) {
+      message += "; the grains were grown by " + num(growth) + " to reach the porosity with " +
+                 std::to_string(s.particles) + " particles: use more particles";
+    }
+    issues.error(!g.sizes() ? "specimen.particles" : g.gradation ? "specimen.gradation" : "specimen.radius_max_m",
+                 message);
+  }
+}
+
+void resolve_material(Issues& issues, MaterialSpec& m, const Given& g) {
+  if (issues.any_failed("material.contact_modulus_pa", "material.stiffness_ratio", "material.kn_n_per_m",
+                        "material.ks_n_per_m"))
+    return;
+  if (g.kn && g.contact_modulus)
+    return issues.error("material.kn_n_per_m",
+                        "give contact_modulus_pa (with stiffness_ratio) or kn_n_per_m/ks_n_per_m, not both");
+  if (g.ks && !g.kn)
+    return issues.error("material.ks_n_per_m", "ks_n_per_m needs kn_n_per_m (per-particle stiffness)");
+  if (!g.kn) return;
+  if (g.ks && g.stiffness_ratio)
+    return issues.error("material.stiffness_ratio",
+                        "give ks_n_per_m or stiffness_ratio with kn_n_per_m, not both");
+  m.per_particle_stiffness = true;
+  if (!g.ks) m.ks_n_per_m = m.stiffness_ratio * m.kn_n_per_m;
+  m.stiffness_ratio = m.ks_n_per_m / m.kn_n_per_m;
+}
+
+void check_fluid(Issues& issues, const TestRequest& r, const Given& g) {
+  if (r.test.drainage == Drainage::undrained && !r.fluid && !issues.failed("fluid") && !issues.failed("test.drainage"))
+    issues.error("fluid", "drainage \"undrained\" needs a \"fluid\" object (the coupled pore fluid)");
+  if (r.test.b_check && r.test.drainage != Drainage::undrained && !issues.failed("test.drainage"))
+    issues.error("test.b_check", "b_check needs the coupled pore fluid (drainage \"undrained\"), got drainage \"" +
+                                     std::string(name_in(r.test.drainage)) + "\"");
+  if (!r.fluid) return;
+  if (r.test.drainage == Drainage::constant_volume)
+    issues.note("fluid", "not used: a constant_volume test models no pore fluid (u = sigma_3 - sigma'_3)");
+  if (g.permeability && g.kozeny)
+    issues.error("fluid.kozeny_carman_factor",
+                 "kozeny_carman_factor scales the Kozeny-Carman permeability, which permeability_m2 replaces; "
+                 "give one of them");
+  const auto& s = r.specimen;
+  if (r.fluid->cell_size_m && !issues.failed("fluid.cell_size_m") && !issues.failed("specimen")) {
+    const double cell = *r.fluid->cell_size_m, largest = 2 * s.radius_max_m;
+    const double most = std::min(side(s), s.height_m) / 2;
+    if (cell < largest || cell > most)
+      issues.error("fluid.cell_size_m", "must be in [" + num(largest) + ", " + num(most) +
+                                            "] (from the largest grain's diameter to half the specimen's smallest "
+                                            "side), got " + num(cell));
+  }
+}
+
+void check_loading(Issues& issues, const TestRequest& r, const Given& g, const std::vector<double>& pressures) {
+  const auto& l = r.test.loading;
+  if (issues.any_failed("test.loading.type", "test.loading.deviator_amplitude_pa", "test.loading.axial_strain_amplitude",
+                        "test.loading.max_axial_strain"))
+    return;
+  if (l.type == LoadingType::monotonic) {
+    if (g.deviator_amplitude || g.strain_amplitude)
+      issues.error(g.deviator_amplitude ? "test.loading.deviator_amplitude_pa" : "test.loading.axial_strain_amplitude",
+                   "an amplitude needs cyclic loading (type \"cyclic\"), got type \"monotonic\"");
+    return;
+  }
+  if (g.deviator_amplitude == g.strain_amplitude)
+    return issues.error(
+        g.deviator_amplitude ? "test.loading.axial_strain_amplitude" : "test.loading.deviator_amplitude_pa",
+        std::string("cyclic loading needs exactly one of deviator_amplitude_pa (stress control) and "
+                    "axial_strain_amplitude (strain control), got ") +
+            (g.deviator_amplitude ? "both" : "neither"));
+  if (l.axial_strain_amplitude && *l.axial_strain_amplitude > l.max_axial_strain)
+    issues.error("test.loading.axial_strain_amplitude", "must be <= max_axial_strain (" + num(l.max_axial_strain) +
+                                                            "), got " + num(*l.axial_strain_amplitude));
+  if (l.deviator_amplitude_pa && !pressures.empty() && !issues.failed("test.confining_pressure_pa")) {
+    const double lowest = *std::min_element(pressures.begin(), pressures.end());
+    if (*l.deviator_amplitude_pa >= lowest)
+      issues.error("test.loading.deviator_amplitude_pa",
+                   "must be below the confining pressure (" + num(lowest) +
+                       " Pa), or the axial stress turns tensile in the extension half-cycle; got " +
+                       num(*l.deviator_amplitude_pa));
+  }
+}
+
+void resolve_output(Issues& issues, OutputSpec& o, const LoadingSpec& l, const Given& g) {
+  if (issues.failed("test.loading.max_axial_strain")) return;
+  if (!issues.failed("output.record_every_axial_strain") && o.record_every_axial_strain > l.max_axial_strain)
+    issues.error("output.record_every_axial_strain", "must be <= max_axial_strain (" + num(l.max_axial_strain) +
+                                                         "), got " + num(o.record_every_axial_strain));
+  if (!g.snapshots) {
+    o.snapshot_axial_strains.clear();
+    for (int i = 0; i * 5 / 100.0 < l.max_axial_strain; ++i) o.snapshot_axial_strains.push_back(i * 5 / 100.0);
+    o.snapshot_axial_strains.push_back(l.max_axial_strain);
+    return;
+  }
+  for (std::size_t i = 0; i < o.snapshot_axial_strains.size(); ++i)
+    if (o.snapshot_axial_strains[i] > l.max_axial_strain)
+      issues.error(item("output.snapshot_axial_strains", i),
+                   "must be in [0, max_axial_strain = " + num(l.max_axial_strain) + "], got " +
+                       num(o.snapshot_axial_strains[i]));
+}
+
+// "200 kPa": the series member's name suffix.
+std::string pressure_label(double pa) { return num(pa / 1e3) + " kPa"; }
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+
+QualitySettings settings_of(Quality quality) {
+  for (const auto& row : kQualityTable)
+    if (row.quality == quality) return row.settings;
+  throw std::invalid_argument("unknown quality");
+}
+
+std::string_view name_of(Quality v) { return name_in(v); }
+std::string_view name_of(SpecimenShape v) { return name_in(v); }
+std::string_view name_of(Drainage v) { return name_in(v); }
+std::string_view name_of(DrainageBoundary v) { return name_in(v); }
+std::string_view name_of(LoadingType v) { return name_in(v); }
+std::string_view name_of(FluidSolver v) { return name_in(v); }
+
+ParsedRequest parse_request(const json& body) {
+  ParsedRequest out;
+  Issues issues;
+  if (!body.is_object()) {
+    out.errors.push_back({"", "the request must be a JSON object, got " + shown(body)});
+    return out;
+  }
+  TestRequest r;
+  Given g;
+  std::vector<double> pressures{r.test.confining_pressure_pa};
+  Fields top(issues, &body, "");
+  top.text("name", r.name, 200);
+  top.choice("quality", r.quality);
+  read_specimen(issues, top.object("specimen"), r.specimen, g);
+  read_material(issues, top.object("material"), r.material, g);
+  if (const json* f = top.object("fluid", true)) {
+    r.fluid.emplace();
+    read_fluid(issues, f, *r.fluid, g);
+  }
+  read_test(issues, top.object("test"), r.test, g, pressures, out.is_series);
+  read_numerics(issues, top.object("numerics"), r.numerics, g);
+  read_output(issues, top.object("output"), r.output, g);
+  top.finish();
+
+  // The quality level fills only what the request left out.
+  if (!issues.failed("quality")) {
+    const QualitySettings q = settings_of(r.quality);
+    if (!g.particles) r.specimen.particles = q.particles;
+    if (!g.rate) r.test.loading.axial_strain_rate_per_s = q.axial_strain_rate_per_s;
+    if (!g.safety) r.numerics.time_step_safety = q.time_step_safety;
+  }
+  resolve_specimen(issues, r.specimen, g);
+  resolve_material(issues, r.material, g);
+  check_fluid(issues, r, g);
+  check_loading(issues, r, g, pressures);
+  resolve_output(issues, r.output, r.test.loading, g);
+
+  out.errors = std::move(issues.errors);
+  out.notes = std::move(issues.notes);
+  if (!out.ok()) return out;
+  for (const double p : pressures) {
+    TestRequest t = r;
+    t.test.confining_pressure_pa = p;
+    if (out.is_series) t.name += " @ " + pressure_label(p);
+    out.tests.push_back(std::move(t));
+  }
+  return out;
+}
+
+namespace {
+json optional_number(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
+json name_json(auto value) { return std::string(name_of(value)); }
+}  // namespace
+
+json to_json(const TestRequest& r) {
+  const auto& s = r.specimen;
+  json specimen = {{"shape", name_json(s.shape)},
+                   {"height_m", s.height_m},
+                   {"particles", s.particles},
+                   {"porosity", s.porosity},
+                   {"preparation_friction", s.preparation_friction},
+                   {"seed", s.seed}};
+  specimen[side_field(s)] = side(s);
+  if (s.gradation.empty()) {
+    specimen["radius_min_m"] = s.radius_min_m;
+    specimen["radius_max_m"] = s.radius_max_m;
+  } else {
+    json curve = json::array();
+    for (const auto& [size, percent] : s.gradation) curve.push_back({size, percent});
+    specimen["gradation"] = std::move(curve);
+    specimen["gradation_scale"] = s.gradation_scale;
+  }
+
+  const auto& m = r.material;
+  json material = {{"density_kg_m3", m.density_kg_m3},
+                   {"friction", m.friction},
+                   {"rolling_friction", m.rolling_friction},
+                   {"local_damping", m.local_damping},
+                   {"viscous_damping", m.viscous_damping},
+                   {"bond_normal_strength_n", m.bond_normal_strength_n},
+                   {"bond_shear_strength_n", m.bond_shear_strength_n}};
+  if (m.per_particle_stiffness) {
+    material["kn_n_per_m"] = m.kn_n_per_m;
+    material["ks_n_per_m"] = m.ks_n_per_m;
+  } else {
+    material["contact_modulus_pa"] = m.contact_modulus_pa;
+    material["stiffness_ratio"] = m.stiffness_ratio;
+  }
+
+  json fluid = nullptr;
+  if (r.fluid) {
+    const auto& f = *r.fluid;
+    fluid = {{"bulk_modulus_pa", f.bulk_modulus_pa},
+             {"viscosity_pa_s", f.viscosity_pa_s},
+             {"permeability_m2", optional_number(f.permeability_m2)},
+             {"cell_size_m", optional_number(f.cell_size_m)},
+             {"solver", name_json(f.solver)},
+             {"max_bulk_modulus_ratio", f.max_bulk_modulus_ratio}};
+    if (!f.permeability_m2) fluid["kozeny_carman_factor"] = f.kozeny_carman_factor;
+  }
+
+  const auto& t = r.test;
+  const auto& l = t.loading;
+  json test = {
+      {"drainage", name_json(t.drainage)},
+      {"drainage_boundary", name_json(t.drainage_boundary)},
+      {"confining_pressure_pa", t.confining_pressure_pa},
+      {"back_pressure_pa", t.back_pressure_pa},
+      {"b_check", t.b_check ? json{{"increment_pa", t.b_check->increment_pa}} : json(nullptr)},
+      {"consolidation",
+       {{"stress_tolerance", t.consolidation.stress_tolerance},
+        {"unbalanced_force_max", t.consolidation.unbalanced_force_max}}},
+      {"loading",
+       {{"type", name_json(l.type)},
+        {"axial_strain_rate_per_s", l.axial_strain_rate_per_s},
+        {"max_axial_strain", l.max_axial_strain},
+        {"deviator_amplitude_pa", optional_number(l.deviator_amplitude_pa)},
+        {"axial_strain_amplitude", optional_number(l.axial_strain_amplitude)},
+        {"cycles", l.cycles},
+        {"frequency_hz", l.frequency_hz},
+        {"stop_double_amplitude_strain", l.stop_double_amplitude_strain},
+        {"stop_pore_pressure_ratio", l.stop_pore_pressure_ratio}}}};
+
+  return {{"name", r.name},
+          {"quality", name_json(r.quality)},
+          {"specimen", std::move(specimen)},
+          {"material", std::move(material)},
+          {"fluid", std::move(fluid)},
+          {"test", std::move(test)},
+          {"numerics",
+           {{"time_step_safety", r.numerics.time_step_safety},
+            {"density_scaling", r.numerics.density_scaling},
+            {"skin_fraction", r.numerics.skin_fraction}}},
+          {"output",
+           {{"record_every_axial_strain", r.output.record_every_axial_strain},
+            {"snapshot_axial_strains", r.output.snapshot_axial_strains}}}};
+}
+
+json to_json(const std::vector<ValidationError>& errors) {
+  json out = json::array();
+  for (const auto& e : errors) out.push_back({{"path", e.path}, {"message", e.message}});
+  return out;
+}
+
+}  // namespace vgl::lab
