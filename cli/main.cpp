@@ -3,6 +3,8 @@
 
 #include <iostream>
 
+#include "request_commands.hpp"
+#include "run_command.hpp"
 #include "vgl/server/http_server.hpp"
 #include "vgl/version.hpp"
 
@@ -27,6 +29,19 @@ int main(int argc, char** argv) {
     });
   });
 
+  int exit_code = 0;
+  vgl::cli::add_request_commands(app, exit_code);
+
+  std::string spec, out_dir;
+  int threads = 1;
+  bool quiet = false;
+  auto* run = app.add_subcommand("run", "Run a test (or a series) from a request file and write its results");
+  run->add_option("spec", spec, "Request JSON file (or a preset file)")->required()->check(CLI::ExistingFile);
+  run->add_option("--out", out_dir, "Output folder: curve.csv, result.json, snapshots/")->required();
+  run->add_option("--threads", threads, "Engine threads")->check(CLI::Range(1, 256))->capture_default_str();
+  run->add_flag("--quiet", quiet, "No progress bar");
+  run->callback([&] { exit_code = vgl::cli::run_tests(spec, out_dir, threads, quiet); });
+
   CLI11_PARSE(app, argc, argv);
-  return 0;
+  return exit_code;
 }

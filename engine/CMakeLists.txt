@@ -5,7 +5,10 @@ add_library(vgl_engine
   src/engine/scene.cpp
   src/engine/packing.cpp
   src/lab/triaxial_cell.cpp
-  src/lab/run.cpp)
+  src/lab/run.cpp
+  src/lab/request.cpp
+  src/lab/presets.cpp
+  src/lab/output.cpp)
 target_include_directories(vgl_engine PUBLIC include)
 target_link_libraries(vgl_engine
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json

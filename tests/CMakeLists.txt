@@ -20,3 +20,10 @@ add_executable(test_triaxial test_triaxial.cpp $<TARGET_OBJECTS:vgl_test_main>)
 target_link_libraries(test_triaxial PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
 add_test(NAME triaxial COMMAND test_triaxial)
 set_tests_properties(triaxial PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# The request contract: parsing, refusals, presets, `vgl validate` / `vgl presets`, docs/request.md.
+add_executable(test_request test_request.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_request PRIVATE vgl_engine vgl_warnings Catch2::Catch2 nlohmann_json::nlohmann_json)
+target_compile_definitions(test_request PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_request vgl)
+add_test(NAME request COMMAND test_request)

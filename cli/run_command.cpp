@@ -1,0 +1,135 @@
+#include "run_command.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "vgl/lab/output.hpp"
+#include "vgl/lab/request.hpp"
+#include "vgl/lab/run.hpp"
+#include "vgl/version.hpp"
+
+namespace vgl::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_interrupt(int) { g_interrupted = true; }
+
+// Streams records to curve.csv, snapshots to VTK files, progress to a bar on stderr.
+class FileSink : public lab::TestSink {
+ public:
+  FileSink(const fs::path& dir, std::string label, bool quiet) : dir_(dir), label_(std::move(label)), quiet_(quiet) {
+    fs::create_directories(dir_ / "snapshots");
+    curve_.open(dir_ / "curve.csv");
+    curve_ << lab::curve_csv_header();
+  }
+  void on_record(const lab::TriaxialRecord& r) override {
+    curve_ << lab::curve_csv_row(r);
+    curve_.flush();
+    ++records_;
+  }
+  void on_progress(const lab::Progress& p) override {
+    if (quiet_) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (p.phase == last_phase_ && now - last_draw_ < std::chrono::milliseconds(200) && p.fraction < 1) return;
+    last_draw_ = now;
+    last_phase_ = p.phase;
+    const int width = 30, filled = static_cast<int>(p.fraction * width);
+    std::fprintf(stderr, "\r%s [%s%s] %5.1f%% %-13s ETA %5.0f s ", label_.c_str(), std::string(filled, '#').c_str(),
+                 std::string(width - filled, '.').c_str(), 100 * p.fraction, p.phase.c_str(), p.eta_s);
+    if (p.fraction >= 1) std::fprintf(stderr, "\n");
+  }
+  void on_snapshot(const lab::Snapshot& s) override {
+    const fs::path file = dir_ / "snapshots" / ("snapshot-" + std::to_string(s.index) + ".vtk");
+    std::ofstream(file) << lab::to_vtk(s);
+    snapshots_.push_back({{"index", s.index}, {"axial_strain", s.axial_strain}, {"file", fs::relative(file, dir_).string()}});
+  }
+  bool cancelled() const override { return g_interrupted.load(); }
+
+  nlohmann::json snapshots_ = nlohmann::json::array();
+  std::size_t records_ = 0;
+
+ private:
+  fs::path dir_;
+  std::string label_;
+  bool quiet_;
+  std::ofstream curve_;
+  std::string last_phase_;
+  std::chrono::steady_clock::time_point last_draw_{};
+};
+
+void write_json(const fs::path& file, const nlohmann::json& j) { std::ofstream(file) << j.dump(2) << '\n'; }
+
+}  // namespace
+
+int run_tests(const std::string& spec_path, const std::string& out_dir, int threads, bool quiet) {
+  std::ifstream in(spec_path);
+  if (!in) {
+    std::cerr << "vgl run: cannot read " << spec_path << '\n';
+    return 1;
+  }
+  nlohmann::json body;
+  try {
+    body = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    std::cerr << "vgl run: " << spec_path << " is not JSON: " << e.what() << '\n';
+    return 1;
+  }
+  // A preset file wraps the request: {"name", "description", "request": {...}}.
+  if (body.is_object() && body.contains("request") && body.contains("description")) body = body["request"];
+  const lab::ParsedRequest parsed = lab::parse_request(body);
+  if (!parsed.ok()) {
+    for (const auto& e : parsed.errors) std::cerr << e.path << ": " << e.message << '\n';
+    return 1;
+  }
+  std::signal(SIGINT, on_interrupt);
+  std::signal(SIGTERM, on_interrupt);
+  nlohmann::json series = nlohmann::json::array();
+  int failures = 0;
+  for (std::size_t k = 0; k < parsed.tests.size(); ++k) {
+    const auto& req = parsed.tests[k];
+    fs::path dir = out_dir;
+    if (parsed.is_series) {
+      std::ostringstream name;
+      name << k << "-" << static_cast<long>(req.test.confining_pressure_pa / 1000 + 0.5) << "kPa";
+      dir /= name.str();
+    }
+    const std::string label = parsed.is_series ? "test " + std::to_string(k + 1) + "/" + std::to_string(parsed.tests.size()) : "test";
+    FileSink sink(dir, label, quiet);
+    nlohmann::json result = {{"vgl_version", kVersion}, {"request", lab::to_json(req)}};
+    try {
+      const lab::TestResult r = lab::run_triaxial(req, sink, threads);
+      result["status"] = "done";
+      result["summary"] = r.summary;
+      result["cost"] = r.cost;
+      result["notes"] = r.notes;
+    } catch (const lab::TestCancelled&) {
+      result["status"] = "cancelled";
+      ++failures;
+    } catch (const std::exception& e) {
+      result["status"] = "failed";
+      result["error"] = e.what();
+      std::cerr << "\nvgl run: " << label << " failed: " << e.what() << '\n';
+      ++failures;
+    }
+    result["snapshots"] = sink.snapshots_;
+    result["records"] = sink.records_;
+    write_json(dir / "result.json", result);
+    series.push_back({{"name", req.name}, {"confining_pressure_pa", req.test.confining_pressure_pa},
+                      {"folder", fs::relative(dir, out_dir).string()}, {"status", result["status"]}});
+    if (g_interrupted) break;
+  }
+  if (parsed.is_series) write_json(fs::path(out_dir) / "series.json", {{"tests", series}});
+  if (!quiet) std::cerr << "vgl run: results in " << out_dir << '\n';
+  return failures == 0 ? 0 : 2;
+}
+
+}  // namespace vgl::cli
