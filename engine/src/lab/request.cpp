@@ -533,18 +533,19 @@ double side(const SpecimenSpec& s) { return s.shape == SpecimenShape::cylinder ?
 
 double sphere_volume(double diameter) { return std::numbers::pi / 6 * diameter * diameter * diameter; }
 
-// Mean grain volume by number: radii uniform in [min, max], or the gradation read as mass
-// fractions (percent passing) with each interval's grains at its geometric-mean size.
+// Mean grain volume by number: radii uniform in [min, max], or the gradation as the preparation
+// draws it (triaxial_cell.cpp): grains between the first and last sizes, each interval holding
+// the mass of its rise in percent passing, its grains taken at the interval's middle size.
 double mean_grain_volume(const SpecimenSpec& s) {
   if (!s.gradation.empty()) {
-    const double k = s.gradation_scale;
-    double grains_per_solid_volume = s.gradation.front().second / 100 / sphere_volume(k * s.gradation.front().first);
+    double mass = 0, grains = 0;  // per unit solid volume of the intervals
     for (std::size_t i = 1; i < s.gradation.size(); ++i) {
       const auto& [d0, p0] = s.gradation[i - 1];
       const auto& [d1, p1] = s.gradation[i];
-      grains_per_solid_volume += (p1 - p0) / 100 / sphere_volume(k * std::sqrt(d0 * d1));
+      mass += p1 - p0;
+      grains += (p1 - p0) / sphere_volume(s.gradation_scale * (d0 + d1) / 2);
     }
-    return 1 / grains_per_solid_volume;
+    return mass / grains;
   }
   const double a = s.radius_min_m, b = s.radius_max_m;
   const double mean_r3 = b > a ? (b * b * b * b - a * a * a * a) / (4 * (b - a)) : a * a * a;
