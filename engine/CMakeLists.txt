@@ -4,6 +4,7 @@ add_library(vgl_engine
   src/engine/neighbour_search.cpp
   src/engine/scene.cpp
   src/engine/packing.cpp
+  src/engine/pore_fluid.cpp
   src/lab/triaxial_cell.cpp
   src/lab/run.cpp
   src/lab/request.cpp

@@ -182,9 +182,8 @@ TEST_CASE("the same request and seed give the same curve", "[triaxial][reproduci
   CHECK(other.records.back().q_pa != a.records.back().q_pa);
 }
 
-TEST_CASE("a request the engine cannot run yet is refused with a clear error", "[triaxial]") {
+TEST_CASE("an undrained request without a pore fluid is refused with a clear error", "[triaxial]") {
   auto req = small_test(0.40, 0.2, Drainage::undrained);
-  req.fluid = FluidSpec{};
   CollectingSink sink;
-  CHECK_THROWS_WITH(run_triaxial(req, sink, 1), Catch::Contains("pore fluid"));
+  CHECK_THROWS_WITH(run_triaxial(req, sink, 1), Catch::Contains("fluid"));
 }

@@ -492,6 +492,7 @@ void read_numerics(Issues& issues, const json* object, NumericsSpec& n, Given& g
   g.safety = f.number("time_step_safety", n.time_step_safety, above(0, 1));
   f.number("density_scaling", n.density_scaling, closed(1, 1e10));
   f.number("skin_fraction", n.skin_fraction, above(0, 2));
+  f.integer("fluid_coupling_interval", n.fluid_coupling_interval, 1, 1000);
   f.finish();
 }
 
@@ -881,7 +882,8 @@ json to_json(const TestRequest& r) {
           {"numerics",
            {{"time_step_safety", r.numerics.time_step_safety},
             {"density_scaling", r.numerics.density_scaling},
-            {"skin_fraction", r.numerics.skin_fraction}}},
+            {"skin_fraction", r.numerics.skin_fraction},
+            {"fluid_coupling_interval", r.numerics.fluid_coupling_interval}}},
           {"output",
            {{"record_every_axial_strain", r.output.record_every_axial_strain},
             {"snapshot_axial_strains", r.output.snapshot_axial_strains}}}};

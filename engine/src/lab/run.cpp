@@ -6,9 +6,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
 #include <numbers>
 #include <sstream>
 
+#include "vgl/engine/pore_fluid.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
 namespace vgl::lab {
@@ -51,6 +55,13 @@ class Run {
   void take_snapshot(double axial_strain);
   void check_specimen() const;
   void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0);
+  void step();
+  engine::PoreFluidSettings fluid_settings(bool sealed) const;
+  void attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed) const;
+  double measure_skeleton_bulk_modulus(double increment_pa);
+  double run_b_check(double increment_pa, double bulk_modulus_pa);
+  void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
+                        const std::string& what);
 
   const TestRequest& req_;
   TestSink& sink_;
@@ -72,6 +83,15 @@ class Run {
   int cycles_done_ = 0;
   std::optional<double> cycles_to_liquefaction_;
   double max_volume_error_ = 0;
+
+  // The pore fluid, present only when the test models one (undrained, or drained with a fluid).
+  std::unique_ptr<engine::PoreFluid> fluid_;
+  double back_pressure_ = 0;
+  double bulk_modulus_used_ = 0;
+  nlohmann::json fluid_summary_ = nullptr;
+  std::optional<double> skempton_b_;
+  std::uint64_t steps_since_fluid_ = 0;
+  double fluid_time_ = 0;
 };
 
 void Run::report(const std::string& phase, double phase_start, double phase_share, double phase_fraction) {
@@ -90,6 +110,120 @@ void Run::count_phase(const std::string& name, Clock::time_point t0, std::uint64
   cost_phases_[name] = {{"wall_s", wall}, {"steps", steps}, {"particle_steps_per_s", wall > 0 ? ps / wall : 0}};
 }
 
+// One DEM step, with the fluid step before it where the test has a pore fluid.
+void Run::step() {
+  if (fluid_ && steps_since_fluid_++ % req_.numerics.fluid_coupling_interval == 0) {
+    fluid_->update(cell_.scene.grains, cell_.fluid_domain(), cell_.scene.time - fluid_time_);
+    fluid_time_ = cell_.scene.time;
+  }
+  cell_.scene.step();
+}
+
+engine::PoreFluidSettings Run::fluid_settings(bool sealed) const {
+  const FluidSpec& f = *req_.fluid;
+  engine::PoreFluidSettings s;
+  s.bulk_modulus_pa = bulk_modulus_used_ > 0 ? bulk_modulus_used_ : f.bulk_modulus_pa;
+  s.viscosity_pa_s = f.viscosity_pa_s;
+  s.kozeny_carman_factor = f.kozeny_carman_factor;
+  s.permeability_m2 = f.permeability_m2.value_or(0);
+  s.grain_diameter_m = cell_.mean_diameter_m();
+  s.implicit = f.solver == FluidSolver::implicit;
+  // Cells of about 4 mean diameters (model.md: 3 to 6), at least one per direction.
+  const double size = f.cell_size_m.value_or(4 * cell_.mean_diameter_m());
+  const auto count = [&](double length) { return std::max(1, static_cast<int>(std::lround(length / size))); };
+  const double H = cell_.height_m();
+  if (cell_.cylinder()) {
+    const double R = cell_.radius_m();
+    s.n1 = count(R);
+    s.n2 = std::max(1, static_cast<int>(std::lround(std::numbers::pi * R / size)));
+    s.n3 = count(H);
+  } else {
+    s.n1 = count(cell_.width_x_m());
+    s.n2 = count(cell_.width_y_m());
+    s.n3 = count(H);
+  }
+  if (!sealed) {
+    s.drained_bottom = s.drained_top = true;
+    s.drained_lateral = req_.test.drainage_boundary == DrainageBoundary::all_sides;
+  }
+  return s;
+}
+
+// Wires a fluid into a cell: the pressure on its walls, the servo gain, forces on the grains.
+void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed) const {
+  const double u0 = back_pressure_;
+  cell.pore_pressure = [&cell, &fluid, u0](std::size_t w) {
+    if (w == cell.bottom()) return u0 + fluid.bottom_pressure();
+    if (w == cell.top()) return u0 + fluid.top_pressure();
+    return u0 + fluid.lateral_pressure();
+  };
+  // The pressure answers a wall's motion only at the next fluid step: the servo sees the fluid
+  // as stiffer by the coupling interval, or it would overshoot by that factor.
+  cell.fluid_volume_stiffness = sealed ? fluid.sealed_volume_stiffness() * req_.numerics.fluid_coupling_interval : 0.0;
+  cell.scene.extra_forces = [&fluid](engine::Scene& s) { return fluid.add_forces(s.grains); };
+  double vmax = 0;
+  for (double r : cell.scene.grains.radius) vmax = std::max(vmax, 4.0 / 3.0 * std::numbers::pi * r * r * r);
+  cell.scene.extra_stiffness_per_grain = fluid.grain_stiffness_estimate(vmax);
+  cell.scene.request_rebuild();  // the time step now accounts for the fluid
+  cell.scene.reset_energy_reference();
+}
+
+// Brings every wall of a cell to the same total stress and waits for equilibrium.
+void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target, double tolerance_pa,
+                           const std::string& what) {
+  const double max_speed = 1.0 * cell.height_m();
+  const double unbalanced_max = req_.test.consolidation.unbalanced_force_max;
+  int converged = 0;
+  double fluid_time = cell.scene.time;
+  for (std::uint64_t k = 0; k < 1'000'000; ++k) {
+    if (fluid && k % static_cast<std::uint64_t>(req_.numerics.fluid_coupling_interval) == 0) {
+      fluid->update(cell.scene.grains, cell.fluid_domain(), cell.scene.time - fluid_time);
+      fluid_time = cell.scene.time;
+    }
+    cell.servo_isotropic(target, max_speed);
+    cell.scene.step();
+    if (k % 100 != 0) continue;
+    poll_cancel();
+    double worst = 0;
+    for (std::size_t w = 0; w < cell.scene.walls.size(); ++w)
+      worst = std::max(worst, std::abs(cell.total_stress_pa(w) - target));
+    converged = worst < tolerance_pa && cell.scene.unbalanced_force_ratio() < unbalanced_max ? converged + 1 : 0;
+    if (std::getenv("VGL_DEBUG") && k % 2000 == 0) std::fprintf(stderr, "%s k=%llu worst=%g unb=%g u=%g\n", what.c_str(), (unsigned long long)k, worst, cell.scene.unbalanced_force_ratio(), fluid ? fluid->mean_pressure() : 0.0);
+    if (converged >= 3) {
+      cell.stop_walls();
+      return;
+    }
+  }
+  throw SimulationError(what + " did not reach equilibrium in 1,000,000 steps");
+}
+
+// K_skel from a drained isotropic increment on a copy of the specimen (the specimen itself is untouched).
+double Run::measure_skeleton_bulk_modulus(double increment_pa) {
+  TriaxialCell probe = cell_;
+  probe.pore_pressure = {};
+  probe.fluid_volume_stiffness = 0;
+  probe.scene.extra_forces = {};
+  probe.scene.extra_stiffness_per_grain = 0;
+  const double target = req_.test.confining_pressure_pa - back_pressure_;
+  const double v0 = probe.volume_m3();
+  settle_isotropic(probe, nullptr, target + increment_pa, 0.02 * increment_pa, "the drained increment for K_skel");
+  const double ev = (v0 - probe.volume_m3()) / v0;
+  if (ev <= 0) throw SimulationError("the drained increment for K_skel did not compress the specimen");
+  return increment_pa / ev;
+}
+
+// Skempton's B: an undrained isotropic increment on a copy of the specimen, B = du / dsigma.
+double Run::run_b_check(double increment_pa, double bulk_modulus_pa) {
+  TriaxialCell probe = cell_;
+  engine::PoreFluidSettings settings = fluid_settings(true);
+  settings.bulk_modulus_pa = bulk_modulus_pa;
+  engine::PoreFluid fluid(settings, probe.fluid_domain(), probe.scene.grains);
+  attach_fluid(probe, fluid, true);
+  const double target = req_.test.confining_pressure_pa;
+  settle_isotropic(probe, &fluid, target + increment_pa, 0.02 * increment_pa, "the b_check increment");
+  return fluid.mean_pressure() / increment_pa;
+}
+
 void Run::check_specimen() const {
   // A triaxial specimen whose grains all lost contact, or whose stresses are not finite, has gone wrong.
   const double s1 = cell_.axial_stress_pa(), s3 = cell_.lateral_stress_pa();
@@ -100,7 +234,7 @@ void Run::check_specimen() const {
 void Run::consolidate() {
   auto& scene = cell_.scene;
   const auto& c = req_.test.consolidation;
-  const double target = req_.test.confining_pressure_pa;
+  const double target = req_.test.confining_pressure_pa - back_pressure_;  // drained: u = back pressure
   // The servo may move a wall at most at a strain rate of 1 /s: fast, yet quasi-static.
   const double max_speed = 1.0 * cell_.height_m();
   const std::uint64_t max_steps = 2'000'000;
@@ -108,8 +242,7 @@ void Run::consolidate() {
   int converged_checks = 0;
   double worst = 1;
   for (std::uint64_t k = 0;; ++k) {
-    cell_.servo_axial(target, max_speed);
-    cell_.servo_lateral(target, max_speed);
+    cell_.servo_isotropic(target, max_speed);
     scene.step();
     if (k % 100 != 0) continue;
     poll_cancel();
@@ -142,13 +275,24 @@ TriaxialRecord Run::measure() const {
   const double v = cell_.volume_m3();
   r.volumetric_strain = (v0_ - v) / v0_;
   const double s1_eff = cell_.axial_stress_pa(), s3_eff = cell_.lateral_stress_pa();
-  double u = 0;
-  if (req_.test.drainage == Drainage::constant_volume) u = confining_ - s3_eff;  // equivalent pore pressure
+  double u = back_pressure_;
+  if (fluid_) {
+    u = back_pressure_ + fluid_->mean_pressure();
+    r.pore_pressure_center_pa = back_pressure_ + fluid_->centre_pressure();
+    r.pore_pressure_max_pa = back_pressure_ + fluid_->max_pressure();
+    r.fluid_mass_error = fluid_->mass_error();
+    r.sigma1_pa = 0.5 * (cell_.total_stress_pa(cell_.bottom()) + cell_.total_stress_pa(cell_.top()));
+    double s3 = 0;
+    for (std::size_t w : cell_.lateral()) s3 += cell_.total_stress_pa(w);
+    r.sigma3_pa = s3 / static_cast<double>(cell_.lateral().size());
+  } else {
+    if (req_.test.drainage == Drainage::constant_volume) u = confining_ - s3_eff;  // equivalent pore pressure
+    r.pore_pressure_center_pa = u;
+    r.pore_pressure_max_pa = u;
+    r.sigma1_pa = s1_eff + u;
+    r.sigma3_pa = s3_eff + u;
+  }
   r.pore_pressure_pa = u;
-  r.pore_pressure_center_pa = u;
-  r.pore_pressure_max_pa = u;
-  r.sigma1_pa = s1_eff + u;
-  r.sigma3_pa = s3_eff + u;
   r.q_pa = r.sigma1_pa - r.sigma3_pa;
   r.p_pa = (r.sigma1_pa + 2 * r.sigma3_pa) / 3;
   r.p_eff_pa = r.p_pa - u;
@@ -161,7 +305,6 @@ TriaxialRecord Run::measure() const {
   const double rate = req_.test.loading.type == LoadingType::monotonic ? req_.test.loading.axial_strain_rate_per_s : 0;
   const double rho = req_.material.density_kg_m3 * cell_.mass_scaling();
   r.inertial_number = r.p_eff_pa > 0 ? rate * cell_.mean_diameter_m() * std::sqrt(rho / r.p_eff_pa) : 0;
-  r.fluid_mass_error = 0;
   return r;
 }
 
@@ -183,6 +326,10 @@ void Run::take_snapshot(double axial_strain) {
     s.z[k] = g.position[k].z;
     s.speed_m_s[k] = engine::norm(g.velocity[k]);
   }
+  if (fluid_) {
+    s.pore_pressure_pa = fluid_->grain_pressures(g);
+    for (auto& p : s.pore_pressure_pa) p += back_pressure_;
+  }
   const auto& w = cell_.scene.walls;
   if (cell_.cylinder()) {
     const double R = cell_.radius_m();
@@ -197,10 +344,19 @@ void Run::take_snapshot(double axial_strain) {
 
 void Run::lateral_control() {
   const double max_speed = 1.0 * cell_.height_m();
-  if (req_.test.drainage == Drainage::constant_volume)
+  if (req_.test.drainage == Drainage::constant_volume) {
     cell_.hold_volume(v0_);
-  else
+  } else if (fluid_ && cell_.fluid_volume_stiffness > 0) {
+    // Sealed pore fluid: the specimen is nearly incompressible, so a proportional servo alone
+    // lags far behind. Feed forward the lateral motion that keeps the volume, servo the rest.
+    cell_.hold_volume(cell_.volume_m3());
+    std::vector<double> feed_forward;
+    for (std::size_t w : cell_.lateral()) feed_forward.push_back(cell_.scene.walls[w].velocity);
     cell_.servo_lateral(confining_, max_speed);
+    for (std::size_t k = 0; k < cell_.lateral().size(); ++k) cell_.scene.walls[cell_.lateral()[k]].velocity += feed_forward[k];
+  } else {
+    cell_.servo_lateral(confining_, max_speed);
+  }
 }
 
 void Run::shear() {
@@ -249,7 +405,7 @@ void Run::shear_monotonic() {
     }
     cell_.move_platens(closing);
     lateral_control();
-    scene.step();
+    step();
     if (req_.test.drainage == Drainage::constant_volume)
       max_volume_error_ = std::max(max_volume_error_, std::abs(cell_.volume_m3() - v0_) / v0_);
   }
@@ -278,7 +434,7 @@ void Run::shear_cyclic() {
       next_record += record_dt;
       check_specimen();
       const auto& r = records_.back();
-      const double ru = sigma3_eff0 > 0 ? r.pore_pressure_pa / sigma3_eff0 : 0;
+      const double ru = sigma3_eff0 > 0 ? (r.pore_pressure_pa - back_pressure_) / sigma3_eff0 : 0;
       if (!cycles_to_liquefaction_ && (ru >= L.stop_pore_pressure_ratio || cycle_max - cycle_min >= L.stop_double_amplitude_strain)) {
         cycles_to_liquefaction_ = t / period;
         take_snapshot(eps);
@@ -298,7 +454,10 @@ void Run::shear_cyclic() {
     }
     const double phase = std::sin(2 * std::numbers::pi * t / period);
     if (L.deviator_amplitude_pa) {
-      cell_.servo_axial(cell_.lateral_stress_pa() + *L.deviator_amplitude_pa * phase, max_speed);
+      double s3_total = 0;
+      for (std::size_t w : cell_.lateral()) s3_total += cell_.total_stress_pa(w);
+      s3_total /= static_cast<double>(cell_.lateral().size());
+      cell_.servo_axial(s3_total + *L.deviator_amplitude_pa * phase, max_speed);
     } else {
       // Strain control: platens follow eps(t) = amplitude sin(2 pi f t).
       const double omega = 2 * std::numbers::pi / period;
@@ -306,7 +465,7 @@ void Run::shear_cyclic() {
       cell_.move_platens((target_eps - eps) * h0_ / scene.dt);
     }
     lateral_control();
-    scene.step();
+    step();
     if (req_.test.drainage == Drainage::constant_volume)
       max_volume_error_ = std::max(max_volume_error_, std::abs(cell_.volume_m3() - v0_) / v0_);
   }
@@ -348,9 +507,9 @@ nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_
 }
 
 TestResult Run::execute() {
-  if (req_.test.drainage == Drainage::undrained)
-    throw SimulationError("drainage \"undrained\" needs the coupled pore fluid, which this build does not have yet; "
-                          "use \"constant_volume\" for the undrained reference");
+  if (req_.test.drainage == Drainage::undrained && !req_.fluid)
+    throw SimulationError("drainage \"undrained\" needs a \"fluid\" object (the coupled pore fluid)");
+  back_pressure_ = req_.test.back_pressure_pa;
   auto& scene = cell_.scene;
   // Preparation.
   auto t0 = Clock::now();
@@ -378,6 +537,38 @@ TestResult Run::execute() {
   if (req_.material.bonded()) {
     bonds_installed_ = scene.install_bonds();
   }
+  // The pore fluid: K_skel where needed, the B check, then the fluid stage for shearing.
+  if (req_.models_pore_fluid()) {
+    t0 = Clock::now();
+    s0 = scene.stats.steps;
+    const FluidSpec& f = *req_.fluid;
+    const bool sealed = req_.test.drainage == Drainage::undrained;
+    const double increment = req_.test.b_check ? req_.test.b_check->increment_pa : 0.05 * req_.test.confining_pressure_pa;
+    std::optional<double> k_skel;
+    if (req_.test.b_check || f.max_bulk_modulus_ratio > 0) k_skel = measure_skeleton_bulk_modulus(increment);
+    bulk_modulus_used_ = f.bulk_modulus_pa;
+    if (f.max_bulk_modulus_ratio > 0 && f.bulk_modulus_pa > f.max_bulk_modulus_ratio * *k_skel) {
+      bulk_modulus_used_ = f.max_bulk_modulus_ratio * *k_skel;
+      notes_.push_back("fluid bulk modulus reduced from " + fmt(f.bulk_modulus_pa) + " Pa to " + fmt(bulk_modulus_used_) +
+                       " Pa (" + fmt(f.max_bulk_modulus_ratio) + " x K_skel), which implies Skempton B = " +
+                       fmt(1 / (1 + porosity_consolidated_ * *k_skel / bulk_modulus_used_)));
+    }
+    fluid_summary_ = {{"bulk_modulus_requested_pa", f.bulk_modulus_pa}, {"bulk_modulus_used_pa", bulk_modulus_used_},
+                      {"sealed", sealed}};
+    if (k_skel) {
+      fluid_summary_["skeleton_bulk_modulus_pa"] = *k_skel;
+      fluid_summary_["skempton_b_theory"] = 1 / (1 + porosity_consolidated_ * *k_skel / bulk_modulus_used_);
+    }
+    if (req_.test.b_check) {
+      report("b_check", plan_.preparation + plan_.consolidation, 0, 0);
+      skempton_b_ = run_b_check(req_.test.b_check->increment_pa, bulk_modulus_used_);
+    }
+    count_phase("b_check", t0, s0);
+    fluid_ = std::make_unique<engine::PoreFluid>(fluid_settings(sealed), cell_.fluid_domain(), scene.grains);
+    fluid_time_ = scene.time;
+    attach_fluid(cell_, *fluid_, sealed);
+    fluid_summary_["cells"] = fluid_->cells();
+  }
   // Shearing.
   t0 = Clock::now();
   s0 = scene.stats.steps;
@@ -401,7 +592,8 @@ TestResult Run::execute() {
   result.summary["mean_diameter_m"] = cell_.mean_diameter_m();
   result.summary["bonds_installed"] = bonds_installed_;
   result.summary["bonds_broken"] = scene.bonds_broken();
-  result.summary["skempton_b"] = nullptr;
+  result.summary["skempton_b"] = skempton_b_ ? nlohmann::json(*skempton_b_) : nlohmann::json(nullptr);
+  result.summary["fluid"] = fluid_summary_;
   if (req_.test.loading.type == LoadingType::cyclic) {
     result.summary["cycles_done"] = cycles_done_;
     result.summary["cycles_to_liquefaction"] = cycles_to_liquefaction_ ? nlohmann::json(*cycles_to_liquefaction_) : nlohmann::json(nullptr);
@@ -414,7 +606,8 @@ TestResult Run::execute() {
   }
   result.summary["error_indicators"] = {{"max_unbalanced_force", max_unbalanced},
                                         {"max_inertial_number", max_inertial},
-                                        {"max_volume_error", max_volume_error_}};
+                                        {"max_volume_error", max_volume_error_},
+                                        {"fluid_mass_error", fluid_ ? fluid_->mass_error() : 0.0}};
   const double wall = seconds_since(start_);
   const double ps = static_cast<double>(scene.stats.particle_steps);
   result.cost = {{"wall_s", wall},

@@ -88,16 +88,34 @@ double TriaxialCell::volume_m3() const {
   return area * height_m();
 }
 
-double TriaxialCell::wall_stress_pa(std::size_t w) const {
+double TriaxialCell::wall_area_m2(std::size_t w) const {
   const double H = height_m();
-  double area;
   if (w == bottom() || w == top())
-    area = cylinder_ ? std::numbers::pi * radius_m() * radius_m() : width_x_m() * width_y_m();
-  else if (cylinder_)
-    area = 2 * std::numbers::pi * radius_m() * H;
-  else
-    area = (w == 2 || w == 3 ? width_y_m() : width_x_m()) * H;
-  return scene.walls[w].normal_force / area;
+    return cylinder_ ? std::numbers::pi * radius_m() * radius_m() : width_x_m() * width_y_m();
+  if (cylinder_) return 2 * std::numbers::pi * radius_m() * H;
+  return (w == 2 || w == 3 ? width_y_m() : width_x_m()) * H;
+}
+
+double TriaxialCell::wall_stress_pa(std::size_t w) const { return scene.walls[w].normal_force / wall_area_m2(w); }
+
+double TriaxialCell::total_stress_pa(std::size_t w) const {
+  return wall_stress_pa(w) + (pore_pressure ? pore_pressure(w) : 0.0);
+}
+
+engine::FluidDomain TriaxialCell::fluid_domain() const {
+  engine::FluidDomain d;
+  d.cylinder = cylinder_;
+  d.z0 = scene.walls[bottom()].point.z;
+  d.z1 = scene.walls[top()].point.z;
+  if (cylinder_) {
+    d.radius = radius_m();
+  } else {
+    d.x0 = scene.walls[2].point.x;
+    d.x1 = scene.walls[3].point.x;
+    d.y0 = scene.walls[4].point.y;
+    d.y1 = scene.walls[5].point.y;
+  }
+  return d;
 }
 
 double TriaxialCell::axial_stress_pa() const { return 0.5 * (wall_stress_pa(bottom()) + wall_stress_pa(top())); }
@@ -108,26 +126,37 @@ double TriaxialCell::lateral_stress_pa() const {
   return s / static_cast<double>(lateral_.size());
 }
 
-// PFC-style servo: closes a fraction of the force error per step, G = alpha A / (k_wall dt).
-double TriaxialCell::servo_speed(std::size_t w, double target_pa, double area, double max_speed) const {
+// PFC-style servo: closes a fraction of the force error per step, G = alpha A / (k dt). With a
+// sealed pore fluid, k includes the fluid's answer to the volume swept by all moving walls.
+double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_area, double max_speed) const {
   constexpr double kRelaxation = 0.3;
-  const double k = scene.walls[w].stiffness_sum;
-  const double error_pa = wall_stress_pa(w) - target_pa;  // > 0: too much stress, open up
+  const double area = wall_area_m2(w);
+  const double k = scene.walls[w].stiffness_sum + fluid_volume_stiffness * area * moving_area;
+  const double error_pa = total_stress_pa(w) - target_pa;  // > 0: too much stress, open up
   double speed = k > 0 ? kRelaxation * error_pa * area / (k * scene.dt) : (error_pa > 0 ? max_speed : -max_speed);
   return std::clamp(speed, -max_speed, max_speed);
 }
 
 void TriaxialCell::servo_axial(double target_pa, double max_speed) {
-  const double area = cylinder_ ? std::numbers::pi * radius_m() * radius_m() : width_x_m() * width_y_m();
-  for (std::size_t w : {bottom(), top()}) scene.walls[w].velocity = -servo_speed(w, target_pa, area, max_speed);
+  const double moving = 2 * wall_area_m2(bottom());
+  for (std::size_t w : {bottom(), top()}) scene.walls[w].velocity = -servo_speed(w, target_pa, moving, max_speed);
 }
 
 void TriaxialCell::servo_lateral(double target_pa, double max_speed) {
-  const double H = height_m();
+  double moving = 0;
+  for (std::size_t w : lateral_) moving += wall_area_m2(w);
   for (std::size_t w : lateral_) {
-    const double area = cylinder_ ? 2 * std::numbers::pi * radius_m() * H : (w == 2 || w == 3 ? width_y_m() : width_x_m()) * H;
-    const double s = servo_speed(w, target_pa, area, max_speed);
+    const double s = servo_speed(w, target_pa, moving, max_speed);
     scene.walls[w].velocity = cylinder_ ? s : -s;  // the cylinder's velocity opens it
+  }
+}
+
+void TriaxialCell::servo_isotropic(double target_pa, double max_speed) {
+  double moving = 0;
+  for (std::size_t w = 0; w < scene.walls.size(); ++w) moving += wall_area_m2(w);
+  for (std::size_t w = 0; w < scene.walls.size(); ++w) {
+    const double s = servo_speed(w, target_pa, moving, max_speed);
+    scene.walls[w].velocity = (cylinder_ && w == 2) ? s : -s;
   }
 }
 

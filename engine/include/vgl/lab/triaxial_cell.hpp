@@ -4,6 +4,7 @@
 #include <functional>
 #include <vector>
 
+#include "vgl/engine/pore_fluid.hpp"
 #include "vgl/engine/scene.hpp"
 #include "vgl/lab/request.hpp"
 
@@ -26,14 +27,24 @@ class TriaxialCell {
   double porosity() const { return 1.0 - solid_volume_ / volume_m3(); }
   double mean_diameter_m() const { return mean_diameter_; }
 
-  // Stresses the grains put on the walls (effective without fluid), compression positive.
+  // Stresses the grains put on the walls (effective), compression positive.
   double axial_stress_pa() const;        // mean of the two platens
   double lateral_stress_pa() const;      // cylinder, or mean of the four sides
   double wall_stress_pa(std::size_t wall) const;
+  // Total stress on a wall: grains plus the pore pressure acting on it (the servos control this).
+  double total_stress_pa(std::size_t wall) const;
+  double wall_area_m2(std::size_t wall) const;
+  engine::FluidDomain fluid_domain() const;
+
+  // The pore fluid's part in the wall stresses: pressure on each wall (absolute, incl. the back
+  // pressure), and dP/dV of the sealed specimen for the servo gain (0: drained or no fluid).
+  std::function<double(std::size_t wall)> pore_pressure;
+  double fluid_volume_stiffness = 0;
 
   // Wall controls for the next step (set velocities).
   void servo_axial(double target_pa, double max_speed_m_s);
   void servo_lateral(double target_pa, double max_speed_m_s);
+  void servo_isotropic(double target_pa, double max_speed_m_s);  // every wall to the same stress
   void move_platens(double closing_speed_m_s);  // both platens, total closing speed
   void hold_volume(double volume_m3);           // lateral wall keeps this volume after the step
   void stop_walls();
@@ -49,7 +60,7 @@ class TriaxialCell {
   double prepare(const std::function<void(double)>& progress, const std::function<bool()>& cancelled);
 
  private:
-  double servo_speed(std::size_t wall, double target_pa, double area, double max_speed) const;
+  double servo_speed(std::size_t wall, double target_pa, double moving_area, double max_speed) const;
   const TestRequest& request_;
   bool cylinder_;
   std::vector<std::size_t> lateral_;

@@ -1,0 +1,107 @@
+#pragma once
+// The pore fluid (docs/model.md section 3): cells that deform with the specimen, pressure from
+// pore compression, Darcy flow between face neighbours, fluid forces on grains.
+//
+// The grid lives in coordinates scaled by the current boundary: (x, y, z) over the box for a
+// cuboid, (rho^2 / R^2, theta, z / H) for a cylinder (equal-area rings), so every cell has the
+// same volume and the grid follows the specimen as the walls move.
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+
+#include <cstdint>
+#include <vector>
+
+#include "vgl/engine/grains.hpp"
+
+namespace vgl::engine {
+
+// The current boundary of the specimen, from the walls.
+struct FluidDomain {
+  bool cylinder = false;
+  double x0 = 0, x1 = 0, y0 = 0, y1 = 0;  // cuboid
+  double radius = 0;                      // cylinder (axis at x = y = 0)
+  double z0 = 0, z1 = 0;
+  double volume() const;
+};
+
+struct PoreFluidSettings {
+  double bulk_modulus_pa = 2.2e9;
+  double viscosity_pa_s = 1e-3;
+  double kozeny_carman_factor = 1.0;
+  double permeability_m2 = 0;        // > 0: a constant intrinsic permeability instead of Kozeny-Carman
+  double grain_diameter_m = 0;       // representative d for Kozeny-Carman
+  int n1 = 2, n2 = 2, n3 = 2;        // cells: cuboid nx, ny, nz; cylinder n_rings, n_sectors, nz
+  bool drained_bottom = false, drained_top = false, drained_lateral = false;
+  bool implicit = true;
+};
+
+class PoreFluid {
+ public:
+  PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domain, const Grains& grains);
+
+  // One fluid step over dt: void volumes from the grains and the boundary, then the pressure
+  // (backward Euler, or explicit sub-steps within the stability limit), then the forces.
+  void update(const Grains& grains, const FluidDomain& domain, double dt);
+  // Adds the stored fluid forces to the grains; returns their power (W).
+  double add_forces(Grains& grains) const;
+
+  std::size_t cells() const { return pressure_.size(); }
+  const std::vector<double>& pressure() const { return pressure_; }
+  const std::vector<double>& porosity() const { return porosity_; }
+  double mean_pressure() const;    // void-volume weighted, Pa (excess over the back pressure)
+  double centre_pressure() const;  // interpolated at the specimen's centre
+  double max_pressure() const;
+  // Pore pressure acting on a boundary: 0 where drained, else the mean of the adjacent cells.
+  double bottom_pressure() const;
+  double top_pressure() const;
+  double lateral_pressure() const;
+  double pressure_at(const Vec3& p) const;
+  std::vector<double> grain_pressures(const Grains& grains) const;
+
+  // Fluid mass sum V_v (1 + P / K_f), and its relative drift from the start (sealed specimens).
+  double fluid_mass() const;
+  double mass_error() const;
+  // Fluid let out through the drained boundaries (m^3 at reference density) since the start.
+  double drained_volume() const { return drained_volume_; }
+
+  // Stiffness the fluid adds to one grain's motion, for the critical time step (N/m).
+  double grain_stiffness_estimate(double grain_volume_m3) const;
+  // Stiffness against a uniform change of the specimen's volume, dP/dV (Pa/m^3), sealed.
+  double sealed_volume_stiffness() const;
+
+  int last_substeps() const { return last_substeps_; }
+  void set_pressure(double p);  // uniform excess pressure (tests: an initial condition)
+
+ private:
+  struct Weights {
+    std::uint32_t cell[8];
+    double w[8];
+    double grad[8][3];  // d(weight)/d(x, y, z)
+  };
+  Weights weights(const Vec3& p) const;
+  void spread_solid(const Grains& grains);
+  void assemble_transmissibility();
+  double permeability(double n) const;
+
+  PoreFluidSettings s_;
+  FluidDomain domain_;
+  std::vector<double> pressure_, porosity_, void_volume_, solid_volume_;
+  std::vector<Vec3> grain_force_;
+  // Face transmissibilities k A / (mu L): neighbours (a < b), and boundary faces to drained sides.
+  std::vector<std::uint32_t> face_a_, face_b_;
+  std::vector<int> face_dir_;
+  std::vector<double> face_t_;
+  std::vector<double> boundary_t_;  // per cell, to the drained boundaries
+  Eigen::SparseMatrix<double> matrix_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
+  bool pattern_ready_ = false;
+  double initial_mass_ = 0;
+  double drained_volume_ = 0;
+  int last_substeps_ = 1;
+
+  std::uint32_t index(int i, int j, int k) const {
+    return static_cast<std::uint32_t>((k * s_.n2 + j) * s_.n1 + i);
+  }
+};
+
+}  // namespace vgl::engine

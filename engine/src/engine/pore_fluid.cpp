@@ -1,0 +1,403 @@
+#include "vgl/engine/pore_fluid.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+namespace vgl::engine {
+
+namespace {
+constexpr double kPi = std::numbers::pi;
+constexpr double kPorosityMin = 0.02, kPorosityMax = 0.98;
+constexpr int kMaxExplicitSubsteps = 100000;
+
+double clamp_porosity(double n) { return std::clamp(n, kPorosityMin, kPorosityMax); }
+double harmonic(double a, double b) { return a + b > 0 ? 2 * a * b / (a + b) : 0; }
+
+// Cloud-in-cell along one axis of cell coordinates: two cells, weights, d(weight)/du.
+struct Axis {
+  int i[2];
+  double w[2], dw[2];
+};
+Axis axis_weights(double u, int n, bool periodic) {
+  Axis a;
+  const double c = u - 0.5;
+  int i0 = static_cast<int>(std::floor(c));
+  const double f = c - i0;
+  a.w[0] = 1 - f;
+  a.w[1] = f;
+  a.dw[0] = -1;
+  a.dw[1] = 1;
+  int i1 = i0 + 1;
+  if (periodic) {
+    i0 = ((i0 % n) + n) % n;
+    i1 = ((i1 % n) + n) % n;
+  } else if (i0 < 0 || i1 > n - 1) {
+    // Outside the outermost centres the field is held constant.
+    i0 = i1 = std::clamp(i0 < 0 ? 0 : n - 1, 0, n - 1);
+    a.dw[0] = a.dw[1] = 0;
+  }
+  if (n == 1) a.dw[0] = a.dw[1] = 0;
+  a.i[0] = i0;
+  a.i[1] = i1;
+  return a;
+}
+}  // namespace
+
+double FluidDomain::volume() const {
+  return (cylinder ? kPi * radius * radius : (x1 - x0) * (y1 - y0)) * (z1 - z0);
+}
+
+PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domain, const Grains& grains)
+    : s_(settings), domain_(domain) {
+  if (s_.n1 < 1 || s_.n2 < 1 || s_.n3 < 1) throw std::invalid_argument("fluid cells: at least one per direction");
+  if (s_.bulk_modulus_pa <= 0 || s_.viscosity_pa_s <= 0) throw std::invalid_argument("fluid: K_f and mu must be > 0");
+  const std::size_t n = static_cast<std::size_t>(s_.n1) * s_.n2 * s_.n3;
+  pressure_.assign(n, 0);
+  porosity_.assign(n, 0);
+  void_volume_.assign(n, 0);
+  solid_volume_.assign(n, 0);
+  boundary_t_.assign(n, 0);
+  // Face list (fixed topology): +1 neighbours in each direction; sectors wrap around.
+  for (int k = 0; k < s_.n3; ++k)
+    for (int j = 0; j < s_.n2; ++j)
+      for (int i = 0; i < s_.n1; ++i) {
+        if (i + 1 < s_.n1) { face_a_.push_back(index(i, j, k)); face_b_.push_back(index(i + 1, j, k)); face_dir_.push_back(0); }
+        const bool wrap = domain_.cylinder && s_.n2 > 1 && j + 1 == s_.n2;
+        if (j + 1 < s_.n2 || wrap) {
+          face_a_.push_back(index(i, j, k));
+          face_b_.push_back(index(i, (j + 1) % s_.n2, k));
+          face_dir_.push_back(1);
+        }
+        if (k + 1 < s_.n3) { face_a_.push_back(index(i, j, k)); face_b_.push_back(index(i, j, k + 1)); face_dir_.push_back(2); }
+      }
+  face_t_.assign(face_a_.size(), 0);
+  spread_solid(grains);
+  initial_mass_ = fluid_mass();
+  grain_force_.assign(grains.size(), {});
+}
+
+PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
+  double u, v, w, du[3], dv[3], dwz[3];
+  const double H = domain_.z1 - domain_.z0;
+  w = s_.n3 * (p.z - domain_.z0) / H;
+  dwz[0] = 0; dwz[1] = 0; dwz[2] = s_.n3 / H;
+  if (domain_.cylinder) {
+    const double R2 = domain_.radius * domain_.radius;
+    const double rho2 = p.x * p.x + p.y * p.y;
+    u = s_.n1 * rho2 / R2;
+    du[0] = 2 * s_.n1 * p.x / R2; du[1] = 2 * s_.n1 * p.y / R2; du[2] = 0;
+    double theta = std::atan2(p.y, p.x);
+    if (theta < 0) theta += 2 * kPi;
+    v = s_.n2 * theta / (2 * kPi);
+    // Near the axis the sectors meet: the angular gradient is faded out within the inner
+    // half-ring, where 1/rho would otherwise amplify it.
+    const double rho_fade2 = 0.25 * R2 / s_.n1;
+    const double fade = rho2 < rho_fade2 ? rho2 / rho_fade2 : 1.0;
+    const double inv = rho2 > 0 ? fade * s_.n2 / (2 * kPi * rho2) : 0;
+    dv[0] = -p.y * inv; dv[1] = p.x * inv; dv[2] = 0;
+  } else {
+    const double Lx = domain_.x1 - domain_.x0, Ly = domain_.y1 - domain_.y0;
+    u = s_.n1 * (p.x - domain_.x0) / Lx;
+    v = s_.n2 * (p.y - domain_.y0) / Ly;
+    du[0] = s_.n1 / Lx; du[1] = 0; du[2] = 0;
+    dv[0] = 0; dv[1] = s_.n2 / Ly; dv[2] = 0;
+  }
+  const Axis a = axis_weights(u, s_.n1, false), b = axis_weights(v, s_.n2, domain_.cylinder), c = axis_weights(w, s_.n3, false);
+  Weights out;
+  int m = 0;
+  for (int kk = 0; kk < 2; ++kk)
+    for (int jj = 0; jj < 2; ++jj)
+      for (int ii = 0; ii < 2; ++ii, ++m) {
+        out.cell[m] = index(a.i[ii], b.i[jj], c.i[kk]);
+        out.w[m] = a.w[ii] * b.w[jj] * c.w[kk];
+        const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk], gw = a.w[ii] * b.w[jj] * c.dw[kk];
+        for (int d = 0; d < 3; ++d) out.grad[m][d] = gu * du[d] + gv * dv[d] + gw * dwz[d];
+      }
+  return out;
+}
+
+void PoreFluid::spread_solid(const Grains& g) {
+  std::fill(solid_volume_.begin(), solid_volume_.end(), 0.0);
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    const double r = g.radius[k];
+    const double vol = 4.0 / 3.0 * kPi * r * r * r;
+    const Weights wt = weights(g.position[k]);
+    for (int m = 0; m < 8; ++m) solid_volume_[wt.cell[m]] += vol * wt.w[m];
+  }
+  const double vc = domain_.volume() / static_cast<double>(cells());
+  for (std::size_t c = 0; c < cells(); ++c) {
+    porosity_[c] = clamp_porosity(1.0 - solid_volume_[c] / vc);
+    void_volume_[c] = porosity_[c] * vc;
+  }
+}
+
+double PoreFluid::permeability(double n) const {
+  if (s_.permeability_m2 > 0) return s_.permeability_m2;
+  const double d = s_.grain_diameter_m;
+  return s_.kozeny_carman_factor * d * d * n * n * n / (180.0 * (1 - n) * (1 - n));
+}
+
+void PoreFluid::assemble_transmissibility() {
+  const double mu = s_.viscosity_pa_s;
+  const double H = domain_.z1 - domain_.z0, dz = H / s_.n3;
+  std::fill(boundary_t_.begin(), boundary_t_.end(), 0.0);
+  if (domain_.cylinder) {
+    const double R = domain_.radius, dth = 2 * kPi / s_.n2;
+    const auto r_edge = [&](int i) { return R * std::sqrt(static_cast<double>(i) / s_.n1); };
+    const auto r_centre = [&](int i) { return R * std::sqrt((i + 0.5) / s_.n1); };
+    for (std::size_t f = 0; f < face_a_.size(); ++f) {
+      const std::uint32_t a = face_a_[f], b = face_b_[f];
+      const int i = static_cast<int>(a % s_.n1);
+      double area, len;
+      if (face_dir_[f] == 0) {
+        area = r_edge(i + 1) * dth * dz;
+        len = r_centre(i + 1) - r_centre(i);
+      } else if (face_dir_[f] == 1) {
+        area = (r_edge(i + 1) - r_edge(i)) * dz;
+        len = r_centre(i) * dth;
+      } else {
+        area = kPi * R * R / (s_.n1 * s_.n2);
+        len = dz;
+      }
+      face_t_[f] = harmonic(permeability(porosity_[a]), permeability(porosity_[b])) * area / (mu * len);
+    }
+    for (int k = 0; k < s_.n3; ++k)
+      for (int j = 0; j < s_.n2; ++j)
+        for (int i = 0; i < s_.n1; ++i) {
+          const std::uint32_t c = index(i, j, k);
+          const double kc = permeability(porosity_[c]);
+          const double axial_area = kPi * R * R / (s_.n1 * s_.n2);
+          if ((k == 0 && s_.drained_bottom) ) boundary_t_[c] += kc * axial_area / (mu * 0.5 * dz);
+          if ((k == s_.n3 - 1 && s_.drained_top)) boundary_t_[c] += kc * axial_area / (mu * 0.5 * dz);
+          if (i == s_.n1 - 1 && s_.drained_lateral) boundary_t_[c] += kc * R * dth * dz / (mu * (R - r_centre(i)));
+        }
+  } else {
+    const double dx = (domain_.x1 - domain_.x0) / s_.n1, dy = (domain_.y1 - domain_.y0) / s_.n2;
+    const double area[3] = {dy * dz, dx * dz, dx * dy}, len[3] = {dx, dy, dz};
+    for (std::size_t f = 0; f < face_a_.size(); ++f) {
+      const int d = face_dir_[f];
+      face_t_[f] = harmonic(permeability(porosity_[face_a_[f]]), permeability(porosity_[face_b_[f]])) * area[d] / (mu * len[d]);
+    }
+    for (int k = 0; k < s_.n3; ++k)
+      for (int j = 0; j < s_.n2; ++j)
+        for (int i = 0; i < s_.n1; ++i) {
+          const std::uint32_t c = index(i, j, k);
+          const double kc = permeability(porosity_[c]) / mu;
+          if (k == 0 && s_.drained_bottom) boundary_t_[c] += kc * area[2] / (0.5 * dz);
+          if (k == s_.n3 - 1 && s_.drained_top) boundary_t_[c] += kc * area[2] / (0.5 * dz);
+          if (s_.drained_lateral) {
+            if (i == 0 || i == s_.n1 - 1) boundary_t_[c] += kc * area[0] / (0.5 * dx) * ((i == 0) + (i == s_.n1 - 1));
+            if (j == 0 || j == s_.n2 - 1) boundary_t_[c] += kc * area[1] / (0.5 * dy) * ((j == 0) + (j == s_.n2 - 1));
+          }
+        }
+  }
+}
+
+void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double dt) {
+  const std::vector<double> old_void = void_volume_, old_p = pressure_;
+  domain_ = domain;
+  spread_solid(grains);
+  assemble_transmissibility();
+  const double kf = s_.bulk_modulus_pa;
+  const std::size_t n = cells();
+  if (s_.implicit) {
+    // Backward Euler on the fluid mass V_v (1 + P/K_f): exactly conservative, stable for any dt.
+    std::vector<Eigen::Triplet<double>> t;
+    t.reserve(n + 4 * face_a_.size());
+    for (std::size_t c = 0; c < n; ++c) t.emplace_back(c, c, void_volume_[c] / kf + dt * boundary_t_[c]);
+    for (std::size_t f = 0; f < face_a_.size(); ++f) {
+      const double x = dt * face_t_[f];
+      t.emplace_back(face_a_[f], face_a_[f], x);
+      t.emplace_back(face_b_[f], face_b_[f], x);
+      t.emplace_back(face_a_[f], face_b_[f], -x);
+      t.emplace_back(face_b_[f], face_a_[f], -x);
+    }
+    matrix_.resize(static_cast<Eigen::Index>(n), static_cast<Eigen::Index>(n));
+    matrix_.setFromTriplets(t.begin(), t.end());
+    if (!pattern_ready_) {
+      solver_.analyzePattern(matrix_);  // the topology never changes: order once
+      pattern_ready_ = true;
+    }
+    solver_.factorize(matrix_);
+    if (solver_.info() != Eigen::Success)
+      throw std::runtime_error("pore fluid: the pressure system could not be factorised (a cell lost its void volume?)");
+    Eigen::VectorXd rhs(static_cast<Eigen::Index>(n));
+    for (std::size_t c = 0; c < n; ++c) rhs[c] = old_void[c] * (1 + old_p[c] / kf) - void_volume_[c];
+    const Eigen::VectorXd p = solver_.solve(rhs);
+    for (std::size_t c = 0; c < n; ++c) pressure_[c] = p[c];
+    last_substeps_ = 1;
+  } else {
+    // Explicit: sub-steps within dt <= V_v / (K_f sum T), the void change spread evenly.
+    double limit = 1e300;
+    std::vector<double> tsum(boundary_t_);
+    for (std::size_t f = 0; f < face_a_.size(); ++f) {
+      tsum[face_a_[f]] += face_t_[f];
+      tsum[face_b_[f]] += face_t_[f];
+    }
+    for (std::size_t c = 0; c < n; ++c)
+      if (tsum[c] > 0) limit = std::min(limit, void_volume_[c] / (kf * tsum[c]));
+    const int m = static_cast<int>(std::ceil(dt / (0.9 * limit)));
+    if (m > kMaxExplicitSubsteps)
+      throw std::runtime_error("pore fluid: the explicit update needs " + std::to_string(m) +
+                               " sub-steps per DEM step (stability limit " + std::to_string(limit) +
+                               " s); use the implicit solver, or a smaller K_f or permeability");
+    const int steps = std::max(1, m);
+    const double h = dt / steps;
+    std::vector<double> mass(n), flux(n);
+    for (std::size_t c = 0; c < n; ++c) mass[c] = old_void[c] * (1 + old_p[c] / kf);
+    for (int s = 0; s < steps; ++s) {
+      const double frac = static_cast<double>(s + 1) / steps;
+      std::fill(flux.begin(), flux.end(), 0.0);
+      for (std::size_t f = 0; f < face_a_.size(); ++f) {
+        const double q = face_t_[f] * (pressure_[face_b_[f]] - pressure_[face_a_[f]]);
+        flux[face_a_[f]] += q;
+        flux[face_b_[f]] -= q;
+      }
+      for (std::size_t c = 0; c < n; ++c) {
+        mass[c] += h * (flux[c] - boundary_t_[c] * pressure_[c]);
+        drained_volume_ += h * boundary_t_[c] * pressure_[c];
+        const double vv = old_void[c] + frac * (void_volume_[c] - old_void[c]);
+        pressure_[c] = kf * (mass[c] / vv - 1);
+      }
+    }
+    last_substeps_ = steps;
+  }
+  if (s_.implicit)
+    for (std::size_t c = 0; c < n; ++c) drained_volume_ += dt * boundary_t_[c] * pressure_[c];
+  // Forces: F_i = -V_i / (1 - n) grad P, grad P from the same weights as the spreading.
+  grain_force_.resize(grains.size());
+  for (std::size_t k = 0; k < grains.size(); ++k) {
+    const Weights wt = weights(grains.position[k]);
+    Vec3 grad{};
+    double nloc = 0;
+    for (int m = 0; m < 8; ++m) {
+      const double p = pressure_[wt.cell[m]];
+      grad += Vec3{wt.grad[m][0], wt.grad[m][1], wt.grad[m][2]} * p;
+      nloc += wt.w[m] * porosity_[wt.cell[m]];
+    }
+    const double r = grains.radius[k];
+    const double vol = 4.0 / 3.0 * kPi * r * r * r;
+    grain_force_[k] = grad * (-vol / (1 - nloc));
+  }
+}
+
+double PoreFluid::add_forces(Grains& g) const {
+  double power = 0;
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    g.force[k] += grain_force_[k];
+    power += dot(grain_force_[k], g.velocity[k]);
+  }
+  return power;
+}
+
+double PoreFluid::mean_pressure() const {
+  double s = 0, v = 0;
+  for (std::size_t c = 0; c < cells(); ++c) {
+    s += pressure_[c] * void_volume_[c];
+    v += void_volume_[c];
+  }
+  return v > 0 ? s / v : 0;
+}
+
+double PoreFluid::pressure_at(const Vec3& p) const {
+  const Weights wt = weights(p);
+  double s = 0;
+  for (int m = 0; m < 8; ++m) s += wt.w[m] * pressure_[wt.cell[m]];
+  return s;
+}
+
+double PoreFluid::centre_pressure() const {
+  const Vec3 c = domain_.cylinder ? Vec3{0, 0, 0.5 * (domain_.z0 + domain_.z1)}
+                                  : Vec3{0.5 * (domain_.x0 + domain_.x1), 0.5 * (domain_.y0 + domain_.y1), 0.5 * (domain_.z0 + domain_.z1)};
+  if (!domain_.cylinder) return pressure_at(c);
+  // On the axis: the mean over the inner ring's sectors at mid-height.
+  double s = 0;
+  const int k = s_.n3 / 2;
+  for (int j = 0; j < s_.n2; ++j) s += pressure_[index(0, j, k)];
+  return s_.n3 % 2 == 1 ? s / s_.n2 : 0.5 * (s / s_.n2 + [&] {
+    double t = 0;
+    for (int j = 0; j < s_.n2; ++j) t += pressure_[index(0, j, k - 1)];
+    return t / s_.n2;
+  }());
+}
+
+double PoreFluid::max_pressure() const { return *std::max_element(pressure_.begin(), pressure_.end()); }
+
+double PoreFluid::bottom_pressure() const {
+  if (s_.drained_bottom) return 0;
+  double s = 0;
+  for (int j = 0; j < s_.n2; ++j)
+    for (int i = 0; i < s_.n1; ++i) s += pressure_[index(i, j, 0)];
+  return s / (s_.n1 * s_.n2);
+}
+
+double PoreFluid::top_pressure() const {
+  if (s_.drained_top) return 0;
+  double s = 0;
+  for (int j = 0; j < s_.n2; ++j)
+    for (int i = 0; i < s_.n1; ++i) s += pressure_[index(i, j, s_.n3 - 1)];
+  return s / (s_.n1 * s_.n2);
+}
+
+double PoreFluid::lateral_pressure() const {
+  if (s_.drained_lateral) return 0;
+  double s = 0;
+  int count = 0;
+  for (int k = 0; k < s_.n3; ++k)
+    for (int j = 0; j < s_.n2; ++j)
+      for (int i = 0; i < s_.n1; ++i) {
+        const bool outer = domain_.cylinder ? i == s_.n1 - 1 : (i == 0 || i == s_.n1 - 1 || j == 0 || j == s_.n2 - 1);
+        if (!outer) continue;
+        s += pressure_[index(i, j, k)];
+        ++count;
+      }
+  return count ? s / count : 0;
+}
+
+std::vector<double> PoreFluid::grain_pressures(const Grains& g) const {
+  std::vector<double> p(g.size());
+  for (std::size_t k = 0; k < g.size(); ++k) p[k] = pressure_at(g.position[k]);
+  return p;
+}
+
+double PoreFluid::fluid_mass() const {
+  double m = 0;
+  for (std::size_t c = 0; c < cells(); ++c) m += void_volume_[c] * (1 + pressure_[c] / s_.bulk_modulus_pa);
+  return m;
+}
+
+double PoreFluid::mass_error() const {
+  return initial_mass_ > 0 ? std::abs(fluid_mass() + drained_volume_ - initial_mass_) / initial_mass_ : 0;
+}
+
+double PoreFluid::grain_stiffness_estimate(double vi) const {
+  const std::size_t n = cells();
+  const double vc = domain_.volume() / static_cast<double>(n);
+  double h = std::cbrt(vc);
+  if (domain_.cylinder) h = std::min(h, domain_.radius * (1 - std::sqrt((s_.n1 - 0.5) / s_.n1)) * 2);
+  double vv_min = 1e300, n_min = 1;
+  for (std::size_t c = 0; c < n; ++c) {
+    vv_min = std::min(vv_min, void_volume_[c]);
+    n_min = std::min(n_min, porosity_[c]);
+  }
+  // A grain moving by x changes its cells' void by ~ V_i x / h; the pressure answers with
+  // K_f / V_v times that, and pushes back with V_i / (1 - n) / h per unit pressure.
+  return 2.0 * s_.bulk_modulus_pa * vi * vi / ((1 - n_min) * vv_min * h * h);
+}
+
+double PoreFluid::sealed_volume_stiffness() const {
+  double vv = 0;
+  for (double v : void_volume_) vv += v;
+  return s_.bulk_modulus_pa / vv;
+}
+
+void PoreFluid::set_pressure(double p) {
+  std::fill(pressure_.begin(), pressure_.end(), p);
+  initial_mass_ = fluid_mass();
+  drained_volume_ = 0;
+}
+
+}  // namespace vgl::engine
