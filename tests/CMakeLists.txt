@@ -27,3 +27,9 @@ target_link_libraries(test_request PRIVATE vgl_engine vgl_warnings Catch2::Catch
 target_compile_definitions(test_request PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_request vgl)
 add_test(NAME request COMMAND test_request)
+
+# Pore fluid: diffusion, Skempton's B, coupled undrained against constant volume.
+add_executable(test_fluid test_fluid.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_fluid PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
+add_test(NAME fluid COMMAND test_fluid)
+set_tests_properties(fluid PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")

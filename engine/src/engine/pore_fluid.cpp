@@ -239,12 +239,12 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
     }
     for (std::size_t c = 0; c < n; ++c)
       if (tsum[c] > 0) limit = std::min(limit, void_volume_[c] / (kf * tsum[c]));
-    const int m = static_cast<int>(std::ceil(dt / (0.9 * limit)));
+    const double m = std::ceil(dt / (0.9 * limit));
     if (m > kMaxExplicitSubsteps)
-      throw std::runtime_error("pore fluid: the explicit update needs " + std::to_string(m) +
+      throw std::runtime_error("pore fluid: the explicit update needs " + std::to_string(static_cast<long long>(std::min(m, 9e18))) +
                                " sub-steps per DEM step (stability limit " + std::to_string(limit) +
                                " s); use the implicit solver, or a smaller K_f or permeability");
-    const int steps = std::max(1, m);
+    const int steps = std::max(1, static_cast<int>(m));
     const double h = dt / steps;
     std::vector<double> mass(n), flux(n);
     for (std::size_t c = 0; c < n; ++c) mass[c] = old_void[c] * (1 + old_p[c] / kf);

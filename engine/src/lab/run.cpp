@@ -6,8 +6,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <memory>
 #include <numbers>
 #include <sstream>
@@ -188,7 +186,6 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
     for (std::size_t w = 0; w < cell.scene.walls.size(); ++w)
       worst = std::max(worst, std::abs(cell.total_stress_pa(w) - target));
     converged = worst < tolerance_pa && cell.scene.unbalanced_force_ratio() < unbalanced_max ? converged + 1 : 0;
-    if (std::getenv("VGL_DEBUG") && k % 2000 == 0) std::fprintf(stderr, "%s k=%llu worst=%g unb=%g u=%g\n", what.c_str(), (unsigned long long)k, worst, cell.scene.unbalanced_force_ratio(), fluid ? fluid->mean_pressure() : 0.0);
     if (converged >= 3) {
       cell.stop_walls();
       return;

@@ -1,0 +1,240 @@
+// The pore fluid against known answers (docs/model.md section 6).
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "vgl/engine/pore_fluid.hpp"
+#include "vgl/lab/run.hpp"
+#include "vgl/lab/triaxial_cell.hpp"
+
+using namespace vgl::lab;
+using vgl::engine::FluidDomain;
+using vgl::engine::PoreFluid;
+using vgl::engine::PoreFluidSettings;
+using vgl::engine::Vec3;
+
+namespace {
+
+struct CollectingSink : TestSink {
+  std::vector<TriaxialRecord> records;
+  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
+  void on_progress(const Progress&) override {}
+  void on_snapshot(const Snapshot&) override {}
+};
+
+TestRequest small_test(double porosity, double preparation_friction, Drainage drainage, double kf = 2.2e9) {
+  TestRequest r;
+  r.specimen.shape = SpecimenShape::cuboid;
+  r.specimen.particles = 600;
+  r.specimen.porosity = porosity;
+  r.specimen.preparation_friction = preparation_friction;
+  r.test.drainage = drainage;
+  r.test.confining_pressure_pa = 100e3;
+  r.test.loading.axial_strain_rate_per_s = 1.0;
+  r.test.loading.max_axial_strain = 0.10;
+  r.output.record_every_axial_strain = 0.0025;
+  r.output.snapshot_axial_strains = {};
+  if (drainage != Drainage::constant_volume) {
+    r.fluid = FluidSpec{};
+    r.fluid->bulk_modulus_pa = kf;
+  }
+  return r;
+}
+
+// Terzaghi's one-way drainage over a path H: excess pressure and degree of consolidation.
+double terzaghi_pressure(double z_from_drain, double H, double tv) {
+  double u = 0;
+  for (int m = 0; m < 200; ++m) {
+    const double M = std::numbers::pi * (2 * m + 1) / 2;
+    u += 2 / M * std::sin(M * z_from_drain / H) * std::exp(-M * M * tv);
+  }
+  return u;
+}
+double terzaghi_degree(double tv) {
+  double s = 0;
+  for (int m = 0; m < 200; ++m) {
+    const double M = std::numbers::pi * (2 * m + 1) / 2;
+    s += 2 / (M * M) * std::exp(-M * M * tv);
+  }
+  return 1 - s;
+}
+
+// A curve's value at a strain, averaged over +-0.5% axial strain: DEM curves of a few hundred
+// grains carry stick-slip noise at the record scale that no two runs share.
+double value_at(const std::vector<TriaxialRecord>& rec, double eps, double TriaxialRecord::*field) {
+  double s = 0;
+  int n = 0;
+  for (const auto& r : rec)
+    if (std::abs(r.axial_strain - eps) <= 0.005 + 1e-12) {
+      s += r.*field;
+      ++n;
+    }
+  if (n > 0) return s / n;
+  for (std::size_t k = 1; k < rec.size(); ++k)
+    if (rec[k].axial_strain >= eps) {
+      const double f = (eps - rec[k - 1].axial_strain) / (rec[k].axial_strain - rec[k - 1].axial_strain);
+      return rec[k - 1].*field + f * (rec[k].*field - rec[k - 1].*field);
+    }
+  return rec.back().*field;
+}
+
+}  // namespace
+
+TEST_CASE("with the grains held fixed, pressure diffuses as the 1D analytical solution", "[fluid]") {
+  // A column of 1 x 1 x 20 cells, 8 grains a cell on a cubic lattice: porosity 1 - 8 V_grain / V_cell.
+  const int nz = 20;
+  const double h = 0.01, r = 0.002;
+  vgl::engine::Grains g;
+  for (int k = 0; k < 2 * nz; ++k)
+    for (int j = 0; j < 2; ++j)
+      for (int i = 0; i < 2; ++i) g.add({(i + 0.5) * h / 2, (j + 0.5) * h / 2, (k + 0.5) * h / 2}, r, 2650);
+  const double n = 1 - 8 * (4.0 / 3.0 * std::numbers::pi * r * r * r) / (h * h * h);
+  FluidDomain d;
+  d.x0 = 0; d.x1 = h; d.y0 = 0; d.y1 = h; d.z0 = 0; d.z1 = nz * h;
+  PoreFluidSettings s;
+  s.bulk_modulus_pa = 2.2e9;
+  s.viscosity_pa_s = 1e-3;
+  s.permeability_m2 = 1e-12;
+  s.n1 = 1; s.n2 = 1; s.n3 = nz;
+  s.drained_top = true;  // sealed bottom and sides
+  PoreFluid fluid(s, d, g);
+  REQUIRE(fluid.porosity()[3] == Approx(n).epsilon(1e-9));
+  const double p0 = 1e5;
+  fluid.set_pressure(p0);
+  const double H = nz * h;
+  const double cv = s.permeability_m2 * s.bulk_modulus_pa / (s.viscosity_pa_s * n);
+  const double tc = H * H / cv;
+  const int steps = 4000;
+  const double dt = tc / steps;
+  double worst = 0;
+  for (int step = 1; step <= steps / 2; ++step) {
+    fluid.update(g, d, dt);
+    const double tv = step * dt / tc;
+    if (step % 200 != 0) continue;
+    for (int k = 0; k < nz; ++k) {
+      const double z_from_drain = H - (k + 0.5) * h;
+      const double exact = p0 * terzaghi_pressure(z_from_drain, H, tv);
+      worst = std::max(worst, std::abs(fluid.pressure()[static_cast<std::size_t>(k)] - exact) / p0);
+    }
+  }
+  INFO("worst |P - P_exact| / P0 = " << worst);
+  CHECK(worst < 0.02);
+  // What left through the drained top is what the pressure lost: mass balance.
+  CHECK(fluid.mass_error() < 1e-9);
+}
+
+TEST_CASE("the explicit update matches the implicit one and refuses steps beyond its limit", "[fluid]") {
+  vgl::engine::Grains g;
+  for (int k = 0; k < 40; ++k) g.add({0.005, 0.005, (k + 0.5) * 0.005}, 0.002, 2650);
+  FluidDomain d;
+  d.x0 = 0; d.x1 = 0.01; d.y0 = 0; d.y1 = 0.01; d.z0 = 0; d.z1 = 0.2;
+  PoreFluidSettings s;
+  s.bulk_modulus_pa = 1e7;
+  s.permeability_m2 = 1e-12;
+  s.n1 = 1; s.n2 = 1; s.n3 = 10;
+  s.drained_top = true;
+  PoreFluid implicit_fluid(s, d, g);
+  s.implicit = false;
+  PoreFluid explicit_fluid(s, d, g);
+  implicit_fluid.set_pressure(1e5);
+  explicit_fluid.set_pressure(1e5);
+  for (int k = 0; k < 200; ++k) {
+    implicit_fluid.update(g, d, 1e-3);
+    explicit_fluid.update(g, d, 1e-3);
+  }
+  CHECK(explicit_fluid.last_substeps() >= 1);
+  for (std::size_t c = 0; c < implicit_fluid.cells(); ++c)
+    CHECK(explicit_fluid.pressure()[c] == Approx(implicit_fluid.pressure()[c]).margin(0.01 * 1e5));
+  s.bulk_modulus_pa = 2.2e12;  // far beyond: the explicit step would need too many sub-steps
+  s.permeability_m2 = 1e-6;
+  PoreFluid stiff(s, d, g);
+  CHECK_THROWS_WITH(stiff.update(g, d, 1e-3), Catch::Contains("implicit"));
+}
+
+TEST_CASE("Skempton's B from an undrained increment matches 1/(1 + n K_skel/K_f)", "[fluid][skempton]") {
+  for (double kf : {3e6, 3e7}) {
+    auto req = small_test(0.37, 0.0, Drainage::undrained, kf);
+    req.test.b_check = BCheckSpec{10e3};
+    req.test.loading.max_axial_strain = 0.002;
+    CollectingSink sink;
+    const auto res = run_triaxial(req, sink, 1);
+    const double b = res.summary["skempton_b"].get<double>();
+    const double k_skel = res.summary["fluid"]["skeleton_bulk_modulus_pa"].get<double>();
+    const double n = res.summary["porosity_after_consolidation"].get<double>();
+    const double expected = 1 / (1 + n * k_skel / kf);
+    INFO("K_f " << kf << ": B " << b << ", expected " << expected << " (K_skel " << k_skel << ", n " << n << ")");
+    CHECK(std::abs(b - expected) / expected < 0.05);
+  }
+}
+
+TEST_CASE("coupled undrained and constant volume give the same q and u (the paper's main claim)", "[fluid][undrained]") {
+  // A medium-dense specimen: contraction, phase transformation, then dilation (u falls below 0).
+  // (A liquefying loose specimen of 600 grains is chaotic: a 10% change of the time step alone
+  // moves its q curve by more than the 10% this test allows.)
+  // The cylindrical cell: one lateral wall, so both methods move the same single degree of freedom
+  // (in a cuboid, four independent lateral servos and a uniform volume hold are different boundaries).
+  CollectingSink coupled, cv;
+  auto undrained = small_test(0.40, 0.2, Drainage::undrained), constant_volume = small_test(0.40, 0.2, Drainage::constant_volume);
+  undrained.specimen.shape = constant_volume.specimen.shape = SpecimenShape::cylinder;
+  const auto rc = run_triaxial(undrained, coupled, 1);
+  run_triaxial(constant_volume, cv, 1);
+  REQUIRE(coupled.records.size() > 20);
+  // Relative L2 distance of the curves over 0-10% axial strain (the DEM's stick-slip noise
+  // makes a pointwise bound meaningless for a liquefying specimen).
+  double q_diff = 0, q_norm = 0, u_diff = 0, u_norm = 0, mass_err = 0;
+  for (double eps = 0.005; eps <= 0.095 + 1e-9; eps += 0.0025) {
+    const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa), qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
+    const double uc = value_at(coupled.records, eps, &TriaxialRecord::pore_pressure_pa);
+    const double uv = value_at(cv.records, eps, &TriaxialRecord::pore_pressure_pa);
+    q_diff += (qc - qv) * (qc - qv);
+    q_norm += qv * qv;
+    u_diff += (uc - uv) * (uc - uv);
+    u_norm += uv * uv;
+  }
+  const double q_err = std::sqrt(q_diff / q_norm), u_err = std::sqrt(u_diff / u_norm);
+  for (const auto& r : coupled.records) mass_err = std::max(mass_err, r.fluid_mass_error);
+  const double k_skel_bound = 2.2e9 / 0.40 / 50;  // K_f / n > 50 K_skel holds for K_skel below this
+  INFO("relative L2 error of q " << q_err << ", of u " << u_err);
+  CHECK(q_err < 0.10);
+  CHECK(u_err < 0.10);
+  // Fluid mass in the sealed specimen is conserved over the whole test.
+  CHECK(mass_err < 1e-6);
+  CHECK(rc.summary["fluid"]["sealed"].get<bool>());
+  CHECK(k_skel_bound > 1e7);
+  // Total sigma_3 held at the cell pressure while u rises.
+  CHECK(coupled.records.back().sigma3_pa == Approx(100e3).epsilon(0.05));
+}
+
+TEST_CASE("the paper's findings: a loose specimen is weaker undrained than drained", "[fluid][undrained]") {
+  CollectingSink undrained, drained;
+  auto ru = small_test(0.46, 0.5, Drainage::undrained);
+  ru.test.loading.max_axial_strain = 0.06;
+  auto rd = small_test(0.46, 0.5, Drainage::drained);
+  rd.fluid.reset();  // a drained test run dry
+  rd.test.loading.max_axial_strain = 0.06;
+  run_triaxial(ru, undrained, 1);
+  run_triaxial(rd, drained, 1);
+  double qu = 0, qd = 0;
+  for (const auto& r : undrained.records) qu = std::max(qu, r.q_pa);
+  for (const auto& r : drained.records) qd = std::max(qd, r.q_pa);
+  INFO("peak q undrained " << qu << ", drained " << qd);
+  CHECK(qu < 0.7 * qd);
+  // Loss of strength from loss of effective stress: p' fell while u rose.
+  CHECK(undrained.records.back().p_eff_pa < 0.8 * undrained.records.front().p_eff_pa);
+}
+
+TEST_CASE("a drained test with a pore fluid stays drained where the permeability is high", "[fluid][drained]") {
+  CollectingSink sink;
+  auto req = small_test(0.40, 0.2, Drainage::drained);
+  req.test.loading.max_axial_strain = 0.02;
+  run_triaxial(req, sink, 1);
+  double umax = 0;
+  for (const auto& r : sink.records) umax = std::max(umax, std::abs(r.pore_pressure_pa));
+  INFO("max |u| " << umax << " Pa");
+  CHECK(umax < 0.01 * 100e3);
+  double mass_err = 0;
+  for (const auto& r : sink.records) mass_err = std::max(mass_err, r.fluid_mass_error);
+  CHECK(mass_err < 1e-6);  // including what left through the platens
+}
