@@ -238,3 +238,110 @@ TEST_CASE("a drained test with a pore fluid stays drained where the permeability
   for (const auto& r : sink.records) mass_err = std::max(mass_err, r.fluid_mass_error);
   CHECK(mass_err < 1e-6);  // including what left through the platens
 }
+
+TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom, rigid sides, a load step", "[fluid][terzaghi]") {
+  auto req = small_test(0.38, 0.1, Drainage::drained);
+  TriaxialCell cell(req);
+  cell.prepare([](double) {}, [] { return false; });
+  auto& scene = cell.scene;
+  const double sigma0 = 100e3, dsigma = 20e3;
+  // Isotropic consolidation to sigma0, then every wall but the top platen stays put.
+  const auto settle = [&](auto&& control, auto&& done, int max_steps) {
+    for (int k = 0; k < max_steps; ++k) {
+      control();
+      scene.step();
+      if (k % 100 == 0 && k > 0 && done()) return true;
+    }
+    return false;
+  };
+  REQUIRE(settle([&] { cell.servo_isotropic(sigma0, 0.1); },
+                 [&] {
+                   for (std::size_t w = 0; w < scene.walls.size(); ++w)
+                     if (std::abs(cell.total_stress_pa(w) - sigma0) > 0.005 * sigma0) return false;
+                   return scene.unbalanced_force_ratio() < 1e-3;
+                 },
+                 400000));
+  cell.stop_walls();
+  const auto load_top = [&](double target) {
+    cell.stop_walls();
+    cell.servo_axial(target, 0.1);
+    scene.walls[cell.bottom()].velocity = 0;
+  };
+  // The drained constrained modulus M of the same specimen, from the same load step without fluid.
+  TriaxialCell drained = cell;
+  const double h0 = cell.height_m();
+  {
+    auto& ds = drained.scene;
+    const auto load = [&] {
+      drained.stop_walls();
+      drained.servo_axial(sigma0 + dsigma, 0.1);
+      ds.walls[drained.bottom()].velocity = 0;
+    };
+    int k = 0;
+    for (; k < 400000; ++k) {
+      load();
+      ds.step();
+      if (k > 0 && k % 100 == 0 && std::abs(drained.total_stress_pa(drained.top()) - sigma0 - dsigma) < 0.02 * dsigma &&
+          ds.unbalanced_force_ratio() < 1e-3)
+        break;
+    }
+    REQUIRE(k < 400000);
+  }
+  const double strain_final = (h0 - drained.height_m()) / h0;
+  REQUIRE(strain_final > 0);
+  const double M = dsigma / strain_final;
+  const double n = cell.porosity();
+  // Permeability chosen so that t90 is about 0.05 s of simulated time.
+  const double kf = 2.2e9, mu = 1e-3, H = h0;
+  const double cv_target = 0.848 * H * H / 0.05;
+  const double k = cv_target * mu * (1 / M + n / kf);
+  const double cv = k / (mu * (1 / M + n / kf));
+  PoreFluidSettings fs;
+  fs.bulk_modulus_pa = kf;
+  fs.viscosity_pa_s = mu;
+  fs.permeability_m2 = k;
+  fs.n1 = 1; fs.n2 = 1; fs.n3 = 8;
+  fs.drained_top = true;
+  PoreFluid fluid(fs, cell.fluid_domain(), scene.grains);
+  cell.pore_pressure = [&](std::size_t w) {
+    if (w == cell.bottom()) return fluid.bottom_pressure();
+    if (w == cell.top()) return fluid.top_pressure();
+    return fluid.lateral_pressure();
+  };
+  cell.fluid_volume_stiffness = fluid.sealed_volume_stiffness();
+  scene.extra_forces = [&](vgl::engine::Scene& s) { return fluid.add_forces(s.grains); };
+  scene.reset_energy_reference();
+  const double t0 = scene.time, t90 = 0.848 * H * H / cv, t50 = 0.197 * H * H / cv;
+  std::vector<std::pair<double, double>> settlement;  // (t, s)
+  for (int step = 0; step < 2000000 && scene.time - t0 < 2 * t90; ++step) {
+    fluid.update(scene.grains, cell.fluid_domain(), scene.dt);
+    load_top(sigma0 + dsigma);
+    scene.step();
+    if (step % 100 == 0) settlement.emplace_back(scene.time - t0, h0 - cell.height_m());
+  }
+  // Degree of consolidation U = s(t) / s_final, s_final from the end of the run (where Terzaghi's
+  // U is 0.998); c_v from M of the drained copy.
+  const double t_end = settlement.back().first;
+  const double s_final = settlement.back().second / terzaghi_degree(cv * t_end / (H * H));
+  double t50_sim = -1, t90_sim = -1, worst = 0;
+  for (auto [t, sv] : settlement) {
+    const double U = sv / s_final;
+    if (t50_sim < 0 && U >= 0.5) t50_sim = t;
+    if (t90_sim < 0 && U >= 0.9) t90_sim = t;
+    if (t > 0.2 * t50) worst = std::max(worst, std::abs(U - terzaghi_degree(cv * t / (H * H))));
+  }
+  // M realised by this consolidation once drained; the drained copy's M must agree within 10%
+  // (the skeleton's response depends a little on the loading path). c_v for the timing uses it.
+  const double m_from_settlement = dsigma * h0 / s_final;
+  const double cv_final = k / (mu * (1 / m_from_settlement + n / kf));
+  const double t50_final = 0.197 * H * H / cv_final, t90_final = 0.848 * H * H / cv_final;
+  INFO("M " << M << " Pa (from the final settlement " << m_from_settlement << " Pa), c_v " << cv << " m2/s; t50 " << t50_sim << " s (Terzaghi " << t50 << "), t90 " << t90_sim
+            << " s (Terzaghi " << t90 << "); with M from the settlement: t50 " << t50_final << ", t90 " << t90_final);
+  REQUIRE(t50_sim > 0);
+  REQUIRE(t90_sim > 0);
+  CHECK(std::abs(t50_sim - t50_final) / t50_final < 0.10);
+  CHECK(std::abs(t90_sim - t90_final) / t90_final < 0.10);
+  // The whole curve follows Terzaghi's degree of consolidation, and the final settlement M.
+  CHECK(worst < 0.1);
+  CHECK(std::abs(m_from_settlement - M) / M < 0.10);
+}

@@ -377,7 +377,6 @@ void Run::shear() {
 }
 
 void Run::shear_monotonic() {
-  auto& scene = cell_.scene;
   const auto& L = req_.test.loading;
   const auto& out = req_.output;
   const double closing = L.axial_strain_rate_per_s * h0_;

@@ -128,12 +128,20 @@ double TriaxialCell::lateral_stress_pa() const {
 
 // PFC-style servo: closes a fraction of the force error per step, G = alpha A / (k dt). With a
 // sealed pore fluid, k includes the fluid's answer to the volume swept by all moving walls.
-double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_area, double max_speed) const {
+double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_area, double max_speed) {
   constexpr double kRelaxation = 0.3;
+  // With a pore fluid the wall must keep moving while the fluid drains: the proportional servo
+  // alone would lag by the whole load, so an integral term learns the drainage rate.
+  constexpr double kIntegral = 0.02;
   const double area = wall_area_m2(w);
   const double k = scene.walls[w].stiffness_sum + fluid_volume_stiffness * area * moving_area;
   const double error_pa = total_stress_pa(w) - target_pa;  // > 0: too much stress, open up
   double speed = k > 0 ? kRelaxation * error_pa * area / (k * scene.dt) : (error_pa > 0 ? max_speed : -max_speed);
+  if (fluid_volume_stiffness > 0) {
+    if (integral_.size() != scene.walls.size()) integral_.assign(scene.walls.size(), 0.0);
+    integral_[w] = std::clamp(integral_[w] + kIntegral * speed, -max_speed, max_speed);
+    speed += integral_[w];
+  }
   return std::clamp(speed, -max_speed, max_speed);
 }
 

@@ -60,7 +60,8 @@ class TriaxialCell {
   double prepare(const std::function<void(double)>& progress, const std::function<bool()>& cancelled);
 
  private:
-  double servo_speed(std::size_t wall, double target_pa, double moving_area, double max_speed) const;
+  double servo_speed(std::size_t wall, double target_pa, double moving_area, double max_speed);
+  std::vector<double> integral_;  // per wall, the servo's integral term (pore fluid only)
   const TestRequest& request_;
   bool cylinder_;
   std::vector<std::size_t> lateral_;
