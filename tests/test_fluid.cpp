@@ -345,3 +345,25 @@ TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom,
   CHECK(worst < 0.1);
   CHECK(std::abs(m_from_settlement - M) / M < 0.10);
 }
+
+TEST_CASE("the paper's findings: undrained q rises with the confining pressure while the stress ratio at peak falls", "[fluid][undrained]") {
+  // A bonded specimen, as the paper's clayey silt: cohesion weighs less at higher pressure.
+  std::vector<double> q, ratio;
+  for (double pc : {100e3, 200e3, 400e3}) {
+    auto req = small_test(0.42, 0.3, Drainage::undrained);
+    req.specimen.shape = SpecimenShape::cylinder;
+    req.test.confining_pressure_pa = pc;
+    req.material.bond_normal_strength_n = 10;
+    req.material.bond_shear_strength_n = 10;
+    CollectingSink sink;
+    const auto res = run_triaxial(req, sink, 1);
+    CHECK(res.summary["bonds_installed"].get<double>() > 0);
+    q.push_back(res.summary["peak_q_pa"].get<double>());
+    ratio.push_back(res.summary["peak_stress_ratio"].get<double>());
+  }
+  INFO("peak q " << q[0] << ", " << q[1] << ", " << q[2] << "; q/p' at peak " << ratio[0] << ", " << ratio[1] << ", " << ratio[2]);
+  CHECK(q[0] < q[1]);
+  CHECK(q[1] < q[2]);
+  CHECK(ratio[0] > ratio[1]);
+  CHECK(ratio[1] > ratio[2]);
+}

@@ -481,6 +481,8 @@ nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_
   const auto& last = rec.back();
   s["peak_q_pa"] = rec[ipeak].q_pa;
   s["peak_axial_strain"] = rec[ipeak].axial_strain;
+  s["peak_p_eff_pa"] = rec[ipeak].p_eff_pa;
+  s["peak_stress_ratio"] = rec[ipeak].stress_ratio;
   s["end_q_pa"] = last.q_pa;
   s["end_p_eff_pa"] = last.p_eff_pa;
   s["end_volumetric_strain"] = last.volumetric_strain;
