@@ -1,1 +1,3 @@
 # Benchmarks: built with the project, run by bench/run (not by ctest).
+add_executable(fluid_cost fluid_cost.cpp)
+target_link_libraries(fluid_cost PRIVATE vgl_engine vgl_warnings)

@@ -121,10 +121,11 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
 
 void PoreFluid::spread_solid(const Grains& g) {
   std::fill(solid_volume_.begin(), solid_volume_.end(), 0.0);
+  grain_weights_.resize(g.size());
   for (std::size_t k = 0; k < g.size(); ++k) {
     const double r = g.radius[k];
     const double vol = 4.0 / 3.0 * kPi * r * r * r;
-    const Weights wt = weights(g.position[k]);
+    const Weights& wt = grain_weights_[k] = weights(g.position[k]);
     for (int m = 0; m < 8; ++m) solid_volume_[wt.cell[m]] += vol * wt.w[m];
   }
   const double vc = domain_.volume() / static_cast<double>(cells());
@@ -270,7 +271,7 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   // Forces: F_i = -V_i / (1 - n) grad P, grad P from the same weights as the spreading.
   grain_force_.resize(grains.size());
   for (std::size_t k = 0; k < grains.size(); ++k) {
-    const Weights wt = weights(grains.position[k]);
+    const Weights& wt = grain_weights_[k];  // the grains have not moved since the spreading
     Vec3 grad{};
     double nloc = 0;
     for (int m = 0; m < 8; ++m) {

@@ -87,6 +87,7 @@ class PoreFluid {
   FluidDomain domain_;
   std::vector<double> pressure_, porosity_, void_volume_, solid_volume_;
   std::vector<Vec3> grain_force_;
+  std::vector<Weights> grain_weights_;  // of the last spreading, reused for the forces
   // Face transmissibilities k A / (mu L): neighbours (a < b), and boundary faces to drained sides.
   std::vector<std::uint32_t> face_a_, face_b_;
   std::vector<int> face_dir_;
