@@ -37,7 +37,7 @@ int validate(const std::string& file) {
     std::cerr << file << ": not valid JSON: " << e.what() << '\n';
     return 1;
   }
-  const auto parsed = lab::parse_request(body);
+  const auto parsed = lab::parse_request(lab::request_in(body));
   const auto where = [](const lab::ValidationError& e) { return e.path.empty() ? std::string("request") : e.path; };
   for (const auto& e : parsed.errors) std::cerr << where(e) << ": " << e.message << '\n';
   for (const auto& n : parsed.notes) std::cerr << "note: " << where(n) << ": " << n.message << '\n';

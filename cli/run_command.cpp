@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "vgl/lab/output.hpp"
+#include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/run.hpp"
 #include "vgl/version.hpp"
@@ -83,9 +84,7 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
     std::cerr << "vgl run: " << spec_path << " is not JSON: " << e.what() << '\n';
     return 1;
   }
-  // A preset file wraps the request: {"name", "description", "request": {...}}.
-  if (body.is_object() && body.contains("request") && body.contains("description")) body = body["request"];
-  const lab::ParsedRequest parsed = lab::parse_request(body);
+  const lab::ParsedRequest parsed = lab::parse_request(lab::request_in(body));
   if (!parsed.ok()) {
     for (const auto& e : parsed.errors) std::cerr << e.path << ": " << e.message << '\n';
     return 1;

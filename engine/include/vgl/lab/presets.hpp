@@ -33,4 +33,11 @@ const Preset* find_preset(const std::vector<Preset>& presets, std::string_view n
 // source tree) if it exists; else ./presets.
 std::filesystem::path default_presets_dir();
 
+// A preset file wraps a request ({"name", "description", "request"}); anything else is the
+// request itself. `vgl run` and `vgl validate` accept both.
+inline const nlohmann::json& request_in(const nlohmann::json& body) {
+  if (body.is_object() && body.contains("request") && body.contains("description")) return body["request"];
+  return body;
+}
+
 }  // namespace vgl::lab

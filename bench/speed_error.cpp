@@ -1,0 +1,178 @@
+// Speed against error: a drained test (and a coupled undrained one) run at a reference
+// setting and with each knob that trades accuracy for time turned alone; the error of peak q
+// and the relative L2 distance of the q(eps), ev(eps) and u(eps) curves against the reference.
+// Prints one JSON line per run. Usage: speed_error [particles] [max_axial_strain] [only-label]
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "vgl/lab/run.hpp"
+
+using namespace vgl::lab;
+
+namespace {
+
+struct Curve : TestSink {
+  std::vector<TriaxialRecord> records;
+  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
+  void on_progress(const Progress&) override {}
+  void on_snapshot(const Snapshot&) override {}
+};
+
+struct Outcome {
+  Curve curve;
+  double wall_s = 0;
+  double peak_q = 0;
+  unsigned long long steps = 0;
+};
+
+// The value of a column at a strain, averaged over +-0.5% (the records' stick-slip noise).
+double at(const std::vector<TriaxialRecord>& rec, double eps, double TriaxialRecord::*f) {
+  double s = 0;
+  int n = 0;
+  for (const auto& r : rec)
+    if (std::abs(r.axial_strain - eps) <= 0.005) {
+      s += r.*f;
+      ++n;
+    }
+  return n ? s / n : 0;
+}
+
+double relative_l2(const Outcome& a, const Outcome& ref, double TriaxialRecord::*f, double max_strain, double scale) {
+  double d = 0, n = 0;
+  for (double e = 0.005; e <= max_strain - 0.005 + 1e-9; e += 0.0025) {
+    const double x = at(a.curve.records, e, f), y = at(ref.curve.records, e, f);
+    d += (x - y) * (x - y);
+    n += y * y;
+  }
+  return std::sqrt(d / std::max(n, scale * scale * 1e-12));
+}
+
+Outcome run(const TestRequest& r, int threads) {
+  Outcome o;
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto res = run_triaxial(r, o.curve, threads);
+  o.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  o.peak_q = res.summary["peak_q_pa"].get<double>();
+  o.steps = res.cost["steps"].get<unsigned long long>();
+  return o;
+}
+
+std::string g_only;
+
+void report(const std::string& group, const std::string& knob, const TestRequest& r, int threads, const Outcome* ref,
+            double max_strain) {
+  if (!g_only.empty() && (group + " " + knob).find(g_only) == std::string::npos) return;
+  const Outcome o = run(r, threads);
+  double peak_err = 0, q_l2 = 0, ev_l2 = 0, u_l2 = 0;
+  if (ref) {
+    peak_err = std::abs(o.peak_q - ref->peak_q) / ref->peak_q;
+    q_l2 = relative_l2(o, *ref, &TriaxialRecord::q_pa, max_strain, ref->peak_q);
+    ev_l2 = relative_l2(o, *ref, &TriaxialRecord::volumetric_strain, max_strain, 1e-3);
+    u_l2 = relative_l2(o, *ref, &TriaxialRecord::pore_pressure_pa, max_strain, 1e3);
+  }
+  std::printf("{\"group\":\"%s\",\"knob\":\"%s\",\"grains\":%d,\"threads\":%d,\"wall_s\":%.2f,\"steps\":%llu,"
+              "\"peak_q_pa\":%.0f,\"peak_q_error\":%.4f,\"q_l2\":%.4f,\"ev_l2\":%.4f,\"u_l2\":%.4f}\n",
+              group.c_str(), knob.c_str(), r.specimen.particles, threads, o.wall_s, o.steps, o.peak_q, peak_err, q_l2,
+              ev_l2, u_l2);
+  std::fflush(stdout);
+}
+
+TestRequest base(int particles, double max_strain, Drainage drainage) {
+  TestRequest r;
+  r.specimen.shape = SpecimenShape::cuboid;
+  r.specimen.particles = particles;
+  r.specimen.porosity = 0.40;
+  r.specimen.preparation_friction = 0.2;
+  r.test.drainage = drainage;
+  r.test.confining_pressure_pa = 100e3;
+  r.test.loading.max_axial_strain = max_strain;
+  r.output.record_every_axial_strain = 0.0025;
+  r.output.snapshot_axial_strains = {};
+  // The reference: slow and careful.
+  r.test.loading.axial_strain_rate_per_s = 0.1;
+  r.numerics.time_step_safety = 0.3;
+  if (drainage == Drainage::undrained) {
+    r.fluid = FluidSpec{};
+    r.numerics.fluid_coupling_interval = 1;
+  }
+  return r;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int particles = argc > 1 ? std::atoi(argv[1]) : 1000;
+  const double strain = argc > 2 ? std::atof(argv[2]) : 0.05;
+  if (argc > 3) g_only = argv[3];
+  omp_set_num_threads(1);
+
+  // Drained: the reference, its halved twin (the reference's own error), then one knob at a time.
+  const TestRequest ref_req = base(particles, strain, Drainage::drained);
+  const Outcome ref = run(ref_req, 1);
+  std::printf("{\"group\":\"drained\",\"knob\":\"reference rate 0.1/s safety 0.3\",\"grains\":%d,\"wall_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
+              particles, ref.wall_s, ref.steps, ref.peak_q);
+  auto half = ref_req;
+  half.test.loading.axial_strain_rate_per_s = 0.05;
+  half.numerics.time_step_safety = 0.15;
+  report("drained", "rate and time step halved", half, 1, &ref, strain);
+  for (double rate : {0.25, 0.5, 1.0, 2.0, 5.0}) {
+    auto r = ref_req;
+    r.test.loading.axial_strain_rate_per_s = rate;
+    report("drained", "strain rate " + std::to_string(rate).substr(0, 4) + " /s", r, 1, &ref, strain);
+  }
+  for (double safety : {0.5, 0.7, 0.9}) {
+    auto r = ref_req;
+    r.numerics.time_step_safety = safety;
+    report("drained", "time step safety " + std::to_string(safety).substr(0, 3), r, 1, &ref, strain);
+  }
+  for (double scaling : {10.0, 100.0}) {
+    auto r = ref_req;
+    r.numerics.density_scaling = scaling;
+    report("drained", "density scaling " + std::to_string(static_cast<int>(scaling)), r, 1, &ref, strain);
+  }
+  report("drained", "threads 2", ref_req, 2, &ref, strain);
+  for (int n : {particles / 4, particles / 2}) {
+    auto r = ref_req;
+    r.specimen.particles = n;
+    report("drained", "grains " + std::to_string(n), r, 1, &ref, strain);
+  }
+
+  // Coupled undrained: the fluid's knobs.
+  const TestRequest uref_req = base(particles, strain, Drainage::undrained);
+  if (g_only.empty() || g_only.find("undrained") != std::string::npos) {
+    const Outcome uref = run(uref_req, 1);
+    std::printf("{\"group\":\"undrained\",\"knob\":\"reference interval 1, K_f 2.2e9\",\"grains\":%d,\"wall_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
+                particles, uref.wall_s, uref.steps, uref.peak_q);
+    for (int interval : {5, 10, 50}) {
+      auto r = uref_req;
+      r.numerics.fluid_coupling_interval = interval;
+      report("undrained", "coupling interval " + std::to_string(interval), r, 1, &uref, strain);
+    }
+    for (double ratio : {50.0, 10.0}) {
+      auto r = uref_req;
+      r.fluid->max_bulk_modulus_ratio = ratio;
+      report("undrained", "K_f reduced to " + std::to_string(static_cast<int>(ratio)) + " K_skel", r, 1, &uref, strain);
+    }
+    for (double cell : {3.0, 6.0}) {
+      auto r = uref_req;
+      const double a = r.specimen.radius_min_m, b = r.specimen.radius_max_m;
+      const double mean_r3 = (b * b * b * b - a * a * a * a) / (4 * (b - a));
+      const double volume = r.specimen.width_m * r.specimen.width_m * r.specimen.height_m;
+      const double scale = std::cbrt((1 - r.specimen.porosity) * volume / (particles * 4.0 / 3.0 * 3.14159265358979 * mean_r3));
+      r.fluid->cell_size_m = cell * (a + b) * scale;
+      report("undrained", "cell size " + std::to_string(static_cast<int>(cell)) + " d", r, 1, &uref, strain);
+    }
+    auto cv = uref_req;
+    cv.test.drainage = Drainage::constant_volume;
+    cv.fluid.reset();
+    report("undrained", "constant volume instead", cv, 1, &uref, strain);
+  }
+  return 0;
+}
