@@ -191,7 +191,7 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
     }
   }
   const TestRequest fast = parse_one(R"({"quality": "fast"})");
-  CHECK(fast.test.loading.axial_strain_rate_per_s == 2.0);
+  CHECK(fast.test.loading.axial_strain_rate_per_s == 1.0);
   CHECK(fast.numerics.time_step_safety == 0.7);
   const TestRequest accurate = parse_one(R"({"quality": "accurate"})");
   CHECK(accurate.specimen.particles == 15000);
@@ -210,7 +210,7 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
   SECTION("one explicit knob leaves the others to the quality") {
     const TestRequest r = parse_one(R"({"quality": "fast", "specimen": {"particles": 800}})");
     CHECK(r.specimen.particles == 800);
-    CHECK(r.test.loading.axial_strain_rate_per_s == 2.0);
+    CHECK(r.test.loading.axial_strain_rate_per_s == 1.0);
     CHECK(r.numerics.time_step_safety == 0.7);
   }
 }

@@ -17,14 +17,14 @@ using nlohmann::json;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // ---------------------------------------------------------------------------------------------
-// The quality table: the one place where a quality level's knobs are set. Provisional values;
-// the benchmark issue retunes them from measured error against cost.
+// The quality table: the one place where a quality level's knobs are set, chosen from
+// bench/speed_error (docs/benchmarks.md): 2 /s cost 27% of peak q on 600 grains, 1 /s 12%.
 struct QualityRow {
   Quality quality;
   QualitySettings settings;
 };
 constexpr QualityRow kQualityTable[] = {
-    {Quality::fast, {1500, 2.0, 0.7}},
+    {Quality::fast, {1500, 1.0, 0.7}},
     {Quality::balanced, {5000, 0.5, 0.5}},
     {Quality::accurate, {15000, 0.1, 0.3}},
 };
