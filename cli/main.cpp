@@ -1,6 +1,7 @@
 // vgl: the virtual geotechnical laboratory's one program.
 #include <CLI/CLI.hpp>
 
+#include <cstdlib>
 #include <iostream>
 
 #include "request_commands.hpp"
@@ -22,11 +23,23 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 64))->capture_default_str();
   serve->add_option("--token-file", serve_opts.token_file, "Bearer token for mutating requests");
   serve->add_option("--web-root", serve_opts.web_root, "Folder of the web UI")->capture_default_str();
+  serve->add_option("--presets-dir", serve_opts.presets_dir, "Folder of the preset requests")->capture_default_str();
+  serve->add_option("--max-particles", serve_opts.limits.max_particles, "Refuse tests with more grains (422)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  serve->add_option("--max-run-seconds", serve_opts.limits.max_estimated_s,
+                    "Refuse tests whose estimated run time is longer (422)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
   serve->callback([&] {
-    vgl::server::HttpServer server(serve_opts);
-    server.run([&](std::uint16_t port) {
-      std::cerr << "vgl serve: listening on http://" << serve_opts.host << ':' << port << std::endl;
-    });
+    try {
+      vgl::server::HttpServer server(serve_opts);
+      server.run([&](std::uint16_t port) {
+        std::cerr << "vgl serve: listening on http://" << serve_opts.host << ':' << port << std::endl;
+      });
+      std::cerr << "vgl serve: stopped" << std::endl;
+    } catch (const std::exception& e) {
+      std::cerr << "vgl serve: " << e.what() << std::endl;
+      std::exit(1);
+    }
   });
 
   int exit_code = 0;

@@ -3,95 +3,235 @@
 #include <utility>  // Boost 1.74 asio uses std::exchange without including it
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
-#include <nlohmann/json.hpp>
 
+#include <deque>
+#include <fstream>
 #include <iostream>
+#include <optional>
 
-#include "vgl/version.hpp"
+#include "vgl/server/handlers.hpp"
+#include "vgl/server/router.hpp"
 
 namespace vgl::server {
 
 namespace asio = boost::asio;
 namespace beast = boost::beast;
-namespace http = beast::http;
 using tcp = asio::ip::tcp;
 
 namespace {
 
-using Request = http::request<http::string_body>;
-using Response = http::response<http::string_body>;
+constexpr auto kIdleTimeout = std::chrono::seconds(30);
+constexpr auto kHeartbeat = std::chrono::seconds(15);
+constexpr std::size_t kMaxPendingFrames = 4096;  // a client this far behind is dropped
 
-Response json_response(const Request& req, http::status status, const nlohmann::json& body) {
-  Response res{status, req.version()};
-  res.set(http::field::content_type, "application/json");
-  res.keep_alive(req.keep_alive());
-  res.body() = body.dump();
-  res.prepare_payload();
-  return res;
-}
+// One /api/events stream: the header, then frames as the hub delivers them, a comment line
+// every kHeartbeat so that proxies keep it open and a closed client is noticed.
+class EventStream : public EventSubscriber, public std::enable_shared_from_this<EventStream> {
+ public:
+  EventStream(beast::tcp_stream stream, std::optional<std::int64_t> only_test)
+      : stream_(std::move(stream)), timer_(stream_.get_executor()), only_test_(only_test) {}
 
-Response route(const Request& req) {
-  if (req.method() == http::verb::get && req.target() == "/api/health")
-    return json_response(req, http::status::ok, {{"status", "ok"}, {"version", kVersion}});
-  return json_response(req, http::status::not_found,
-                       {{"error", "no route for " + std::string(req.target())}});
-}
+  void start(EventHub& hub) {
+    stream_.expires_never();
+    hub.subscribe(weak_from_this());
+    queue_.push_back(std::make_shared<const std::string>(
+        "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
+        "Connection: close\r\nX-Accel-Buffering: no\r\n\r\n: vgl events\n\n"));
+    write_next();
+    watch_close();
+    heartbeat();
+  }
 
-// One connection: read a request, answer it, repeat while keep-alive.
+  void deliver(std::int64_t test_id, std::shared_ptr<const std::string> frame) override {
+    if (only_test_ && *only_test_ != test_id) return;
+    asio::post(stream_.get_executor(), [self = shared_from_this(), frame = std::move(frame)] {
+      if (self->closed_) return;
+      if (self->queue_.size() >= kMaxPendingFrames) return self->close();
+      self->queue_.push_back(frame);
+      if (self->queue_.size() == 1) self->write_next();
+    });
+  }
+
+ private:
+  void write_next() {
+    asio::async_write(stream_.socket(), asio::buffer(*queue_.front()),
+                      [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                        if (ec) return self->close();
+                        self->queue_.pop_front();
+                        if (!self->queue_.empty()) self->write_next();
+                      });
+  }
+  // The client sends nothing more; a completed read means it closed (or misbehaves).
+  void watch_close() {
+    stream_.socket().async_read_some(asio::buffer(scratch_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return self->close();
+      self->watch_close();
+    });
+  }
+  void heartbeat() {
+    timer_.expires_after(kHeartbeat);
+    timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+      if (ec || self->closed_) return;
+      static const auto ping = std::make_shared<const std::string>(": ping\n\n");
+      self->queue_.push_back(ping);
+      if (self->queue_.size() == 1) self->write_next();
+      self->heartbeat();
+    });
+  }
+  void close() {
+    if (closed_) return;
+    closed_ = true;
+    beast::error_code ec;
+    timer_.cancel();
+    stream_.socket().shutdown(tcp::socket::shutdown_both, ec);
+    stream_.socket().close(ec);
+  }
+
+  beast::tcp_stream stream_;
+  asio::steady_timer timer_;
+  std::optional<std::int64_t> only_test_;
+  std::deque<std::shared_ptr<const std::string>> queue_;
+  std::array<char, 256> scratch_{};
+  bool closed_ = false;
+};
+
+struct Shared {
+  const ServerOptions& options;
+  Router& router;
+  EventHub& hub;
+  asio::thread_pool& handlers;
+};
+
+// One connection: read a request (bounded header and body), hand it to the handler pool,
+// write the answer on the I/O thread, repeat while keep-alive.
 class Session : public std::enable_shared_from_this<Session> {
  public:
-  explicit Session(tcp::socket socket) : stream_(std::move(socket)) {}
+  Session(tcp::socket socket, Shared shared) : stream_(std::move(socket)), shared_(shared) {}
   void start() { read(); }
 
  private:
   void read() {
-    request_ = {};
-    stream_.expires_after(std::chrono::seconds(30));
-    http::async_read(stream_, buffer_, request_,
-                     [self = shared_from_this()](beast::error_code ec, std::size_t) {
-                       if (ec) return self->close();
-                       self->respond();
-                     });
+    parser_.emplace();
+    parser_->header_limit(static_cast<std::uint32_t>(shared_.options.max_header_bytes));
+    parser_->body_limit(shared_.options.max_body_bytes);
+    stream_.expires_after(kIdleTimeout);
+    http::async_read(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return self->on_read_error(ec);
+      self->dispatch();
+    });
   }
-  void respond() {
-    response_ = route(request_);
-    http::async_write(stream_, response_,
-                      [self = shared_from_this()](beast::error_code ec, std::size_t) {
-                        if (ec || !self->response_.keep_alive()) return self->close();
-                        self->read();
-                      });
+
+  void on_read_error(beast::error_code ec) {
+    if (ec == http::error::end_of_stream || ec == beast::error::timeout || ec == asio::error::operation_aborted ||
+        ec == asio::error::connection_reset || ec == asio::error::eof)
+      return close();
+    // Malformed or oversized: answer once, then close (the stream position is unknown).
+    Request dummy;
+    dummy.version(11);
+    http::status st = http::status::bad_request;
+    std::string message = "malformed HTTP request: " + ec.message();
+    if (ec == http::error::body_limit) {
+      st = http::status::payload_too_large;
+      message = "the body exceeds " + std::to_string(shared_.options.max_body_bytes) + " bytes";
+    } else if (ec == http::error::header_limit) {
+      st = http::status::request_header_fields_too_large;
+      message = "the header exceeds " + std::to_string(shared_.options.max_header_bytes) + " bytes";
+    }
+    auto res = error_response(dummy, st, message, st == http::status::payload_too_large ? "body" : "");
+    res.keep_alive(false);
+    write(std::make_shared<Response>(std::move(res)));
   }
+
+  void dispatch() {
+    auto request = std::make_shared<Request>(parser_->release());
+    const std::string_view target(request->target().data(), request->target().size());
+    const auto path = target.substr(0, target.find('?'));
+    if (request->method() == http::verb::get && path == "/api/events") return start_events(*request);
+    // Handlers may touch the store; keep them off the I/O thread.
+    asio::post(shared_.handlers, [self = shared_from_this(), request] {
+      auto res = std::make_shared<Response>(self->shared_.router.handle(*request));
+      asio::post(self->stream_.get_executor(), [self, res] { self->write(res); });
+    });
+  }
+
+  void start_events(const Request& req) {
+    std::optional<std::int64_t> only;
+    const std::string_view target(req.target().data(), req.target().size());
+    if (const auto q = target.find("?test="); q != std::string_view::npos) {
+      try {
+        only = std::stoll(std::string(target.substr(q + 6)));
+      } catch (const std::exception&) {
+        auto res = error_response(req, http::status::bad_request, "test must be a test id", "test");
+        res.keep_alive(false);
+        return write(std::make_shared<Response>(std::move(res)));
+      }
+    }
+    std::make_shared<EventStream>(std::move(stream_), only)->start(shared_.hub);
+  }
+
+  void write(std::shared_ptr<Response> res) {
+    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      if (ec || !res->keep_alive()) return self->close();
+      self->read();
+    });
+  }
+
   void close() {
     beast::error_code ec;
     stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
   }
 
   beast::tcp_stream stream_;
+  Shared shared_;
   beast::flat_buffer buffer_;
-  Request request_;
-  Response response_;
+  std::optional<http::request_parser<http::string_body>> parser_;
 };
+
+std::string read_token(const std::string& file) {
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error("cannot read the token file " + file);
+  std::string token((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  while (!token.empty() && std::isspace(static_cast<unsigned char>(token.back()))) token.pop_back();
+  while (!token.empty() && std::isspace(static_cast<unsigned char>(token.front()))) token.erase(token.begin());
+  if (token.empty()) throw std::runtime_error("the token file " + file + " is empty");
+  return token;
+}
 
 }  // namespace
 
 struct HttpServer::Impl {
   ServerOptions options;
+  Store store;
+  EventHub hub;
+  JobQueue queue;
+  ApiContext context;
+  Router router;
   asio::io_context io{1};
+  asio::thread_pool handlers;
   tcp::acceptor acceptor{io};
   asio::signal_set signals{io, SIGINT, SIGTERM};
 
+  explicit Impl(ServerOptions opts)
+      : options(std::move(opts)),
+        store(options.db_path),
+        queue(store, hub, options.workers, options.run ? options.run : RunFunction(lab::run_triaxial),
+              options.engine_threads),
+        context{store, queue, hub, options.limits, options.web_root, options.presets_dir},
+        handlers(static_cast<std::size_t>(std::max(1, options.handler_threads))) {
+    if (!options.token_file.empty()) router.set_token(read_token(options.token_file));
+    install_routes(router, context);
+  }
+
   void accept() {
     acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
-      if (ec) return;
-      std::make_shared<Session>(std::move(socket))->start();
+      if (ec == asio::error::operation_aborted || !acceptor.is_open()) return;
+      if (!ec) std::make_shared<Session>(std::move(socket), Shared{options, router, hub, handlers})->start();
       accept();
     });
   }
 };
 
-HttpServer::HttpServer(ServerOptions options) : impl_(std::make_unique<Impl>()) {
-  impl_->options = std::move(options);
-}
+HttpServer::HttpServer(ServerOptions options) : impl_(std::make_unique<Impl>(std::move(options))) {}
 HttpServer::~HttpServer() = default;
 
 void HttpServer::run(const std::function<void(std::uint16_t)>& on_listening) {
@@ -100,11 +240,18 @@ void HttpServer::run(const std::function<void(std::uint16_t)>& on_listening) {
   s.acceptor.open(endpoint.protocol());
   s.acceptor.set_option(asio::socket_base::reuse_address(true));
   s.acceptor.bind(endpoint);
-  s.acceptor.listen();
-  s.signals.async_wait([this](beast::error_code, int) { stop(); });
+  s.acceptor.listen(asio::socket_base::max_listen_connections);
+  s.signals.async_wait([this](beast::error_code ec, int) {
+    if (!ec) stop();
+  });
+  // Tests that were running when the server last died go back to the queue first.
+  for (const auto& t : s.store.recover_queue()) s.queue.enqueue(t.id, t.priority);
+  s.queue.start();
   s.accept();
   if (on_listening) on_listening(s.acceptor.local_endpoint().port());
   s.io.run();
+  s.handlers.join();
+  s.queue.shutdown();  // running tests are stopped and re-queued
 }
 
 void HttpServer::stop() {

@@ -4,6 +4,9 @@
 #include <memory>
 #include <string>
 
+#include "vgl/server/estimate.hpp"
+#include "vgl/server/job_queue.hpp"
+
 namespace vgl::server {
 
 struct ServerOptions {
@@ -11,11 +14,20 @@ struct ServerOptions {
   std::uint16_t port = 8080;  // 0 picks a free port
   std::string db_path = "var/vgl.sqlite";
   std::string web_root = "web";
+  std::string presets_dir = "presets";
   int workers = 2;
-  std::string token_file;
+  std::string token_file;  // empty: no token needed
+  std::size_t max_body_bytes = 1 << 20;
+  std::size_t max_header_bytes = 16 << 10;
+  int handler_threads = 2;  // run the handlers, off the I/O thread
+  int engine_threads = 1;   // per test (1: deterministic)
+  RunLimits limits;
+  RunFunction run;  // empty: vgl::lab::run_triaxial
 };
 
-// Runs the lab service until stop() or SIGINT/SIGTERM. on_listening gets the bound port.
+// Runs the lab service until stop() or SIGINT/SIGTERM: one I/O thread (listener, sessions,
+// event streams), a handler pool, the job queue's workers. On the way out running tests are
+// stopped and re-queued. on_listening gets the bound port.
 class HttpServer {
  public:
   explicit HttpServer(ServerOptions options);

@@ -1,0 +1,35 @@
+#pragma once
+// The REST API's handlers (docs/api.yaml is their contract) and the static files of web-root.
+// Handlers run on the handler pool, never on the I/O thread; each is a short store read or
+// write. Long work (a test) goes to the job queue.
+#include <chrono>
+#include <string>
+
+#include "vgl/server/estimate.hpp"
+#include "vgl/server/job_queue.hpp"
+#include "vgl/server/router.hpp"
+#include "vgl/server/sse.hpp"
+#include "vgl/server/store.hpp"
+
+namespace vgl::server {
+
+struct ApiContext {
+  Store& store;
+  JobQueue& queue;
+  EventHub& hub;
+  RunLimits limits;
+  std::string web_root;
+  std::string presets_dir;
+  std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
+};
+
+void install_routes(Router& router, ApiContext& context);
+
+// GET of a file under web_root; "/" is index.html. Paths with "..", backslashes or NUL
+// (percent-encoded or not) and anything resolving outside web_root answer 400/404.
+Response serve_static(const Request& request, const RouteMatch& match, const std::string& web_root);
+
+// The OpenAPI document (docs/api.yaml, embedded at build time).
+std::string_view openapi_yaml();
+
+}  // namespace vgl::server

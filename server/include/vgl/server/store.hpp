@@ -1,0 +1,115 @@
+#pragma once
+// The lab's store: tests, their records, snapshots and state events in one SQLite file (WAL).
+// One connection behind a mutex (calls are short; SQLite serializes writers anyway), prepared
+// statements only. The schema is versioned with PRAGMA user_version (store.cpp: kMigrations).
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "vgl/lab/record.hpp"
+#include "vgl/lab/run.hpp"
+
+struct sqlite3;
+
+namespace vgl::server {
+
+enum class TestStatus { queued, running, done, failed, cancelled };
+std::string_view name_of(TestStatus status);
+std::optional<TestStatus> parse_status(std::string_view name);
+inline bool is_finished(TestStatus s) { return s == TestStatus::done || s == TestStatus::failed || s == TestStatus::cancelled; }
+
+struct NewTest {
+  std::string name;
+  nlohmann::json request;  // resolved (vgl::lab::to_json)
+  int priority = 0;
+  double estimated_s = 0;
+  std::int64_t particle_steps = 0;
+};
+
+struct TestRow {
+  std::int64_t id = 0;
+  std::string name;
+  TestStatus status = TestStatus::queued;
+  int priority = 0;
+  std::optional<std::int64_t> series_id;
+  nlohmann::json request;
+  double progress = 0;
+  std::string phase;
+  double eta_s = 0;
+  nlohmann::json summary, cost, notes;  // null until done
+  std::string error;
+  double estimated_s = 0;
+  std::int64_t particle_steps = 0;
+  double created_at = 0, started_at = 0, finished_at = 0;  // unix seconds, 0 = not yet
+};
+
+struct SnapshotRow {
+  int index = 0;
+  double axial_strain = 0;
+  std::vector<std::string> fields;
+};
+
+struct TestFilter {
+  std::optional<TestStatus> status;
+  std::optional<std::int64_t> series_id;
+  int limit = 50;
+  int offset = 0;
+};
+
+struct QueuedTest {
+  std::int64_t id;
+  int priority;
+};
+
+class Store {
+ public:
+  // ":memory:" gives a private in-memory store (tests).
+  explicit Store(const std::string& path);
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  static int schema_version();
+
+  // All tests of one submission in one transaction; a series gets series_id = its first id.
+  std::vector<std::int64_t> insert_tests(const std::vector<NewTest>& tests, bool series);
+  std::optional<TestRow> test(std::int64_t id);
+  std::vector<TestRow> list_tests(const TestFilter& filter, std::int64_t& total);
+  std::optional<TestStatus> status(std::int64_t id);
+
+  void mark_running(std::int64_t id);
+  void mark_done(std::int64_t id, const lab::TestResult& result);
+  void mark_failed(std::int64_t id, const std::string& error);
+  void mark_cancelled(std::int64_t id);
+  // Back to the queue (shutdown or restart): records and snapshots of the partial run go.
+  void requeue(std::int64_t id);
+  void set_progress(std::int64_t id, const lab::Progress& progress);
+  bool delete_test(std::int64_t id);
+
+  // At start: tests that were running when the server died go back to the queue. Returns
+  // every queued test (FIFO within a priority is by id).
+  std::vector<QueuedTest> recover_queue();
+
+  void append_records(std::int64_t id, std::int64_t first_seq, const std::vector<lab::TriaxialRecord>& records);
+  std::vector<lab::TriaxialRecord> records(std::int64_t id);
+  void add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& vtk);
+  std::vector<SnapshotRow> snapshots(std::int64_t id);
+  std::optional<std::string> snapshot_vtk(std::int64_t id, int index);
+
+  void add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data);
+  std::int64_t count_with_status(TestStatus status);
+  // Mean particle-steps per second of the last finished tests (from their cost), 0 if none.
+  double recent_particle_steps_per_s();
+
+ private:
+  void exec(const char* sql);
+  void migrate();
+  sqlite3* db_ = nullptr;
+  std::mutex mutex_;
+};
+
+}  // namespace vgl::server

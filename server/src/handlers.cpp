@@ -1,0 +1,357 @@
+#include "vgl/server/handlers.hpp"
+
+#include <charconv>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "vgl/lab/output.hpp"
+#include "placeholder_presets.hpp"  // TEMPORARY: becomes vgl/lab/presets.hpp (branch request)
+#include "vgl/lab/request.hpp"
+#include "vgl/version.hpp"
+
+namespace vgl::server {
+
+namespace {
+
+namespace fs = std::filesystem;
+using http::status;
+
+// Strict decimal integer: digits only (an optional leading '-' where negatives are allowed).
+template <typename Int>
+std::optional<Int> parse_integer(std::string_view text, bool allow_negative = false) {
+  if (text.empty() || text.size() > 19) return std::nullopt;
+  if (text.front() == '-' && !allow_negative) return std::nullopt;
+  Int value{};
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec != std::errc() || end != text.data() + text.size()) return std::nullopt;
+  return value;
+}
+
+std::optional<std::int64_t> parse_id(const RouteMatch& m) {
+  const auto id = parse_integer<std::int64_t>(m.params.at("id"));
+  if (!id || *id < 1) return std::nullopt;
+  return id;
+}
+
+Response bad_id(const Request& req, const RouteMatch& m) {
+  return error_response(req, status::bad_request, "test id must be a positive integer, got '" + m.params.at("id") + "'",
+                        "id");
+}
+
+Response no_test(const Request& req, std::int64_t id) {
+  return error_response(req, status::not_found, "no test with id " + std::to_string(id), "id");
+}
+
+nlohmann::json optional_time(double t) { return t > 0 ? nlohmann::json(t) : nlohmann::json(nullptr); }
+
+nlohmann::json test_view(const TestRow& t, bool full) {
+  const std::string base = "/api/tests/" + std::to_string(t.id);
+  nlohmann::json v = {{"id", t.id},
+                      {"name", t.name},
+                      {"status", name_of(t.status)},
+                      {"priority", t.priority},
+                      {"series_id", t.series_id ? nlohmann::json(*t.series_id) : nlohmann::json(nullptr)},
+                      {"progress", t.progress},
+                      {"phase", t.phase},
+                      {"eta_s", t.eta_s},
+                      {"estimate", {{"seconds", t.estimated_s}, {"particle_steps", t.particle_steps}}},
+                      {"created_at", optional_time(t.created_at)},
+                      {"started_at", optional_time(t.started_at)},
+                      {"finished_at", optional_time(t.finished_at)},
+                      {"links", {{"self", base}, {"curve", base + "/curve"}, {"snapshots", base + "/snapshots"}}}};
+  if (t.status == TestStatus::failed) v["error"] = t.error;
+  if (full) {
+    v["request"] = t.request;
+    v["summary"] = t.summary;
+    v["cost"] = t.cost;
+    v["notes"] = t.notes;
+  }
+  return v;
+}
+
+bool is_json_content_type(std::string_view ct) {
+  const auto semi = ct.find(';');
+  std::string media(ct.substr(0, semi));
+  while (!media.empty() && (media.back() == ' ' || media.back() == '\t')) media.pop_back();
+  for (auto& c : media) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return media == "application/json";
+}
+
+// ---- tests ---------------------------------------------------------------------------
+
+Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const auto ct = req[http::field::content_type];
+  if (!is_json_content_type(std::string_view(ct.data(), ct.size()))) {
+    auto res = json_response(req, status::unsupported_media_type,
+                             {{"error", "the body must be JSON"},
+                              {"reason", "content_type"},
+                              {"errors", {{{"path", ""}, {"message", "Content-Type must be application/json, got '" +
+                                                                        std::string(ct) + "'"}}}}});
+    res.set("Accept-Post", "application/json");
+    return res;
+  }
+  nlohmann::json body;
+  try {
+    body = nlohmann::json::parse(req.body());
+  } catch (const nlohmann::json::parse_error& e) {
+    return json_response(req, status::unsupported_media_type,
+                         {{"error", "the body must be JSON"},
+                          {"reason", "parse"},
+                          {"errors", {{{"path", ""}, {"message", std::string("the body is not valid JSON: ") + e.what()}}}}});
+  }
+  int priority = 0;
+  if (auto it = m.query.find("priority"); it != m.query.end()) {
+    const auto p = parse_integer<int>(it->second, true);
+    if (!p || *p < -1000 || *p > 1000)
+      return error_response(req, status::bad_request, "priority must be an integer in [-1000, 1000]", "priority");
+    priority = *p;
+  }
+  const auto parsed = lab::parse_request(body);
+  if (!parsed.ok()) {
+    auto errors = lab::to_json(parsed.errors);
+    return json_response(req, status::bad_request,
+                         {{"error", "the request has " + std::to_string(parsed.errors.size()) + " error(s)"},
+                          {"errors", errors}});
+  }
+  std::vector<NewTest> tests;
+  for (const auto& t : parsed.tests) {
+    const auto estimate = estimate_run(t);
+    if (auto reason = refusal(estimate, ctx.limits))
+      return json_response(req, status::unprocessable_entity,
+                           {{"error", *reason},
+                            {"errors", {{{"path", estimate.particles > ctx.limits.max_particles ? "specimen.particles" : ""},
+                                         {"message", *reason}}}},
+                            {"estimate", {{"seconds", estimate.seconds}, {"particle_steps", estimate.particle_steps},
+                                          {"steps", estimate.steps}}}});
+    tests.push_back({t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
+  }
+  const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
+  for (auto id : ids) {
+    const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
+    ctx.store.add_event(id, "status", event);
+    ctx.hub.publish("status", event);
+    ctx.queue.enqueue(id, priority);
+  }
+  auto res = json_response(req, status::created,
+                           {{"id", ids.front()},
+                            {"ids", ids},
+                            {"series_id", parsed.is_series ? nlohmann::json(ids.front()) : nlohmann::json(nullptr)}});
+  res.set(http::field::location, "/api/tests/" + std::to_string(ids.front()));
+  return res;
+}
+
+Response list_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  TestFilter f;
+  if (auto it = m.query.find("status"); it != m.query.end()) {
+    f.status = parse_status(it->second);
+    if (!f.status)
+      return error_response(req, status::bad_request,
+                            "status must be one of queued, running, done, failed, cancelled", "status");
+  }
+  if (auto it = m.query.find("series"); it != m.query.end()) {
+    const auto s = parse_integer<std::int64_t>(it->second);
+    if (!s || *s < 1) return error_response(req, status::bad_request, "series must be a positive integer", "series");
+    f.series_id = s;
+  }
+  if (auto it = m.query.find("limit"); it != m.query.end()) {
+    const auto l = parse_integer<int>(it->second);
+    if (!l || *l < 1 || *l > 1000) return error_response(req, status::bad_request, "limit must be in [1, 1000]", "limit");
+    f.limit = *l;
+  }
+  if (auto it = m.query.find("offset"); it != m.query.end()) {
+    const auto o = parse_integer<int>(it->second);
+    if (!o) return error_response(req, status::bad_request, "offset must be a non-negative integer", "offset");
+    f.offset = *o;
+  }
+  std::int64_t total = 0;
+  const auto rows = ctx.store.list_tests(f, total);
+  auto list = nlohmann::json::array();
+  for (const auto& r : rows) list.push_back(test_view(r, false));
+  return json_response(req, status::ok, {{"tests", list}, {"total", total}, {"limit", f.limit}, {"offset", f.offset}});
+}
+
+Response get_test(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const auto id = parse_id(m);
+  if (!id) return bad_id(req, m);
+  const auto row = ctx.store.test(*id);
+  if (!row) return no_test(req, *id);
+  return json_response(req, status::ok, test_view(*row, true));
+}
+
+Response delete_test(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const auto id = parse_id(m);
+  if (!id) return bad_id(req, m);
+  const auto st = ctx.store.status(*id);
+  if (!st) return no_test(req, *id);
+  if (is_finished(*st)) {
+    ctx.store.delete_test(*id);
+    return json_response(req, status::ok, {{"id", *id}, {"deleted", true}});
+  }
+  switch (ctx.queue.cancel(*id)) {
+    case CancelOutcome::removed_from_queue:
+      return json_response(req, status::ok, {{"id", *id}, {"status", "cancelled"}});
+    case CancelOutcome::stopping_running:
+      return json_response(req, status::accepted, {{"id", *id}, {"status", "cancelling"}});
+    case CancelOutcome::not_active: break;
+  }
+  // Between states (a worker just finished it or has just picked it up): ask again.
+  return error_response(req, status::conflict, "test " + std::to_string(*id) + " is changing state; try again", "id");
+}
+
+Response get_curve(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const auto id = parse_id(m);
+  if (!id) return bad_id(req, m);
+  std::string format = "json";
+  if (auto it = m.query.find("format"); it != m.query.end()) format = it->second;
+  if (format != "json" && format != "csv")
+    return error_response(req, status::bad_request, "format must be json or csv", "format");
+  if (!ctx.store.status(*id)) return no_test(req, *id);
+  const auto records = ctx.store.records(*id);
+  if (format == "csv") {
+    std::string csv = lab::curve_csv_header();
+    for (const auto& r : records) csv += lab::curve_csv_row(r);
+    auto res = text_response(req, status::ok, std::move(csv), "text/csv; charset=utf-8");
+    res.set(http::field::content_disposition, "attachment; filename=\"test-" + std::to_string(*id) + "-curve.csv\"");
+    return res;
+  }
+  nlohmann::json columns = nlohmann::json::array(), data = nlohmann::json::object();
+  for (std::size_t k = 0; k < lab::kRecordColumns.size(); ++k) {
+    const std::string name(lab::kRecordColumns[k]);
+    columns.push_back(name);
+    auto values = nlohmann::json::array();
+    for (const auto& r : records) values.push_back(lab::column_value(r, k));
+    data[name] = std::move(values);
+  }
+  return json_response(req, status::ok, {{"id", *id}, {"columns", columns}, {"data", data}, {"rows", records.size()}});
+}
+
+Response list_snapshots(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const auto id = parse_id(m);
+  if (!id) return bad_id(req, m);
+  if (!ctx.store.status(*id)) return no_test(req, *id);
+  auto list = nlohmann::json::array();
+  for (const auto& s : ctx.store.snapshots(*id))
+    list.push_back({{"index", s.index},
+                    {"axial_strain", s.axial_strain},
+                    {"fields", s.fields},
+                    {"url", "/api/tests/" + std::to_string(*id) + "/snapshots/" + std::to_string(s.index) + ".vtk"}});
+  return json_response(req, status::ok, {{"id", *id}, {"snapshots", list}});
+}
+
+Response get_snapshot(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const auto id = parse_id(m);
+  if (!id) return bad_id(req, m);
+  const std::string& file = m.params.at("file");
+  const auto dot = file.rfind('.');
+  const std::string ext = dot == std::string::npos ? "" : file.substr(dot + 1);
+  const auto index = parse_integer<int>(std::string_view(file).substr(0, dot));
+  if (!index || (ext != "vtk" && ext != "png"))
+    return error_response(req, status::not_found, "snapshot files are named {n}.vtk (or {n}.png), got '" + file + "'",
+                          "n");
+  if (!ctx.store.status(*id)) return no_test(req, *id);
+  if (ext == "png")
+    return error_response(req, status::not_found,
+                          "PNG images need the off-screen renderer, which is not built yet; download " +
+                              std::to_string(*index) + ".vtk and open it in ParaView",
+                          "n");
+  auto vtk = ctx.store.snapshot_vtk(*id, *index);
+  if (!vtk) return error_response(req, status::not_found, "test " + std::to_string(*id) + " has no snapshot " +
+                                                              std::to_string(*index), "n");
+  auto res = text_response(req, status::ok, std::move(*vtk), "application/octet-stream");
+  res.set(http::field::content_disposition,
+          "attachment; filename=\"test-" + std::to_string(*id) + "-snapshot-" + std::to_string(*index) + ".vtk\"");
+  return res;
+}
+
+// ---- presets, health, metrics -----------------------------------------------------------
+
+Response list_presets(ApiContext& ctx, const Request& req, const RouteMatch&) {
+  auto list = nlohmann::json::array();
+  for (const auto& p : lab::load_presets(ctx.presets_dir))
+    list.push_back({{"name", p.name}, {"description", p.description}, {"url", "/api/presets/" + p.name}});
+  return json_response(req, status::ok, {{"presets", list}});
+}
+
+Response get_preset(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const std::string& name = m.params.at("name");
+  for (const auto& p : lab::load_presets(ctx.presets_dir))
+    if (p.name == name) return json_response(req, status::ok, {{"name", p.name}, {"description", p.description}, {"request", p.request}});
+  return error_response(req, status::not_found, "no preset named '" + name + "'", "name");
+}
+
+Response metrics(ApiContext& ctx, const Request& req, const RouteMatch&) {
+  const auto q = ctx.queue.stats();
+  return json_response(
+      req, status::ok,
+      {{"queue_length", q.queued},
+       {"busy_workers", q.busy},
+       {"workers", q.workers},
+       {"tests_done", ctx.store.count_with_status(TestStatus::done)},
+       {"tests_failed", ctx.store.count_with_status(TestStatus::failed)},
+       {"particle_steps_per_s", ctx.store.recent_particle_steps_per_s()},
+       {"event_streams", ctx.hub.subscribers()},
+       {"uptime_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - ctx.started).count()}});
+}
+
+}  // namespace
+
+void install_routes(Router& router, ApiContext& ctx) {
+  using http::verb;
+  auto bind = [&ctx](Response (*fn)(ApiContext&, const Request&, const RouteMatch&)) {
+    return [&ctx, fn](const Request& req, const RouteMatch& m) { return fn(ctx, req, m); };
+  };
+  router.add(verb::get, "/api/health", [](const Request& req, const RouteMatch&) {
+    return json_response(req, status::ok, {{"status", "ok"}, {"version", kVersion}});
+  });
+  router.add(verb::get, "/api/openapi.yaml", [](const Request& req, const RouteMatch&) {
+    return text_response(req, status::ok, std::string(openapi_yaml()), "application/yaml");
+  });
+  router.add(verb::post, "/api/tests", bind(post_tests), true);
+  router.add(verb::get, "/api/tests", bind(list_tests));
+  router.add(verb::get, "/api/tests/{id}", bind(get_test));
+  router.add(verb::delete_, "/api/tests/{id}", bind(delete_test), true);
+  router.add(verb::get, "/api/tests/{id}/curve", bind(get_curve));
+  router.add(verb::get, "/api/tests/{id}/snapshots", bind(list_snapshots));
+  router.add(verb::get, "/api/tests/{id}/snapshots/{file}", bind(get_snapshot));
+  router.add(verb::get, "/api/presets", bind(list_presets));
+  router.add(verb::get, "/api/presets/{name}", bind(get_preset));
+  router.add(verb::get, "/api/metrics", bind(metrics));
+  const std::string web_root = ctx.web_root;
+  router.set_fallback([web_root](const Request& req, const RouteMatch& m) { return serve_static(req, m, web_root); });
+}
+
+Response serve_static(const Request& req, const RouteMatch& m, const std::string& web_root) {
+  std::string path = m.path.empty() ? "/" : m.path;
+  // Reject before touching the file system: traversal, encoded separators, NUL (percent_decode refuses %00).
+  if (path.find("..") != std::string::npos || path.find('\\') != std::string::npos || path.find('\0') != std::string::npos)
+    return error_response(req, status::bad_request, "path traversal is not allowed", "path");
+  if (path.back() == '/') path += "index.html";
+  std::error_code ec;
+  const fs::path root = fs::weakly_canonical(fs::path(web_root), ec);
+  if (ec) return error_response(req, status::not_found, "no web root", "path");
+  const fs::path file = fs::weakly_canonical(root / fs::path(path).relative_path(), ec);
+  const auto rel = file.lexically_relative(root);
+  if (ec || rel.empty() || rel.native().starts_with(".."))
+    return error_response(req, status::not_found, "not found", "path");
+  if (!fs::is_regular_file(file, ec)) return error_response(req, status::not_found, "no file " + path, "path");
+  std::ifstream in(file, std::ios::binary);
+  std::ostringstream body;
+  body << in.rdbuf();
+  static const std::map<std::string, std::string> kTypes = {
+      {".html", "text/html; charset=utf-8"}, {".js", "text/javascript; charset=utf-8"},
+      {".css", "text/css; charset=utf-8"},   {".json", "application/json"},
+      {".svg", "image/svg+xml"},             {".png", "image/png"},
+      {".yaml", "application/yaml"},         {".txt", "text/plain; charset=utf-8"}};
+  const auto it = kTypes.find(file.extension().string());
+  auto res = text_response(req, status::ok, body.str(), it == kTypes.end() ? "application/octet-stream" : it->second);
+  res.set("X-Content-Type-Options", "nosniff");
+  if (req.method() == http::verb::head) {
+    const auto size = res.body().size();
+    res.body().clear();
+    res.content_length(size);
+  }
+  return res;
+}
+
+}  // namespace vgl::server
