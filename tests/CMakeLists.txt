@@ -33,3 +33,15 @@ add_executable(test_fluid test_fluid.cpp $<TARGET_OBJECTS:vgl_test_main>)
 target_link_libraries(test_fluid PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
 add_test(NAME fluid COMMAND test_fluid)
 set_tests_properties(fluid PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# The lab service (issue 5): units, the REST API in-process, restarts as a child process.
+foreach(suite units api restart)
+  add_executable(test_server_${suite} test_server_${suite}.cpp $<TARGET_OBJECTS:vgl_test_main>)
+  target_link_libraries(test_server_${suite} PRIVATE vgl_server vgl_engine vgl_version vgl_warnings Catch2::Catch2
+                        Boost::headers Threads::Threads nlohmann_json::nlohmann_json SQLite::SQLite3)
+  target_compile_definitions(test_server_${suite} PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(test_server_${suite} vgl)
+  add_test(NAME server_${suite} COMMAND test_server_${suite})
+  set_tests_properties(server_${suite} PROPERTIES TIMEOUT 600 LABELS server ENVIRONMENT "OMP_NUM_THREADS=1")
+endforeach()
+set_tests_properties(server_restart PROPERTIES RUN_SERIAL TRUE)

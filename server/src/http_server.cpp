@@ -22,6 +22,7 @@ namespace {
 
 constexpr auto kIdleTimeout = std::chrono::seconds(30);
 constexpr auto kHeartbeat = std::chrono::seconds(15);
+constexpr std::size_t kMaxLingerBytes = 16 << 20;
 constexpr std::size_t kMaxPendingFrames = 4096;  // a client this far behind is dropped
 
 // One /api/events stream: the header, then frames as the hub delivers them, a comment line
@@ -139,7 +140,23 @@ class Session : public std::enable_shared_from_this<Session> {
     }
     auto res = error_response(dummy, st, message, st == http::status::payload_too_large ? "body" : "");
     res.keep_alive(false);
+    lingering_ = true;
     write(std::make_shared<Response>(std::move(res)));
+  }
+
+  // After an error answer the client may still be sending (an oversized body): read and drop
+  // its bytes for a while, so that closing does not reset the connection before it has read
+  // the answer.
+  void linger(std::size_t dropped = 0) {
+    if (dropped == 0) {
+      beast::error_code ec;
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+      stream_.expires_after(std::chrono::seconds(2));
+    }
+    if (dropped > kMaxLingerBytes) return;
+    stream_.async_read_some(asio::buffer(discard_), [self = shared_from_this(), dropped](beast::error_code ec, std::size_t n) {
+      if (!ec) self->linger(dropped + n);
+    });
   }
 
   void dispatch() {
@@ -171,6 +188,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   void write(std::shared_ptr<Response> res) {
     http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      if (!ec && self->lingering_) return self->linger();
       if (ec || !res->keep_alive()) return self->close();
       self->read();
     });
@@ -185,6 +203,8 @@ class Session : public std::enable_shared_from_this<Session> {
   Shared shared_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
+  bool lingering_ = false;
+  std::array<char, 16 << 10> discard_{};
 };
 
 std::string read_token(const std::string& file) {

@@ -1,0 +1,404 @@
+// The lab service's REST API, in-process on a loopback port with a temp database.
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <set>
+
+#include "support/lab_requests.hpp"
+#include "support/server_fixture.hpp"
+#include "vgl/lab/output.hpp"
+#include "vgl/lab/run.hpp"
+
+using namespace std::chrono_literals;
+using vgl::test::Clock;
+using vgl::test::get;
+using vgl::test::request;
+namespace http = boost::beast::http;
+
+namespace {
+
+vgl::server::ServerOptions options_for(const vgl::test::TempDir& dir) {
+  vgl::server::ServerOptions o;
+  o.db_path = dir.file("vgl.sqlite");
+  o.web_root = std::string(VGL_SOURCE_DIR) + "/web";
+  o.presets_dir = std::string(VGL_SOURCE_DIR) + "/presets";
+  o.workers = 2;
+  return o;
+}
+
+std::int64_t submit(std::uint16_t port, const nlohmann::json& body, const std::string& query = "",
+                    const std::map<std::string, std::string>& headers = {}) {
+  const auto r = request(port, http::verb::post, "/api/tests" + query, body.dump(), "application/json", headers);
+  INFO(r.body);
+  REQUIRE(r.status == 201);
+  return r.json().at("id").get<std::int64_t>();
+}
+
+bool has_status(const nlohmann::json& v, const char* s) { return v.is_object() && v.value("status", "") == s; }
+
+struct CollectingSink : vgl::lab::TestSink {
+  std::vector<vgl::lab::TriaxialRecord> records;
+  void on_record(const vgl::lab::TriaxialRecord& r) override { records.push_back(r); }
+  void on_progress(const vgl::lab::Progress&) override {}
+  void on_snapshot(const vgl::lab::Snapshot&) override {}
+};
+
+}  // namespace
+
+TEST_CASE("round trip with the quick preset: submit, events, done, curve as JSON and CSV", "[server]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));
+  vgl::test::EventReader events(server.port);
+  // The stream is open once its header has arrived; wait for it before submitting.
+  REQUIRE_FALSE(events.next(Clock::now() + 300ms).has_value());
+  REQUIRE(events.header().find("text/event-stream") != std::string::npos);
+
+  const auto body = vgl::test::quick_request();
+  const auto id = submit(server.port, body);
+
+  std::set<std::string> seen;
+  bool done = false, saw_progress = false;
+  const auto deadline = Clock::now() + 120s;
+  while (!done && Clock::now() < deadline) {
+    auto e = events.next(deadline);
+    if (!e) break;
+    if (e->data.value("id", std::int64_t{0}) != id) continue;
+    seen.insert(e->data.value("status", ""));
+    if (e->name == "progress") {
+      saw_progress = true;
+      CHECK(e->data.at("progress").get<double>() >= 0.0);
+      CHECK(e->data.at("progress").get<double>() <= 1.0);
+      CHECK(e->data.contains("phase"));
+    }
+    done = e->name == "status" && e->data.value("status", "") == "done";
+    REQUIRE(e->data.value("status", "") != "failed");
+  }
+  REQUIRE(done);
+  CHECK(seen.count("queued"));
+  CHECK(seen.count("running"));
+  CHECK(saw_progress);
+
+  const auto view = get(server.port, "/api/tests/" + std::to_string(id)).json();
+  CHECK(view.at("status") == "done");
+  CHECK(view.at("progress") == 1.0);
+  CHECK(view.at("summary").is_object());
+  CHECK(view.at("cost").is_object());
+  CHECK(view.at("request").is_object());
+
+  // The curve, compared with the engine run directly on the same (resolved) request.
+  const auto parsed = vgl::lab::parse_request(body);
+  REQUIRE(parsed.ok());
+  CollectingSink direct;
+  vgl::lab::run_triaxial(parsed.tests.front(), direct, 1);
+
+  const auto curve = get(server.port, "/api/tests/" + std::to_string(id) + "/curve");
+  REQUIRE(curve.status == 200);
+  const auto json = curve.json();
+  REQUIRE(json.at("columns").size() == vgl::lab::kRecordColumns.size());
+  for (std::size_t k = 0; k < vgl::lab::kRecordColumns.size(); ++k) {
+    const std::string name(vgl::lab::kRecordColumns[k]);
+    CHECK(json.at("columns")[k] == name);
+    const auto& values = json.at("data").at(name);
+    REQUIRE(values.size() == direct.records.size());
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      const double expected = vgl::lab::column_value(direct.records[i], k);
+      if (std::isnan(expected)) CHECK(values[i].is_null());
+      else CHECK(values[i].get<double>() == expected);  // bitwise: one engine thread is deterministic
+    }
+  }
+
+  const auto csv = get(server.port, "/api/tests/" + std::to_string(id) + "/curve?format=csv");
+  REQUIRE(csv.status == 200);
+  CHECK(csv.headers.at("Content-Type").find("text/csv") == 0);
+  std::string expected_csv = vgl::lab::curve_csv_header();
+  for (const auto& r : direct.records) expected_csv += vgl::lab::curve_csv_row(r);
+  CHECK(csv.body == expected_csv);
+  CHECK(csv.body.substr(0, csv.body.find('\n') + 1) == vgl::lab::curve_csv_header());
+
+  // Snapshots: the list and the VTK files it links.
+  const auto snaps = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots").json();
+  REQUIRE(snaps.at("snapshots").is_array());
+  for (const auto& s : snaps.at("snapshots")) {
+    const auto vtk = get(server.port, s.at("url").get<std::string>());
+    CHECK(vtk.status == 200);
+    CHECK(vtk.body.rfind("# vtk DataFile Version 3.0\n", 0) == 0);
+  }
+  const auto png = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots/0.png");
+  CHECK(png.status == 404);
+  CHECK(png.json().at("error").get<std::string>().find("renderer") != std::string::npos);
+
+  // Listing and metrics.
+  const auto list = get(server.port, "/api/tests?status=done&limit=10&offset=0").json();
+  CHECK(list.at("total") == 1);
+  CHECK(list.at("tests")[0].at("id") == id);
+  const auto metrics = get(server.port, "/api/metrics").json();
+  CHECK(metrics.at("tests_done") == 1);
+  CHECK(metrics.at("queue_length") == 0);
+  CHECK(metrics.contains("busy_workers"));
+  CHECK(metrics.contains("particle_steps_per_s"));
+
+  // A finished test is deleted by DELETE.
+  CHECK(request(server.port, http::verb::delete_, "/api/tests/" + std::to_string(id)).status == 200);
+  CHECK(get(server.port, "/api/tests/" + std::to_string(id)).status == 404);
+}
+
+TEST_CASE("a list of confining pressures makes a series", "[server]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));
+  auto body = vgl::test::quick_request();
+  body["test"]["confining_pressure_pa"] = {50e3, 100e3, 200e3};
+  const auto r = request(server.port, http::verb::post, "/api/tests", body.dump());
+  REQUIRE(r.status == 201);
+  const auto json = r.json();
+  REQUIRE(json.at("ids").size() == 3);
+  CHECK(json.at("series_id") == json.at("id"));
+  const auto list = get(server.port, "/api/tests?series=" + std::to_string(json.at("series_id").get<std::int64_t>())).json();
+  CHECK(list.at("total") == 3);
+  const auto page = get(server.port, "/api/tests?limit=2&offset=2").json();
+  CHECK(page.at("tests").size() == 1);
+}
+
+TEST_CASE("malformed and out-of-range requests get a 4xx naming the field; the server stays up", "[server]") {
+  vgl::test::TempDir dir;
+  auto opts = options_for(dir);
+  opts.limits.max_particles = 5000;
+  vgl::test::InProcessServer server(opts);
+  const auto port = server.port;
+  const auto existing = submit(port, vgl::test::quick_request());
+
+  struct Case {
+    std::string what;
+    http::verb verb;
+    std::string target;
+    std::string body;
+    std::string content_type;
+    int status;
+    std::string path;  // expected in errors[].path ("" = no field to name)
+  };
+  const std::string tests = "/api/tests";
+  const std::string ex = "/api/tests/" + std::to_string(existing);
+  const std::vector<Case> cases = {
+      {"truncated JSON", http::verb::post, tests, "{", "application/json", 415, ""},
+      {"not JSON at all", http::verb::post, tests, "particles=5", "application/json", 415, ""},
+      {"JSON with a trailing comma", http::verb::post, tests, R"({"name":"a",})", "application/json", 415, ""},
+      {"text/plain content type", http::verb::post, tests, "{}", "text/plain", 415, ""},
+      {"form content type", http::verb::post, tests, "{}", "application/x-www-form-urlencoded", 415, ""},
+      {"no content type", http::verb::post, tests, "{}", "", 415, ""},
+      {"a JSON array", http::verb::post, tests, "[]", "application/json", 400, ""},
+      {"a JSON number", http::verb::post, tests, "42", "application/json", 400, ""},
+      {"unknown top-level key", http::verb::post, tests, R"({"colour":"red"})", "application/json", 400, "colour"},
+      {"priority in the body", http::verb::post, tests, R"({"priority":5})", "application/json", 400, "priority"},
+      {"particles as a string", http::verb::post, tests, R"({"specimen":{"particles":"many"}})", "application/json", 400, "specimen.particles"},
+      {"particles not an integer", http::verb::post, tests, R"({"specimen":{"particles":1.5}})", "application/json", 400, "specimen.particles"},
+      {"porosity above 1", http::verb::post, tests, R"({"specimen":{"porosity":2}})", "application/json", 400, "specimen.porosity"},
+      {"negative porosity", http::verb::post, tests, R"({"specimen":{"porosity":-0.1}})", "application/json", 400, "specimen.porosity"},
+      {"unknown specimen key", http::verb::post, tests, R"({"specimen":{"bogus":1}})", "application/json", 400, "specimen.bogus"},
+      {"specimen not an object", http::verb::post, tests, R"({"specimen":5})", "application/json", 400, "specimen"},
+      {"name not a string", http::verb::post, tests, R"({"name":42})", "application/json", 400, "name"},
+      {"negative confining pressure", http::verb::post, tests, R"({"test":{"confining_pressure_pa":-5}})", "application/json", 400, "test.confining_pressure_pa"},
+      {"bad series entry", http::verb::post, tests, R"({"test":{"confining_pressure_pa":[1e5,"x"]}})", "application/json", 400, "test.confining_pressure_pa[1]"},
+      {"strain out of range", http::verb::post, tests, R"({"test":{"loading":{"max_axial_strain":5}}})", "application/json", 400, "test.loading.max_axial_strain"},
+      {"priority not a number", http::verb::post, tests + "?priority=abc", "{}", "application/json", 400, "priority"},
+      {"priority out of range", http::verb::post, tests + "?priority=99999", "{}", "application/json", 400, "priority"},
+      {"too many grains for this server", http::verb::post, tests, R"({"specimen":{"particles":20000}})", "application/json", 422, "specimen.particles"},
+      {"oversized body", http::verb::post, tests, "[" + std::string(2 << 20, ' ') + "]", "application/json", 413, "body"},
+      {"id not a number", http::verb::get, tests + "/abc", "", "", 400, "id"},
+      {"id zero", http::verb::get, tests + "/0", "", "", 400, "id"},
+      {"negative id", http::verb::get, tests + "/-1", "", "", 400, "id"},
+      {"id too large", http::verb::get, tests + "/99999999999999999999", "", "", 400, "id"},
+      {"id with a suffix", http::verb::get, tests + "/1x", "", "", 400, "id"},
+      {"no such test", http::verb::get, tests + "/424242", "", "", 404, "id"},
+      {"no such test's curve", http::verb::get, tests + "/424242/curve", "", "", 404, "id"},
+      {"bad status filter", http::verb::get, tests + "?status=sleeping", "", "", 400, "status"},
+      {"limit zero", http::verb::get, tests + "?limit=0", "", "", 400, "limit"},
+      {"limit not a number", http::verb::get, tests + "?limit=ten", "", "", 400, "limit"},
+      {"negative offset", http::verb::get, tests + "?offset=-3", "", "", 400, "offset"},
+      {"bad series filter", http::verb::get, tests + "?series=x", "", "", 400, "series"},
+      {"bad curve format", http::verb::get, ex + "/curve?format=xml", "", "", 400, "format"},
+      {"bad snapshot name", http::verb::get, ex + "/snapshots/abc.vtk", "", "", 404, "n"},
+      {"missing snapshot", http::verb::get, ex + "/snapshots/77.vtk", "", "", 404, "n"},
+      {"PNG not built", http::verb::get, ex + "/snapshots/0.png", "", "", 404, "n"},
+      {"PUT on the collection", http::verb::put, tests, "{}", "application/json", 405, ""},
+      {"PATCH on a test", http::verb::patch, ex, "{}", "application/json", 405, ""},
+      {"DELETE with a bad id", http::verb::delete_, tests + "/abc", "", "", 400, "id"},
+      {"DELETE of no test", http::verb::delete_, tests + "/424242", "", "", 404, "id"},
+      {"POST on health", http::verb::post, "/api/health", "{}", "application/json", 405, ""},
+      {"unknown API path", http::verb::get, "/api/nothing", "", "", 404, ""},
+      {"unknown preset", http::verb::get, "/api/presets/no-such-preset", "", "", 404, "name"},
+      {"traversal", http::verb::get, "/../../etc/passwd", "", "", 400, "path"},
+      {"encoded traversal", http::verb::get, "/%2e%2e/%2e%2e/etc/passwd", "", "", 400, "path"},
+      {"encoded slashes", http::verb::get, "/..%2f..%2fetc%2fpasswd", "", "", 400, "path"},
+      {"backslash traversal", http::verb::get, "/..%5c..%5cetc%5cpasswd", "", "", 400, "path"},
+      {"encoded NUL", http::verb::get, "/index.html%00.txt", "", "", 400, ""},
+      {"bad percent escape", http::verb::get, "/%zz", "", "", 400, ""},
+      {"relative target", http::verb::get, "index.html", "", "", 400, ""},
+      {"missing static file", http::verb::get, "/no-such-file.html", "", "", 404, "path"},
+      {"bad events filter", http::verb::get, "/api/events?test=abc", "", "", 400, "test"},
+  };
+  REQUIRE(cases.size() >= 30);
+  for (const auto& c : cases) {
+    INFO(c.what << ": " << http::to_string(c.verb) << " " << c.target.substr(0, 80));
+    const auto r = request(port, c.verb, c.target, c.body, c.content_type);
+    INFO(r.body.substr(0, 400));
+    CHECK(r.status == c.status);
+    const auto json = r.json();
+    REQUIRE(json.is_object());
+    CHECK(json.contains("error"));
+    REQUIRE(json.contains("errors"));
+    bool named = c.path.empty();
+    for (const auto& e : json.at("errors")) {
+      CHECK(e.contains("message"));
+      named = named || e.value("path", "") == c.path;
+    }
+    CHECK(named);
+  }
+
+  // Malformed HTTP on raw sockets: a 4xx or a closed connection, never a crash.
+  const std::vector<std::pair<std::string, std::string>> raw = {
+      {"garbage", "HELLO WORLD\r\n\r\n"},
+      {"bad version", "GET / HTTP/9.9\r\n\r\n"},
+      {"bad header line", "GET /api/health HTTP/1.1\r\nno colon here\r\n\r\n"},
+      {"huge header", "GET /api/health HTTP/1.1\r\nX-Big: " + std::string(64 << 10, 'a') + "\r\n\r\n"},
+      {"bad content length", "POST /api/tests HTTP/1.1\r\nContent-Length: abc\r\n\r\n"},
+      {"short body", "POST /api/tests HTTP/1.1\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{}"},
+      {"binary", std::string("\x00\x01\x02\xff\xfe\r\n\r\n", 9)},
+  };
+  for (const auto& [what, bytes] : raw) {
+    INFO(what);
+    const auto reply = vgl::test::raw_exchange(port, bytes);
+    if (!reply.empty()) CHECK(reply.substr(0, 10) == "HTTP/1.1 4");
+  }
+  CHECK(vgl::test::raw_exchange(port, "GET /api/health HTTP/1.1\r\nX-Big: " + std::string(64 << 10, 'a') + "\r\n\r\n")
+            .substr(0, 12) == "HTTP/1.1 431");
+
+  const auto health = get(port, "/api/health");
+  CHECK(health.status == 200);
+  CHECK(health.json().at("status") == "ok");
+}
+
+TEST_CASE("cancel stops a running test within a second", "[server]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));
+  const auto id = submit(server.port, vgl::test::slow_request());
+  const auto running = vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "running"); }, 30s);
+  REQUIRE(has_status(running, "running"));
+  const auto t0 = Clock::now();
+  const auto del = request(server.port, http::verb::delete_, "/api/tests/" + std::to_string(id));
+  CHECK(del.status == 202);
+  const auto view = vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "cancelled"); },
+                                             3s, 5ms);
+  const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+  CHECK(has_status(view, "cancelled"));
+  CHECK(elapsed < 1.0);
+  const auto metrics = vgl::test::wait_for_test(server.port, id, [&](const auto&) {
+    return get(server.port, "/api/metrics").json().at("busy_workers") == 0;
+  }, 2s);
+  CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 0);
+
+  // A queued test is cancelled at once (one worker busy with a slow test, the next waits).
+  vgl::test::TempDir dir1;
+  auto o = options_for(dir1);
+  o.workers = 1;
+  vgl::test::InProcessServer one(o);
+  const auto a = submit(one.port, vgl::test::slow_request());
+  const auto b = submit(one.port, vgl::test::quick_request());
+  const auto r = request(one.port, http::verb::delete_, "/api/tests/" + std::to_string(b));
+  CHECK(r.status == 200);
+  CHECK(get(one.port, "/api/tests/" + std::to_string(b)).json().at("status") == "cancelled");
+  CHECK(request(one.port, http::verb::delete_, "/api/tests/" + std::to_string(a)).status == 202);
+}
+
+TEST_CASE("priorities: a higher ?priority= runs first", "[server]") {
+  vgl::test::TempDir dir;
+  auto o = options_for(dir);
+  o.workers = 1;
+  vgl::test::InProcessServer server(o);
+  const auto blocker = submit(server.port, vgl::test::slow_request(4000));
+  REQUIRE(has_status(vgl::test::wait_for_test(server.port, blocker, [](const auto& v) { return has_status(v, "running"); }, 30s), "running"));
+  const auto low = submit(server.port, vgl::test::quick_request());
+  const auto high = submit(server.port, vgl::test::quick_request(), "?priority=5");
+  const auto done_high = vgl::test::wait_for_test(server.port, high, [](const auto& v) { return has_status(v, "done"); }, 120s, 50ms);
+  REQUIRE(has_status(done_high, "done"));
+  const auto low_view = get(server.port, "/api/tests/" + std::to_string(low)).json();
+  // The low-priority test started no earlier than the high-priority one.
+  if (!low_view.at("started_at").is_null())
+    CHECK(low_view.at("started_at").get<double>() >= done_high.at("started_at").get<double>());
+  CHECK(done_high.at("priority") == 5);
+}
+
+TEST_CASE("200 concurrent clients read status while both workers run", "[server][load]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));
+  const auto a = submit(server.port, vgl::test::slow_request());
+  const auto b = submit(server.port, vgl::test::slow_request());
+  for (auto id : {a, b})
+    REQUIRE(has_status(vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "running"); }, 30s), "running"));
+  CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 2);
+
+  constexpr int kClients = 200, kRequestsEach = 5;
+  std::atomic<int> ok{0}, failed{0};
+  std::vector<std::thread> clients;
+  for (int c = 0; c < kClients; ++c)
+    clients.emplace_back([&, c] {
+      for (int i = 0; i < kRequestsEach; ++i) {
+        try {
+          const auto id = (c + i) % 2 ? a : b;
+          const auto r = get(server.port, "/api/tests/" + std::to_string(id));
+          const auto json = r.json();
+          if (r.status == 200 && json.is_object() && json.at("id") == id) ++ok;
+          else ++failed;
+        } catch (const std::exception&) {
+          ++failed;
+        }
+      }
+    });
+  for (auto& t : clients) t.join();
+  CHECK(failed == 0);
+  CHECK(ok == kClients * kRequestsEach);
+  CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 2);
+  for (auto id : {a, b}) request(server.port, http::verb::delete_, "/api/tests/" + std::to_string(id));
+}
+
+TEST_CASE("with --token-file, mutating needs the bearer token; reads stay open", "[server][security]") {
+  vgl::test::TempDir dir;
+  {
+    std::ofstream(dir.file("token")) << "s3cret-token\n";
+  }
+  auto o = options_for(dir);
+  o.token_file = dir.file("token");
+  vgl::test::InProcessServer server(o);
+  const auto body = vgl::test::quick_request().dump();
+  CHECK(request(server.port, http::verb::post, "/api/tests", body).status == 401);
+  CHECK(request(server.port, http::verb::post, "/api/tests", body, "application/json", {{"Authorization", "Bearer wrong"}}).status == 401);
+  CHECK(request(server.port, http::verb::post, "/api/tests", body, "application/json", {{"Authorization", "s3cret-token"}}).status == 401);
+  const auto id = submit(server.port, vgl::test::quick_request(), "", {{"Authorization", "Bearer s3cret-token"}});
+  const auto target = "/api/tests/" + std::to_string(id);
+  CHECK(get(server.port, target).status == 200);
+  CHECK(get(server.port, "/api/tests").status == 200);
+  CHECK(get(server.port, "/api/health").status == 200);
+  CHECK(request(server.port, http::verb::delete_, target).status == 401);
+  const auto del = request(server.port, http::verb::delete_, target, "", "", {{"Authorization", "Bearer s3cret-token"}});
+  CHECK((del.status == 200 || del.status == 202));
+}
+
+TEST_CASE("static files, the OpenAPI document and presets", "[server]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));
+  const auto index = get(server.port, "/");
+  CHECK(index.status == 200);
+  CHECK(index.headers.at("Content-Type").find("text/html") == 0);
+  CHECK(index.body.find("/api/presets") != std::string::npos);
+  CHECK(index.body.find("/api/openapi.yaml") != std::string::npos);
+  const auto api = get(server.port, "/api/openapi.yaml");
+  CHECK(api.status == 200);
+  CHECK(api.body.rfind("openapi: 3", 0) == 0);
+  for (const char* path : {"/api/tests", "/api/tests/{id}", "/api/tests/{id}/curve", "/api/tests/{id}/snapshots",
+                           "/api/events", "/api/metrics", "/api/presets", "/api/health"})
+    CHECK(api.body.find(std::string(path) + ":") != std::string::npos);
+  const auto presets = get(server.port, "/api/presets");
+  REQUIRE(presets.status == 200);
+  for (const auto& p : presets.json().at("presets")) {
+    const auto one = get(server.port, p.at("url").get<std::string>());
+    CHECK(one.status == 200);
+  }
+}

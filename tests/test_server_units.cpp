@@ -1,0 +1,140 @@
+// Pieces of the lab service without a socket: output module, store, router, estimate, SSE frames.
+#include <catch2/catch.hpp>
+
+#include <sqlite3.h>
+
+#include "support/server_fixture.hpp"
+#include "vgl/lab/output.hpp"
+#include "vgl/server/estimate.hpp"
+#include "vgl/server/router.hpp"
+#include "vgl/server/sse.hpp"
+#include "vgl/server/store.hpp"
+
+namespace http = boost::beast::http;
+
+TEST_CASE("curve CSV: the header is kRecordColumns, rows in %.10g", "[output]") {
+  const auto header = vgl::lab::curve_csv_header();
+  CHECK(header.rfind("time_s,axial_strain,", 0) == 0);
+  CHECK(std::count(header.begin(), header.end(), ',') == static_cast<long>(vgl::lab::kRecordColumns.size() - 1));
+  CHECK(header.back() == '\n');
+  vgl::lab::TriaxialRecord r;
+  r.time_s = 1.0 / 3.0;
+  r.q_pa = 12345.678901234;
+  const auto row = vgl::lab::curve_csv_row(r);
+  CHECK(row.rfind("0.3333333333,0,", 0) == 0);
+  CHECK(row.find(",12345.6789,") != std::string::npos);
+  CHECK(std::count(row.begin(), row.end(), ',') == static_cast<long>(vgl::lab::kRecordColumns.size() - 1));
+}
+
+TEST_CASE("VTK: legacy ASCII POLYDATA with radius, speed and pore pressure", "[output]") {
+  vgl::lab::Snapshot s;
+  s.index = 2;
+  s.axial_strain = 0.05;
+  s.shape = "cylinder";
+  s.x = {0, 1};
+  s.y = {0, 0};
+  s.z = {0, 0.5};
+  s.radius = {0.001, 0.002};
+  s.speed_m_s = {0.1, 0.2};
+  auto vtk = vgl::lab::to_vtk(s);
+  CHECK(vtk.rfind("# vtk DataFile Version 3.0\n", 0) == 0);
+  CHECK(vtk.find("\nASCII\nDATASET POLYDATA\nPOINTS 2 double\n0 0 0\n1 0 0.5\n") != std::string::npos);
+  CHECK(vtk.find("VERTICES 2 4\n1 0\n1 1\n") != std::string::npos);
+  CHECK(vtk.find("POINT_DATA 2\nSCALARS radius double 1\nLOOKUP_TABLE default\n0.001\n0.002\n") != std::string::npos);
+  CHECK(vtk.find("SCALARS speed double 1") != std::string::npos);
+  CHECK(vtk.find("pore_pressure") == std::string::npos);
+  s.pore_pressure_pa = {10, 20};
+  vtk = vgl::lab::to_vtk(s);
+  CHECK(vtk.find("SCALARS pore_pressure double 1\nLOOKUP_TABLE default\n10\n20\n") != std::string::npos);
+}
+
+TEST_CASE("store: schema version, WAL, records exact, recovery re-queues running tests", "[store]") {
+  vgl::test::TempDir dir;
+  const auto path = dir.file("s.sqlite");
+  std::int64_t a = 0, b = 0;
+  {
+    vgl::server::Store store(path);
+    const auto ids = store.insert_tests({{"a", {{"name", "a"}}, 0, 1, 10}, {"b", {{"name", "b"}}, 2, 1, 10}}, true);
+    REQUIRE(ids.size() == 2);
+    a = ids[0];
+    b = ids[1];
+    CHECK(store.test(b)->series_id == a);
+    store.mark_running(a);
+    vgl::lab::TriaxialRecord r;
+    r.time_s = 0.1;
+    r.q_pa = 1.0 / 7.0;
+    store.append_records(a, 0, {r, r});
+    CHECK(store.records(a).size() == 2);
+    CHECK(store.records(a)[1].q_pa == 1.0 / 7.0);
+  }
+  {
+    sqlite3* db = nullptr;
+    REQUIRE(sqlite3_open(path.c_str(), &db) == SQLITE_OK);
+    sqlite3_stmt* st = nullptr;
+    sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr);
+    REQUIRE(sqlite3_step(st) == SQLITE_ROW);
+    CHECK(sqlite3_column_int(st, 0) == vgl::server::Store::schema_version());
+    sqlite3_finalize(st);
+    sqlite3_prepare_v2(db, "PRAGMA journal_mode", -1, &st, nullptr);
+    REQUIRE(sqlite3_step(st) == SQLITE_ROW);
+    CHECK(std::string(reinterpret_cast<const char*>(sqlite3_column_text(st, 0))) == "wal");
+    sqlite3_finalize(st);
+    sqlite3_close(db);
+  }
+  vgl::server::Store store(path);
+  const auto queue = store.recover_queue();
+  REQUIRE(queue.size() == 2);
+  CHECK(queue[0].id == a);
+  CHECK(queue[1].priority == 2);
+  CHECK(store.status(a) == vgl::server::TestStatus::queued);
+  CHECK(store.records(a).empty());  // the partial run is discarded; it runs again from the start
+}
+
+TEST_CASE("router: params, 405 with Allow, 401 without token, percent-decoding", "[router]") {
+  vgl::server::Router router;
+  router.add(http::verb::get, "/api/x/{id}", [](const vgl::server::Request& req, const vgl::server::RouteMatch& m) {
+    return vgl::server::json_response(req, http::status::ok, {{"id", m.params.at("id")}, {"q", m.query.count("q") ? m.query.at("q") : ""}});
+  });
+  router.add(http::verb::post, "/api/x/{id}", [](const vgl::server::Request& req, const vgl::server::RouteMatch&) {
+    return vgl::server::json_response(req, http::status::ok, nlohmann::json::object());
+  }, true);
+  router.set_token("t");
+  vgl::server::Request req{http::verb::get, "/api/x/a%20b?q=1+2", 11};
+  auto res = router.handle(req);
+  CHECK(res.result_int() == 200);
+  CHECK(nlohmann::json::parse(res.body()) == nlohmann::json({{"id", "a b"}, {"q", "1 2"}}));
+  req.method(http::verb::delete_);
+  res = router.handle(req);
+  CHECK(res.result_int() == 405);
+  CHECK(res[http::field::allow] == "GET, POST");
+  req.method(http::verb::post);
+  CHECK(router.handle(req).result_int() == 401);
+  req.set(http::field::authorization, "Bearer t");
+  CHECK(router.handle(req).result_int() == 200);
+  CHECK(vgl::server::percent_decode("%41%2e") == std::optional<std::string>("A."));
+  CHECK_FALSE(vgl::server::percent_decode("%4").has_value());
+  CHECK_FALSE(vgl::server::percent_decode("%00").has_value());
+}
+
+TEST_CASE("estimate: particles x steps; refusals name the reason", "[estimate]") {
+  vgl::lab::TestRequest r;
+  const auto e = vgl::server::estimate_run(r);
+  CHECK(e.particles == r.specimen.particles);
+  CHECK(e.steps > 0);
+  CHECK(e.particle_steps == Approx(static_cast<double>(e.particles) * static_cast<double>(e.steps)));
+  vgl::server::RunLimits limits;
+  limits.max_particles = 100;
+  CHECK(vgl::server::refusal(e, limits)->find("specimen.particles") != std::string::npos);
+  limits.max_particles = 1 << 30;
+  limits.max_estimated_s = e.seconds / 2;
+  CHECK(vgl::server::refusal(e, limits)->find("estimated run time") != std::string::npos);
+  limits.max_estimated_s = e.seconds * 2;
+  CHECK_FALSE(vgl::server::refusal(e, limits).has_value());
+  r.test.loading.axial_strain_rate_per_s /= 10;  // ten times longer shearing
+  CHECK(vgl::server::estimate_run(r).steps > e.steps);
+}
+
+TEST_CASE("SSE frames are single-line JSON events", "[sse]") {
+  const auto f = vgl::server::sse_frame(7, "status", {{"id", 3}, {"status", "done"}, {"note", "a\nb"}});
+  CHECK(f == "id: 7\nevent: status\ndata: {\"id\":3,\"note\":\"a\\nb\",\"status\":\"done\"}\n\n");
+}
