@@ -313,7 +313,7 @@ TEST_CASE("priorities: a higher ?priority= runs first", "[server]") {
   auto o = options_for(dir);
   o.workers = 1;
   vgl::test::InProcessServer server(o);
-  const auto blocker = submit(server.port, vgl::test::slow_request(4000));
+  const auto blocker = submit(server.port, vgl::test::slow_request(2000, 0.10));
   REQUIRE(has_status(vgl::test::wait_for_test(server.port, blocker, [](const auto& v) { return has_status(v, "running"); }, 30s), "running"));
   const auto low = submit(server.port, vgl::test::quick_request());
   const auto high = submit(server.port, vgl::test::quick_request(), "?priority=5");

@@ -42,12 +42,11 @@ TEST_CASE("kill -9 while a test runs; the restarted server completes it", "[serv
     vgl::test::ChildServer server(VGL_BINARY, serve_args(dir, 1));
     finished = submit(server.port, vgl::test::quick_request());
     REQUIRE(has_status(vgl::test::wait_for_test(server.port, finished, [](const auto& v) { return has_status(v, "done"); }, 120s, 50ms), "done"));
-    running = submit(server.port, vgl::test::slow_request(6000));
+    running = submit(server.port, vgl::test::slow_request(2000, 0.10));
     queued = submit(server.port, vgl::test::quick_request());
-    const auto view = vgl::test::wait_for_test(server.port, running, [](const auto& v) {
-      return has_status(v, "running") && v.at("progress").template get<double>() > 0.05;
-    }, 60s);
+    const auto view = vgl::test::wait_for_test(server.port, running, [](const auto& v) { return has_status(v, "running"); }, 60s);
     REQUIRE(has_status(view, "running"));
+    std::this_thread::sleep_for(1500ms);  // well into the run, records written
     CHECK(get(server.port, "/api/tests/" + std::to_string(queued)).json().at("status") == "queued");
     const int status = server.kill_now(SIGKILL);
     CHECK(WIFSIGNALED(status));
@@ -69,7 +68,7 @@ TEST_CASE("SIGTERM stops gracefully: the running test is re-queued, not lost", "
   std::int64_t id = 0;
   {
     vgl::test::ChildServer server(VGL_BINARY, serve_args(dir, 2));
-    id = submit(server.port, vgl::test::slow_request(6000));
+    id = submit(server.port, vgl::test::slow_request(2000, 0.10));
     REQUIRE(has_status(vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "running"); }, 60s), "running"));
     const auto t0 = vgl::test::Clock::now();
     const int status = server.kill_now(SIGTERM);

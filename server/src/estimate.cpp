@@ -8,8 +8,10 @@ namespace vgl::server {
 
 namespace {
 // Tuning constants: retune from measured costs.
-constexpr double kParticleStepsPerS = 2e6;   // one engine thread, linear contacts
-constexpr double kSetupSteps = 60000;        // preparation + consolidation (+ B check), typical
+// Measured 2026-12-14 (AMD EPYC, one thread): 3e6 to 7e6 particle-steps/s; preparation and
+// consolidation took 7700 to 8500 steps for the quick preset at 600 and 2000 grains.
+constexpr double kParticleStepsPerS = 3e6;   // one engine thread, linear contacts, conservative
+constexpr double kSetupSteps = 10000;        // preparation + consolidation (+ B check), typical
 constexpr double kCoordination = 6;          // contacts per grain in the critical-step estimate
 constexpr double kFluidStepFactor = 1.5;     // the pore fluid's stiffness shortens the step
 }  // namespace

@@ -6,7 +6,7 @@
 #include <sstream>
 
 #include "vgl/lab/output.hpp"
-#include "placeholder_presets.hpp"  // TEMPORARY: becomes vgl/lab/presets.hpp (branch request)
+#include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
 #include "vgl/version.hpp"
 
@@ -266,17 +266,31 @@ Response get_snapshot(ApiContext& ctx, const Request& req, const RouteMatch& m) 
 
 // ---- presets, health, metrics -----------------------------------------------------------
 
+// Presets are read from their folder on each request (a few small files), so an edited preset
+// shows without a restart; a broken one answers 500 naming the file.
 Response list_presets(ApiContext& ctx, const Request& req, const RouteMatch&) {
+  std::vector<lab::Preset> presets;
+  try {
+    presets = lab::load_presets(ctx.presets_dir);
+  } catch (const lab::PresetError& e) {
+    return error_response(req, status::internal_server_error, e.what());
+  }
   auto list = nlohmann::json::array();
-  for (const auto& p : lab::load_presets(ctx.presets_dir))
+  for (const auto& p : presets)
     list.push_back({{"name", p.name}, {"description", p.description}, {"url", "/api/presets/" + p.name}});
   return json_response(req, status::ok, {{"presets", list}});
 }
 
 Response get_preset(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const std::string& name = m.params.at("name");
-  for (const auto& p : lab::load_presets(ctx.presets_dir))
-    if (p.name == name) return json_response(req, status::ok, {{"name", p.name}, {"description", p.description}, {"request", p.request}});
+  std::vector<lab::Preset> presets;
+  try {
+    presets = lab::load_presets(ctx.presets_dir);
+  } catch (const lab::PresetError& e) {
+    return error_response(req, status::internal_server_error, e.what());
+  }
+  if (const auto* p = lab::find_preset(presets, name))
+    return json_response(req, status::ok, {{"name", p->name}, {"description", p->description}, {"request", p->request}});
   return error_response(req, status::not_found, "no preset named '" + name + "'", "name");
 }
 

@@ -9,6 +9,7 @@
 #include <iostream>
 #include <optional>
 
+#include "vgl/lab/presets.hpp"
 #include "vgl/server/handlers.hpp"
 #include "vgl/server/router.hpp"
 
@@ -236,7 +237,8 @@ struct HttpServer::Impl {
         store(options.db_path),
         queue(store, hub, options.workers, options.run ? options.run : RunFunction(lab::run_triaxial),
               options.engine_threads),
-        context{store, queue, hub, options.limits, options.web_root, options.presets_dir},
+        context{store, queue, hub, options.limits, options.web_root,
+                options.presets_dir.empty() ? lab::default_presets_dir().string() : options.presets_dir},
         handlers(static_cast<std::size_t>(std::max(1, options.handler_threads))) {
     if (!options.token_file.empty()) router.set_token(read_token(options.token_file));
     install_routes(router, context);

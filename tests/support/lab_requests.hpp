@@ -11,17 +11,16 @@ namespace vgl::test {
 inline nlohmann::json quick_request() {
   const std::filesystem::path preset = std::filesystem::path(VGL_SOURCE_DIR) / "presets" / "quick.json";
   std::ifstream in(preset);
-  if (in) return nlohmann::json::parse(in);
-  // Until presets/ lands (branch request): a small request of the same spirit.
-  return {{"name", "quick"}, {"specimen", {{"particles", 400}}}};
+  return nlohmann::json::parse(in).at("request");
 }
 
-// Runs for several seconds on one engine thread. Tuned to the placeholder engine (particles /
-// 2000 s); retune when the real engine lands.
-inline nlohmann::json slow_request(int particles = 20000) {
+// The quick preset with more grains and strain. On one engine thread (AMD EPYC, 2 shared
+// cores): 2000 grains to 10% take about 6 s, 5000 grains to 15% about half a minute.
+inline nlohmann::json slow_request(int particles = 5000, double max_axial_strain = 0.15) {
   auto r = quick_request();
   r["name"] = "slow";
   r["specimen"]["particles"] = particles;
+  r["test"]["loading"]["max_axial_strain"] = max_axial_strain;
   return r;
 }
 

@@ -14,7 +14,7 @@ struct ServerOptions {
   std::uint16_t port = 8080;  // 0 picks a free port
   std::string db_path = "var/vgl.sqlite";
   std::string web_root = "web";
-  std::string presets_dir = "presets";
+  std::string presets_dir;  // empty: vgl::lab::default_presets_dir()
   int workers = 2;
   std::string token_file;  // empty: no token needed
   std::size_t max_body_bytes = 1 << 20;
