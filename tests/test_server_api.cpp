@@ -2,6 +2,7 @@
 #include <catch2/catch.hpp>
 
 #include <atomic>
+#include <random>
 #include <set>
 
 #include "support/lab_requests.hpp"
@@ -234,6 +235,8 @@ TEST_CASE("malformed and out-of-range requests get a 4xx naming the field; the s
       {"relative target", http::verb::get, "index.html", "", "", 400, ""},
       {"missing static file", http::verb::get, "/no-such-file.html", "", "", 404, "path"},
       {"bad events filter", http::verb::get, "/api/events?test=abc", "", "", 400, "test"},
+      {"events filter with a suffix", http::verb::get, "/api/events?test=1x", "", "", 400, "test"},
+      {"POST on events", http::verb::post, "/api/events", "{}", "application/json", 405, ""},
   };
   REQUIRE(cases.size() >= 30);
   for (const auto& c : cases) {
@@ -267,6 +270,15 @@ TEST_CASE("malformed and out-of-range requests get a 4xx naming the field; the s
     INFO(what);
     const auto reply = vgl::test::raw_exchange(port, bytes);
     if (!reply.empty()) CHECK(reply.substr(0, 10) == "HTTP/1.1 4");
+  }
+  // Random mutations of a valid request: whatever comes back, the server answers the next one.
+  std::mt19937 rng(12345);
+  const std::string valid = "POST /api/tests HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 2\r\n\r\n{}";
+  for (int i = 0; i < 40; ++i) {
+    std::string bytes = valid;
+    for (int k = 0; k < 4; ++k) bytes[rng() % bytes.size()] = static_cast<char>(rng() % 256);
+    const auto reply = vgl::test::raw_exchange(port, bytes);
+    if (!reply.empty()) CHECK(reply.substr(0, 7) == "HTTP/1.");
   }
   CHECK(vgl::test::raw_exchange(port, "GET /api/health HTTP/1.1\r\nX-Big: " + std::string(64 << 10, 'a') + "\r\n\r\n")
             .substr(0, 12) == "HTTP/1.1 431");

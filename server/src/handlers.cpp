@@ -321,6 +321,11 @@ void install_routes(Router& router, ApiContext& ctx) {
   router.add(verb::get, "/api/openapi.yaml", [](const Request& req, const RouteMatch&) {
     return text_response(req, status::ok, std::string(openapi_yaml()), "application/yaml");
   });
+  // GET /api/events never reaches the router (the session turns the connection into an event
+  // stream); the route is here so that other methods get 405.
+  router.add(verb::get, "/api/events", [](const Request& req, const RouteMatch&) {
+    return error_response(req, status::internal_server_error, "event streams are served by the session");
+  });
   router.add(verb::post, "/api/tests", bind(post_tests), true);
   router.add(verb::get, "/api/tests", bind(list_tests));
   router.add(verb::get, "/api/tests/{id}", bind(get_test));

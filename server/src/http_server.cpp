@@ -4,6 +4,7 @@
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 
+#include <charconv>
 #include <deque>
 #include <fstream>
 #include <iostream>
@@ -176,13 +177,15 @@ class Session : public std::enable_shared_from_this<Session> {
     std::optional<std::int64_t> only;
     const std::string_view target(req.target().data(), req.target().size());
     if (const auto q = target.find("?test="); q != std::string_view::npos) {
-      try {
-        only = std::stoll(std::string(target.substr(q + 6)));
-      } catch (const std::exception&) {
-        auto res = error_response(req, http::status::bad_request, "test must be a test id", "test");
+      const auto text = target.substr(q + 6);
+      std::int64_t id = 0;
+      const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), id);
+      if (ec != std::errc() || end != text.data() + text.size() || id < 1) {
+        auto res = error_response(req, http::status::bad_request, "test must be a positive test id", "test");
         res.keep_alive(false);
         return write(std::make_shared<Response>(std::move(res)));
       }
+      only = id;
     }
     std::make_shared<EventStream>(std::move(stream_), only)->start(shared_.hub);
   }
