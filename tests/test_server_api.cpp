@@ -409,7 +409,9 @@ TEST_CASE("static files, the OpenAPI document and presets", "[server]") {
     CHECK(api.body.find(std::string(path) + ":") != std::string::npos);
   const auto presets = get(server.port, "/api/presets");
   REQUIRE(presets.status == 200);
-  for (const auto& p : presets.json().at("presets")) {
+  const auto list = presets.json();
+  CHECK(list.at("presets").size() >= 1);
+  for (const auto& p : list.at("presets")) {
     const auto one = get(server.port, p.at("url").get<std::string>());
     CHECK(one.status == 200);
   }
