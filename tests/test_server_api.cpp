@@ -2,6 +2,7 @@
 #include <catch2/catch.hpp>
 
 #include <atomic>
+#include <cstdlib>
 #include <random>
 #include <set>
 
@@ -115,6 +116,19 @@ TEST_CASE("round trip with the quick preset: submit, events, done, curve as JSON
   for (const auto& r : direct.records) expected_csv += vgl::lab::curve_csv_row(r);
   CHECK(csv.body == expected_csv);
   CHECK(csv.body.substr(0, csv.body.find('\n') + 1) == vgl::lab::curve_csv_header());
+
+  // `vgl run` on the same preset, one engine thread: the same curve file, the same VTK files.
+  {
+    int status = -1;
+    const std::string out = dir.file("run");
+    const std::string cmd = std::string(VGL_BINARY) + " run " + VGL_SOURCE_DIR + "/presets/quick.json --out " + out +
+                            " --threads 1 --quiet > /dev/null 2>&1";
+    status = std::system(cmd.c_str());
+    REQUIRE(status == 0);
+    CHECK(vgl::test::read_text(out + "/curve.csv") == csv.body);
+    const auto first = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots/0.vtk");
+    if (first.status == 200) CHECK(vgl::test::read_text(out + "/snapshots/snapshot-0.vtk") == first.body);
+  }
 
   // Snapshots: the list and the VTK files it links.
   const auto snaps = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots").json();
