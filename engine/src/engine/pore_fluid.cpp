@@ -4,7 +4,10 @@
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
+#include <sstream>
 #include <string>
+
+#include "vgl/engine/scene.hpp"
 
 namespace vgl::engine {
 
@@ -15,6 +18,12 @@ constexpr int kMaxExplicitSubsteps = 100000;
 
 double clamp_porosity(double n) { return std::clamp(n, kPorosityMin, kPorosityMax); }
 double harmonic(double a, double b) { return a + b > 0 ? 2 * a * b / (a + b) : 0; }
+std::string describe(double v) {
+  std::ostringstream s;
+  s.precision(4);
+  s << v;
+  return s.str();
+}
 
 // Cloud-in-cell along one axis of cell coordinates: two cells, weights, d(weight)/du.
 struct Axis {
@@ -224,7 +233,7 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
     }
     solver_.factorize(matrix_);
     if (solver_.info() != Eigen::Success)
-      throw std::runtime_error("pore fluid: the pressure system could not be factorised (a cell lost its void volume?)");
+      throw SimulationFailure("pore fluid: the pressure system could not be factorised (a cell lost its void volume?)");
     Eigen::VectorXd rhs(static_cast<Eigen::Index>(n));
     for (std::size_t c = 0; c < n; ++c) rhs[c] = old_void[c] * (1 + old_p[c] / kf) - void_volume_[c];
     const Eigen::VectorXd p = solver_.solve(rhs);
@@ -242,9 +251,10 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
       if (tsum[c] > 0) limit = std::min(limit, void_volume_[c] / (kf * tsum[c]));
     const double m = std::ceil(dt / (0.9 * limit));
     if (m > kMaxExplicitSubsteps)
-      throw std::runtime_error("pore fluid: the explicit update needs " + std::to_string(static_cast<long long>(std::min(m, 9e18))) +
-                               " sub-steps per DEM step (stability limit " + std::to_string(limit) +
-                               " s); use the implicit solver, or a smaller K_f or permeability");
+      throw SimulationFailure("pore fluid: the explicit update needs " + std::to_string(static_cast<long long>(std::min(m, 9e18))) +
+                              " sub-steps for one fluid step of " + describe(dt) + " s (stability limit " + describe(limit) +
+                              " s, at most " + std::to_string(kMaxExplicitSubsteps) +
+                              "); use the implicit solver, or a smaller K_f or permeability");
     const int steps = std::max(1, static_cast<int>(m));
     const double h = dt / steps;
     std::vector<double> mass(n), flux(n);

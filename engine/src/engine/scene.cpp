@@ -477,6 +477,21 @@ std::size_t Scene::contact_count() const {
   return c;
 }
 
+double Scene::mean_overlap_ratio() const {
+  double sum = 0;
+  std::size_t n = 0;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    if (!pairs.active[k]) continue;
+    const std::uint32_t i = pairs.i[k], j = pairs.j[k];
+    const double rsum = grains.radius[i] + grains.radius[j];
+    const double overlap = rsum - norm(grains.position[j] - grains.position[i]);
+    if (overlap <= 0) continue;  // a bond in tension
+    sum += overlap / rsum;
+    ++n;
+  }
+  return n ? sum / static_cast<double>(n) : 0;
+}
+
 std::size_t Scene::bond_count() const {
   std::size_t c = 0;
   for (auto b : pairs.bonded) c += b;

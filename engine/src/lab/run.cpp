@@ -45,6 +45,7 @@ class Run {
     if (sink_.cancelled()) throw TestCancelled();
   }
   void consolidate();
+  void check_overlap();
   void shear();
   void shear_monotonic();
   void shear_cyclic();
@@ -77,6 +78,7 @@ class Run {
   double confining_ = 0;
   double time0_ = 0;
   double porosity_prepared_ = 0, porosity_consolidated_ = 0;
+  double overlap_consolidated_ = 0;  // mean overlap / (r_i + r_j) at the end of consolidation
   std::size_t bonds_installed_ = 0;
   int cycles_done_ = 0;
   std::optional<double> cycles_to_liquefaction_;
@@ -226,6 +228,29 @@ void Run::check_specimen() const {
   const double s1 = cell_.axial_stress_pa(), s3 = cell_.lateral_stress_pa();
   if (!std::isfinite(s1) || !std::isfinite(s3))
     throw SimulationError("wall stresses became non-finite: the time step is too large for the stiffness");
+}
+
+// Linear contacts under a high pressure overlap so deeply that the porosity is no longer that
+// of rigid grains (5 MPa on E_c = 5e7: overlaps of 9% and a porosity of 0.14). Overlap scales as
+// sigma / E_c: refuse beyond 5% of r_i + r_j, note beyond 1%, and say what stiffness would do.
+void Run::check_overlap() {
+  constexpr double kNote = 0.01, kLimit = 0.05;
+  const double ov = overlap_consolidated_;
+  if (ov <= kNote) return;
+  const auto& m = req_.material;
+  const double factor = ov / kNote;  // stiffness multiple that brings the overlap to 1%
+  const std::string advice = m.per_particle_stiffness
+                                 ? "kn_n_per_m (and ks_n_per_m) of about " + fmt(factor * m.kn_n_per_m) + " N/m"
+                                 : "contact_modulus_pa of about " + fmt(factor * m.contact_modulus_pa) + " Pa";
+  const std::string what = "the mean contact overlap after consolidation is " + fmt(100 * ov) +
+                           "% of r_i + r_j at " + fmt(req_.test.confining_pressure_pa - back_pressure_) +
+                           " Pa (porosity " + fmt(porosity_consolidated_) + ")";
+  if (ov > kLimit)
+    throw SimulationError("consolidation: " + what +
+                          ": the contacts are too soft for the confining pressure, so the grains no longer behave as "
+                          "rigid and the porosity and strains are not those of the soil; use " + advice +
+                          " (1% overlap; overlap scales as pressure / stiffness)");
+  notes_.push_back(what + ": above 1%, strains include grain interpenetration; a " + advice + " would bring it to 1%");
 }
 
 void Run::consolidate() {
@@ -507,6 +532,12 @@ nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_
 TestResult Run::execute() {
   if (req_.test.drainage == Drainage::undrained && !req_.fluid)
     throw SimulationError("drainage \"undrained\" needs a \"fluid\" object (the coupled pore fluid)");
+  // The parser caps the safety at 1; a request built in code is not parsed. Central differences
+  // are unstable beyond 2 sqrt(m/k): say so now rather than let a grain escape in the preparation.
+  const double safety = req_.numerics.time_step_safety;
+  if (!(safety > 0 && safety <= 1))
+    throw SimulationError("numerics.time_step_safety is " + fmt(safety) +
+                          ": the time step must be a fraction in (0, 1] of the critical time step sqrt(m / k)");
   back_pressure_ = req_.test.back_pressure_pa;
   auto& scene = cell_.scene;
   // Preparation.
@@ -532,11 +563,13 @@ TestResult Run::execute() {
   }
   count_phase("consolidation", t0, s0);
   porosity_consolidated_ = cell_.porosity();
+  overlap_consolidated_ = scene.mean_overlap_ratio();
+  check_overlap();
   if (req_.material.bonded()) {
     bonds_installed_ = scene.install_bonds();
   }
   // The pore fluid: K_skel where needed, the B check, then the fluid stage for shearing.
-  if (req_.models_pore_fluid()) {
+  if (req_.models_pore_fluid()) try {
     t0 = Clock::now();
     s0 = scene.stats.steps;
     const FluidSpec& f = *req_.fluid;
@@ -566,6 +599,8 @@ TestResult Run::execute() {
     fluid_time_ = scene.time;
     attach_fluid(cell_, *fluid_, sealed);
     fluid_summary_["cells"] = fluid_->cells();
+  } catch (const engine::SimulationFailure& e) {
+    throw SimulationError(std::string("the pore fluid's setup (K_skel, B check): ") + e.what());
   }
   // Shearing.
   t0 = Clock::now();
@@ -605,6 +640,7 @@ TestResult Run::execute() {
   result.summary["error_indicators"] = {{"max_unbalanced_force", max_unbalanced},
                                         {"max_inertial_number", max_inertial},
                                         {"max_volume_error", max_volume_error_},
+                                        {"mean_overlap_after_consolidation", overlap_consolidated_},
                                         {"fluid_mass_error", fluid_ ? fluid_->mass_error() : 0.0}};
   const double wall = seconds_since(start_);
   const double ps = static_cast<double>(scene.stats.particle_steps);

@@ -71,6 +71,8 @@ class Scene {
   double unbalanced_force_ratio() const;  // mean |net force| / mean |contact force|
   double coordination_number() const;     // 2 * contacts / grains (grain-grain)
   std::size_t contact_count() const;
+  // Mean over touching pairs of overlap / (r_i + r_j): how far the grains are from rigid.
+  double mean_overlap_ratio() const;
   std::size_t bond_count() const;
   std::uint64_t bonds_broken() const { return bonds_broken_; }
   double critical_time_step() const { return dt_critical_; }
