@@ -33,3 +33,9 @@ add_executable(test_fluid test_fluid.cpp $<TARGET_OBJECTS:vgl_test_main>)
 target_link_libraries(test_fluid PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
 add_test(NAME fluid COMMAND test_fluid)
 set_tests_properties(fluid PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# Hard cases (issue 6): requests at the edges of the model end sensibly or with a clear error.
+add_executable(test_hard_cases test_hard_cases.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_hard_cases PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
+add_test(NAME hard_cases COMMAND test_hard_cases)
+set_tests_properties(hard_cases PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
