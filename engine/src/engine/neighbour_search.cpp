@@ -133,19 +133,14 @@ void carry_history(const PairList& old, PairList& out, PairFeatures features,
   }
 }
 
+// Per grain, the pairs where it is j, k ascending (where it is i, the pairs are its row).
 void build_incidence(std::size_t n, PairList& p) {
   p.incident_start.assign(n + 1, 0);
-  for (std::size_t k = 0; k < p.size(); ++k) {
-    ++p.incident_start[p.i[k] + 1];
-    ++p.incident_start[p.j[k] + 1];
-  }
+  for (std::size_t k = 0; k < p.size(); ++k) ++p.incident_start[p.j[k] + 1];
   for (std::size_t g = 0; g < n; ++g) p.incident_start[g + 1] += p.incident_start[g];
   p.incident.resize(p.incident_start[n]);
   std::vector<std::uint32_t> fill(p.incident_start.begin(), p.incident_start.end() - 1);
-  for (std::size_t k = 0; k < p.size(); ++k) {
-    p.incident[fill[p.i[k]]++] = static_cast<std::uint32_t>(k) | kIncidentIsI;
-    p.incident[fill[p.j[k]]++] = static_cast<std::uint32_t>(k);
-  }
+  for (std::size_t k = 0; k < p.size(); ++k) p.incident[fill[p.j[k]]++] = static_cast<std::uint32_t>(k);
 }
 
 }  // namespace

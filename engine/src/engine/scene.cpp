@@ -1,6 +1,9 @@
 #include "vgl/engine/scene.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <sstream>
 
@@ -17,6 +20,7 @@ struct PairKernelArgs {
   const ContactLaw& law;
   PairList& p;
   double dt;
+  bool parallel;
 };
 
 template <bool kPerParticle>
@@ -41,7 +45,7 @@ std::uint64_t pair_forces(PairKernelArgs a) {
   const std::int64_t np = static_cast<std::int64_t>(p.size());
   std::uint64_t broken = 0;
 
-#pragma omp parallel for schedule(static) reduction(+ : broken)
+#pragma omp parallel for schedule(static) reduction(+ : broken) if (a.parallel)
   for (std::int64_t k = 0; k < np; ++k) {
     const std::uint32_t i = p.i[k], j = p.j[k];
     const Vec3 d = g.position[j] - g.position[i];
@@ -159,21 +163,23 @@ PairKernel pick_pair_kernel(bool per_particle, bool bonds, bool rolling, bool vi
 
 // ---- Stage: gather pair results per grain (race-free, same sums for any thread count) ----
 
-void gather_grain_forces(Grains& g, const PairList& p, bool rolling, const Vec3& gravity) {
+// Per grain, the pairs where it is j (indirect, k ascending) and then its own row (where it is
+// i, contiguous): the order of the sums is fixed by the pair list alone.
+template <bool kRolling>
+void gather_grain_forces(Grains& g, const PairList& p, const Vec3& gravity, bool parallel) {
   const std::int64_t n = static_cast<std::int64_t>(g.size());
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel)
   for (std::int64_t a = 0; a < n; ++a) {
     Vec3 f = gravity * g.mass[a], t{}, mr{};
     for (std::uint32_t s = p.incident_start[a]; s < p.incident_start[a + 1]; ++s) {
-      const std::uint32_t e = p.incident[s];
-      const std::uint32_t k = e & ~kIncidentIsI;
-      if (e & kIncidentIsI) {
-        f -= p.force[k];
-        if (rolling) mr -= p.rolling_moment[k];
-      } else {
-        f += p.force[k];
-        if (rolling) mr += p.rolling_moment[k];
-      }
+      const std::uint32_t k = p.incident[s];
+      f += p.force[k];
+      if constexpr (kRolling) mr += p.rolling_moment[k];
+      t += p.n_cross_fs[k];
+    }
+    for (std::uint32_t k = p.row_start[a]; k < p.row_start[a + 1]; ++k) {
+      f -= p.force[k];
+      if constexpr (kRolling) mr -= p.rolling_moment[k];
       t += p.n_cross_fs[k];
     }
     g.force[a] = f;
@@ -225,16 +231,16 @@ struct IntegrateResult {
   double gravity_power = 0;
 };
 
-inline double damp(double f, double v, double alpha) {
-  return f - alpha * std::abs(f) * (v > 0 ? 1.0 : (v < 0 ? -1.0 : 0.0));
-}
+// sign(v) without a branch: the signs of the velocities are random, a branch mispredicts half the time.
+inline double sign_of(double v) { return static_cast<double>(static_cast<int>(v > 0) - static_cast<int>(v < 0)); }
+inline double damp(double f, double v, double alpha) { return f - alpha * std::abs(f) * sign_of(v); }
 
 IntegrateResult integrate(Grains& g, const std::vector<Vec3>& position_at_build, double alpha, double dt,
-                          const Vec3& gravity) {
+                          const Vec3& gravity, bool parallel) {
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   double max_d2 = 0, gpow = 0;
   int bad = 0;
-#pragma omp parallel for schedule(static) reduction(max : max_d2) reduction(+ : bad, gpow)
+#pragma omp parallel for schedule(static) reduction(max : max_d2) reduction(+ : bad, gpow) if (parallel)
   for (std::int64_t a = 0; a < n; ++a) {
     if (g.fixed[a]) {
       g.velocity[a] = {};
@@ -350,16 +356,58 @@ void Scene::update_time_step() {
   if (settings.max_time_step > 0) dt = std::min(dt, settings.max_time_step);
 }
 
+// Stage timers, compiled in only with -DVGL_STAGE_TIMERS (bench/engine_stage_times): the
+// ordinary build's step carries no clock reads.
+#ifdef VGL_STAGE_TIMERS
+namespace {
+struct StageTimer {
+  double& seconds;
+  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  ~StageTimer() { seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); }
+};
+}  // namespace
+#define VGL_STAGE_TIMER(field) const StageTimer stage_timer_{stats.seconds.field}
+#else
+#define VGL_STAGE_TIMER(field) \
+  do {                         \
+  } while (false)
+#endif
+
 void Scene::step() {
-  if (needs_rebuild()) rebuild_neighbours();
-  const PairKernel kernel = pick_pair_kernel(law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(),
-                                             law.rolling(), law.viscous());
-  bonds_broken_ += kernel({grains, law, pairs, dt});
-  gather_grain_forces(grains, pairs, law.rolling(), settings.gravity);
-  wall_forces(grains, walls, wall_candidates_, law, dt);
+  // Below a few hundred grains a parallel region costs more than it saves.
+  const bool parallel = grains.size() >= 512 && omp_get_max_threads() > 1;
+  {
+    VGL_STAGE_TIMER(neighbours);
+    if (needs_rebuild()) rebuild_neighbours();
+  }
+  {
+    VGL_STAGE_TIMER(pairs);
+    const PairKernel kernel = pick_pair_kernel(law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(),
+                                               law.rolling(), law.viscous());
+    bonds_broken_ += kernel({grains, law, pairs, dt, parallel});
+  }
+  {
+    VGL_STAGE_TIMER(gather);
+    if (law.rolling())
+      gather_grain_forces<true>(grains, pairs, settings.gravity, parallel);
+    else
+      gather_grain_forces<false>(grains, pairs, settings.gravity, parallel);
+  }
+  {
+    VGL_STAGE_TIMER(walls);
+    wall_forces(grains, walls, wall_candidates_, law, dt);
+  }
   double extra_power = 0;
-  if (extra_forces) extra_power = extra_forces(*this);
-  const IntegrateResult r = integrate(grains, position_at_build_, settings.local_damping, dt, settings.gravity);
+  if (extra_forces) {
+    VGL_STAGE_TIMER(extra);
+    extra_power = extra_forces(*this);
+  }
+  IntegrateResult r;
+  {
+    VGL_STAGE_TIMER(integrate);
+    r = integrate(grains, position_at_build_, settings.local_damping, dt, settings.gravity, parallel);
+  }
+  VGL_STAGE_TIMER(other);
   if (!r.finite)
     throw SimulationFailure("a grain's position or spin became NaN or infinite at t=" + describe(time) +
                             " s: the time step (" + describe(dt) + " s, safety " + describe(settings.time_step_safety) +

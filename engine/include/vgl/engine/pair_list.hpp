@@ -24,12 +24,11 @@ struct PairList {
   std::vector<double> normal_force;  // signed, N (tension < 0, bonded only)
   std::vector<std::uint8_t> active;  // 1 where the grains touch or are bonded
 
-  // Incidence for the gather: per grain, the pairs it belongs to, bit 31 set where it is i.
+  // Incidence for the gather: per grain, the pairs where it is j, ascending (the pairs where it
+  // is i are its row). The gather sums the first, then the second: a fixed order.
   std::vector<std::uint32_t> incident_start, incident;
 
   std::size_t size() const { return i.size(); }
 };
-
-inline constexpr std::uint32_t kIncidentIsI = 0x80000000u;
 
 }  // namespace vgl::engine

@@ -28,10 +28,16 @@ struct SceneSettings {
   int energy_check_interval = 200; // steps between runaway-energy checks
 };
 
+// Seconds spent per stage of the step; filled only in a build with -DVGL_STAGE_TIMERS.
+struct StageSeconds {
+  double neighbours = 0, pairs = 0, gather = 0, walls = 0, extra = 0, integrate = 0, other = 0;
+};
+
 struct StepStats {
   std::uint64_t steps = 0;
   std::uint64_t neighbour_builds = 0;
   std::uint64_t particle_steps = 0;
+  StageSeconds seconds;
 };
 
 class Scene {
