@@ -17,7 +17,7 @@ list(TRANSFORM vgl_engine_sources PREPEND ${PROJECT_SOURCE_DIR}/engine/)
 add_library(vgl_engine_timed STATIC EXCLUDE_FROM_ALL ${vgl_engine_sources})
 target_include_directories(vgl_engine_timed PUBLIC ${PROJECT_SOURCE_DIR}/engine/include)
 target_compile_definitions(vgl_engine_timed PUBLIC VGL_STAGE_TIMERS)
-target_compile_options(vgl_engine_timed PRIVATE -fno-math-errno)
+set_source_files_properties(${PROJECT_SOURCE_DIR}/engine/src/engine/scene.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 target_link_libraries(vgl_engine_timed
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json
   PRIVATE vgl_warnings vgl_version)

@@ -11,8 +11,8 @@ add_library(vgl_engine
   src/lab/presets.cpp
   src/lab/output.cpp)
 target_include_directories(vgl_engine PUBLIC include)
-# sqrt without the errno branch; the results are the same bits (IEEE sqrt either way).
-target_compile_options(vgl_engine PRIVATE -fno-math-errno)
+# The step's sqrt without the errno branch; the results are the same bits (IEEE sqrt either way).
+set_source_files_properties(src/engine/scene.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 target_link_libraries(vgl_engine
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json
   PRIVATE vgl_warnings vgl_version)
