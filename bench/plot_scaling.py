@@ -42,6 +42,10 @@ def main():
         ax.loglog([n0, n1], [c0, c0 * n1 / n0], "k--", lw=1, label="O(N) through the smallest N")
         target = [1e3 * n / 1e7 for n in (n0, n1)]
         ax.loglog([n0, n1], target, ":", color="grey", lw=1, label="target: 1e7 particle-steps/s")
+    # The pairs measured alternately with LIGGGHTS (same minutes, same load): compare these.
+    for k, v in enumerate(r.get("vgl_next_to_liggghts", [])):
+        ax.loglog([v["n"]], [1e3 * v["n"] / v["particle_steps_per_s"]], "o", mfc="none", mec="C0", ms=8,
+                  label="vgl, 1 thread, alternating with LIGGGHTS" if k == 0 else None)
     for lig in r.get("liggghts", []):
         ax.loglog([lig["atoms"]], [1e3 * lig["atoms"] / lig["particle_steps_per_s"]], "r^", ms=8,
                   label="LIGGGHTS 3.8, 1 core" if lig is r["liggghts"][0] else None)
