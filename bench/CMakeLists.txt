@@ -1,4 +1,4 @@
-# Benchmarks: built with the project, run by bench/run or bench/run_engine_bench.sh (not by ctest).
+# Benchmarks: built with the project, run by hand or by bench/run_engine_bench.sh (not by ctest).
 add_executable(fluid_cost fluid_cost.cpp)
 target_link_libraries(fluid_cost PRIVATE vgl_engine vgl_warnings)
 add_executable(speed_error speed_error.cpp)
