@@ -5,11 +5,13 @@
 #include <cmath>
 #include <numbers>
 
+#include "support/small_specimen.hpp"
 #include "vgl/engine/pore_fluid.hpp"
 #include "vgl/lab/run.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
 using namespace vgl::lab;
+using vgl::test::CollectingSink;
 using vgl::engine::FluidDomain;
 using vgl::engine::PoreFluid;
 using vgl::engine::PoreFluidSettings;
@@ -17,25 +19,9 @@ using vgl::engine::Vec3;
 
 namespace {
 
-struct CollectingSink : TestSink {
-  std::vector<TriaxialRecord> records;
-  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
-  void on_progress(const Progress&) override {}
-  void on_snapshot(const Snapshot&) override {}
-};
-
+// The shared small specimen, with the pore fluid where the test has one.
 TestRequest small_test(double porosity, double preparation_friction, Drainage drainage, double kf = 2.2e9) {
-  TestRequest r;
-  r.specimen.shape = SpecimenShape::cuboid;
-  r.specimen.particles = 600;
-  r.specimen.porosity = porosity;
-  r.specimen.preparation_friction = preparation_friction;
-  r.test.drainage = drainage;
-  r.test.confining_pressure_pa = 100e3;
-  r.test.loading.axial_strain_rate_per_s = 1.0;
-  r.test.loading.max_axial_strain = 0.10;
-  r.output.record_every_axial_strain = 0.0025;
-  r.output.snapshot_axial_strains = {};
+  TestRequest r = vgl::test::small_test(porosity, preparation_friction, drainage);
   if (drainage != Drainage::constant_volume) {
     r.fluid = FluidSpec{};
     r.fluid->bulk_modulus_pa = kf;

@@ -9,33 +9,18 @@
 #include <cstdio>
 #include <string>
 
+#include "support/small_specimen.hpp"
 #include "vgl/lab/run.hpp"
 
 using namespace vgl::lab;
+using vgl::test::CollectingSink;
 
 namespace {
 
-struct CollectingSink : TestSink {
-  std::vector<TriaxialRecord> records;
-  std::vector<Snapshot> snapshots;
-  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
-  void on_progress(const Progress&) override {}
-  void on_snapshot(const Snapshot& s) override { snapshots.push_back(s); }
-};
-
-// The small specimen of test_triaxial.cpp: 600 grains in a cuboid, sheared at 1 /s.
+// The shared small specimen, to 5% axial strain.
 TestRequest small_test(double porosity, double preparation_friction, Drainage drainage, double confining_pa = 100e3) {
-  TestRequest r;
-  r.specimen.shape = SpecimenShape::cuboid;
-  r.specimen.particles = 600;
-  r.specimen.porosity = porosity;
-  r.specimen.preparation_friction = preparation_friction;
-  r.test.drainage = drainage;
-  r.test.confining_pressure_pa = confining_pa;
-  r.test.loading.axial_strain_rate_per_s = 1.0;
+  TestRequest r = vgl::test::small_test(porosity, preparation_friction, drainage, confining_pa);
   r.test.loading.max_axial_strain = 0.05;
-  r.output.record_every_axial_strain = 0.0025;
-  r.output.snapshot_axial_strains = {};
   return r;
 }
 

@@ -4,35 +4,14 @@
 #include <algorithm>
 #include <cmath>
 
+#include "support/small_specimen.hpp"
 #include "vgl/lab/run.hpp"
 
 using namespace vgl::lab;
+using vgl::test::CollectingSink;
+using vgl::test::small_test;
 
 namespace {
-
-struct CollectingSink : TestSink {
-  std::vector<TriaxialRecord> records;
-  std::vector<Snapshot> snapshots;
-  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
-  void on_progress(const Progress&) override {}
-  void on_snapshot(const Snapshot& s) override { snapshots.push_back(s); }
-};
-
-// A small, fast specimen: 600 grains in a cuboid, sheared at 1 /s (inertial number ~1e-3).
-TestRequest small_test(double porosity, double preparation_friction, Drainage drainage, double confining_pa = 100e3) {
-  TestRequest r;
-  r.specimen.shape = SpecimenShape::cuboid;
-  r.specimen.particles = 600;
-  r.specimen.porosity = porosity;
-  r.specimen.preparation_friction = preparation_friction;
-  r.test.drainage = drainage;
-  r.test.confining_pressure_pa = confining_pa;
-  r.test.loading.axial_strain_rate_per_s = 1.0;
-  r.test.loading.max_axial_strain = 0.10;
-  r.output.record_every_axial_strain = 0.0025;
-  r.output.snapshot_axial_strains = {0.0, 0.05};
-  return r;
-}
 
 const TriaxialRecord& peak(const std::vector<TriaxialRecord>& rec) {
   return *std::max_element(rec.begin(), rec.end(), [](auto& a, auto& b) { return a.q_pa < b.q_pa; });
@@ -49,7 +28,9 @@ double end_q(const std::vector<TriaxialRecord>& rec, std::size_t n = 5) {
 
 TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one contracts without a marked peak", "[triaxial]") {
   CollectingSink dense, loose;
-  const auto rd = run_triaxial(small_test(0.36, 0.0, Drainage::drained), dense, 1);
+  auto dense_request = small_test(0.36, 0.0, Drainage::drained);
+  dense_request.output.snapshot_axial_strains = {0.0, 0.05};
+  const auto rd = run_triaxial(dense_request, dense, 1);
   const auto rl = run_triaxial(small_test(0.46, 0.5, Drainage::drained), loose, 1);
   REQUIRE(dense.records.size() > 30);
   REQUIRE(loose.records.size() > 30);
