@@ -6,21 +6,12 @@
 #include <future>
 #include <thread>
 
-#include "support/http_client.hpp"
+#include "support/run_command.hpp"
+#include "support/server_fixture.hpp"
 #include "vgl/server/http_server.hpp"
 #include "vgl/version.hpp"
 
-namespace {
-std::string run_command(const std::string& cmd, int& status) {
-  std::string out;
-  FILE* pipe = popen(cmd.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  std::array<char, 256> buf{};
-  while (fgets(buf.data(), buf.size(), pipe)) out += buf.data();
-  status = pclose(pipe);
-  return out;
-}
-}  // namespace
+using vgl::test::run_command;
 
 TEST_CASE("vgl --version prints the project version", "[cli]") {
   int status = -1;
@@ -44,13 +35,13 @@ TEST_CASE("the service answers /api/health on a loopback port", "[server]") {
   std::thread thread([&] { server.run([&](std::uint16_t p) { bound.set_value(p); }); });
   const auto port = bound.get_future().get();
 
-  const auto reply = vgl::test::http_request(port, boost::beast::http::verb::get, "/api/health");
+  const auto reply = vgl::test::request(port, boost::beast::http::verb::get, "/api/health");
   CHECK(reply.status == 200);
   const auto json = nlohmann::json::parse(reply.body);
   CHECK(json.at("status") == "ok");
   CHECK(json.at("version") == vgl::kVersion);
 
-  const auto missing = vgl::test::http_request(port, boost::beast::http::verb::get, "/api/nothing-here");
+  const auto missing = vgl::test::request(port, boost::beast::http::verb::get, "/api/nothing-here");
   CHECK(missing.status == 404);
 
   server.stop();

@@ -15,11 +15,13 @@
 
 #include <unistd.h>
 
+#include "support/run_command.hpp"
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
 
 using nlohmann::json;
 using namespace vgl::lab;
+using vgl::test::run_command;
 
 namespace {
 
@@ -74,15 +76,6 @@ double uniform_radius_solid_volume(const SpecimenSpec& s) {
   return s.particles * 4.0 / 3.0 * std::numbers::pi * (b * b * b * b - a * a * a * a) / (4 * (b - a));
 }
 
-std::string run_command(const std::string& cmd, int& status) {
-  std::string out;
-  FILE* pipe = popen(cmd.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  std::array<char, 256> buf{};
-  while (fgets(buf.data(), buf.size(), pipe)) out += buf.data();
-  status = pclose(pipe);
-  return out;
-}
 
 // A scratch file that removes itself.
 struct TempFile {
