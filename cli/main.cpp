@@ -55,6 +55,15 @@ int main(int argc, char** argv) {
   run->add_flag("--quiet", quiet, "No progress bar");
   run->callback([&] { exit_code = vgl::cli::run_tests(spec, out_dir, threads, quiet); });
 
+  // The off-screen renderer comes with a later issue; until then the command says so.
+  auto* render = app.add_subcommand("render", "Render snapshots to PNG (not built yet)");
+  render->allow_extras();
+  render->callback([&] {
+    std::cerr << "vgl render: the off-screen renderer is not built yet; the VTK snapshots that `vgl run` "
+                 "writes open in ParaView\n";
+    exit_code = 2;
+  });
+
   CLI11_PARSE(app, argc, argv);
   return exit_code;
 }

@@ -20,6 +20,13 @@ TEST_CASE("vgl --version prints the project version", "[cli]") {
   CHECK(out.find(std::string("vgl ") + vgl::kVersion) != std::string::npos);
 }
 
+TEST_CASE("vgl render says the renderer is not built yet, and fails", "[cli]") {
+  int status = 0;
+  const auto out = run_command(std::string(VGL_BINARY) + " render 2>&1", status);
+  CHECK(status != 0);
+  CHECK(out.find("not built yet") != std::string::npos);
+}
+
 TEST_CASE("vgl without a subcommand fails with usage", "[cli]") {
   int status = 0;
   run_command(std::string(VGL_BINARY) + " 2>&1", status);
