@@ -48,6 +48,27 @@ void print(const char* name, const Outcome& o, const std::string& extra) {
   std::fflush(stdout);
 }
 
+// Runs a request that must be refused: returns the SimulationError's message ("" if none) and
+// how many records were streamed before it.
+struct Refusal {
+  std::string message;
+  std::size_t records = 0;
+};
+Refusal run_expecting_refusal(const char* name, const TestRequest& req) {
+  CollectingSink sink;
+  const auto t0 = std::chrono::steady_clock::now();
+  Refusal r;
+  try {
+    run_triaxial(req, sink, 1);
+  } catch (const SimulationError& e) {
+    r.message = e.what();
+  }
+  r.records = sink.records.size();
+  std::printf("hard case %s: wall %.2f s, records %zu, error: %s\n", name,
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), r.records, r.message.c_str());
+  return r;
+}
+
 std::string num(double v) {
   char b[32];
   std::snprintf(b, sizeof b, "%.4g", v);
@@ -161,18 +182,10 @@ TEST_CASE("hard 3: 5 MPa confining: the default contact modulus is refused by na
   // rigid grains reaches: a clear error rather than that curve.
   auto soft = small_test(0.40, 0.2, Drainage::drained, 5e6);
   soft.test.loading.max_axial_strain = 0.02;
-  CollectingSink sink;
-  const auto t0 = std::chrono::steady_clock::now();
-  std::string message;
-  try {
-    run_triaxial(soft, sink, 1);
-  } catch (const SimulationError& e) {
-    message = e.what();
-  }
-  std::printf("hard case 3 (E_c 5e7): wall %.2f s, records %zu, error: %s\n",
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), sink.records.size(), message.c_str());
+  const Refusal refusal = run_expecting_refusal("3 (E_c 5e7)", soft);
+  const std::string& message = refusal.message;
   CHECK_THAT(message, Catch::Contains("overlap") && Catch::Contains("contact_modulus_pa"));
-  CHECK(sink.records.empty());
+  CHECK(refusal.records == 0);
   // Ten times stiffer (the advice in the message, rounded): about 1% overlap.
   auto stiff = soft;
   stiff.material.contact_modulus_pa = 5e8;
@@ -255,31 +268,15 @@ TEST_CASE("hard 8: an explicit fluid solver that cannot keep up names the implic
   req.fluid = FluidSpec{};
   req.fluid->solver = FluidSolver::explicit_;
   req.test.loading.max_axial_strain = 0.01;
-  CollectingSink sink;
-  const auto t0 = std::chrono::steady_clock::now();
-  std::string message;
-  try {
-    run_triaxial(req, sink, 1);
-  } catch (const SimulationError& e) {
-    message = e.what();
-  }
-  std::printf("hard case 8: wall %.2f s, records %zu, error: %s\n",
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), sink.records.size(), message.c_str());
+  const Refusal refusal = run_expecting_refusal("8", req);
+  const std::string& message = refusal.message;
   CHECK_THAT(message, Catch::Contains("implicit"));
 }
 
 TEST_CASE("hard 9: a time step safety far above 1 is stopped with an error naming the time step", "[hard][dt]") {
   auto req = small_test(0.40, 0.2, Drainage::drained);
   req.numerics.time_step_safety = 5.0;  // the parser caps it at 1; a request built in C++ is not parsed
-  CollectingSink sink;
-  const auto t0 = std::chrono::steady_clock::now();
-  std::string message;
-  try {
-    run_triaxial(req, sink, 1);
-  } catch (const SimulationError& e) {
-    message = e.what();
-  }
-  std::printf("hard case 9: wall %.2f s, records %zu, error: %s\n",
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), sink.records.size(), message.c_str());
+  const Refusal refusal = run_expecting_refusal("9", req);
+  const std::string& message = refusal.message;
   CHECK_THAT(message, Catch::Contains("time step"));
 }

@@ -260,7 +260,6 @@ void Run::consolidate() {
   // The servo may move a wall at most at a strain rate of 1 /s: fast, yet quasi-static.
   const double max_speed = 1.0 * cell_.height_m();
   const std::uint64_t max_steps = 2'000'000;
-  const std::uint64_t step0 = scene.stats.steps;
   int converged_checks = 0;
   double worst = 1;
   for (std::uint64_t k = 0;; ++k) {
@@ -283,7 +282,6 @@ void Run::consolidate() {
                             "); likely cause: a specimen too loose to carry the confining pressure, or too low a damping");
   }
   cell_.stop_walls();
-  (void)step0;
 }
 
 TriaxialRecord Run::measure() const {
