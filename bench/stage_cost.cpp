@@ -11,6 +11,7 @@
 #include <ctime>
 #include <string>
 
+#include "bench_specimen.hpp"
 #include "vgl/lab/run.hpp"
 
 using namespace vgl::lab;
@@ -32,18 +33,7 @@ struct TimingSink : TestSink {
   void on_snapshot(const Snapshot&) override {}
 };
 
-TestRequest base(int particles, double max_strain) {
-  TestRequest r;
-  r.specimen.shape = SpecimenShape::cuboid;
-  r.specimen.particles = particles;
-  r.specimen.porosity = 0.40;
-  r.specimen.preparation_friction = 0.2;
-  r.test.confining_pressure_pa = 100e3;
-  r.test.loading.axial_strain_rate_per_s = 1.0;
-  r.test.loading.max_axial_strain = max_strain;
-  r.output.snapshot_axial_strains = {};
-  return r;
-}
+TestRequest base(int particles, double max_strain) { return vgl::bench::cost_specimen(particles, max_strain); }
 
 int g_repeats = 3;
 
