@@ -23,6 +23,9 @@ if(VGL_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
+# No fused multiply-add: every instruction set (and the vector clones of the pair kernel) then
+# rounds alike, so a run gives the same bits on any x86-64.
+add_compile_options(-ffp-contract=off)
 if(VGL_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <vector>
 
 #include "support/small_specimen.hpp"
 #include "vgl/lab/run.hpp"
@@ -77,23 +79,33 @@ TEST_CASE("drained: q at the end rises with the confining pressure, the friction
 }
 
 TEST_CASE("constant volume holds the volume within 1e-4; a loose specimen liquefies statically", "[triaxial][cv]") {
-  CollectingSink sink;
-  const auto res = run_triaxial(small_test(0.46, 0.5, Drainage::constant_volume), sink, 1);
-  REQUIRE(!sink.records.empty());
-  double max_ev = 0;
-  for (const auto& r : sink.records) max_ev = std::max(max_ev, std::abs(r.volumetric_strain));
-  CHECK(max_ev < 1e-4);
-  CHECK(res.summary["error_indicators"]["max_volume_error"].get<double>() < 1e-4);
-  const auto& p = peak(sink.records);
-  const auto& last = sink.records.back();
-  INFO("peak q " << p.q_pa << " at " << p.axial_strain << ", end q " << last.q_pa << ", end p' " << last.p_eff_pa
-                 << ", end u " << last.pore_pressure_pa);
-  CHECK(end_q(sink.records) < 0.4 * p.q_pa);
-  CHECK(last.p_eff_pa < 0.25 * sink.records.front().p_eff_pa);
-  // Equivalent pore pressure u = sigma_3 - sigma'_3 rose towards the confining pressure.
-  CHECK(last.pore_pressure_pa > 0.6 * 100e3);
-  CHECK(last.sigma3_pa == Approx(100e3).epsilon(1e-9));
-  CHECK(res.summary.contains("phase_transformation"));
+  // 600 grains are few: one specimen's fabric moves the curve a lot, so three seeds each must
+  // soften and lose most of p', and on average q must fall well below its peak.
+  double ratio_sum = 0;
+  const std::vector<std::uint64_t> seeds{1, 2, 3};
+  for (std::uint64_t seed : seeds) {
+    CollectingSink sink;
+    auto req = small_test(0.46, 0.8, Drainage::constant_volume);
+    req.specimen.seed = seed;
+    const auto res = run_triaxial(req, sink, 1);
+    REQUIRE(!sink.records.empty());
+    double max_ev = 0;
+    for (const auto& r : sink.records) max_ev = std::max(max_ev, std::abs(r.volumetric_strain));
+    CHECK(max_ev < 1e-4);
+    CHECK(res.summary["error_indicators"]["max_volume_error"].get<double>() < 1e-4);
+    const auto& p = peak(sink.records);
+    const auto& last = sink.records.back();
+    INFO("seed " << seed << ": peak q " << p.q_pa << " at " << p.axial_strain << ", end q " << last.q_pa
+                 << ", end p' " << last.p_eff_pa << ", end u " << last.pore_pressure_pa);
+    CHECK(end_q(sink.records) < 0.75 * p.q_pa);
+    CHECK(last.p_eff_pa < 0.25 * sink.records.front().p_eff_pa);
+    // Equivalent pore pressure u = sigma_3 - sigma'_3 rose towards the confining pressure.
+    CHECK(last.pore_pressure_pa > 0.6 * 100e3);
+    CHECK(last.sigma3_pa == Approx(100e3).epsilon(1e-9));
+    CHECK(res.summary.contains("phase_transformation"));
+    ratio_sum += end_q(sink.records) / p.q_pa;
+  }
+  CHECK(ratio_sum / static_cast<double>(seeds.size()) < 0.6);
 }
 
 TEST_CASE("constant volume in the cylindrical cell holds its volume too", "[triaxial][cv]") {

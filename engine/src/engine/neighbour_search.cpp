@@ -113,6 +113,7 @@ void carry_history(const PairList& old, PairList& out, PairFeatures features,
   out.shear_force.assign(np, {});
   out.rolling_moment.assign(features.rolling ? np : 0, {});
   out.bonded.assign(features.bonds ? np : 0, 0);
+  out.active.assign(np, 0);  // the kernel writes an apart pair only when it was active
   if (old.row_start.size() != n + 1) return;  // grain count changed: no history to keep
   const bool old_rolling = old.rolling_moment.size() == old.size();
   const bool old_bonds = old.bonded.size() == old.size();
@@ -123,6 +124,7 @@ void carry_history(const PairList& old, PairList& out, PairFeatures features,
       while (b < be && out.j[b] < old.j[a]) ++b;
       if (b < be && out.j[b] == old.j[a]) {
         out.shear_force[b] = old.shear_force[a];
+        out.active[b] = old.active[a];
         if (features.rolling && old_rolling) out.rolling_moment[b] = old.rolling_moment[a];
         if (features.bonds && old_bonds) out.bonded[b] = old.bonded[a];
       } else if (features.bonds && old_bonds && old.bonded[a]) {
@@ -185,7 +187,6 @@ void build_pair_list(const Grains& grains, double skin, PairFeatures features, c
   out.force.assign(np, {});
   out.n_cross_fs.assign(np, {});
   out.normal_force.assign(np, 0);
-  out.active.assign(np, 0);
   build_incidence(n, out);
 }
 

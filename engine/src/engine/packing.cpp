@@ -74,3 +74,42 @@ std::vector<Vec3> place_without_overlap(const std::vector<double>& radii, const 
 }
 
 }  // namespace vgl::engine
+
+namespace vgl::engine {
+
+namespace {
+// Spreads the low 21 bits of v so that two zero bits follow each.
+std::uint64_t spread_bits(std::uint64_t v) {
+  v &= 0x1fffff;
+  v = (v | v << 32) & 0x1f00000000ffffull;
+  v = (v | v << 16) & 0x1f0000ff0000ffull;
+  v = (v | v << 8) & 0x100f00f00f00f00full;
+  v = (v | v << 4) & 0x10c30c30c30c30c3ull;
+  v = (v | v << 2) & 0x1249249249249249ull;
+  return v;
+}
+}  // namespace
+
+std::vector<std::uint32_t> spatial_order(const std::vector<Vec3>& points) {
+  const std::size_t n = points.size();
+  std::vector<std::uint32_t> order(n);
+  std::iota(order.begin(), order.end(), 0u);
+  if (n < 2) return order;
+  Vec3 lo = points[0], hi = points[0];
+  for (const Vec3& p : points) {
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  }
+  const double extent = std::max({hi.x - lo.x, hi.y - lo.y, hi.z - lo.z, 1e-300});
+  const double scale = static_cast<double>((1u << 21) - 1) / extent;
+  std::vector<std::uint64_t> key(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const Vec3 q = (points[k] - lo) * scale;
+    key[k] = spread_bits(static_cast<std::uint64_t>(q.x)) | spread_bits(static_cast<std::uint64_t>(q.y)) << 1 |
+             spread_bits(static_cast<std::uint64_t>(q.z)) << 2;
+  }
+  std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
+  return order;
+}
+
+}  // namespace vgl::engine

@@ -16,25 +16,26 @@ namespace {
 // ---- Stage: pair forces (seed eqs 3-5, contact bond, rolling resistance, viscous damping) ----
 
 struct PairKernelArgs {
-  const Grains& g;
+  Grains& g;
   const ContactLaw& law;
   PairList& p;
+  std::vector<Vec3>& torque;  // scatter only: per grain, the sum of n x F^s
+  Vec3 gravity;
   double dt;
   bool parallel;
 };
 
-template <bool kPerParticle>
-inline PairStiffness pair_stiffness(const Grains& g, const ContactLaw& law, std::uint32_t i, std::uint32_t j) {
-  if constexpr (kPerParticle)
-    return series_stiffness(g.kn[i], g.kn[j], g.ks[i], g.ks[j]);
-  else
-    return modulus_stiffness(law, g.radius[i], g.radius[j]);
-}
+// Two ways to turn pair forces into grain forces, with bitwise the same sums:
+//  - scatter (one thread): each pair adds its force to its two grains as soon as it is known.
+//    Pairs are sorted by (i, j), so grain a receives the pairs where it is j (k ascending) and
+//    then its own row: exactly the order in which the gather below sums them.
+//  - gather (several threads): the kernel stores per-pair results and a second pass sums them
+//    per grain, race-free.
+// Scatter saves the second pass and its memory traffic; both give the same run.
 
 // Returns the number of bonds broken in this step.
-template <bool kPerParticle, bool kBonds, bool kRolling, bool kViscous>
+template <bool kScatter, bool kPerParticle, bool kBonds, bool kRolling, bool kViscous>
 std::uint64_t pair_forces(PairKernelArgs a) {
-  const Grains& g = a.g;
   const ContactLaw& law = a.law;
   PairList& p = a.p;
   const double dt = a.dt;
@@ -42,63 +43,105 @@ std::uint64_t pair_forces(PairKernelArgs a) {
   // A bond strength of 0 beside a positive other strength means that mode never breaks.
   const double bond_sn = law.bond_normal_strength_n > 0 ? law.bond_normal_strength_n : 1e300;
   const double bond_ss = law.bond_shear_strength_n > 0 ? law.bond_shear_strength_n : 1e300;
+  const double modulus2 = 2.0 * law.contact_modulus_pa, ratio = law.stiffness_ratio;
   const std::int64_t np = static_cast<std::int64_t>(p.size());
+  // Raw pointers: a store through a Vec3* could otherwise alias the vectors' own pointers, and
+  // the compiler would reload them for every pair.
+  const std::uint32_t* __restrict pi_ = p.i.data();
+  const std::uint32_t* __restrict pj_ = p.j.data();
+  const Vec3* __restrict pos = a.g.position.data();
+  const Vec3* __restrict vel = a.g.velocity.data();
+  const Vec3* __restrict spin = a.g.angular_velocity.data();
+  const double* __restrict rad = a.g.radius.data();
+  const double* __restrict mass = a.g.mass.data();
+  const double* __restrict gkn = a.g.kn.data();
+  const double* __restrict gks = a.g.ks.data();
+  Vec3* __restrict shear = p.shear_force.data();
+  Vec3* __restrict rolling = p.rolling_moment.data();
+  std::uint8_t* __restrict bond = p.bonded.data();
+  Vec3* __restrict force = p.force.data();
+  Vec3* __restrict ncf = p.n_cross_fs.data();
+  double* __restrict normal = p.normal_force.data();
+  std::uint8_t* __restrict active = p.active.data();
+  Vec3* __restrict gforce = a.g.force.data();
+  Vec3* __restrict gmoment = a.g.moment.data();
+  Vec3* __restrict gtorque = a.torque.data();
   std::uint64_t broken = 0;
 
-#pragma omp parallel for schedule(static) reduction(+ : broken) if (a.parallel)
+  if constexpr (kScatter) {
+    const std::size_t n = a.g.size();
+    for (std::size_t k = 0; k < n; ++k) {
+      gforce[k] = a.gravity * mass[k];
+      gtorque[k] = {};
+      if constexpr (kRolling) gmoment[k] = {};
+    }
+  }
+
+#pragma omp parallel for schedule(static) reduction(+ : broken) if (!kScatter && a.parallel)
   for (std::int64_t k = 0; k < np; ++k) {
-    const std::uint32_t i = p.i[k], j = p.j[k];
-    const Vec3 d = g.position[j] - g.position[i];
-    const double ri = g.radius[i], rj = g.radius[j];
+    const std::uint32_t i = pi_[k], j = pj_[k];
+    const Vec3 d = pos[j] - pos[i];
+    const double ri = rad[i], rj = rad[j];
     const double rsum = ri + rj;
     const double dist2 = norm2(d);
     bool bonded = false;
-    if constexpr (kBonds) bonded = p.bonded[k] != 0;
+    if constexpr (kBonds) bonded = bond[k] != 0;
     if (!bonded && dist2 >= rsum * rsum) {
-      p.force[k] = {};
-      p.n_cross_fs[k] = {};
-      p.normal_force[k] = 0;
-      p.shear_force[k] = {};
-      if constexpr (kRolling) p.rolling_moment[k] = {};
-      p.active[k] = 0;
+      // Apart: the pair carries nothing and forgets its history (already so if it was apart).
+      if (active[k]) {
+        force[k] = {};
+        ncf[k] = {};
+        normal[k] = 0;
+        shear[k] = {};
+        if constexpr (kRolling) rolling[k] = {};
+        active[k] = 0;
+      }
       continue;
     }
     const double dist = std::sqrt(dist2);
     const Vec3 n = d * (1.0 / dist);
     const double overlap = rsum - dist;
-    const PairStiffness st = pair_stiffness<kPerParticle>(g, law, i, j);
-    double fn = st.kn * overlap;  // > 0 compression; < 0 tension (bonded only)
+    double kn, ks;
+    if constexpr (kPerParticle) {
+      const PairStiffness st = series_stiffness(gkn[i], gkn[j], gks[i], gks[j]);
+      kn = st.kn;
+      ks = st.ks;
+    } else {
+      kn = modulus2 * ri * rj / rsum;  // modulus_stiffness, with 2 E_c hoisted
+      ks = ratio * kn;
+    }
+    double fn = kn * overlap;  // > 0 compression; < 0 tension (bonded only)
 
     // Relative velocity of j's contact point against i's.
-    const Vec3 vrel = g.velocity[j] - g.velocity[i] - cross(g.angular_velocity[i] * ri + g.angular_velocity[j] * rj, n);
+    const Vec3 vrel = vel[j] - vel[i] - cross(spin[i] * ri + spin[j] * rj, n);
     const double vn = dot(vrel, n);
     const Vec3 vt = vrel - n * vn;
 
     // Rotate the stored shear force into the current contact plane, keep its magnitude.
-    Vec3 fs = p.shear_force[k];
+    Vec3 fs = shear[k];
     const double fs_old2 = norm2(fs);
     if (fs_old2 > 0) {
       fs -= n * dot(fs, n);
       const double fs_new2 = norm2(fs);
       if (fs_new2 > 0) fs *= std::sqrt(fs_old2 / fs_new2);
     }
-    fs -= vt * (st.ks * dt);  // eq. 4
+    fs -= vt * (ks * dt);  // eq. 4
 
-    const auto cap_slip = [&](double normal) {
-      const double fmax = mu * std::max(normal, 0.0);
+    const auto cap_slip = [&](double normal_n) {
+      const double fmax = mu * std::max(normal_n, 0.0);
       const double f2 = norm2(fs);
       if (f2 > fmax * fmax) fs *= (f2 > 0 ? fmax / std::sqrt(f2) : 0.0);  // eq. 5
     };
     if constexpr (kBonds) {
       if (bonded) {
         if (-fn >= bond_sn) {  // tension reached the normal strength: both forces vanish
-          p.bonded[k] = 0;
+          bond[k] = 0;
           bonded = false;
           ++broken;
           fn = 0;
           fs = {};
         } else if (norm2(fs) >= bond_ss * bond_ss) {  // shear strength: forces kept if admissible
-          p.bonded[k] = 0;
+          bond[k] = 0;
           bonded = false;
           ++broken;
           if (fn <= 0) {
@@ -118,26 +161,49 @@ std::uint64_t pair_forces(PairKernelArgs a) {
 
     double fn_total = fn;
     if constexpr (kViscous) {
-      const double m_eff = g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]);
-      fn_total -= 2.0 * law.viscous_damping * std::sqrt(m_eff * st.kn) * vn;
+      const double m_eff = mass[i] * mass[j] / (mass[i] + mass[j]);
+      fn_total -= 2.0 * law.viscous_damping * std::sqrt(m_eff * kn) * vn;
     }
-    p.shear_force[k] = fs;
-    p.normal_force[k] = fn;
-    p.force[k] = n * fn_total + fs;
-    p.n_cross_fs[k] = cross(n, fs);
-    p.active[k] = 1;
+    const Vec3 f = n * fn_total + fs;
+    const Vec3 nxfs = cross(n, fs);
+    shear[k] = fs;
+    normal[k] = fn;
+    force[k] = f;  // kept in both modes: diagnostics read it
+    active[k] = 1;
+    if constexpr (kScatter) {
+      gforce[j] += f;
+      gforce[i] -= f;
+      gtorque[j] += nxfs;
+      gtorque[i] += nxfs;
+    } else {
+      ncf[k] = nxfs;
+    }
 
     if constexpr (kRolling) {
       const double r_eff = ri * rj / rsum;
-      Vec3 wr = g.angular_velocity[j] - g.angular_velocity[i];
+      Vec3 wr = spin[j] - spin[i];
       wr -= n * dot(wr, n);  // rolling, not twisting
-      Vec3 mr = p.rolling_moment[k];
+      Vec3 mr = rolling[k];
       mr -= n * dot(mr, n);
-      mr -= wr * (st.ks * r_eff * r_eff * dt);
+      mr -= wr * (ks * r_eff * r_eff * dt);
       const double mmax = law.rolling_friction * std::max(fn, 0.0) * r_eff;
       const double m2 = norm2(mr);
       if (m2 > mmax * mmax) mr *= (m2 > 0 ? mmax / std::sqrt(m2) : 0.0);
-      p.rolling_moment[k] = mr;
+      rolling[k] = mr;
+      if constexpr (kScatter) {
+        gmoment[j] += mr;
+        gmoment[i] -= mr;
+      }
+    }
+  }
+
+  if constexpr (kScatter) {
+    const std::size_t n = a.g.size();
+    for (std::size_t k = 0; k < n; ++k) {
+      if constexpr (kRolling)
+        gmoment[k] = gmoment[k] - gtorque[k] * rad[k];
+      else
+        gmoment[k] = Vec3{} - gtorque[k] * rad[k];
     }
   }
   return broken;
@@ -145,20 +211,25 @@ std::uint64_t pair_forces(PairKernelArgs a) {
 
 using PairKernel = std::uint64_t (*)(PairKernelArgs);
 
-template <bool A, bool B, bool C>
+template <bool S, bool A, bool B, bool C>
 PairKernel pick_viscous(bool viscous) {
-  return viscous ? &pair_forces<A, B, C, true> : &pair_forces<A, B, C, false>;
+  return viscous ? &pair_forces<S, A, B, C, true> : &pair_forces<S, A, B, C, false>;
 }
-template <bool A, bool B>
+template <bool S, bool A, bool B>
 PairKernel pick_rolling(bool rolling, bool viscous) {
-  return rolling ? pick_viscous<A, B, true>(viscous) : pick_viscous<A, B, false>(viscous);
+  return rolling ? pick_viscous<S, A, B, true>(viscous) : pick_viscous<S, A, B, false>(viscous);
 }
-template <bool A>
+template <bool S, bool A>
 PairKernel pick_bonds(bool bonds, bool rolling, bool viscous) {
-  return bonds ? pick_rolling<A, true>(rolling, viscous) : pick_rolling<A, false>(rolling, viscous);
+  return bonds ? pick_rolling<S, A, true>(rolling, viscous) : pick_rolling<S, A, false>(rolling, viscous);
 }
-PairKernel pick_pair_kernel(bool per_particle, bool bonds, bool rolling, bool viscous) {
-  return per_particle ? pick_bonds<true>(bonds, rolling, viscous) : pick_bonds<false>(bonds, rolling, viscous);
+template <bool S>
+PairKernel pick_stiffness(bool per_particle, bool bonds, bool rolling, bool viscous) {
+  return per_particle ? pick_bonds<S, true>(bonds, rolling, viscous) : pick_bonds<S, false>(bonds, rolling, viscous);
+}
+PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool rolling, bool viscous) {
+  return scatter ? pick_stiffness<true>(per_particle, bonds, rolling, viscous)
+                 : pick_stiffness<false>(per_particle, bonds, rolling, viscous);
 }
 
 // ---- Stage: gather pair results per grain (race-free, same sums for any thread count) ----
@@ -380,13 +451,16 @@ void Scene::step() {
     VGL_STAGE_TIMER(neighbours);
     if (needs_rebuild()) rebuild_neighbours();
   }
+  // One thread scatters pair forces straight into the grains; several gather them afterwards.
+  const bool scatter = !parallel;
   {
     VGL_STAGE_TIMER(pairs);
-    const PairKernel kernel = pick_pair_kernel(law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(),
-                                               law.rolling(), law.viscous());
-    bonds_broken_ += kernel({grains, law, pairs, dt, parallel});
+    const PairKernel kernel = pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle,
+                                               !pairs.bonded.empty(), law.rolling(), law.viscous());
+    if (scatter) torque_sum_.resize(grains.size());
+    bonds_broken_ += kernel({grains, law, pairs, torque_sum_, settings.gravity, dt, parallel});
   }
-  {
+  if (!scatter) {
     VGL_STAGE_TIMER(gather);
     if (law.rolling())
       gather_grain_forces<true>(grains, pairs, settings.gravity, parallel);

@@ -19,3 +19,11 @@ std::vector<Vec3> place_without_overlap(const std::vector<double>& radii, const 
                                         std::uint64_t seed, int attempts_per_grain = 5000);
 
 }  // namespace vgl::engine
+
+namespace vgl::engine {
+
+// A permutation of the points along a Morton (Z-order) curve: grains numbered in this order sit
+// near their neighbours in memory, so the pair loop reads them from cache. Ties keep input order.
+std::vector<std::uint32_t> spatial_order(const std::vector<Vec3>& points);
+
+}  // namespace vgl::engine

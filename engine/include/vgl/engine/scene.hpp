@@ -93,6 +93,7 @@ class Scene {
   void update_time_step();
 
   std::vector<Vec3> position_at_build_;
+  std::vector<Vec3> torque_sum_;  // per grain, the pair kernel's scatter scratch
   std::vector<double> wall_ref_at_build_;
   std::vector<std::vector<std::uint32_t>> wall_candidates_;
   double radius_growth_ = 0;       // max radius increase since the last build, m
