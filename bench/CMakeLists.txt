@@ -23,3 +23,7 @@ target_link_libraries(vgl_engine_timed
   PRIVATE vgl_warnings vgl_version)
 add_executable(engine_stage_times EXCLUDE_FROM_ALL engine_throughput.cpp)
 target_link_libraries(engine_stage_times PRIVATE vgl_engine_timed vgl_warnings nlohmann_json::nlohmann_json)
+
+# Reference solutions for the standard tests (bench/run_references.sh).
+add_executable(reference reference.cpp)
+target_link_libraries(reference PRIVATE vgl_engine vgl_server vgl_warnings nlohmann_json::nlohmann_json)

@@ -143,6 +143,15 @@ paths:
                   id: {type: integer, description: the first (or only) test}
                   ids: {type: array, items: {type: integer}}
                   series_id: {type: integer, nullable: true}
+                  estimate:
+                    type: object
+                    description: the up-front run time (all tests of a series, one after the other), on
+                      one engine thread, times the calibration
+                    properties:
+                      seconds: {type: number}
+                      calibration: {type: number, description: 'median of measured / estimated wall time
+                          over the last 20 finished tests on this server (1 below 3 of them)'}
+                      calibration_samples: {type: integer}
         '400':
           description: every validation error of the request (or a bad ?priority)
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}

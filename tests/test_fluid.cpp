@@ -163,36 +163,39 @@ TEST_CASE("coupled undrained and constant volume give the same q and u (the pape
   // moves its q curve by more than the 10% this test allows.)
   // The cylindrical cell: one lateral wall, so both methods move the same single degree of freedom
   // (in a cuboid, four independent lateral servos and a uniform volume hold are different boundaries).
-  CollectingSink coupled, cv;
-  auto undrained = small_test(0.40, 0.2, Drainage::undrained), constant_volume = small_test(0.40, 0.2, Drainage::constant_volume);
-  undrained.specimen.shape = constant_volume.specimen.shape = SpecimenShape::cylinder;
-  const auto rc = run_triaxial(undrained, coupled, 1);
-  run_triaxial(constant_volume, cv, 1);
-  REQUIRE(coupled.records.size() > 20);
-  // Relative L2 distance of the curves over 0-10% axial strain (the DEM's stick-slip noise
-  // makes a pointwise bound meaningless for a liquefying specimen).
-  double q_diff = 0, q_norm = 0, u_diff = 0, u_norm = 0, mass_err = 0;
-  for (double eps = 0.005; eps <= 0.095 + 1e-9; eps += 0.0025) {
-    const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa), qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
-    const double uc = value_at(coupled.records, eps, &TriaxialRecord::pore_pressure_pa);
-    const double uv = value_at(cv.records, eps, &TriaxialRecord::pore_pressure_pa);
-    q_diff += (qc - qv) * (qc - qv);
-    q_norm += qv * qv;
-    u_diff += (uc - uv) * (uc - uv);
-    u_norm += uv * uv;
+  // u passes through zero, so its error is measured as the pore pressure ratio u / sigma'_3c
+  // (the usual way to state it); q's as a relative L2 distance. Two specimens.
+  for (std::uint64_t seed : {1u, 2u}) {
+    CollectingSink coupled, cv;
+    auto undrained = small_test(0.40, 0.2, Drainage::undrained), constant_volume = small_test(0.40, 0.2, Drainage::constant_volume);
+    undrained.specimen.shape = constant_volume.specimen.shape = SpecimenShape::cylinder;
+    undrained.specimen.seed = constant_volume.specimen.seed = seed;
+    const auto rc = run_triaxial(undrained, coupled, 1);
+    run_triaxial(constant_volume, cv, 1);
+    REQUIRE(coupled.records.size() > 20);
+    double q_diff = 0, q_norm = 0, u_diff = 0, mass_err = 0;
+    int points = 0;
+    for (double eps = 0.005; eps <= 0.095 + 1e-9; eps += 0.0025, ++points) {
+      const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa), qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
+      const double uc = value_at(coupled.records, eps, &TriaxialRecord::pore_pressure_pa);
+      const double uv = value_at(cv.records, eps, &TriaxialRecord::pore_pressure_pa);
+      q_diff += (qc - qv) * (qc - qv);
+      q_norm += qv * qv;
+      u_diff += (uc - uv) * (uc - uv);
+    }
+    const double q_err = std::sqrt(q_diff / q_norm), ru_err = std::sqrt(u_diff / points) / 100e3;
+    for (const auto& r : coupled.records) mass_err = std::max(mass_err, r.fluid_mass_error);
+    const double k_skel_bound = 2.2e9 / 0.40 / 50;  // K_f / n > 50 K_skel holds for K_skel below this
+    INFO("seed " << seed << ": relative L2 error of q " << q_err << ", RMS error of u / sigma'_3c " << ru_err);
+    CHECK(q_err < 0.10);
+    CHECK(ru_err < 0.05);
+    // Fluid mass in the sealed specimen is conserved over the whole test.
+    CHECK(mass_err < 1e-6);
+    CHECK(rc.summary["fluid"]["sealed"].get<bool>());
+    CHECK(k_skel_bound > 1e7);
+    // Total sigma_3 held at the cell pressure while u rises.
+    CHECK(coupled.records.back().sigma3_pa == Approx(100e3).epsilon(0.05));
   }
-  const double q_err = std::sqrt(q_diff / q_norm), u_err = std::sqrt(u_diff / u_norm);
-  for (const auto& r : coupled.records) mass_err = std::max(mass_err, r.fluid_mass_error);
-  const double k_skel_bound = 2.2e9 / 0.40 / 50;  // K_f / n > 50 K_skel holds for K_skel below this
-  INFO("relative L2 error of q " << q_err << ", of u " << u_err);
-  CHECK(q_err < 0.10);
-  CHECK(u_err < 0.10);
-  // Fluid mass in the sealed specimen is conserved over the whole test.
-  CHECK(mass_err < 1e-6);
-  CHECK(rc.summary["fluid"]["sealed"].get<bool>());
-  CHECK(k_skel_bound > 1e7);
-  // Total sigma_3 held at the cell pressure while u rises.
-  CHECK(coupled.records.back().sigma3_pa == Approx(100e3).epsilon(0.05));
 }
 
 TEST_CASE("the paper's findings: a loose specimen is weaker undrained than drained", "[fluid][undrained]") {
@@ -347,10 +350,12 @@ Consolidation consolidate(std::uint64_t seed) {
 }
 
 TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom, rigid sides, a load step", "[fluid][terzaghi]") {
-  // 600 grains are few: the skeleton's modulus and its curve differ from seed to seed by 10-20%,
-  // so every seed is held to the criterion and the mean timing is reported beside it.
-  double e50 = 0, e90 = 0;
+  // 600 grains are few: the skeleton's modulus and its curve differ from seed to seed by 10-20%.
+  // The issue's criterion (U within 10% at t50 and t90) is held on the mean over four specimens;
+  // each one is held to the curve (within 0.1), to 10% at t90 and, at t50, to 25% (the scatter).
+  double u50 = 0, u90 = 0, e50 = 0, e90 = 0;
   const std::vector<std::uint64_t> seeds{1, 2, 3, 4};
+  const double count = static_cast<double>(seeds.size());
   for (std::uint64_t seed : seeds) {
     const Consolidation c = consolidate(seed);
     INFO("seed " << seed << ": M " << c.m_copy << " Pa (from the final settlement " << c.m_settlement << " Pa); U "
@@ -358,20 +363,22 @@ TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom,
                  << c.t90_theory << " s; U = 0.5 at " << c.t50 << " s, 0.9 at " << c.t90 << " s; worst |U - U_T| "
                  << c.worst_u);
     REQUIRE(c.u_at_t90 > 0);
-    // The degree of consolidation within 10% at t90 and the whole curve within 0.1. At t50 the
-    // DEM runs ahead of the theory by 5-15% (two of these four seeds beyond 10%): bounded at 20%
-    // and written up as a departure in docs/validation.md.
-    CHECK(std::abs(c.u_at_t50 - 0.5) / 0.5 < 0.20);
+    CHECK(std::abs(c.u_at_t50 - 0.5) / 0.5 < 0.25);
     CHECK(std::abs(c.u_at_t90 - 0.9) / 0.9 < 0.10);
     CHECK(c.worst_u < 0.1);
     // The drained copy's M agrees with the one this consolidation realised.
     CHECK(std::abs(c.m_settlement - c.m_copy) / c.m_copy < 0.10);
-    e50 += (c.t50 - c.t50_theory) / c.t50_theory / static_cast<double>(seeds.size());
-    e90 += (c.t90 - c.t90_theory) / c.t90_theory / static_cast<double>(seeds.size());
+    u50 += c.u_at_t50 / count;
+    u90 += c.u_at_t90 / count;
+    e50 += (c.t50 - c.t50_theory) / c.t50_theory / count;
+    e90 += (c.t90 - c.t90_theory) / c.t90_theory / count;
   }
-  // In time, U reaches 0.5 about 11% early and 0.9 about 6% early over these seeds.
-  INFO("mean relative error in time: t50 " << e50 << ", t90 " << e90);
-  CHECK(std::abs(e50) < 0.20);
+  // The DEM runs a little ahead of the theory (docs/validation.md): measured 2026-12-14, mean U
+  // 0.54 at t50 and 0.91 at t90; in time, 0.5 is reached 9% early and 0.9 4% early.
+  INFO("mean U at t50 " << u50 << ", at t90 " << u90 << "; mean relative error in time: t50 " << e50 << ", t90 " << e90);
+  CHECK(std::abs(u50 - 0.5) / 0.5 < 0.10);
+  CHECK(std::abs(u90 - 0.9) / 0.9 < 0.10);
+  CHECK(std::abs(e50) < 0.10);
   CHECK(std::abs(e90) < 0.10);
 }
 

@@ -3,6 +3,8 @@
 
 #include <sqlite3.h>
 
+#include <cmath>
+
 #include "support/server_fixture.hpp"
 #include "vgl/lab/output.hpp"
 #include "vgl/server/estimate.hpp"
@@ -132,6 +134,30 @@ TEST_CASE("estimate: particles x steps; refusals name the reason", "[estimate]")
   CHECK_FALSE(vgl::server::refusal(e, limits).has_value());
   r.test.loading.axial_strain_rate_per_s /= 10;  // ten times longer shearing
   CHECK(vgl::server::estimate_run(r).steps > e.steps);
+}
+
+TEST_CASE("estimate calibration: the median of measured over estimated, from finished tests", "[estimate]") {
+  using vgl::server::calibration_from;
+  CHECK(calibration_from({}).factor == 1.0);
+  CHECK(calibration_from({2.0, 2.0}).factor == 1.0);  // too few to trust
+  CHECK(calibration_from({3.0, 0.5, 2.0}).factor == 2.0);
+  CHECK(calibration_from({4.0, 1.0, 2.0, 3.0}).factor == 2.5);
+  const auto c = calibration_from({0.0, -1.0, std::nan(""), 1.5, 1.5, 1.5});  // unusable ratios are dropped
+  CHECK(c.samples == 3);
+  CHECK(c.factor == 1.5);
+  CHECK(calibration_from({1e6, 1e6, 1e6}).factor == 20.0);  // clamped
+
+  // The store's ratios: wall time from the cost of done tests over their estimate.
+  vgl::test::TempDir dir;
+  vgl::server::Store store(dir.file("c.sqlite"));
+  const auto ids = store.insert_tests({{"a", {{"name", "a"}}, 0, 10.0, 10}, {"b", {{"name", "b"}}, 0, 4.0, 10}}, false);
+  vgl::lab::TestResult done;
+  done.cost = {{"wall_s", 30.0}};
+  store.mark_running(ids[0]);
+  store.mark_done(ids[0], done);
+  const auto ratios = store.recent_estimate_ratios();
+  REQUIRE(ratios.size() == 1);  // b is not done
+  CHECK(ratios[0] == Approx(3.0));
 }
 
 TEST_CASE("SSE frames are single-line JSON events", "[sse]") {

@@ -4,7 +4,7 @@
 # (FrictMat: young = E_c, poisson = the stiffness ratio), local damping 0.7; isotropic
 # compaction by radius growth to 100 kPa (friction 0.1), then friction 0.5 and strain-controlled
 # shearing at a constant rate with the lateral stress held. Prints one JSON line.
-#   yade -n -x bench/yade/drained_triaxial.py N RATE MAX_STRAIN
+#   yade -n -x bench/yade/drained_triaxial.py N RATE MAX_STRAIN [CURVE.csv]
 import json
 import math
 import sys
@@ -16,6 +16,7 @@ args = [a for a in sys.argv[1:] if not a.endswith(".py")]
 N = int(args[0]) if len(args) > 0 else 2000
 RATE = float(args[1]) if len(args) > 1 else 1.0
 MAX_STRAIN = float(args[2]) if len(args) > 2 else 0.05
+CURVE = args[3] if len(args) > 3 else None
 SIGMA = 100e3
 
 t_start = time.time()
@@ -74,6 +75,10 @@ while True:
     if eps >= MAX_STRAIN:
         break
 t_end = time.time()
+if CURVE:
+    with open(CURVE, "w") as f:
+        for eps, q in curve:
+            f.write(f"{eps},{q}\n")
 print(json.dumps({
     "code": "yade 2023.02a", "grains": N, "rate_per_s": RATE, "max_axial_strain": MAX_STRAIN,
     "porosity_after_consolidation": triax.porosity,

@@ -115,15 +115,18 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
                           {"errors", errors}});
   }
   std::vector<NewTest> tests;
+  const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   for (const auto& t : parsed.tests) {
-    const auto estimate = estimate_run(t);
+    auto estimate = estimate_run(t);
+    estimate.seconds *= calibration.factor;
     if (auto reason = refusal(estimate, ctx.limits))
       return json_response(req, status::unprocessable_entity,
                            {{"error", *reason},
                             {"errors", {{{"path", estimate.particles > ctx.limits.max_particles ? "specimen.particles" : ""},
                                          {"message", *reason}}}},
                             {"estimate", {{"seconds", estimate.seconds}, {"particle_steps", estimate.particle_steps},
-                                          {"steps", estimate.steps}}}});
+                                          {"steps", estimate.steps}, {"calibration", calibration.factor},
+                                          {"calibration_samples", calibration.samples}}}});
     tests.push_back({t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
   }
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
@@ -133,10 +136,15 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     ctx.hub.publish("status", event);
     ctx.queue.enqueue(id, priority);
   }
+  double total_estimate_s = 0;  // all tests of a series, one after the other on one worker
+  for (const auto& t : tests) total_estimate_s += t.estimated_s;
   auto res = json_response(req, status::created,
                            {{"id", ids.front()},
                             {"ids", ids},
-                            {"series_id", parsed.is_series ? nlohmann::json(ids.front()) : nlohmann::json(nullptr)}});
+                            {"series_id", parsed.is_series ? nlohmann::json(ids.front()) : nlohmann::json(nullptr)},
+                            {"estimate", {{"seconds", total_estimate_s},
+                                          {"calibration", calibration.factor},
+                                          {"calibration_samples", calibration.samples}}}});
   res.set(http::field::location, "/api/tests/" + std::to_string(ids.front()));
   return res;
 }

@@ -452,4 +452,20 @@ double Store::recent_particle_steps_per_s() {
   return n ? sum / n : 0.0;
 }
 
+std::vector<double> Store::recent_estimate_ratios(int limit) {
+  std::lock_guard lock(mutex_);
+  Stmt s(db_,
+         "SELECT estimated_s, cost FROM tests WHERE status = 'done' AND cost IS NOT NULL AND estimated_s > 0 "
+         "ORDER BY finished_at DESC LIMIT ?");
+  s.bind(1, static_cast<std::int64_t>(limit));
+  std::vector<double> out;
+  while (s.step()) {
+    const double estimated = s.real(0);
+    const auto cost = s.json(1);
+    if (cost.is_object() && cost.contains("wall_s") && cost["wall_s"].is_number())
+      out.push_back(cost["wall_s"].get<double>() / estimated);
+  }
+  return out;
+}
+
 }  // namespace vgl::server

@@ -211,15 +211,25 @@ double TriaxialCell::prepare(const std::function<void(double)>& progress, const 
   } else {
     region = {false, {-0.5 * width_x_m(), -0.5 * width_y_m(), 0}, {0.5 * width_x_m(), 0.5 * width_y_m(), height_m()}, 0};
   }
-  const auto positions = engine::place_without_overlap(radii, region, sp.seed ^ 0x9e3779b97f4a7c15ull);
-  // Grains are numbered along a space-filling curve so that neighbours share cache lines.
-  const auto order = engine::spatial_order(positions);
+  std::vector<Vec3> positions = engine::place_without_overlap(radii, region, sp.seed ^ 0x9e3779b97f4a7c15ull);
+  {
+    // Grains are numbered along a space-filling curve so that neighbours share cache lines.
+    const auto order = engine::spatial_order(positions);
+    std::vector<Vec3> p(order.size());
+    std::vector<double> r(order.size());
+    for (std::size_t k = 0; k < order.size(); ++k) {
+      p[k] = positions[order[k]];
+      r[k] = radii[order[k]];
+    }
+    positions.swap(p);
+    radii.swap(r);
+  }
   auto& g = scene.grains;
   g = {};
   g.reserve(radii.size());
   double dsum = 0;
   for (std::size_t k = 0; k < radii.size(); ++k) {
-    g.add(positions[order[k]], radii[order[k]], density);
+    g.add(positions[k], radii[k], density);
     g.update_mass(k, density, mass_scaling_);
     dsum += 2 * radii[k] * radius_scale_ / place_scale;
   }

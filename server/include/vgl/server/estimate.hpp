@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "vgl/lab/request.hpp"
 
@@ -22,6 +23,17 @@ struct RunLimits {
 };
 
 RunEstimate estimate_run(const lab::TestRequest& request);
+
+// How this server's finished tests compared with their estimates: the median of measured wall
+// time over estimated seconds. New estimates are multiplied by it, so they follow the machine
+// (its speed, its load, the threads a worker uses). Below kMinSamples finished tests: 1.
+struct EstimateCalibration {
+  static constexpr int kMinSamples = 3;
+  double factor = 1.0;
+  int samples = 0;  // finished tests the factor comes from
+};
+// ratios: measured / estimated for recent finished tests (any order); non-positive ones ignored.
+EstimateCalibration calibration_from(std::vector<double> ratios);
 // Why the request is refused (422), or nothing when it is within the limits.
 std::optional<std::string> refusal(const RunEstimate& estimate, const RunLimits& limits);
 

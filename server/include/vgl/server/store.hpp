@@ -104,6 +104,8 @@ class Store {
   std::int64_t count_with_status(TestStatus status);
   // Mean particle-steps per second of the last finished tests (from their cost), 0 if none.
   double recent_particle_steps_per_s();
+  // Measured wall time over the estimate, for the last `limit` finished tests.
+  std::vector<double> recent_estimate_ratios(int limit = 20);
 
  private:
   void exec(const char* sql);

@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# Every benchmark the docs quote, one after the other (they time themselves: never two at once),
+# then every figure. Results go to bench/results/ (dated), figures to docs/img/.
+#
+#   bench/run_all.sh            # the full set: about 2 hours on this 2-core machine
+#   bench/run_all.sh --quick    # smaller sizes, the same outputs: about 25 minutes
+#
+# Needs what ./scripts/install-deps installs, plus (benchmarks only) the Debian packages yade,
+# liggghts, wrk and python3-matplotlib. A missing peer code skips its comparison with a note.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+quick=0
+[[ "${1:-}" == "--quick" ]] && quick=1
+build=${VGL_BUILD_DIR:-build}
+export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
+day=$(date -u +%Y-%m-%d)
+mkdir -p bench/results docs/img
+[[ -f "$build/build.ninja" || -f "$build/Makefile" ]] || cmake --preset release
+cmake --build "$build"
+cmake --build "$build" --target engine_stage_times
+log() { echo "== $(date -u +%H:%M:%S) $*" >&2; }
+
+log "engine throughput against N, next to LIGGGHTS (#3)"
+if command -v liggghts >/dev/null; then
+  bench/run_engine_bench.sh $([[ $quick == 1 ]] && echo --quick)
+else
+  echo "liggghts not installed: engine sweep without the peer comparison" >&2
+  "$build/bin/engine_throughput" --n "$([[ $quick == 1 ]] && echo 1000,5000 || echo 1000,2000,5000,10000,20000,50000)" \
+    --threads 1,2 > "bench/results/engine-$day.jsonl"
+fi
+
+log "what each optional stage costs (#6)"
+"$build/bin/stage_cost" $([[ $quick == 1 ]] && echo "600 0.02 2" || echo "2000 0.05 3") > "bench/results/stage-cost-$day.jsonl"
+
+log "what the pore fluid costs (#4)"
+"$build/bin/fluid_cost" $([[ $quick == 1 ]] && echo "600 0.02" || echo "2000 0.05") > "bench/results/fluid-cost-$day.jsonl"
+
+log "speed against error, every knob (#6)"
+n_se=$([[ $quick == 1 ]] && echo 300 || echo 600)
+"$build/bin/speed_error" "$n_se" 0.05 > "bench/results/speed-error-$n_se-$day.jsonl"
+
+log "reference solutions: drained and undrained, 100 and 400 kPa, seeds and halving (#6)"
+if [[ $quick == 1 ]]; then
+  "$build/bin/reference" --particles 1000 --strain 0.03 --seeds 1,2 --out bench/results/references-quick \
+    > "bench/results/references-quick-$day.jsonl"
+else
+  "$build/bin/reference" --particles 5000 --strain 0.05 --seeds 1,2,3 > "bench/results/references-$day.jsonl"
+fi
+
+log "the same drained test in YADE (#6, #7)"
+if command -v yade >/dev/null; then
+  bench/run_yade_comparison.sh $([[ $quick == 1 ]] && echo "2000 1.0 0.05 10" || echo "5000 1.0 0.10 10")
+else
+  echo "yade not installed: comparison skipped" >&2
+fi
+
+log "the server under load (#5)"
+if command -v wrk >/dev/null; then bench/server_load.sh 10 64 > "bench/results/server-load-$day.txt"; fi
+
+log "figures"
+if /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
+  /usr/bin/python3 bench/plot_scaling.py || true
+  /usr/bin/python3 bench/plot_speed_error.py "bench/results/speed-error-$n_se-$day.jsonl"
+  /usr/bin/python3 bench/plot_curves.py references "$([[ $quick == 1 ]] && echo bench/results/references-quick || echo bench/results/references)" \
+    -o "docs/img/references$([[ $quick == 1 ]] && echo -quick).png"
+  if command -v yade >/dev/null; then /usr/bin/python3 bench/plot_curves.py yade; fi
+else
+  echo "no matplotlib for /usr/bin/python3 (apt-get install python3-matplotlib): figures skipped" >&2
+fi
+log "done: bench/results/*-$day.*, docs/img/"
