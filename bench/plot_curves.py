@@ -31,7 +31,8 @@ def plot_yade(path, out):
     res = json.load(open(path))
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for key, label, style in (("yade", "YADE 2023.02a", "k-"),
-                              ("vgl", "vgl, YADE's numerics", "C0-"),
+                              ("vgl", "vgl, YADE's safety coefficient", "C0-"),
+                              ("vgl_same_time_step", "vgl, YADE's time step", "C2-"),
                               ("vgl_density_scaled", "vgl, density scaling x%g" % res.get("vgl_density_scaled", {}).get("density_scaling", 0), "C1--")):
         if key not in res:
             continue

@@ -4,7 +4,7 @@
 // (the reference's own error: halving must change peak q by less than 1%).
 //
 //   reference [--particles 5000] [--strain 0.05] [--seeds 1,2,3] [--only drained-100]
-//             [--out bench/results/references]
+//             [--out bench/results/references] [--estimate-only 1]
 //
 // Writes <out>/<test>-seed<S>[-halved].csv (the curve) and one JSON line per run on stdout:
 // settings, peak q, wall time, steps, particle-steps per second, and for the halved run its
@@ -102,6 +102,7 @@ int main(int argc, char** argv) {
   double strain = 0.05;
   std::vector<std::uint64_t> seeds{1, 2, 3};
   std::string only, out_dir = "bench/results/references";
+  bool estimate_only = false;  // print the server's estimate of each run, run nothing
   for (int a = 1; a + 1 < argc; a += 2) {
     const std::string k = argv[a], v = argv[a + 1];
     if (k == "--particles") particles = std::atoi(v.c_str());
@@ -109,6 +110,7 @@ int main(int argc, char** argv) {
     else if (k == "--seeds") seeds = parse_seeds(v);
     else if (k == "--only") only = v;
     else if (k == "--out") out_dir = v;
+    else if (k == "--estimate-only") estimate_only = v == "1";
     else {
       std::cerr << "unknown option " << k << "\n";
       return 2;
@@ -131,6 +133,13 @@ int main(int argc, char** argv) {
         if (halved) {
           req.test.loading.axial_strain_rate_per_s = kRate / 2;
           req.numerics.time_step_safety = kSafety / 2;
+        }
+        if (estimate_only) {
+          const auto e = vgl::server::estimate_run(req);
+          std::cout << nlohmann::json{{"test", test}, {"seed", seed}, {"halved", halved}, {"server_estimate_s", e.seconds},
+                                      {"server_estimate_steps", e.steps}}.dump()
+                    << std::endl;
+          continue;
         }
         Curve curve;
         const auto t0 = std::chrono::steady_clock::now();

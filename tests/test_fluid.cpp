@@ -239,7 +239,7 @@ struct Consolidation {
   double m_copy = 0, m_settlement = 0;         // constrained moduli, Pa
 };
 
-Consolidation consolidate(std::uint64_t seed) {
+Consolidation consolidate(std::uint64_t seed, bool elastic) {
   auto req = small_test(0.38, 0.1, Drainage::drained);
   req.specimen.seed = seed;
   TriaxialCell cell(req);
@@ -262,6 +262,13 @@ Consolidation consolidate(std::uint64_t seed) {
                    return scene.unbalanced_force_ratio() < 1e-3;
                  },
                  400000));
+  if (elastic) {
+    // Terzaghi's skeleton is elastic: every contact bonded (bonds too strong to break) neither
+    // slips nor opens, so the skeleton's modulus is the same at every strain of the step.
+    scene.law.bond_normal_strength_n = 1e9;
+    scene.law.bond_shear_strength_n = 1e9;
+    scene.install_bonds();
+  }
   // Top platen under a servo to a total stress, every other wall held: drained until settled.
   const auto settle_top = [&](TriaxialCell& c, double target) {
     auto& cs = c.scene;
@@ -350,36 +357,30 @@ Consolidation consolidate(std::uint64_t seed) {
 }
 
 TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom, rigid sides, a load step", "[fluid][terzaghi]") {
-  // 600 grains are few: the skeleton's modulus and its curve differ from seed to seed by 10-20%.
-  // The criterion (U within 10% at t50 and t90) is held on the mean over four specimens;
-  // each one is held to the curve (within 0.1), to 10% at t90 and, at t50, to 25% (the scatter).
-  double u50 = 0, u90 = 0, e50 = 0, e90 = 0;
+  // The theory's skeleton is elastic, so is this one (every contact bonded). Four specimens.
+  double u50 = 0, u90 = 0;
   const std::vector<std::uint64_t> seeds{1, 2, 3, 4};
   const double count = static_cast<double>(seeds.size());
   for (std::uint64_t seed : seeds) {
-    const Consolidation c = consolidate(seed);
+    const Consolidation c = consolidate(seed, true);
     INFO("seed " << seed << ": M " << c.m_copy << " Pa (from the final settlement " << c.m_settlement << " Pa); U "
                  << c.u_at_t50 << " at Terzaghi's t50 " << c.t50_theory << " s, " << c.u_at_t90 << " at t90 "
                  << c.t90_theory << " s; U = 0.5 at " << c.t50 << " s, 0.9 at " << c.t90 << " s; worst |U - U_T| "
                  << c.worst_u);
     REQUIRE(c.u_at_t90 > 0);
-    CHECK(std::abs(c.u_at_t50 - 0.5) / 0.5 < 0.25);
+    // The degree of consolidation within 10% at t50 and t90, and the whole curve within 0.1.
+    CHECK(std::abs(c.u_at_t50 - 0.5) / 0.5 < 0.10);
     CHECK(std::abs(c.u_at_t90 - 0.9) / 0.9 < 0.10);
     CHECK(c.worst_u < 0.1);
     // The drained copy's M agrees with the one this consolidation realised.
     CHECK(std::abs(c.m_settlement - c.m_copy) / c.m_copy < 0.10);
     u50 += c.u_at_t50 / count;
     u90 += c.u_at_t90 / count;
-    e50 += (c.t50 - c.t50_theory) / c.t50_theory / count;
-    e90 += (c.t90 - c.t90_theory) / c.t90_theory / count;
   }
-  // The DEM runs a little ahead of the theory (docs/validation.md): measured 2026-12-14, mean U
-  // 0.54 at t50 and 0.91 at t90; in time, 0.5 is reached 9% early and 0.9 4% early.
-  INFO("mean U at t50 " << u50 << ", at t90 " << u90 << "; mean relative error in time: t50 " << e50 << ", t90 " << e90);
-  CHECK(std::abs(u50 - 0.5) / 0.5 < 0.10);
-  CHECK(std::abs(u90 - 0.9) / 0.9 < 0.10);
-  CHECK(std::abs(e50) < 0.10);
-  CHECK(std::abs(e90) < 0.10);
+  // Measured 2026-12-14: U 0.497 to 0.540 at t50 (mean 0.508), 0.910 to 0.926 at t90.
+  INFO("mean U at t50 " << u50 << ", at t90 " << u90);
+  CHECK(std::abs(u50 - 0.5) / 0.5 < 0.05);
+  CHECK(std::abs(u90 - 0.9) / 0.9 < 0.05);
 }
 
 TEST_CASE("the paper's findings: undrained q rises with the confining pressure while the stress ratio at peak falls", "[fluid][undrained]") {

@@ -7,24 +7,63 @@
 namespace vgl::server {
 
 namespace {
-// Tuning constants: retune from measured costs.
-// Measured 2026-12-14 (AMD EPYC, one thread): 3e6 to 7e6 particle-steps/s; preparation and
-// consolidation took 7700 to 8500 steps for the quick preset at 600 and 2000 grains.
-constexpr double kParticleStepsPerS = 3e6;   // one engine thread, linear contacts, conservative
+// The cost model, from measurements on the project's machine (AMD EPYC VM, one engine thread,
+// 2026-12-14; docs/benchmarks.md "Server estimate"):
+//  - throughput: bench/engine_throughput gave 7e6 particle-steps/s up to ~5,000 grains, falling
+//    as the working set leaves the cache (3e6 at 50,000: about N^-0.35); whole runs of
+//    bench/reference at 5,000 grains gave 6.1e6 to 7.6e6 alone on the machine;
+//  - the pore fluid adds ~12% per step (bench/stage_cost, bench/fluid_cost) and barely shortens
+//    the step (coupled runs of bench/reference took 1.02x the steps of drained ones);
+//  - the critical step: vgl sums k^n + k^s (1.5 k^n) over every candidate pair within the skin,
+//    and the step is the least over the grains (a small grain with many neighbours): an
+//    effective 15 k^n on the smallest grain, radii scaled as the lab scales them, matched the
+//    steps of bench/reference (157,000 for 5,000 grains at 0.2 /s, safety 0.3) within 3%;
+//  - preparation and consolidation: about 10,000 steps.
+// What the machine does at the moment (load, threads) is left to the calibration.
+constexpr double kParticleStepsPerS = 7e6;   // one engine thread, linear contacts, N <= kCacheGrains
+constexpr double kCacheGrains = 5000;        // beyond it the throughput falls as N^-kCacheSlope
+constexpr double kCacheSlope = 0.35;
+constexpr double kFluidCostFactor = 1.12;    // cost per step with the pore fluid
+constexpr double kFluidStepFactor = 1.02;    // more steps with the pore fluid
 constexpr double kSetupSteps = 10000;        // preparation + consolidation (+ B check), typical
-constexpr double kCoordination = 6;          // contacts per grain in the critical-step estimate
-constexpr double kFluidStepFactor = 1.5;     // the pore fluid's stiffness shortens the step
+constexpr double kStiffnessPerGrain = 15;    // k^n multiples in the critical-step estimate
+
+double throughput(double particles, bool fluid) {
+  double pss = kParticleStepsPerS;
+  if (particles > kCacheGrains) pss *= std::pow(kCacheGrains / particles, kCacheSlope);
+  return fluid ? pss / kFluidCostFactor : pss;
+}
 }  // namespace
 
 RunEstimate estimate_run(const lab::TestRequest& r) {
   const auto& sp = r.specimen;
-  double r_min = sp.radius_min_m;
-  if (!sp.gradation.empty()) r_min = 0.5 * sp.gradation.front().first * sp.gradation_scale;
+  // Radii as drawn (uniform in [a, b], or per gradation segment), then scaled as the lab scales
+  // them: so that the requested grain count fills the specimen at the target porosity.
+  const auto mean_cube = [](double a, double b) {  // E[r^3] for r uniform in [a, b]
+    return b > a ? (b * b * b * b - a * a * a * a) / (4 * (b - a)) : a * a * a;
+  };
+  double r_min = sp.radius_min_m, r3 = mean_cube(sp.radius_min_m, sp.radius_max_m);
+  if (sp.gradation.size() >= 2) {
+    r_min = 0.5 * sp.gradation.front().first * sp.gradation_scale;
+    double wsum = 0, r3sum = 0;
+    for (std::size_t k = 0; k + 1 < sp.gradation.size(); ++k) {
+      const double d0 = sp.gradation[k].first * sp.gradation_scale, d1 = sp.gradation[k + 1].first * sp.gradation_scale;
+      const double d = 0.5 * (d0 + d1), w = (sp.gradation[k + 1].second - sp.gradation[k].second) / (d * d * d);
+      wsum += w;
+      r3sum += w * mean_cube(0.5 * d0, 0.5 * d1);
+    }
+    if (wsum > 0) r3 = r3sum / wsum;
+  }
+  const double volume = r.specimen.shape == lab::SpecimenShape::cylinder
+                            ? std::numbers::pi * 0.25 * sp.diameter_m * sp.diameter_m * sp.height_m
+                            : sp.width_m * sp.width_m * sp.height_m;
+  const double solid = static_cast<double>(std::max<std::int64_t>(sp.particles, 1)) * 4.0 / 3.0 * std::numbers::pi * r3;
+  if (solid > 0) r_min *= std::cbrt((1 - sp.porosity) * volume / solid);
   r_min = std::max(r_min, 1e-6);
   const double mass = r.material.density_kg_m3 * r.numerics.density_scaling * 4.0 / 3.0 * std::numbers::pi * r_min * r_min * r_min;
   const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m
                                                      : r.material.contact_modulus_pa * r_min;  // 2E r r/(2r)
-  double dt = r.numerics.time_step_safety * std::sqrt(mass / std::max(kCoordination * k, 1e-30));
+  double dt = r.numerics.time_step_safety * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));
   if (r.models_pore_fluid()) dt /= kFluidStepFactor;
   const auto& ld = r.test.loading;
   const double shear_time_s = ld.type == lab::LoadingType::cyclic
@@ -34,7 +73,7 @@ RunEstimate estimate_run(const lab::TestRequest& r) {
   e.particles = sp.particles;
   e.steps = static_cast<std::int64_t>(std::min(kSetupSteps + shear_time_s / std::max(dt, 1e-15), 1e15));
   e.particle_steps = static_cast<double>(e.particles) * static_cast<double>(e.steps);
-  e.seconds = e.particle_steps / kParticleStepsPerS;
+  e.seconds = e.particle_steps / throughput(static_cast<double>(e.particles), r.models_pore_fluid());
   return e;
 }
 

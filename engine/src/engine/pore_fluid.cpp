@@ -26,11 +26,15 @@ std::string describe(double v) {
 }
 
 // Cloud-in-cell along one axis of cell coordinates: two cells, weights, d(weight)/du.
+// Between the outermost cell centre and the boundary the weights hold the cell's value (what
+// the solid spreading needs: they sum to 1). The derivative there is the pressure field's:
+// flat at a sealed boundary (no flux), and falling linearly to the back pressure across the
+// half-cell at a drained one, so the grains there feel the gradient that drives the outflow.
 struct Axis {
   int i[2];
   double w[2], dw[2];
 };
-Axis axis_weights(double u, int n, bool periodic) {
+Axis axis_weights(double u, int n, bool periodic, bool drained_low = false, bool drained_high = false) {
   Axis a;
   const double c = u - 0.5;
   int i0 = static_cast<int>(std::floor(c));
@@ -44,11 +48,13 @@ Axis axis_weights(double u, int n, bool periodic) {
     i0 = ((i0 % n) + n) % n;
     i1 = ((i1 % n) + n) % n;
   } else if (i0 < 0 || i1 > n - 1) {
-    // Outside the outermost centres the field is held constant.
-    i0 = i1 = std::clamp(i0 < 0 ? 0 : n - 1, 0, n - 1);
-    a.dw[0] = a.dw[1] = 0;
+    const bool low = i0 < 0;
+    i0 = i1 = low ? 0 : n - 1;
+    // P = P_cell (u / 0.5) at a drained low side, P_cell (n - u) / 0.5 at a drained high side:
+    // dP/du = +-2 P_cell, split over the two (identical) entries.
+    const double slope = low ? (drained_low ? 1.0 : 0.0) : (drained_high ? -1.0 : 0.0);
+    a.dw[0] = a.dw[1] = slope;
   }
-  if (n == 1) a.dw[0] = a.dw[1] = 0;
   a.i[0] = i0;
   a.i[1] = i1;
   return a;
@@ -114,7 +120,10 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
     du[0] = s_.n1 / Lx; du[1] = 0; du[2] = 0;
     dv[0] = 0; dv[1] = s_.n2 / Ly; dv[2] = 0;
   }
-  const Axis a = axis_weights(u, s_.n1, false), b = axis_weights(v, s_.n2, domain_.cylinder), c = axis_weights(w, s_.n3, false);
+  const bool lat = s_.drained_lateral;
+  const Axis a = axis_weights(u, s_.n1, false, lat && !domain_.cylinder, lat),  // the cylinder's u = 0 is its axis
+      b = axis_weights(v, s_.n2, domain_.cylinder, lat, lat),
+      c = axis_weights(w, s_.n3, false, s_.drained_bottom, s_.drained_top);
   Weights out;
   int m = 0;
   for (int kk = 0; kk < 2; ++kk)
