@@ -23,20 +23,14 @@
 
 #include <nlohmann/json.hpp>
 
-#include "vgl/lab/output.hpp"
+#include "curves.hpp"
 #include "vgl/lab/run.hpp"
 #include "vgl/server/estimate.hpp"
 
 using namespace vgl::lab;
+using vgl::bench::Curve;
 
 namespace {
-
-struct Curve : TestSink {
-  std::vector<TriaxialRecord> records;
-  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
-  void on_progress(const Progress&) override {}
-  void on_snapshot(const Snapshot&) override {}
-};
 
 // The reference settings: slow enough that the inertial number stays below 1e-4 at 100 kPa.
 constexpr double kRate = 0.2, kSafety = 0.3;
@@ -59,28 +53,6 @@ TestRequest standard(int particles, double strain, bool undrained, double confin
   r.output.record_every_axial_strain = 0.0025;
   r.output.snapshot_axial_strains = {};
   return r;
-}
-
-// A column at a strain, averaged over +-0.5% (the records' stick-slip noise).
-double at(const std::vector<TriaxialRecord>& rec, double eps, double TriaxialRecord::*f) {
-  double s = 0;
-  int n = 0;
-  for (const auto& r : rec)
-    if (std::abs(r.axial_strain - eps) <= 0.005) {
-      s += r.*f;
-      ++n;
-    }
-  return n ? s / n : 0;
-}
-
-double relative_l2(const Curve& a, const Curve& ref, double TriaxialRecord::*f, double max_strain, double floor) {
-  double d = 0, n = 0;
-  for (double e = 0.005; e <= max_strain - 0.005 + 1e-9; e += 0.0025) {
-    const double x = at(a.records, e, f), y = at(ref.records, e, f);
-    d += (x - y) * (x - y);
-    n += y * y;
-  }
-  return std::sqrt(d / std::max(n, floor * floor));
 }
 
 std::vector<std::uint64_t> parse_seeds(const std::string& s) {
@@ -146,15 +118,9 @@ int main(int argc, char** argv) {
         const TestResult res = run_triaxial(req, curve, 1);
         const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         const std::string stem = out_dir + "/" + test + "-seed" + std::to_string(seed) + (halved ? "-halved" : "");
-        {
-          std::FILE* f = std::fopen((stem + ".csv").c_str(), "w");
-          if (!f) {
-            std::cerr << "cannot write " << stem << ".csv\n";
-            return 1;
-          }
-          std::fputs(curve_csv_header().c_str(), f);
-          for (const auto& r : curve.records) std::fputs(curve_csv_row(r).c_str(), f);
-          std::fclose(f);
+        if (!vgl::bench::write_curve_csv(stem + ".csv", curve.records)) {
+          std::cerr << "cannot write " << stem << ".csv\n";
+          return 1;
         }
         const double peak = res.summary["peak_q_pa"].get<double>();
         nlohmann::json line = {{"test", test},
@@ -180,9 +146,10 @@ int main(int argc, char** argv) {
         }
         if (halved) {
           line["peak_q_change"] = (peak - first_peak) / first_peak;
-          line["q_l2"] = relative_l2(curve, first, &TriaxialRecord::q_pa, strain, first_peak);
-          line["ev_l2"] = relative_l2(curve, first, &TriaxialRecord::volumetric_strain, strain, 1e-3);
-          line["u_l2"] = relative_l2(curve, first, &TriaxialRecord::pore_pressure_pa, strain, 1e3);
+          using vgl::bench::relative_l2;
+          line["q_l2"] = relative_l2(curve.records, first.records, &TriaxialRecord::q_pa, strain, first_peak);
+          line["ev_l2"] = relative_l2(curve.records, first.records, &TriaxialRecord::volumetric_strain, strain, 1e-3);
+          line["u_l2"] = relative_l2(curve.records, first.records, &TriaxialRecord::pore_pressure_pa, strain, 1e3);
         }
         std::cout << line.dump() << std::endl;
       }

@@ -35,17 +35,17 @@ log "what each optional stage costs (#6)"
 log "what the pore fluid costs (#4)"
 "$build/bin/fluid_cost" $([[ $quick == 1 ]] && echo "600 0.02" || echo "2000 0.05") > "bench/results/fluid-cost-$day.jsonl"
 
-log "speed against error, every knob (#6)"
-n_se=$([[ $quick == 1 ]] && echo 300 || echo 600)
-"$build/bin/speed_error" "$n_se" 0.05 > "bench/results/speed-error-$n_se-$day.jsonl"
-
 log "reference solutions: drained and undrained, 100 and 400 kPa, seeds and halving (#6)"
 if [[ $quick == 1 ]]; then
-  "$build/bin/reference" --particles 1000 --strain 0.03 --seeds 1,2 --out bench/results/references-quick \
-    > "bench/results/references-quick-$day.jsonl"
+  n_ref=1000; ref_dir=bench/results/references-quick
+  "$build/bin/reference" --particles 1000 --strain 0.05 --seeds 1,2 --out "$ref_dir" > "bench/results/references-quick-$day.jsonl"
 else
-  "$build/bin/reference" --particles 5000 --strain 0.05 --seeds 1,2,3 > "bench/results/references-$day.jsonl"
+  n_ref=5000; ref_dir=bench/results/references
+  "$build/bin/reference" --particles 5000 --strain 0.05 --seeds 1,2,3 --out "$ref_dir" > "bench/results/references-$day.jsonl"
 fi
+
+log "speed against error, every knob, against the 100 kPa references (#6)"
+"$build/bin/speed_error" "$n_ref" 0.05 "" "$ref_dir" > "bench/results/speed-error-$n_ref-$day.jsonl"
 
 log "the same drained test in YADE (#6, #7)"
 if command -v yade >/dev/null; then
@@ -60,7 +60,7 @@ if command -v wrk >/dev/null; then bench/server_load.sh 10 64 > "bench/results/s
 log "figures"
 if /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
   /usr/bin/python3 bench/plot_scaling.py || true
-  /usr/bin/python3 bench/plot_speed_error.py "bench/results/speed-error-$n_se-$day.jsonl"
+  /usr/bin/python3 bench/plot_speed_error.py "bench/results/speed-error-$n_ref-$day.jsonl"
   /usr/bin/python3 bench/plot_curves.py references "$([[ $quick == 1 ]] && echo bench/results/references-quick || echo bench/results/references)" \
     -o "docs/img/references$([[ $quick == 1 ]] && echo -quick).png"
   if command -v yade >/dev/null; then /usr/bin/python3 bench/plot_curves.py yade; fi

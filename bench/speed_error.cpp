@@ -1,8 +1,14 @@
 // Speed against error: a drained test (and a coupled undrained one) run at a reference
 // setting and with each knob that trades accuracy for time turned alone; the error of peak q
 // and the relative L2 distance of the q(eps), ev(eps) and u(eps) curves against the reference.
-// Prints one JSON line per run. Usage: speed_error [particles] [max_axial_strain] [only-label]
+// Prints one JSON line per run.
+//   speed_error [particles] [max_axial_strain] [only-label] [reference-dir]
+// The reference is bench/reference's 100 kPa test on seed 1 (0.2 /s, time-step safety 0.3);
+// with a reference-dir holding its curves (drained-100-seed1.csv, ...-halved.csv and the
+// undrained ones, written by bench/reference for the same grains and strain) they are read
+// instead of being run again.
 #include <omp.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -12,53 +18,46 @@
 #include <string>
 #include <vector>
 
+#include "curves.hpp"
 #include "vgl/lab/run.hpp"
 
 using namespace vgl::lab;
+using vgl::bench::Curve;
 
 namespace {
-
-struct Curve : TestSink {
-  std::vector<TriaxialRecord> records;
-  void on_record(const TriaxialRecord& r) override { records.push_back(r); }
-  void on_progress(const Progress&) override {}
-  void on_snapshot(const Snapshot&) override {}
-};
 
 struct Outcome {
   Curve curve;
   double wall_s = 0;
+  double cpu_s = 0;  // process CPU time: what the run cost on a machine shared with other work
   double peak_q = 0;
   unsigned long long steps = 0;
 };
 
-// The value of a column at a strain, averaged over +-0.5% (the records' stick-slip noise).
-double at(const std::vector<TriaxialRecord>& rec, double eps, double TriaxialRecord::*f) {
-  double s = 0;
-  int n = 0;
-  for (const auto& r : rec)
-    if (std::abs(r.axial_strain - eps) <= 0.005) {
-      s += r.*f;
-      ++n;
-    }
-  return n ? s / n : 0;
+double relative_l2(const Outcome& a, const Outcome& ref, double TriaxialRecord::*f, double max_strain, double scale) {
+  return vgl::bench::relative_l2(a.curve.records, ref.curve.records, f, max_strain, scale * 1e-6);
 }
 
-double relative_l2(const Outcome& a, const Outcome& ref, double TriaxialRecord::*f, double max_strain, double scale) {
-  double d = 0, n = 0;
-  for (double e = 0.005; e <= max_strain - 0.005 + 1e-9; e += 0.0025) {
-    const double x = at(a.curve.records, e, f), y = at(ref.curve.records, e, f);
-    d += (x - y) * (x - y);
-    n += y * y;
-  }
-  return std::sqrt(d / std::max(n, scale * scale * 1e-12));
+// A curve written by bench/reference.
+bool load_curve(const std::string& path, Outcome& o) {
+  if (!vgl::bench::load_curve_csv(path, o.curve.records)) return false;
+  for (const auto& r : o.curve.records) o.peak_q = std::max(o.peak_q, r.q_pa);
+  return true;
+}
+
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 Outcome run(const TestRequest& r, int threads) {
   Outcome o;
   const auto t0 = std::chrono::steady_clock::now();
+  const double c0 = cpu_seconds();
   const auto res = run_triaxial(r, o.curve, threads);
   o.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  o.cpu_s = cpu_seconds() - c0;
   o.peak_q = res.summary["peak_q_pa"].get<double>();
   o.steps = res.cost["steps"].get<unsigned long long>();
   return o;
@@ -77,9 +76,9 @@ void report(const std::string& group, const std::string& knob, const TestRequest
     ev_l2 = relative_l2(o, *ref, &TriaxialRecord::volumetric_strain, max_strain, 1e-3);
     u_l2 = relative_l2(o, *ref, &TriaxialRecord::pore_pressure_pa, max_strain, 1e3);
   }
-  std::printf("{\"group\":\"%s\",\"knob\":\"%s\",\"grains\":%d,\"threads\":%d,\"wall_s\":%.2f,\"steps\":%llu,"
+  std::printf("{\"group\":\"%s\",\"knob\":\"%s\",\"grains\":%d,\"threads\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,"
               "\"peak_q_pa\":%.0f,\"peak_q_error\":%.4f,\"q_l2\":%.4f,\"ev_l2\":%.4f,\"u_l2\":%.4f}\n",
-              group.c_str(), knob.c_str(), r.specimen.particles, threads, o.wall_s, o.steps, o.peak_q, peak_err, q_l2,
+              group.c_str(), knob.c_str(), r.specimen.particles, threads, o.wall_s, o.cpu_s, o.steps, o.peak_q, peak_err, q_l2,
               ev_l2, u_l2);
   std::fflush(stdout);
 }
@@ -95,13 +94,11 @@ TestRequest base(int particles, double max_strain, Drainage drainage) {
   r.test.loading.max_axial_strain = max_strain;
   r.output.record_every_axial_strain = 0.0025;
   r.output.snapshot_axial_strains = {};
-  // The reference: slow and careful.
-  r.test.loading.axial_strain_rate_per_s = 0.1;
+  // The reference: slow and careful (bench/reference's settings, seed 1).
+  r.specimen.seed = 1;
+  r.test.loading.axial_strain_rate_per_s = 0.2;
   r.numerics.time_step_safety = 0.3;
-  if (drainage == Drainage::undrained) {
-    r.fluid = FluidSpec{};
-    r.numerics.fluid_coupling_interval = 1;
-  }
+  if (drainage == Drainage::undrained) r.fluid = FluidSpec{};
   return r;
 }
 
@@ -111,23 +108,40 @@ int main(int argc, char** argv) {
   const int particles = argc > 1 ? std::atoi(argv[1]) : 1000;
   const double strain = argc > 2 ? std::atof(argv[2]) : 0.05;
   if (argc > 3) g_only = argv[3];
+  const std::string ref_dir = argc > 4 ? argv[4] : "";
   omp_set_num_threads(1);
 
   // Drained: the reference, its halved twin (the reference's own error), then one knob at a time.
   const TestRequest ref_req = base(particles, strain, Drainage::drained);
+  // Run here too (its cost is the baseline); bench/reference's curve for the same request must
+  // be bitwise the same (one thread, one seed).
   const Outcome ref = run(ref_req, 1);
-  std::printf("{\"group\":\"drained\",\"knob\":\"reference rate 0.1/s safety 0.3\",\"grains\":%d,\"wall_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
-              particles, ref.wall_s, ref.steps, ref.peak_q);
+  Outcome stored;
+  const bool have_stored = !ref_dir.empty() && load_curve(ref_dir + "/drained-100-seed1.csv", stored);
+  std::printf("{\"group\":\"drained\",\"knob\":\"reference rate 0.2/s safety 0.3\",\"grains\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f,\"same_peak_as_reference_bench\":%s}\n",
+              particles, ref.wall_s, ref.cpu_s, ref.steps, ref.peak_q,
+              have_stored ? (std::abs(stored.peak_q - ref.peak_q) <= 0.5 ? "true" : "false") : "null");
+  std::fflush(stdout);
   auto half = ref_req;
-  half.test.loading.axial_strain_rate_per_s = 0.05;
+  half.test.loading.axial_strain_rate_per_s = 0.1;
   half.numerics.time_step_safety = 0.15;
-  report("drained", "rate and time step halved", half, 1, &ref, strain);
-  for (double rate : {0.25, 0.5, 1.0, 2.0, 5.0}) {
+  Outcome halved;
+  if (!ref_dir.empty() && load_curve(ref_dir + "/drained-100-seed1-halved.csv", halved)) {
+    std::printf("{\"group\":\"drained\",\"knob\":\"rate and time step halved\",\"grains\":%d,\"peak_q_pa\":%.0f,"
+                "\"peak_q_error\":%.4f,\"q_l2\":%.4f,\"ev_l2\":%.4f,\"from\":\"%s\"}\n",
+                particles, halved.peak_q, std::abs(halved.peak_q - ref.peak_q) / ref.peak_q,
+                relative_l2(halved, ref, &TriaxialRecord::q_pa, strain, ref.peak_q),
+                relative_l2(halved, ref, &TriaxialRecord::volumetric_strain, strain, 1e-3),
+                (ref_dir + "/drained-100-seed1-halved.csv").c_str());
+  } else {
+    report("drained", "rate and time step halved", half, 1, &ref, strain);
+  }
+  for (double rate : {0.5, 1.0, 2.0, 5.0}) {
     auto r = ref_req;
     r.test.loading.axial_strain_rate_per_s = rate;
     report("drained", "strain rate " + std::to_string(rate).substr(0, 4) + " /s", r, 1, &ref, strain);
   }
-  for (double safety : {0.5, 0.7, 0.9}) {
+  for (double safety : {0.5, 0.7, 1.0}) {
     auto r = ref_req;
     r.numerics.time_step_safety = safety;
     report("drained", "time step safety " + std::to_string(safety).substr(0, 3), r, 1, &ref, strain);
@@ -148,9 +162,10 @@ int main(int argc, char** argv) {
   const TestRequest uref_req = base(particles, strain, Drainage::undrained);
   if (g_only.empty() || g_only.find("undrained") != std::string::npos) {
     const Outcome uref = run(uref_req, 1);
-    std::printf("{\"group\":\"undrained\",\"knob\":\"reference interval 1, K_f 2.2e9\",\"grains\":%d,\"wall_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
-                particles, uref.wall_s, uref.steps, uref.peak_q);
-    for (int interval : {5, 10, 50}) {
+    std::printf("{\"group\":\"undrained\",\"knob\":\"reference interval 10, K_f 2.2e9\",\"grains\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
+                particles, uref.wall_s, uref.cpu_s, uref.steps, uref.peak_q);
+    std::fflush(stdout);
+    for (int interval : {1, 50}) {
       auto r = uref_req;
       r.numerics.fluid_coupling_interval = interval;
       report("undrained", "coupling interval " + std::to_string(interval), r, 1, &uref, strain);
