@@ -121,9 +121,18 @@ std::uint64_t pair_forces(PairKernelArgs a) {
     Vec3 fs = shear[k];
     const double fs_old2 = norm2(fs);
     if (fs_old2 > 0) {
-      fs -= n * dot(fs, n);
-      const double fs_new2 = norm2(fs);
-      if (fs_new2 > 0) fs *= std::sqrt(fs_old2 / fs_new2);
+      const double along = dot(fs, n);
+      fs -= n * along;
+      // The magnitude lost is a factor sqrt(1 - c), c = sin^2 of the plane's rotation: tiny
+      // from one step to the next, where 1/sqrt(1 - c) is its series to rounding (the next
+      // term, 35 c^4 / 128, is below 3e-17 for c < 1e-4). Saves a square root per contact.
+      const double c = along * along / fs_old2;
+      if (c < 1e-4) {
+        fs *= 1.0 + c * (0.5 + c * (0.375 + c * 0.3125));
+      } else {
+        const double fs_new2 = norm2(fs);
+        if (fs_new2 > 0) fs *= std::sqrt(fs_old2 / fs_new2);
+      }
     }
     fs -= vt * (ks * dt);  // eq. 4
 
