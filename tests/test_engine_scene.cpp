@@ -127,6 +127,7 @@ TEST_CASE("the same scene gives bitwise the same run, on one thread and on two",
     omp_set_num_threads(threads);
     Scene s = box_scene(500, 0.02, 0.04, 0.8e-3, 1.2e-3, 5);
     s.settings.gravity = {0, 0, -9.81};
+    s.settings.parallel_min_grains = 0;  // two threads really run: the gather path, not the scatter
     s.initialise();
     for (int k = 0; k < 3000; ++k) s.step();
     return s.grains.position;

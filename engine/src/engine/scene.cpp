@@ -454,8 +454,7 @@ struct StageTimer {
 #endif
 
 void Scene::step() {
-  // Below a few hundred grains a parallel region costs more than it saves.
-  const bool parallel = grains.size() >= 512 && omp_get_max_threads() > 1;
+  const bool parallel = grains.size() >= settings.parallel_min_grains && omp_get_max_threads() > 1;
   {
     VGL_STAGE_TIMER(neighbours);
     if (needs_rebuild()) rebuild_neighbours();
