@@ -4,7 +4,13 @@
 // (the reference's own error: halving must change peak q by less than 1%).
 //
 //   reference [--particles 5000] [--strain 0.05] [--seeds 1,2,3] [--only drained-100]
-//             [--out bench/results/references] [--estimate-only 1]
+//             [--out bench/results/references] [--estimate-only 1] [--halved 0]
+//             [--compare-with DIR] [--perturb EPS]
+//
+// --compare-with DIR sets each run beside the curve of the same name in DIR (peak q change and
+// relative L2). With --perturb 1e-6 (the time step x (1 + 1e-6), nothing a user would call a
+// change) it measures how far the DEM's chaos alone moves one specimen's curve: the floor
+// under the halving check.
 //
 // Writes <out>/<test>-seed<S>[-halved].csv (the curve) and one JSON line per run on stdout:
 // settings, peak q, wall time, steps, particle-steps per second, and for the halved run its
@@ -75,6 +81,9 @@ int main(int argc, char** argv) {
   std::vector<std::uint64_t> seeds{1, 2, 3};
   std::string only, out_dir = "bench/results/references";
   bool estimate_only = false;  // print the server's estimate of each run, run nothing
+  bool with_halved = true;
+  std::string compare_dir;
+  double perturb = 0;
   for (int a = 1; a + 1 < argc; a += 2) {
     const std::string k = argv[a], v = argv[a + 1];
     if (k == "--particles") particles = std::atoi(v.c_str());
@@ -83,6 +92,9 @@ int main(int argc, char** argv) {
     else if (k == "--only") only = v;
     else if (k == "--out") out_dir = v;
     else if (k == "--estimate-only") estimate_only = v == "1";
+    else if (k == "--halved") with_halved = v != "0";
+    else if (k == "--compare-with") compare_dir = v;
+    else if (k == "--perturb") perturb = std::atof(v.c_str());
     else {
       std::cerr << "unknown option " << k << "\n";
       return 2;
@@ -98,7 +110,7 @@ int main(int argc, char** argv) {
       if (!only.empty() && test.find(only) == std::string::npos) continue;
       Curve first;
       double first_peak = 0;
-      for (std::size_t s = 0; s <= seeds.size(); ++s) {
+      for (std::size_t s = 0; s < seeds.size() + (with_halved ? 1 : 0); ++s) {
         const bool halved = s == seeds.size();  // last: the first seed, rate and time step halved
         const std::uint64_t seed = halved ? seeds.front() : seeds[s];
         TestRequest req = standard(particles, strain, undrained, confining, seed);
@@ -106,6 +118,7 @@ int main(int argc, char** argv) {
           req.test.loading.axial_strain_rate_per_s = kRate / 2;
           req.numerics.time_step_safety = kSafety / 2;
         }
+        req.numerics.time_step_safety *= 1 + perturb;
         if (estimate_only) {
           const auto e = vgl::server::estimate_run(req);
           std::cout << nlohmann::json{{"test", test}, {"seed", seed}, {"halved", halved}, {"server_estimate_s", e.seconds},
@@ -130,6 +143,7 @@ int main(int argc, char** argv) {
                                {"max_axial_strain", strain},
                                {"axial_strain_rate_per_s", req.test.loading.axial_strain_rate_per_s},
                                {"time_step_safety", req.numerics.time_step_safety},
+                               {"perturb", perturb},
                                {"peak_q_pa", peak},
                                {"peak_axial_strain", res.summary["peak_axial_strain"]},
                                {"wall_s", wall},
@@ -143,6 +157,16 @@ int main(int argc, char** argv) {
         if (s == 0) {
           first = curve;
           first_peak = peak;
+        }
+        std::vector<TriaxialRecord> other;
+        const std::string name = stem.substr(stem.rfind('/') + 1) + ".csv";
+        if (!compare_dir.empty() && vgl::bench::load_curve_csv(compare_dir + "/" + name, other)) {
+          double other_peak = 0;
+          for (const auto& r : other) other_peak = std::max(other_peak, r.q_pa);
+          line["compared_with"] = compare_dir + "/" + name;
+          line["peak_q_change_vs_compared"] = (peak - other_peak) / other_peak;
+          line["q_l2_vs_compared"] = vgl::bench::relative_l2(curve.records, other, &TriaxialRecord::q_pa, strain, other_peak);
+          line["u_l2_vs_compared"] = vgl::bench::relative_l2(curve.records, other, &TriaxialRecord::pore_pressure_pa, strain, 1e3);
         }
         if (halved) {
           line["peak_q_change"] = (peak - first_peak) / first_peak;

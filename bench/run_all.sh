@@ -44,6 +44,12 @@ else
   "$build/bin/reference" --particles 5000 --strain 0.05 --seeds 1,2,3 --out "$ref_dir" > "bench/results/references-$day.jsonl"
 fi
 
+log "the chaos floor: the seed-1 requests with the time step x (1 + 1e-6), beside the stored curves (#6)"
+"$build/bin/reference" --particles "$n_ref" --strain 0.05 --seeds 1 --halved 0 --only 100 --perturb 1e-6 \
+  --out "$ref_dir-perturbed" --compare-with "$ref_dir" >> "bench/results/references$([[ $quick == 1 ]] && echo -quick)-$day.jsonl"
+python3 bench/summarise_references.py "bench/results/references$([[ $quick == 1 ]] && echo -quick)-$day.jsonl" \
+  > "bench/results/references$([[ $quick == 1 ]] && echo -quick)-$day.md"
+
 log "speed against error, every knob, against the 100 kPa references (#6)"
 "$build/bin/speed_error" "$n_ref" 0.05 "" "$ref_dir" > "bench/results/speed-error-$n_ref-$day.jsonl"
 
