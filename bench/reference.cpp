@@ -107,7 +107,10 @@ int main(int argc, char** argv) {
     for (double confining : {100e3, 400e3}) {
       const std::string test = std::string(undrained ? "undrained" : "drained") + "-" +
                                std::to_string(static_cast<int>(confining / 1e3));
-      if (!only.empty() && test.find(only) == std::string::npos) continue;
+      // --only drained | undrained | 100 | 400 | drained-100 ...: a group, a pressure or a test.
+      const bool picked = only.empty() || test == only || test.rfind(only + "-", 0) == 0 ||
+                          (test.size() > only.size() && test.compare(test.size() - only.size() - 1, std::string::npos, "-" + only) == 0);
+      if (!picked) continue;
       Curve first;
       double first_peak = 0;
       for (std::size_t s = 0; s < seeds.size() + (with_halved ? 1 : 0); ++s) {

@@ -147,7 +147,7 @@ TEST_CASE("an empty request gets every default", "[request]") {
   CHECK(r.test.loading.type == LoadingType::monotonic);
   CHECK(r.test.loading.axial_strain_rate_per_s == 0.5);
   CHECK(r.test.loading.max_axial_strain == 0.15);
-  CHECK(r.numerics.time_step_safety == 0.5);
+  CHECK(r.numerics.time_step_safety == 0.8);
   CHECK(r.numerics.density_scaling == 1.0);
   CHECK(r.output.record_every_axial_strain == 0.001);
   CHECK(r.output.snapshot_axial_strains == std::vector<double>{0, 0.05, 0.10, 0.15});
@@ -185,11 +185,11 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
   }
   const TestRequest fast = parse_one(R"({"quality": "fast"})");
   CHECK(fast.test.loading.axial_strain_rate_per_s == 1.0);
-  CHECK(fast.numerics.time_step_safety == 0.7);
+  CHECK(fast.numerics.time_step_safety == 0.9);
   const TestRequest accurate = parse_one(R"({"quality": "accurate"})");
   CHECK(accurate.specimen.particles == 15000);
-  CHECK(accurate.test.loading.axial_strain_rate_per_s == 0.1);
-  CHECK(accurate.numerics.time_step_safety == 0.3);
+  CHECK(accurate.test.loading.axial_strain_rate_per_s == 0.2);
+  CHECK(accurate.numerics.time_step_safety == 0.5);
   CHECK(accurate.specimen.radius_max_m < fast.specimen.radius_max_m);
 
   SECTION("explicit fields override the quality") {
@@ -204,7 +204,7 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
     const TestRequest r = parse_one(R"({"quality": "fast", "specimen": {"particles": 800}})");
     CHECK(r.specimen.particles == 800);
     CHECK(r.test.loading.axial_strain_rate_per_s == 1.0);
-    CHECK(r.numerics.time_step_safety == 0.7);
+    CHECK(r.numerics.time_step_safety == 0.9);
   }
 }
 

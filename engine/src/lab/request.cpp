@@ -18,15 +18,18 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // ---------------------------------------------------------------------------------------------
 // The quality table: the one place where a quality level's knobs are set, chosen from
-// bench/speed_error (docs/benchmarks.md): 2 /s cost 27% of peak q on 600 grains, 1 /s 12%.
+// bench/speed_error on 5,000 grains against bench/reference (docs/benchmarks.md, 2026-12-14):
+// peak q moved 4% at 0.5 /s, 6% at 1 /s, 15% at 2 /s; the time-step safety up to 1.0 moved it
+// by no more than the DEM's own scatter (0.4-3.5%, the halved reference 1.5%) at a third of the
+// cost; halving 0.2 /s changed peak q by 1.5%, so `accurate` needs no slower rate.
 struct QualityRow {
   Quality quality;
   QualitySettings settings;
 };
 constexpr QualityRow kQualityTable[] = {
-    {Quality::fast, {1500, 1.0, 0.7}},
-    {Quality::balanced, {5000, 0.5, 0.5}},
-    {Quality::accurate, {15000, 0.1, 0.3}},
+    {Quality::fast, {1500, 1.0, 0.9}},
+    {Quality::balanced, {5000, 0.5, 0.8}},
+    {Quality::accurate, {15000, 0.2, 0.5}},
 };
 
 // Growth factors within this of 1 are 1 (so that a resolved request parses to itself).
