@@ -52,6 +52,7 @@ python3 bench/summarise_references.py "bench/results/references$([[ $quick == 1 
 
 log "speed against error, every knob, against the 100 kPa references (#6)"
 "$build/bin/speed_error" "$n_ref" 0.05 "" "$ref_dir" > "bench/results/speed-error-$n_ref-$day.jsonl"
+python3 bench/summarise_speed_error.py "bench/results/speed-error-$n_ref-$day.jsonl" > "bench/results/speed-error-$n_ref-$day.md"
 
 log "the same drained test in YADE (#6, #7)"
 if command -v yade >/dev/null; then
