@@ -26,10 +26,10 @@ struct SceneSettings {
   double skin = 0;                 // Verlet skin, m (0: 0.3 of the mean radius)
   double max_time_step = 0;        // optional cap, s (0: none)
   int energy_check_interval = 200; // steps between runaway-energy checks
-  // Fewer grains run on one thread whatever OpenMP offers: below ~2,000 a step's parallel
-  // regions cost more than they save (on this project's 2-vCPU machine 2 threads were slower at
-  // 1,000 grains, up to 1.7x faster at 2,000 and 5,000; a 600-grain test took 9x longer).
-  std::size_t parallel_min_grains = 2000;
+  // Fewer grains run on one thread whatever OpenMP offers: a step's parallel regions cost more
+  // than they save (this project's 2-vCPU machine, passive waits, 2026-12-14: 2 threads gave
+  // 0.72x at 2,000 grains, 1.9x at 5,000; a 600-grain test took 9x as long).
+  std::size_t parallel_min_grains = 4000;
 };
 
 // Seconds spent per stage of the step; filled only in a build with -DVGL_STAGE_TIMERS.
