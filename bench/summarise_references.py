@@ -35,7 +35,7 @@ def main(paths):
     chaos = [r for r in rows if "compared_with" in r]
     if chaos:
         print()
-        print("| chaos floor: same request, other rounding | peak q change | q L2 | u L2 |")
+        print("| chaos floor: seed 1 rerun, time step x (1 + 1e-6) | peak q change | q L2 | u L2 |")
         print("|---|---|---|---|")
         for r in chaos:
             print(f"| {r['test']} seed {r['seed']} | {100 * r['peak_q_change_vs_compared']:+.1f}% | "
