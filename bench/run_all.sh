@@ -14,6 +14,9 @@ quick=0
 build=${VGL_BUILD_DIR:-build}
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
 day=$(date -u +%Y-%m-%d)
+# --quick writes its own files (-quick in the name), never over a full run's results or figures.
+tag=$([[ $quick == 1 ]] && echo -quick || true)
+export VGL_BENCH_TAG=$tag
 mkdir -p bench/results docs/img
 [[ -f "$build/build.ninja" || -f "$build/Makefile" ]] || cmake --preset release
 cmake --build "$build"
@@ -26,14 +29,14 @@ if command -v liggghts >/dev/null; then
 else
   echo "liggghts not installed: engine sweep without the peer comparison" >&2
   "$build/bin/engine_throughput" --n "$([[ $quick == 1 ]] && echo 1000,5000 || echo 1000,2000,5000,10000,20000,50000)" \
-    --threads 1,2 > "bench/results/engine-$day.jsonl"
+    --threads 1,2 > "bench/results/engine-$day$tag.jsonl"
 fi
 
 log "what each optional stage costs (#6)"
-"$build/bin/stage_cost" $([[ $quick == 1 ]] && echo "600 0.02 2" || echo "2000 0.05 3") > "bench/results/stage-cost-$day.jsonl"
+"$build/bin/stage_cost" $([[ $quick == 1 ]] && echo "600 0.02 2" || echo "2000 0.05 3") > "bench/results/stage-cost-$day$tag.jsonl"
 
 log "what the pore fluid costs (#4)"
-"$build/bin/fluid_cost" $([[ $quick == 1 ]] && echo "600 0.02" || echo "2000 0.05") > "bench/results/fluid-cost-$day.jsonl"
+"$build/bin/fluid_cost" $([[ $quick == 1 ]] && echo "600 0.02" || echo "2000 0.05") > "bench/results/fluid-cost-$day$tag.jsonl"
 
 log "reference solutions: drained and undrained, 100 and 400 kPa, seeds and halving (#6)"
 if [[ $quick == 1 ]]; then
@@ -62,15 +65,17 @@ else
 fi
 
 log "the server under load (#5)"
-if command -v wrk >/dev/null; then bench/server_load.sh 10 64 > "bench/results/server-load-$day.txt"; fi
+if command -v wrk >/dev/null; then bench/server_load.sh 10 64 > "bench/results/server-load-$day$tag.txt"; fi
 
 log "figures"
 if /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
-  /usr/bin/python3 bench/plot_scaling.py || true
-  /usr/bin/python3 bench/plot_speed_error.py "bench/results/speed-error-$n_ref-$day.jsonl"
+  /usr/bin/python3 bench/plot_speed_error.py "bench/results/speed-error-$n_ref-$day.jsonl" -o "docs/img/speed_error$tag.png"
   /usr/bin/python3 bench/plot_curves.py references "$([[ $quick == 1 ]] && echo bench/results/references-quick || echo bench/results/references)" \
     -o "docs/img/references$([[ $quick == 1 ]] && echo -quick).png"
-  if command -v yade >/dev/null; then /usr/bin/python3 bench/plot_curves.py yade; fi
+  if command -v yade >/dev/null; then
+    n_yade=$([[ $quick == 1 ]] && echo 2000 || echo 5000)
+    /usr/bin/python3 bench/plot_curves.py yade "bench/results/yade-$day-$n_yade$tag.json" -o "docs/img/yade_vs_vgl$tag.png"
+  fi
 else
   echo "no matplotlib for /usr/bin/python3 (apt-get install python3-matplotlib): figures skipped" >&2
 fi

@@ -23,7 +23,8 @@ command -v liggghts >/dev/null || { echo "liggghts not found: apt-get install li
 work=$build/bench
 mkdir -p "$work" bench/results
 rm -f "$work"/*.jsonl "$work"/liggghts_*.log
-out=bench/results/engine-$(date -u +%Y-%m-%d).json
+tag=${VGL_BENCH_TAG:-}  # bench/run_all.sh --quick sets -quick: its files do not replace the full run's
+out=bench/results/engine-$(date -u +%Y-%m-%d)$tag.json
 load_before=$(cat /proc/loadavg)
 t0=$(date +%s)
 
@@ -50,7 +51,7 @@ python3 bench/collect_engine_results.py --work "$work" --out "$out" --load-befor
   --load-after "$load_after" --seconds $(( $(date +%s) - t0 ))
 echo "wrote $out" >&2
 if /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
-  /usr/bin/python3 bench/plot_scaling.py "$out"
+  /usr/bin/python3 bench/plot_scaling.py "$out" -o "docs/img/step_cost_vs_n$tag.png"
 else
   echo "no matplotlib for /usr/bin/python3 (apt-get install python3-matplotlib): plot skipped" >&2
 fi

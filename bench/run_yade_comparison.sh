@@ -55,9 +55,9 @@ else
   yade -n -x bench/yade/drained_triaxial.py "$N" "$RATE" "$STRAIN" "$out/yade_curve.csv" 2>/dev/null | grep '^{' > "$out/yade.json"
 fi
 mkdir -p bench/results
-python3 - "$out" "$N" <<'PY'
+python3 - "$out" "$N" "${VGL_BENCH_TAG:-}" <<'PY'
 import csv, json, sys, datetime
-out, n = sys.argv[1], sys.argv[2]
+out, n, tag = sys.argv[1], sys.argv[2], sys.argv[3]
 y = json.loads(open(f"{out}/yade.json").read().strip().splitlines()[-1])
 def vgl(folder):
     v = json.load(open(f"{out}/{folder}/result.json"))
@@ -79,7 +79,7 @@ res["yade"]["curve"] = [[float(a), float(b)] for a, b in csv.reader(open(f"{out}
 for key, label in (("vgl", "same_safety"), ("vgl_same_time_step", "same_time_step"), ("vgl_density_scaled", "density_scaled")):
     res[f"speedup_total_{label}"] = y["wall_s_total"] / res[key]["wall_s_total"]
     res[f"peak_q_ratio_{label}"] = res[key]["peak_q_pa"] / y["peak_q_pa"]
-path = f"bench/results/yade-{res['date'][:10]}-{n}.json"
+path = f"bench/results/yade-{res['date'][:10]}-{n}{tag}.json"
 json.dump(res, open(path, "w"), indent=1)
 print(json.dumps({k: v for k, v in res.items() if not isinstance(v, dict)}, indent=2))
 PY
