@@ -3,7 +3,7 @@
 # then every figure. Results go to bench/results/ (dated), figures to docs/img/.
 #
 #   bench/run_all.sh            # the full set: about 2 hours on this 2-core machine
-#   bench/run_all.sh --quick    # smaller sizes, the same outputs: about 25 minutes
+#   bench/run_all.sh --quick    # smaller sizes, files named -quick: about 10 minutes
 #
 # Needs what ./scripts/install-deps installs, plus (benchmarks only) the Debian packages yade,
 # liggghts, wrk and python3-matplotlib. A missing peer code skips its comparison with a note.
