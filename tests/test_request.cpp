@@ -66,11 +66,6 @@ const ValidationError* find_path(const std::vector<ValidationError>& errors, con
   return nullptr;
 }
 
-double specimen_volume(const SpecimenSpec& s) {
-  return s.shape == SpecimenShape::cylinder ? std::numbers::pi / 4 * s.diameter_m * s.diameter_m * s.height_m
-                                            : s.width_m * s.width_m * s.height_m;
-}
-
 double uniform_radius_solid_volume(const SpecimenSpec& s) {
   const double a = s.radius_min_m, b = s.radius_max_m;
   return s.particles * 4.0 / 3.0 * std::numbers::pi * (b * b * b * b - a * a * a * a) / (4 * (b - a));

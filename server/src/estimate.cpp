@@ -37,28 +37,11 @@ double throughput(double particles, bool fluid) {
 
 RunEstimate estimate_run(const lab::TestRequest& r) {
   const auto& sp = r.specimen;
-  // Radii as drawn (uniform in [a, b], or per gradation segment), then scaled as the lab scales
-  // them: so that the requested grain count fills the specimen at the target porosity.
-  const auto mean_cube = [](double a, double b) {  // E[r^3] for r uniform in [a, b]
-    return b > a ? (b * b * b * b - a * a * a * a) / (4 * (b - a)) : a * a * a;
-  };
-  double r_min = sp.radius_min_m, r3 = mean_cube(sp.radius_min_m, sp.radius_max_m);
-  if (sp.gradation.size() >= 2) {
-    r_min = 0.5 * sp.gradation.front().first * sp.gradation_scale;
-    double wsum = 0, r3sum = 0;
-    for (std::size_t k = 0; k + 1 < sp.gradation.size(); ++k) {
-      const double d0 = sp.gradation[k].first * sp.gradation_scale, d1 = sp.gradation[k + 1].first * sp.gradation_scale;
-      const double d = 0.5 * (d0 + d1), w = (sp.gradation[k + 1].second - sp.gradation[k].second) / (d * d * d);
-      wsum += w;
-      r3sum += w * mean_cube(0.5 * d0, 0.5 * d1);
-    }
-    if (wsum > 0) r3 = r3sum / wsum;
-  }
-  const double volume = r.specimen.shape == lab::SpecimenShape::cylinder
-                            ? std::numbers::pi * 0.25 * sp.diameter_m * sp.diameter_m * sp.height_m
-                            : sp.width_m * sp.width_m * sp.height_m;
-  const double solid = static_cast<double>(std::max<std::int64_t>(sp.particles, 1)) * 4.0 / 3.0 * std::numbers::pi * r3;
-  if (solid > 0) r_min *= std::cbrt((1 - sp.porosity) * volume / solid);
+  // The smallest radius as drawn, then scaled as the lab scales the radii: so that the
+  // requested grain count fills the specimen at the target porosity.
+  double r_min = sp.gradation.size() >= 2 ? 0.5 * sp.gradation.front().first * sp.gradation_scale : sp.radius_min_m;
+  const double solid = static_cast<double>(std::max<std::int64_t>(sp.particles, 1)) * lab::mean_grain_volume(sp);
+  if (solid > 0) r_min *= std::cbrt((1 - sp.porosity) * lab::specimen_volume(sp) / solid);
   r_min = std::max(r_min, 1e-6);
   const double mass = r.material.density_kg_m3 * r.numerics.density_scaling * 4.0 / 3.0 * std::numbers::pi * r_min * r_min * r_min;
   const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m

@@ -525,36 +525,12 @@ void read_output(Issues& issues, const json* object, OutputSpec& o, Given& g) {
 // ---------------------------------------------------------------------------------------------
 // Resolving (defaults that depend on other fields) and checks across fields.
 
-double specimen_volume(const SpecimenSpec& s) {
-  return s.shape == SpecimenShape::cylinder ? std::numbers::pi / 4 * s.diameter_m * s.diameter_m * s.height_m
-                                            : s.width_m * s.width_m * s.height_m;
-}
-
 const char* side_field(const SpecimenSpec& s) {
   return s.shape == SpecimenShape::cylinder ? "diameter_m" : "width_m";
 }
 double side(const SpecimenSpec& s) { return s.shape == SpecimenShape::cylinder ? s.diameter_m : s.width_m; }
 
 double sphere_volume(double diameter) { return std::numbers::pi / 6 * diameter * diameter * diameter; }
-
-// Mean grain volume by number: radii uniform in [min, max], or the gradation as the preparation
-// draws it (triaxial_cell.cpp): grains between the first and last sizes, each interval holding
-// the mass of its rise in percent passing, its grains taken at the interval's middle size.
-double mean_grain_volume(const SpecimenSpec& s) {
-  if (!s.gradation.empty()) {
-    double mass = 0, grains = 0;  // per unit solid volume of the intervals
-    for (std::size_t i = 1; i < s.gradation.size(); ++i) {
-      const auto& [d0, p0] = s.gradation[i - 1];
-      const auto& [d1, p1] = s.gradation[i];
-      mass += p1 - p0;
-      grains += (p1 - p0) / sphere_volume(s.gradation_scale * (d0 + d1) / 2);
-    }
-    return mass / grains;
-  }
-  const double a = s.radius_min_m, b = s.radius_max_m;
-  const double mean_r3 = b > a ? (b * b * b * b - a * a * a * a) / (4 * (b - a)) : a * a * a;
-  return 4.0 / 3.0 * std::numbers::pi * mean_r3;
-}
 
 // Half the smallest and largest scaled sizes of the gradation.
 void radii_from_gradation(SpecimenSpec& s) {
@@ -737,6 +713,31 @@ void resolve_output(Issues& issues, OutputSpec& o, const LoadingSpec& l, const G
 std::string pressure_label(double pa) { return num(pa / 1e3) + " kPa"; }
 
 }  // namespace
+
+double specimen_volume(const SpecimenSpec& s) {
+  return s.shape == SpecimenShape::cylinder ? std::numbers::pi / 4 * s.diameter_m * s.diameter_m * s.height_m
+                                            : s.width_m * s.width_m * s.height_m;
+}
+
+// Mean grain volume by number: radii uniform in [min, max], or the gradation as the preparation
+// draws it (triaxial_cell.cpp): grains between the first and last sizes, each interval holding
+// the mass of its rise in percent passing, its grains taken at the interval's middle size.
+double mean_grain_volume(const SpecimenSpec& s) {
+  if (!s.gradation.empty()) {
+    double mass = 0, grains = 0;  // per unit solid volume of the intervals
+    for (std::size_t i = 1; i < s.gradation.size(); ++i) {
+      const auto& [d0, p0] = s.gradation[i - 1];
+      const auto& [d1, p1] = s.gradation[i];
+      mass += p1 - p0;
+      grains += (p1 - p0) / sphere_volume(s.gradation_scale * (d0 + d1) / 2);
+    }
+    return mass / grains;
+  }
+  const double a = s.radius_min_m, b = s.radius_max_m;
+  const double mean_r3 = b > a ? (b * b * b * b - a * a * a * a) / (4 * (b - a)) : a * a * a;
+  return 4.0 / 3.0 * std::numbers::pi * mean_r3;
+}
+
 
 // ---------------------------------------------------------------------------------------------
 

@@ -176,6 +176,11 @@ struct QualitySettings {
 };
 QualitySettings settings_of(Quality quality);
 
+// The specimen's volume (m^3), and the mean volume of one grain by number as the preparation
+// draws them (m^3, before the radii are scaled to fill the specimen at its porosity).
+double specimen_volume(const SpecimenSpec& specimen);
+double mean_grain_volume(const SpecimenSpec& specimen);
+
 ParsedRequest parse_request(const nlohmann::json& body);
 // The resolved request (every default filled in), as written to result.json.
 nlohmann::json to_json(const TestRequest& request);
