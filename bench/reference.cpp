@@ -122,8 +122,8 @@ int main(int argc, char** argv) {
           req.numerics.time_step_safety = kSafety / 2;
         }
         req.numerics.time_step_safety *= 1 + perturb;
+        const auto e = vgl::server::estimate_run(req);  // the server's up-front estimate (uncalibrated)
         if (estimate_only) {
-          const auto e = vgl::server::estimate_run(req);
           std::cout << nlohmann::json{{"test", test}, {"seed", seed}, {"halved", halved}, {"server_estimate_s", e.seconds},
                                       {"server_estimate_steps", e.steps}}.dump()
                     << std::endl;
@@ -152,9 +152,8 @@ int main(int argc, char** argv) {
                                {"wall_s", wall},
                                {"steps", res.cost["steps"]},
                                {"particle_steps_per_s", res.cost["particle_steps_per_s"]},
-                               // The server's up-front estimate (uncalibrated) beside what it cost.
-                               {"server_estimate_s", vgl::server::estimate_run(req).seconds},
-                               {"server_estimate_steps", vgl::server::estimate_run(req).steps},
+                               {"server_estimate_s", e.seconds},
+                               {"server_estimate_steps", e.steps},
                                {"error_indicators", res.summary["error_indicators"]},
                                {"curve", stem + ".csv"}};
         if (s == 0) {
