@@ -59,6 +59,14 @@ def main():
     a = ap.parse_args()
 
     engine = jsonl(os.path.join(a.work, "engine.jsonl"))
+    kernels = jsonl(os.path.join(a.work, "engine_kernels.jsonl"))
+    kernel_ratio = {}
+    for n in sorted({e["n"] for e in kernels}):
+        by = {k: [e["particle_steps_per_s"] for e in kernels if e["n"] == n and e["kernel"] == k] for k in ("scalar", "avx512")}
+        if by["scalar"] and by["avx512"]:
+            kernel_ratio[str(n)] = {"scalar": by["scalar"], "avx512": by["avx512"],
+                                    "avx512_over_scalar": statistics.median(by["avx512"]) / statistics.median(by["scalar"]),
+                                    "bitwise_same": len({e["state_hash"] for e in kernels if e["n"] == n}) == 1}
     vgl_5000 = jsonl(os.path.join(a.work, "vgl_5000.jsonl"))
     lig = [r for r in (liggghts_run(os.path.join(a.work, f"liggghts_{k}.log")) for k in (1, 2, 3)
                        if os.path.exists(os.path.join(a.work, f"liggghts_{k}.log"))) if r]
@@ -94,6 +102,7 @@ def main():
         "liggghts": lig,
         "vgl_next_to_liggghts": vgl_5000,
         "comparison": comparison,
+        "kernels": kernel_ratio,
     }
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     with open(a.out, "w") as f:

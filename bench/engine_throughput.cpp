@@ -3,6 +3,7 @@
 //
 //   engine_throughput [--n 1000,5000] [--threads 1,2] [--particle-steps 1e7] [--repeats 3]
 //                     [--max-seconds 6] [--prepare-threads 1] [--write-packing DIR]
+//                     [--kernel vector|scalar]
 //
 // --write-packing writes DIR/packing_<N>.data (a LAMMPS/LIGGGHTS data file, atom_style
 // granular) and DIR/packing_<N>.vars (the walls, the mean contact stiffness, our time step and
@@ -12,6 +13,8 @@
 // cuboid to porosity 0.38 at a preparation friction of 0.1), then relaxed with the walls fixed.
 // Every timed repeat starts from a copy of the same settled scene, so 1 and 2 threads do the
 // same work, and the final positions must agree bit for bit (reported as "bitwise_same").
+// --kernel scalar times the scalar pair kernel where the CPU would run the AVX-512 one (the two
+// give the same bits, so the packing and the final hash are the same).
 // Built with VGL_STAGE_TIMERS (target engine_stage_times), it also reports the time per stage.
 #include <omp.h>
 #include <time.h>
@@ -161,6 +164,7 @@ int main(int argc, char** argv) {
   std::string packing_dir;
   int prepare_threads = 1;     // the packing does not depend on it (bitwise), only its time
   double max_seconds = 6;       // per (N, threads): no further repeat once this is spent
+  std::string kernel = "vector";
   for (int a = 1; a + 1 < argc; a += 2) {
     const std::string k = argv[a], v = argv[a + 1];
     if (k == "--n") ns = parse_list(v);
@@ -170,6 +174,7 @@ int main(int argc, char** argv) {
     else if (k == "--write-packing") packing_dir = v;
     else if (k == "--prepare-threads") prepare_threads = std::max(1, std::stoi(v));
     else if (k == "--max-seconds") max_seconds = std::stod(v);
+    else if (k == "--kernel" && (v == "vector" || v == "scalar")) kernel = v;
     else {
       std::cerr << "unknown option " << k << "\n";
       return 2;
@@ -190,6 +195,7 @@ int main(int argc, char** argv) {
       for (int r = 0; r < repeats; ++r) {
         vgl::engine::Scene s = s0;
         s.stats = {};
+        s.settings.vector_kernel = kernel == "vector";
         const auto t0 = Clock::now();
         const double c0 = cpu_seconds();
         s.run(steps);
@@ -215,6 +221,7 @@ int main(int argc, char** argv) {
           {"bench", "engine_throughput"},
           {"n", n},
           {"threads", t},
+          {"kernel", kernel == "vector" && vgl::engine::vector_kernel_available() ? "avx512" : "scalar"},
           {"steps", steps},
           {"repeats", rates.size()},
           {"particle_steps_per_s", median},

@@ -31,6 +31,12 @@ t0=$(date +%s)
 echo "== vgl: N = $ns, 1 and 2 threads (OMP_WAIT_POLICY=$OMP_WAIT_POLICY)" >&2
 "$build/bin/engine_throughput" --n "$ns" --threads 1,2 --write-packing "$work" | tee "$work/engine.jsonl"
 
+echo "== vgl: the scalar pair kernel beside the AVX-512 one, N = $stage_ns, 1 thread, alternately" >&2
+for r in 1 2; do
+  "$build/bin/engine_throughput" --n "$stage_ns" --threads 1 --repeats 2 --kernel scalar | tee -a "$work/engine_kernels.jsonl"
+  "$build/bin/engine_throughput" --n "$stage_ns" --threads 1 --repeats 2 --kernel vector | tee -a "$work/engine_kernels.jsonl"
+done
+
 echo "== vgl: N = 5000 on 2 threads with spinning waits (OMP_WAIT_POLICY=active)" >&2
 OMP_WAIT_POLICY=active "$build/bin/engine_throughput" --n 5000 --threads 2 --repeats 1 --particle-steps 2e6 \
   | tee "$work/engine_active_wait.jsonl"

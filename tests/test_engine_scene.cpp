@@ -8,6 +8,7 @@
 #include "vgl/engine/neighbour_search.hpp"
 #include "vgl/engine/packing.hpp"
 #include "vgl/engine/scene.hpp"
+#include "vgl/lab/triaxial_cell.hpp"
 
 using namespace vgl::engine;
 
@@ -142,6 +143,51 @@ TEST_CASE("the same scene gives bitwise the same run, on one thread and on two",
   }
   CHECK(same_ab);
   CHECK(same_ac);
+}
+
+TEST_CASE("the AVX-512 pair kernel gives bitwise the scalar kernel's run", "[engine][reproducible]") {
+  // A dense specimen made by the laboratory, then squeezed by its top platen: contacts stick,
+  // slide, open and close, so every branch of the contact law is taken.
+  vgl::lab::TestRequest request;
+  request.specimen.shape = vgl::lab::SpecimenShape::cuboid;
+  request.specimen.particles = 800;
+  request.specimen.porosity = 0.38;
+  omp_set_num_threads(1);
+  vgl::lab::TriaxialCell cell(request);
+  cell.prepare([](double) {}, [] { return false; });
+  cell.stop_walls();
+  const Scene start = cell.scene;
+  auto run = [&](int threads, bool vector) {
+    omp_set_num_threads(threads);
+    Scene s = start;
+    s.settings.parallel_min_grains = 0;
+    s.settings.vector_kernel = vector;
+    const double height = s.walls[1].point.z - s.walls[0].point.z;
+    s.walls[1].velocity = 0.02 * height / (1500 * s.dt);  // 2% axial strain in the run
+    for (int k = 0; k < 1500; ++k) s.step();
+    return s;
+  };
+  if (!vector_kernel_available()) WARN("this CPU has no AVX-512: both runs use the scalar kernel");
+  const Scene scalar = run(1, false), vector1 = run(1, true), vector2 = run(2, true);
+  omp_set_num_threads(1);
+  REQUIRE(scalar.pairs.size() % 8 != 0);  // the last few pairs go through the scalar tail
+  std::size_t sliding = 0;
+  for (std::size_t k = 0; k < scalar.pairs.size(); ++k)
+    if (scalar.pairs.active[k] &&
+        norm(scalar.pairs.shear_force[k]) >= 0.999999 * scalar.law.friction * scalar.pairs.normal_force[k])
+      ++sliding;
+  INFO("contacts " << scalar.contact_count() << ", sliding " << sliding << ", pairs " << scalar.pairs.size());
+  CHECK(sliding > 0);
+  CHECK(sliding < scalar.contact_count());
+  bool same1 = true, same2 = true;
+  for (std::size_t k = 0; k < scalar.grains.size(); ++k) {
+    const Vec3 a = scalar.grains.position[k], b = vector1.grains.position[k], c = vector2.grains.position[k];
+    const Vec3 wa = scalar.grains.angular_velocity[k], wb = vector1.grains.angular_velocity[k];
+    same1 = same1 && a.x == b.x && a.y == b.y && a.z == b.z && wa.x == wb.x && wa.y == wb.y && wa.z == wb.z;
+    same2 = same2 && a.x == c.x && a.y == c.y && a.z == c.z;
+  }
+  CHECK(same1);
+  CHECK(same2);
 }
 
 TEST_CASE("a time step far above the critical one stops with an error naming the time step", "[engine][guards]") {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "pair_kernel.hpp"
 #include "vgl/engine/neighbour_search.hpp"
 
 namespace vgl::engine {
@@ -15,15 +16,7 @@ namespace {
 
 // ---- Stage: pair forces (seed eqs 3-5, contact bond, rolling resistance, viscous damping) ----
 
-struct PairKernelArgs {
-  Grains& g;
-  const ContactLaw& law;
-  PairList& p;
-  std::vector<Vec3>& torque;  // scatter only: per grain, the sum of n x F^s
-  Vec3 gravity;
-  double dt;
-  bool parallel;
-};
+using detail::PairKernelArgs;
 
 // Two ways to turn pair forces into grain forces, with bitwise the same sums:
 //  - scatter (one thread): each pair adds its force to its two grains as soon as it is known.
@@ -33,9 +26,9 @@ struct PairKernelArgs {
 //    per grain, race-free.
 // Scatter saves the second pass and its memory traffic; both give the same run.
 
-// Returns the number of bonds broken in this step.
+// Pairs [k_begin, k_end); returns the number of bonds broken.
 template <bool kScatter, bool kPerParticle, bool kBonds, bool kRolling, bool kViscous>
-std::uint64_t pair_forces(PairKernelArgs a) {
+std::uint64_t pair_forces_range(const PairKernelArgs& a, std::int64_t k_begin, std::int64_t k_end) {
   const ContactLaw& law = a.law;
   PairList& p = a.p;
   const double dt = a.dt;
@@ -44,7 +37,6 @@ std::uint64_t pair_forces(PairKernelArgs a) {
   const double bond_sn = law.bond_normal_strength_n > 0 ? law.bond_normal_strength_n : 1e300;
   const double bond_ss = law.bond_shear_strength_n > 0 ? law.bond_shear_strength_n : 1e300;
   const double modulus2 = 2.0 * law.contact_modulus_pa, ratio = law.stiffness_ratio;
-  const std::int64_t np = static_cast<std::int64_t>(p.size());
   // Raw pointers: a store through a Vec3* could otherwise alias the vectors' own pointers, and
   // the compiler would reload them for every pair.
   const std::uint32_t* __restrict pi_ = p.i.data();
@@ -68,17 +60,8 @@ std::uint64_t pair_forces(PairKernelArgs a) {
   Vec3* __restrict gtorque = a.torque.data();
   std::uint64_t broken = 0;
 
-  if constexpr (kScatter) {
-    const std::size_t n = a.g.size();
-    for (std::size_t k = 0; k < n; ++k) {
-      gforce[k] = a.gravity * mass[k];
-      gtorque[k] = {};
-      if constexpr (kRolling) gmoment[k] = {};
-    }
-  }
-
 #pragma omp parallel for schedule(static) reduction(+ : broken) if (!kScatter && a.parallel)
-  for (std::int64_t k = 0; k < np; ++k) {
+  for (std::int64_t k = k_begin; k < k_end; ++k) {
     const std::uint32_t i = pi_[k], j = pj_[k];
     const Vec3 d = pos[j] - pos[i];
     const double ri = rad[i], rj = rad[j];
@@ -99,7 +82,16 @@ std::uint64_t pair_forces(PairKernelArgs a) {
       continue;
     }
     const double dist = std::sqrt(dist2);
-    const Vec3 n = d * (1.0 / dist);
+    // One division gives three reciprocals: 1 / dist (the normal), 1 / (r_i + r_j) (the
+    // stiffness) and 1 / |F^s_old|^2 (the rotation below). The divider is the kernel's
+    // bottleneck; two more divisions per contact cost 20% of a step.
+    Vec3 fs = shear[k];
+    const double fs_old2 = norm2(fs);
+    const double fs_w = fs_old2 > 1e-200 ? fs_old2 : 1.0;  // no reciprocal of a vanishing force
+    const double dist_rsum = dist * rsum;
+    const double q = 1.0 / (dist_rsum * fs_w);
+    const double q_w = q * fs_w;
+    const Vec3 n = d * (q_w * rsum);
     const double overlap = rsum - dist;
     double kn, ks;
     if constexpr (kPerParticle) {
@@ -107,7 +99,7 @@ std::uint64_t pair_forces(PairKernelArgs a) {
       kn = st.kn;
       ks = st.ks;
     } else {
-      kn = modulus2 * ri * rj / rsum;  // modulus_stiffness, with 2 E_c hoisted
+      kn = modulus2 * ri * rj * (q_w * dist);  // modulus_stiffness, with 2 E_c hoisted
       ks = ratio * kn;
     }
     double fn = kn * overlap;  // > 0 compression; < 0 tension (bonded only)
@@ -118,15 +110,13 @@ std::uint64_t pair_forces(PairKernelArgs a) {
     const Vec3 vt = vrel - n * vn;
 
     // Rotate the stored shear force into the current contact plane, keep its magnitude.
-    Vec3 fs = shear[k];
-    const double fs_old2 = norm2(fs);
     if (fs_old2 > 0) {
       const double along = dot(fs, n);
       fs -= n * along;
       // The magnitude lost is a factor sqrt(1 - c), c = sin^2 of the plane's rotation: tiny
       // from one step to the next, where 1/sqrt(1 - c) is its series to rounding (the next
       // term, 35 c^4 / 128, is below 3e-17 for c < 1e-4). Saves a square root per contact.
-      const double c = along * along / fs_old2;
+      const double c = along * along * (q * dist_rsum);
       if (c < 1e-4) {
         fs *= 1.0 + c * (0.5 + c * (0.375 + c * 0.3125));
       } else {
@@ -206,16 +196,63 @@ std::uint64_t pair_forces(PairKernelArgs a) {
     }
   }
 
-  if constexpr (kScatter) {
-    const std::size_t n = a.g.size();
-    for (std::size_t k = 0; k < n; ++k) {
-      if constexpr (kRolling)
-        gmoment[k] = gmoment[k] - gtorque[k] * rad[k];
-      else
-        gmoment[k] = Vec3{} - gtorque[k] * rad[k];
-    }
-  }
   return broken;
+}
+
+// Scatter only: every grain's force starts from its weight, its torque sum from zero.
+template <bool kRolling>
+void start_scatter(const PairKernelArgs& a) {
+  const std::size_t n = a.g.size();
+  for (std::size_t k = 0; k < n; ++k) {
+    a.g.force[k] = a.gravity * a.g.mass[k];
+    a.torque[k] = {};
+    if constexpr (kRolling) a.g.moment[k] = {};
+  }
+}
+
+// Scatter only: the moment on grain g is -r_g times its sum of n x F^s (plus rolling moments).
+template <bool kRolling>
+void finish_scatter(const PairKernelArgs& a) {
+  const std::size_t n = a.g.size();
+  for (std::size_t k = 0; k < n; ++k) {
+    if constexpr (kRolling)
+      a.g.moment[k] = a.g.moment[k] - a.torque[k] * a.g.radius[k];
+    else
+      a.g.moment[k] = Vec3{} - a.torque[k] * a.g.radius[k];
+  }
+}
+
+// Returns the number of bonds broken in this step.
+template <bool kScatter, bool kPerParticle, bool kBonds, bool kRolling, bool kViscous>
+std::uint64_t pair_forces(PairKernelArgs a) {
+  if constexpr (kScatter) start_scatter<kRolling>(a);
+  const std::uint64_t broken =
+      pair_forces_range<kScatter, kPerParticle, kBonds, kRolling, kViscous>(a, 0, static_cast<std::int64_t>(a.p.size()));
+  if constexpr (kScatter) finish_scatter<kRolling>(a);
+  return broken;
+}
+
+// The common case (linear contact, slip; no bond, rolling or viscous term) on a CPU with
+// AVX-512: eight pairs at a time, then the last few pairs by the scalar kernel. The same bits
+// as pair_forces<kScatter, false, false, false, false>.
+template <bool kScatter>
+std::uint64_t linear_pair_forces_vector(PairKernelArgs a) {
+  if constexpr (kScatter) start_scatter<false>(a);
+  const std::int64_t np = static_cast<std::int64_t>(a.p.size()), blocks = np / 8;
+  if (!kScatter && a.parallel) {
+#pragma omp parallel
+    {
+      const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
+      detail::linear_pair_blocks_avx512(a, blocks * t / nt, blocks * (t + 1) / nt, false);
+    }
+  } else {
+    detail::linear_pair_blocks_avx512(a, 0, blocks, kScatter);
+  }
+  PairKernelArgs tail = a;
+  tail.parallel = false;
+  pair_forces_range<kScatter, false, false, false, false>(tail, 8 * blocks, np);
+  if constexpr (kScatter) finish_scatter<false>(a);
+  return 0;
 }
 
 using PairKernel = std::uint64_t (*)(PairKernelArgs);
@@ -236,7 +273,9 @@ template <bool S>
 PairKernel pick_stiffness(bool per_particle, bool bonds, bool rolling, bool viscous) {
   return per_particle ? pick_bonds<S, true>(bonds, rolling, viscous) : pick_bonds<S, false>(bonds, rolling, viscous);
 }
-PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool rolling, bool viscous) {
+PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool rolling, bool viscous, bool vector) {
+  if (vector && !per_particle && !bonds && !rolling && !viscous && detail::cpu_has_avx512())
+    return scatter ? &linear_pair_forces_vector<true> : &linear_pair_forces_vector<false>;
   return scatter ? pick_stiffness<true>(per_particle, bonds, rolling, viscous)
                  : pick_stiffness<false>(per_particle, bonds, rolling, viscous);
 }
@@ -354,6 +393,8 @@ std::string describe(double v) {
 
 // ---- The step ----
 
+bool vector_kernel_available() { return detail::cpu_has_avx512(); }
+
 void Scene::initialise() {
   if (law.stiffness == StiffnessMode::per_particle && (grains.kn.size() != grains.size() || grains.ks.size() != grains.size()))
     throw std::invalid_argument("per-particle stiffness needs kn and ks for every grain");
@@ -464,7 +505,8 @@ void Scene::step() {
   {
     VGL_STAGE_TIMER(pairs);
     const PairKernel kernel = pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle,
-                                               !pairs.bonded.empty(), law.rolling(), law.viscous());
+                                               !pairs.bonded.empty(), law.rolling(), law.viscous(),
+                                               settings.vector_kernel);
     if (scatter) torque_sum_.resize(grains.size());
     bonds_broken_ += kernel({grains, law, pairs, torque_sum_, settings.gravity, dt, parallel});
   }

@@ -30,7 +30,13 @@ struct SceneSettings {
   // than they save (this project's 2-vCPU machine, passive waits, 2026-12-14: 2 threads gave
   // 0.72x at 2,000 grains, 1.9x at 5,000; a 600-grain test took 9x as long).
   std::size_t parallel_min_grains = 4000;
+  // The AVX-512 pair kernel where the CPU has it and the law is the common case (no bond,
+  // rolling or viscous term). Same bits as the scalar kernel; off only to compare the two.
+  bool vector_kernel = true;
 };
+
+// Whether this CPU runs the AVX-512 pair kernel (SceneSettings::vector_kernel).
+bool vector_kernel_available();
 
 // Seconds spent per stage of the step; filled only in a build with -DVGL_STAGE_TIMERS.
 struct StageSeconds {
