@@ -385,22 +385,26 @@ TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom,
 
 TEST_CASE("the paper's findings: undrained q rises with the confining pressure while the stress ratio at peak falls", "[fluid][undrained]") {
   // A bonded specimen, as the paper's clayey silt: cohesion weighs less at higher pressure.
-  std::vector<double> q, ratio;
-  for (double pc : {100e3, 200e3, 400e3}) {
-    auto req = small_test(0.42, 0.3, Drainage::undrained);
-    req.specimen.shape = SpecimenShape::cylinder;
-    req.test.confining_pressure_pa = pc;
-    req.material.bond_normal_strength_n = 10;
-    req.material.bond_shear_strength_n = 10;
-    CollectingSink sink;
-    const auto res = run_triaxial(req, sink, 1);
-    CHECK(res.summary["bonds_installed"].get<double>() > 0);
-    q.push_back(res.summary["peak_q_pa"].get<double>());
-    ratio.push_back(res.summary["peak_stress_ratio"].get<double>());
+  // Measured 2026-12-14 on three seeds: q/p' at peak 1.06-1.35 at 100 kPa, 0.83-0.87 at 400
+  // kPa; between 100 and 200 kPa the seeds scatter (+-0.15) more than the trend, so the test
+  // takes 100 and 400 kPa on two seeds, each of which must show both findings.
+  for (int seed : {1, 2}) {
+    std::vector<double> q, ratio;
+    for (double pc : {100e3, 400e3}) {
+      auto req = small_test(0.42, 0.3, Drainage::undrained);
+      req.specimen.shape = SpecimenShape::cylinder;
+      req.specimen.seed = static_cast<std::uint64_t>(seed);
+      req.test.confining_pressure_pa = pc;
+      req.material.bond_normal_strength_n = 10;
+      req.material.bond_shear_strength_n = 10;
+      CollectingSink sink;
+      const auto res = run_triaxial(req, sink, 1);
+      CHECK(res.summary["bonds_installed"].get<double>() > 0);
+      q.push_back(res.summary["peak_q_pa"].get<double>());
+      ratio.push_back(res.summary["peak_stress_ratio"].get<double>());
+    }
+    INFO("seed " << seed << ": peak q " << q[0] << ", " << q[1] << "; q/p' at peak " << ratio[0] << ", " << ratio[1]);
+    CHECK(q[0] < q[1]);
+    CHECK(ratio[0] > ratio[1]);
   }
-  INFO("peak q " << q[0] << ", " << q[1] << ", " << q[2] << "; q/p' at peak " << ratio[0] << ", " << ratio[1] << ", " << ratio[2]);
-  CHECK(q[0] < q[1]);
-  CHECK(q[1] < q[2]);
-  CHECK(ratio[0] > ratio[1]);
-  CHECK(ratio[1] > ratio[2]);
 }

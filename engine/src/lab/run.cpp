@@ -219,8 +219,25 @@ double Run::run_b_check(double increment_pa, double bulk_modulus_pa) {
   engine::PoreFluid fluid(settings, probe.fluid_domain(), probe.scene.grains);
   attach_fluid(probe, fluid, true);
   const double target = req_.test.confining_pressure_pa;
+  const auto mean_total_stress = [&probe] {
+    double sum = 0;
+    for (std::size_t w = 0; w < probe.scene.walls.size(); ++w) sum += probe.total_stress_pa(w);
+    return sum / static_cast<double>(probe.scene.walls.size());
+  };
+  // As in the laboratory, the sealed specimen first rests at its consolidation stress until the
+  // pore pressure is steady: a loose packing still creeps, and against water as stiff as 2.2 GPa
+  // a pore volume change of 1e-5 is 22 kPa. B is then the pressure change over the stress change.
+  double u_ref = fluid.mean_pressure();
+  for (int rest = 0; rest < 50; ++rest) {  // steady: less than 0.5% of the increment per rest
+    settle_isotropic(probe, &fluid, target, 0.02 * increment_pa, "the b_check rest before the increment");
+    const double u = fluid.mean_pressure();
+    const bool steady = std::abs(u - u_ref) < 0.005 * increment_pa;
+    u_ref = u;
+    if (steady) break;
+  }
+  const double stress_ref = mean_total_stress();
   settle_isotropic(probe, &fluid, target + increment_pa, 0.02 * increment_pa, "the b_check increment");
-  return fluid.mean_pressure() / increment_pa;
+  return (fluid.mean_pressure() - u_ref) / (mean_total_stress() - stress_ref);
 }
 
 void Run::check_specimen() const {
