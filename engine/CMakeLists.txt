@@ -4,6 +4,7 @@ add_library(vgl_engine
   src/engine/neighbour_search.cpp
   src/engine/scene.cpp
   src/engine/pair_kernel_avx512.cpp
+  src/engine/integrate_avx512.cpp
   src/engine/packing.cpp
   src/engine/pore_fluid.cpp
   src/lab/triaxial_cell.cpp

@@ -145,7 +145,7 @@ TEST_CASE("the same scene gives bitwise the same run, on one thread and on two",
   CHECK(same_ac);
 }
 
-TEST_CASE("the AVX-512 pair kernel gives bitwise the scalar kernel's run", "[engine][reproducible]") {
+TEST_CASE("the AVX-512 kernels (pairs, integration) give bitwise the scalar kernels' run", "[engine][reproducible]") {
   // A dense specimen made by the laboratory, then squeezed by its top platen: contacts stick,
   // slide, open and close, so every branch of the contact law is taken.
   vgl::lab::TestRequest request;

@@ -150,7 +150,12 @@ void build_incidence(std::size_t n, PairList& p) {
 void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
                      PairList& out) {
   const std::size_t n = grains.size();
-  out = PairList{};
+  // Emptied, not freed: a scene builds into the same buffers every time (no page faults).
+  for (auto* v : {&out.i, &out.j, &out.row_start, &out.incident_start, &out.incident}) v->clear();
+  for (auto* v : {&out.shear_force, &out.rolling_moment, &out.force, &out.n_cross_fs}) v->clear();
+  out.bonded.clear();
+  out.normal_force.clear();
+  out.active.clear();
   if (n == 0) {
     out.row_start.assign(1, 0);
     return;

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <sstream>
 
-#include "pair_kernel.hpp"
+#include "kernels.hpp"
 #include "vgl/engine/neighbour_search.hpp"
 
 namespace vgl::engine {
@@ -354,13 +354,10 @@ struct IntegrateResult {
 inline double sign_of(double v) { return static_cast<double>(static_cast<int>(v > 0) - static_cast<int>(v < 0)); }
 inline double damp(double f, double v, double alpha) { return f - alpha * std::abs(f) * sign_of(v); }
 
-IntegrateResult integrate(Grains& g, const std::vector<Vec3>& position_at_build, double alpha, double dt,
-                          const Vec3& gravity, bool parallel) {
-  const std::int64_t n = static_cast<std::int64_t>(g.size());
-  double max_d2 = 0, gpow = 0;
-  int bad = 0;
-#pragma omp parallel for schedule(static) reduction(max : max_d2) reduction(+ : bad, gpow) if (parallel)
-  for (std::int64_t a = 0; a < n; ++a) {
+// Grains [begin, end); the sums are added to `sums` in grain order.
+void integrate_range(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
+                     std::int64_t begin, std::int64_t end, detail::IntegrateSums& sums) {
+  for (std::int64_t a = begin; a < end; ++a) {
     if (g.fixed[a]) {
       g.velocity[a] = {};
       g.angular_velocity[a] = {};
@@ -375,11 +372,42 @@ IntegrateResult integrate(Grains& g, const std::vector<Vec3>& position_at_build,
     v += fd * (g.inv_mass[a] * dt);
     w += md * (g.inv_inertia[a] * dt);
     g.position[a] += v * dt;
-    gpow += g.mass[a] * dot(gravity, v);
-    max_d2 = std::max(max_d2, norm2(g.position[a] - position_at_build[a]));
-    bad += is_finite(g.position[a]) && is_finite(w) ? 0 : 1;
+    sums.gravity_power += g.mass[a] * dot(gravity, v);
+    sums.max_displacement2 = std::max(sums.max_displacement2, norm2(g.position[a] - position_at_build[a]));
+    sums.non_finite += is_finite(g.position[a]) && is_finite(w) ? 0 : 1;
   }
-  return {max_d2, bad == 0, gpow};
+}
+
+// With AVX-512 (and `vector`), eight grains at a time and the last few by the scalar loop: the
+// same bits. Several threads each take a contiguous share; their sums add in thread order.
+IntegrateResult integrate(Grains& g, const std::vector<Vec3>& position_at_build, double alpha, double dt,
+                          const Vec3& gravity, bool parallel, bool vector) {
+  const std::int64_t n = static_cast<std::int64_t>(g.size());
+  const bool simd = vector && detail::cpu_has_avx512();
+  const std::int64_t blocks = simd ? n / 8 : 0;
+  const int threads = parallel ? omp_get_max_threads() : 1;
+  std::vector<detail::IntegrateSums> part(static_cast<std::size_t>(threads));
+#pragma omp parallel num_threads(threads) if (parallel)
+  {
+    const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
+    auto& sums = part[static_cast<std::size_t>(t)];
+    if (simd) {
+      detail::integrate_blocks_avx512(g, position_at_build.data(), alpha, dt, gravity, blocks * t / nt,
+                                      blocks * (t + 1) / nt, sums);
+      if (t == nt - 1) integrate_range(g, position_at_build.data(), alpha, dt, gravity, 8 * blocks, n, sums);
+    } else {
+      integrate_range(g, position_at_build.data(), alpha, dt, gravity, n * t / nt, n * (t + 1) / nt, sums);
+    }
+  }
+  IntegrateResult r;
+  int bad = 0;
+  for (const auto& s : part) {
+    r.max_displacement2 = std::max(r.max_displacement2, s.max_displacement2);
+    r.gravity_power += s.gravity_power;
+    bad += s.non_finite;
+  }
+  r.finite = bad == 0;
+  return r;
 }
 
 std::string describe(double v) {
@@ -420,9 +448,9 @@ bool Scene::needs_rebuild() const {
 
 void Scene::rebuild_neighbours() {
   check_escape();
-  PairList next;
-  build_pair_list(grains, skin_, {law.rolling(), pairs.bonded.size() == pairs.size() && !pairs.bonded.empty()}, pairs, next);
-  pairs = std::move(next);
+  build_pair_list(grains, skin_, {law.rolling(), pairs.bonded.size() == pairs.size() && !pairs.bonded.empty()}, pairs,
+                  spare_pairs_);
+  std::swap(pairs, spare_pairs_);  // the old list's buffers take the next build
   position_at_build_ = grains.position;
   wall_ref_at_build_.resize(walls.size());
   wall_candidates_.assign(walls.size(), {});
@@ -529,7 +557,8 @@ void Scene::step() {
   IntegrateResult r;
   {
     VGL_STAGE_TIMER(integrate);
-    r = integrate(grains, position_at_build_, settings.local_damping, dt, settings.gravity, parallel);
+    r = integrate(grains, position_at_build_, settings.local_damping, dt, settings.gravity, parallel,
+                  settings.vector_kernel);
   }
   VGL_STAGE_TIMER(other);
   if (!r.finite)

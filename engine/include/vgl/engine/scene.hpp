@@ -102,6 +102,7 @@ class Scene {
   void check_energy();
   void update_time_step();
 
+  PairList spare_pairs_;  // the list before the last build: its buffers are reused
   std::vector<Vec3> position_at_build_;
   std::vector<Vec3> torque_sum_;  // per grain, the pair kernel's scatter scratch
   std::vector<double> wall_ref_at_build_;

@@ -1,6 +1,6 @@
 #pragma once
-// Internal to the engine: the arguments of the pair-force stage, shared by the scalar kernels
-// (scene.cpp) and the AVX-512 kernel of the common case (pair_kernel_avx512.cpp).
+// Internal to the engine: what the step's scalar stages (scene.cpp) share with their AVX-512
+// versions (pair_kernel_avx512.cpp, integrate_avx512.cpp).
 #include <cstdint>
 #include <vector>
 
@@ -30,5 +30,17 @@ bool cpu_has_avx512();
 // each touching pair's force and n x F^s into the grains, in pair order as the scalar kernel.
 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
                                bool scatter);
+
+// Sums the integration stage returns (its guards' inputs).
+struct IntegrateSums {
+  double max_displacement2 = 0;  // largest squared displacement since the last neighbour build
+  int non_finite = 0;            // grains whose position or spin is NaN or infinite
+  double gravity_power = 0;      // sum of m g . v, W
+};
+
+// Local damping and the central-difference update of grains [8 block_begin, 8 block_end),
+// bitwise the scalar loop's (scene.cpp, integrate); its sums are added to `sums` in grain order.
+void integrate_blocks_avx512(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
+                             std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
 
 }  // namespace vgl::engine::detail
