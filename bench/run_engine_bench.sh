@@ -31,11 +31,16 @@ t0=$(date +%s)
 echo "== vgl: N = $ns, 1 and 2 threads (OMP_WAIT_POLICY=$OMP_WAIT_POLICY)" >&2
 "$build/bin/engine_throughput" --n "$ns" --threads 1,2 --write-packing "$work" | tee "$work/engine.jsonl"
 
-echo "== vgl: the scalar pair kernel beside the AVX-512 one, N = $stage_ns, 1 thread, alternately" >&2
+echo "== vgl: the scalar kernels beside the AVX-512 ones, N = $stage_ns, 1 thread each, at the same time" >&2
+# Both at once, pinned to the two vCPUs and swapped in the second round: this machine's speed
+# drifts by tens of percent within minutes, so one after the other would compare two machines.
 for r in 1 2; do
-  "$build/bin/engine_throughput" --n "$stage_ns" --threads 1 --repeats 2 --kernel scalar | tee -a "$work/engine_kernels.jsonl"
-  "$build/bin/engine_throughput" --n "$stage_ns" --threads 1 --repeats 2 --kernel vector | tee -a "$work/engine_kernels.jsonl"
+  cs=$(( r - 1 )); cv=$(( 2 - r ))
+  taskset -c $cs "$build/bin/engine_throughput" --n "$stage_ns" --threads 1 --repeats 2 --kernel scalar >> "$work/engine_kernels.jsonl" &
+  taskset -c $cv "$build/bin/engine_throughput" --n "$stage_ns" --threads 1 --repeats 2 --kernel vector >> "$work/engine_kernels.jsonl" &
+  wait
 done
+tail -n 12 "$work/engine_kernels.jsonl"
 
 echo "== vgl: N = 5000 on 2 threads with spinning waits (OMP_WAIT_POLICY=active)" >&2
 OMP_WAIT_POLICY=active "$build/bin/engine_throughput" --n 5000 --threads 2 --repeats 1 --particle-steps 2e6 \
