@@ -4,34 +4,52 @@
 #include <cmath>
 #include <numbers>
 
+#include "vgl/engine/scene.hpp"
+
 namespace vgl::server {
 
 namespace {
 // The cost model, from measurements on the project's machine (AMD EPYC VM, one engine thread,
 // 2026-12-14; docs/benchmarks.md "Server estimate"):
-//  - throughput: bench/engine_throughput gave 7e6 particle-steps/s up to ~5,000 grains, falling
-//    as the working set leaves the cache (3e6 at 50,000: about N^-0.35); whole runs of
-//    bench/reference at 5,000 grains gave 6.1e6 to 7.6e6 alone on the machine;
-//  - the pore fluid adds ~12% per step (bench/stage_cost, bench/fluid_cost) and barely shortens
-//    the step (coupled runs of bench/reference took 1.02x the steps of drained ones);
+//  - throughput with the AVX-512 kernels (the common law on a CPU that has them): whole runs of
+//    bench/reference at 5,000 grains gave 1.59e7 particle-steps/s drained, the YADE comparison
+//    1.66e7, bench/engine_throughput 1.39e7 on a settled packing; 7.6e6 at 50,000 (N^-0.26);
+//  - with the scalar kernels (bonds, rolling, viscous damping, per-particle stiffness, or no
+//    AVX-512): 7e6 up to ~5,000 grains, falling as N^-0.35 (3e6 at 50,000);
+//  - the pore fluid's cost per step is the same in seconds, so it weighs more beside the faster
+//    kernels: coupled undrained bench/reference ran at 1.22e7 against 1.59e7 drained (x1.31);
+//    with the scalar kernels x1.12. It barely shortens the step (1.02x the steps of drained);
 //  - the critical step: vgl sums k^n + k^s (1.5 k^n) over every candidate pair within the skin,
 //    and the step is the least over the grains (a small grain with many neighbours): an
 //    effective 15 k^n on the smallest grain, radii scaled as the lab scales them, matched the
 //    steps of bench/reference (157,000 for 5,000 grains at 0.2 /s, safety 0.3) within 3%;
 //  - preparation and consolidation: about 10,000 steps.
 // What the machine does at the moment (load, threads) is left to the calibration.
-constexpr double kParticleStepsPerS = 7e6;   // one engine thread, linear contacts, N <= kCacheGrains
-constexpr double kCacheGrains = 5000;        // beyond it the throughput falls as N^-kCacheSlope
-constexpr double kCacheSlope = 0.35;
-constexpr double kFluidCostFactor = 1.12;    // cost per step with the pore fluid
+struct Throughput {
+  double particle_steps_per_s;  // N <= kCacheGrains
+  double cache_slope;           // beyond it the throughput falls as N^-cache_slope
+  double fluid_cost_factor;     // cost per step with the pore fluid
+};
+constexpr Throughput kVectorKernels{1.5e7, 0.26, 1.31};
+constexpr Throughput kScalarKernels{7e6, 0.35, 1.12};
+constexpr double kCacheGrains = 5000;
 constexpr double kFluidStepFactor = 1.02;    // more steps with the pore fluid
 constexpr double kSetupSteps = 10000;        // preparation + consolidation (+ B check), typical
 constexpr double kStiffnessPerGrain = 15;    // k^n multiples in the critical-step estimate
 
-double throughput(double particles, bool fluid) {
-  double pss = kParticleStepsPerS;
-  if (particles > kCacheGrains) pss *= std::pow(kCacheGrains / particles, kCacheSlope);
-  return fluid ? pss / kFluidCostFactor : pss;
+// The engine runs the AVX-512 kernels for the common law only (engine/src/engine/scene.cpp).
+bool runs_vector_kernels(const lab::TestRequest& r) {
+  const auto& m = r.material;
+  return engine::vector_kernel_available() && !m.per_particle_stiffness && !m.bonded() && !(m.rolling_friction > 0) &&
+         !(m.viscous_damping > 0);
+}
+
+double throughput(const lab::TestRequest& r) {
+  const Throughput& t = runs_vector_kernels(r) ? kVectorKernels : kScalarKernels;
+  const double particles = static_cast<double>(r.specimen.particles);
+  double pss = t.particle_steps_per_s;
+  if (particles > kCacheGrains) pss *= std::pow(kCacheGrains / particles, t.cache_slope);
+  return r.models_pore_fluid() ? pss / t.fluid_cost_factor : pss;
 }
 }  // namespace
 
@@ -56,7 +74,7 @@ RunEstimate estimate_run(const lab::TestRequest& r) {
   e.particles = sp.particles;
   e.steps = static_cast<std::int64_t>(std::min(kSetupSteps + shear_time_s / std::max(dt, 1e-15), 1e15));
   e.particle_steps = static_cast<double>(e.particles) * static_cast<double>(e.steps);
-  e.seconds = e.particle_steps / throughput(static_cast<double>(e.particles), r.models_pore_fluid());
+  e.seconds = e.particle_steps / throughput(r);
   return e;
 }
 
