@@ -231,3 +231,80 @@ TEST_CASE("per-particle stiffness combines in series (PFC), the modulus scales w
   CHECK(c.kn == Approx(1e5 * 3e5 / 4e5));
   CHECK(c.ks == Approx(1e4));
 }
+
+TEST_CASE("the AVX-512 pair kernel takes the contact law's rare branches with the scalar kernel's bits", "[engine][contact]") {
+  // 43 isolated pairs (5 blocks of eight and a scalar tail of three): each pair slides until
+  // its shear force has history, then every other pair's contact plane turns by 5 degrees in
+  // one step (the rotation's large-angle branch) and every fifth pair is pulled apart (an
+  // active pair becoming apart); the block of pairs 32-39 is moved apart whole (no contact).
+  const auto make = [](bool vector) {
+    Scene s;
+    s.law.contact_modulus_pa = 1e8;
+    s.law.friction = 0.3;
+    s.settings.gravity = {};
+    s.settings.local_damping = 0;
+    s.settings.energy_check_interval = 0;
+    s.settings.vector_kernel = vector;
+    const double r = 1e-3;
+    for (int k = 0; k < 43; ++k) {
+      const Vec3 c{0.01 * k, 0, 0};
+      s.grains.add(c, r, kDensity);
+      s.grains.fixed.back() = 1;
+      s.grains.add(c + Vec3{2 * r * (1 + 0.005 * k) - 2e-6 * (1 + k % 4), 0, 0}, r * (1 + 0.01 * k), kDensity);
+    }
+    s.initialise();
+    return s;
+  };
+  // Grain j slides past the fixed grain i at a prescribed velocity (kinematic): the shear force
+  // builds up, on some pairs to mu F^n.
+  const auto step = [](Scene& s) {
+    for (int k = 0; k < 43; ++k) s.grains.velocity[2 * static_cast<std::size_t>(k) + 1] = {0, 2e-3 * (1 + k % 3), 1e-3 * (k % 2)};
+    s.step();
+  };
+  const auto disturb = [](Scene& s) {
+    for (int k = 0; k < 43; ++k) {
+      const std::size_t i = 2 * static_cast<std::size_t>(k), j = i + 1;
+      Vec3 d = s.grains.position[j] - s.grains.position[i];
+      if (k % 2 == 0) {  // turn the normal by 5 degrees about z
+        const double a = 5.0 * std::numbers::pi / 180;
+        d = {d.x * std::cos(a) - d.y * std::sin(a), d.x * std::sin(a) + d.y * std::cos(a), d.z};
+      }
+      if (k % 5 == 0 || (k >= 32 && k < 40)) d = d * 1.01;  // apart
+      s.grains.position[j] = s.grains.position[i] + d;
+    }
+    s.request_rebuild();
+  };
+  Scene scalar = make(false), vector = make(true);
+  for (int n = 0; n < 40; ++n) {
+    step(scalar);
+    step(vector);
+  }
+  std::size_t sliding = 0;
+  for (std::size_t k = 0; k < scalar.pairs.size(); ++k)
+    sliding += norm(scalar.pairs.shear_force[k]) >= 0.999999 * 0.3 * scalar.pairs.normal_force[k] ? 1 : 0;
+  disturb(scalar);
+  disturb(vector);
+  for (int n = 0; n < 3; ++n) {
+    step(scalar);
+    step(vector);
+  }
+  if (!vector_kernel_available()) WARN("this CPU has no AVX-512: both scenes use the scalar kernel");
+  INFO("pairs " << scalar.pairs.size() << ", sliding before the disturbance " << sliding << ", contacts after "
+                << scalar.contact_count());
+  REQUIRE(scalar.pairs.size() == 43);
+  CHECK(sliding > 0);
+  CHECK(sliding < 43);
+  CHECK(scalar.contact_count() == 43 - 9 - 8 + 1);  // k % 5 == 0 (9 pairs) and block 32-39 (8), 35 in both
+  bool same = true;
+  for (std::size_t k = 0; k < scalar.pairs.size(); ++k) {
+    const Vec3 a = scalar.pairs.force[k], b = vector.pairs.force[k];
+    const Vec3 sa = scalar.pairs.shear_force[k], sb = vector.pairs.shear_force[k];
+    same = same && a.x == b.x && a.y == b.y && a.z == b.z && sa.x == sb.x && sa.y == sb.y && sa.z == sb.z &&
+           scalar.pairs.active[k] == vector.pairs.active[k];
+  }
+  for (std::size_t g = 0; g < scalar.grains.size(); ++g) {
+    const Vec3 a = scalar.grains.position[g], b = vector.grains.position[g];
+    same = same && a.x == b.x && a.y == b.y && a.z == b.z;
+  }
+  CHECK(same);
+}
