@@ -23,6 +23,9 @@ struct PairKernelArgs {
 // True where this CPU runs the AVX-512 kernel (F, VL, BW, DQ); checked once.
 bool cpu_has_avx512();
 
+// The pair kernel gathers grain data at 3 i as a 32-bit index: beyond this, the scalar kernel.
+constexpr std::size_t kMaxVectorGrains = 700'000'000;
+
 // The linear contact with Coulomb slip and no bond, rolling or viscous term, eight pairs at a
 // time, on pairs [8 block_begin, 8 block_end). It computes bitwise what the scalar kernel
 // computes: the same operations in the same order, lane by lane (IEEE sqrt and division are

@@ -534,7 +534,7 @@ void Scene::step() {
     VGL_STAGE_TIMER(pairs);
     const PairKernel kernel = pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle,
                                                !pairs.bonded.empty(), law.rolling(), law.viscous(),
-                                               settings.vector_kernel);
+                                               settings.vector_kernel && grains.size() <= detail::kMaxVectorGrains);
     if (scatter) torque_sum_.resize(grains.size());
     bonds_broken_ += kernel({grains, law, pairs, torque_sum_, settings.gravity, dt, parallel});
   }
