@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "support/small_specimen.hpp"
+#include "vgl/engine/scene.hpp"
 #include "vgl/lab/run.hpp"
 
 using namespace vgl::lab;
@@ -55,6 +56,7 @@ TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one con
   for (const auto& r : dense.records) CHECK(r.sigma3_pa == Approx(100e3).epsilon(0.05));
   // The cost and the error indicators are reported.
   CHECK(rd.cost["particle_steps_per_s"].get<double>() > 0);
+  CHECK(rd.cost["pair_kernel"] == (vgl::engine::vector_kernel_available() ? "avx512" : "scalar"));
   CHECK(rd.summary["error_indicators"]["max_inertial_number"].get<double>() < 1e-2);
   CHECK(dense.snapshots.size() == 2);
 }

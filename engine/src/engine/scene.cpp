@@ -536,6 +536,7 @@ void Scene::step() {
                                                !pairs.bonded.empty(), law.rolling(), law.viscous(),
                                                settings.vector_kernel && grains.size() <= detail::kMaxVectorGrains);
     if (scatter) torque_sum_.resize(grains.size());
+    vector_pair_kernel_used_ = kernel == &linear_pair_forces_vector<true> || kernel == &linear_pair_forces_vector<false>;
     bonds_broken_ += kernel({grains, law, pairs, torque_sum_, settings.gravity, dt, parallel});
   }
   if (!scatter) {

@@ -666,6 +666,7 @@ TestResult Run::execute() {
                  {"time_step_s", scene.dt},
                  {"critical_time_step_s", scene.critical_time_step()},
                  {"threads", omp_get_max_threads()},
+                 {"pair_kernel", scene.vector_pair_kernel_used() ? "avx512" : "scalar"},  // in shearing
                  {"phases", cost_phases_}};
   if (req_.numerics.density_scaling != 1.0)
     notes_.push_back("density scaling x" + fmt(req_.numerics.density_scaling) +

@@ -94,6 +94,8 @@ class Scene {
   double critical_time_step() const { return dt_critical_; }
   double external_work() const { return external_work_ + external_work_walls_; }
   double max_speed() const;
+  // Whether the last step's pair stage ran the AVX-512 kernel (reported with a run's cost).
+  bool vector_pair_kernel_used() const { return vector_pair_kernel_used_; }
 
  private:
   void rebuild_neighbours();
@@ -112,6 +114,7 @@ class Scene {
   double skin_ = 0;
   double dt_critical_ = 0;
   bool force_rebuild_ = true;
+  bool vector_pair_kernel_used_ = false;
   std::uint64_t bonds_broken_ = 0;
   double external_work_ = 0;       // by gravity and extra forces, J
   double external_work_walls_ = 0; // by the walls, J
