@@ -83,8 +83,8 @@ std::uint64_t pair_forces_range(const PairKernelArgs& a, std::int64_t k_begin, s
     }
     const double dist = std::sqrt(dist2);
     // One division gives three reciprocals: 1 / dist (the normal), 1 / (r_i + r_j) (the
-    // stiffness) and 1 / |F^s_old|^2 (the rotation below). The divider is the kernel's
-    // bottleneck; two more divisions per contact cost 20% of a step.
+    // stiffness) and 1 / |F^s_old|^2 (the rotation below). Three divisions per contact took
+    // 4% longer (docs/benchmarks.md, third round).
     Vec3 fs = shear[k];
     const double fs_old2 = norm2(fs);
     const double fs_w = fs_old2 > 1e-200 ? fs_old2 : 1.0;  // no reciprocal of a vanishing force
@@ -344,12 +344,6 @@ void wall_forces(Grains& g, std::vector<Wall>& walls, const std::vector<std::vec
 
 // ---- Stage: local damping and central-difference integration ----
 
-struct IntegrateResult {
-  double max_displacement2 = 0;
-  bool finite = true;
-  double gravity_power = 0;
-};
-
 // sign(v) without a branch: the signs of the velocities are random, a branch mispredicts half the time.
 inline double sign_of(double v) { return static_cast<double>(static_cast<int>(v > 0) - static_cast<int>(v < 0)); }
 inline double damp(double f, double v, double alpha) { return f - alpha * std::abs(f) * sign_of(v); }
@@ -380,34 +374,36 @@ void integrate_range(Grains& g, const Vec3* position_at_build, double alpha, dou
 
 // With AVX-512 (and `vector`), eight grains at a time and the last few by the scalar loop: the
 // same bits. Several threads each take a contiguous share; their sums add in thread order.
-IntegrateResult integrate(Grains& g, const std::vector<Vec3>& position_at_build, double alpha, double dt,
-                          const Vec3& gravity, bool parallel, bool vector) {
+detail::IntegrateSums integrate(Grains& g, const std::vector<Vec3>& position_at_build, double alpha, double dt,
+                                const Vec3& gravity, bool parallel, bool vector) {
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   const bool simd = vector && detail::cpu_has_avx512();
   const std::int64_t blocks = simd ? n / 8 : 0;
-  const int threads = parallel ? omp_get_max_threads() : 1;
-  std::vector<detail::IntegrateSums> part(static_cast<std::size_t>(threads));
-#pragma omp parallel num_threads(threads) if (parallel)
-  {
-    const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
-    auto& sums = part[static_cast<std::size_t>(t)];
+  // Thread t of nt: its share of the blocks, then (the last thread) the remaining grains.
+  const auto share = [&](std::int64_t t, std::int64_t nt, detail::IntegrateSums& sums) {
+    std::int64_t rest = n * t / nt, rest_end = n * (t + 1) / nt;
     if (simd) {
       detail::integrate_blocks_avx512(g, position_at_build.data(), alpha, dt, gravity, blocks * t / nt,
                                       blocks * (t + 1) / nt, sums);
-      if (t == nt - 1) integrate_range(g, position_at_build.data(), alpha, dt, gravity, 8 * blocks, n, sums);
-    } else {
-      integrate_range(g, position_at_build.data(), alpha, dt, gravity, n * t / nt, n * (t + 1) / nt, sums);
+      rest = t == nt - 1 ? 8 * blocks : n;
+      rest_end = n;
     }
+    integrate_range(g, position_at_build.data(), alpha, dt, gravity, rest, rest_end, sums);
+  };
+  detail::IntegrateSums total;
+  if (!parallel) {
+    share(0, 1, total);
+    return total;
   }
-  IntegrateResult r;
-  int bad = 0;
-  for (const auto& s : part) {
-    r.max_displacement2 = std::max(r.max_displacement2, s.max_displacement2);
-    r.gravity_power += s.gravity_power;
-    bad += s.non_finite;
+  std::vector<detail::IntegrateSums> part(static_cast<std::size_t>(omp_get_max_threads()));
+#pragma omp parallel num_threads(static_cast<int>(part.size()))
+  share(omp_get_thread_num(), omp_get_num_threads(), part[static_cast<std::size_t>(omp_get_thread_num())]);
+  for (const auto& s : part) {  // in thread order
+    total.max_displacement2 = std::max(total.max_displacement2, s.max_displacement2);
+    total.gravity_power += s.gravity_power;
+    total.non_finite += s.non_finite;
   }
-  r.finite = bad == 0;
-  return r;
+  return total;
 }
 
 std::string describe(double v) {
@@ -555,14 +551,14 @@ void Scene::step() {
     VGL_STAGE_TIMER(extra);
     extra_power = extra_forces(*this);
   }
-  IntegrateResult r;
+  detail::IntegrateSums r;
   {
     VGL_STAGE_TIMER(integrate);
     r = integrate(grains, position_at_build_, settings.local_damping, dt, settings.gravity, parallel,
                   settings.vector_kernel);
   }
   VGL_STAGE_TIMER(other);
-  if (!r.finite)
+  if (r.non_finite > 0)
     throw SimulationFailure("a grain's position or spin became NaN or infinite at t=" + describe(time) +
                             " s: the time step (" + describe(dt) + " s, safety " + describe(settings.time_step_safety) +
                             ") is too large for the contact stiffness, or grains started with very large overlaps");
