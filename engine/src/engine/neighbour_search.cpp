@@ -11,13 +11,23 @@ namespace vgl::engine {
 
 namespace {
 
+// Grows a buffer with an eighth to spare, so that a size that creeps up by a few does not
+// reallocate (and touch fresh pages) at every build; then sets it to n copies of value.
+template <class T>
+void assign_with_headroom(std::vector<T>& v, std::size_t n, const T& value) {
+  if (v.capacity() < n) v.reserve(n + n / 8);
+  v.assign(n, value);
+}
+
+// The grid's geometry; its arrays live in the scratch (start per cell into sorted, the grain
+// indices by cell, each grain's cell).
 struct CellGrid {
   Vec3 origin;
   double inv_cell = 1;
   int nx = 1, ny = 1, nz = 1;
-  std::vector<std::uint32_t> start;   // per cell, into sorted
-  std::vector<std::uint32_t> sorted;  // grain indices by cell
-  std::vector<std::uint32_t> cell_of;
+  std::vector<std::uint32_t>& start;
+  std::vector<std::uint32_t>& sorted;
+  std::vector<std::uint32_t>& cell_of;
 
   int clamp_index(double v, int n) const { return std::clamp(static_cast<int>(v * inv_cell), 0, n - 1); }
   std::uint32_t cell(const Vec3& p) const {
@@ -27,8 +37,8 @@ struct CellGrid {
   }
 };
 
-CellGrid make_grid(const Grains& g, double skin) {
-  CellGrid grid;
+CellGrid make_grid(const Grains& g, double skin, NeighbourScratch& scratch) {
+  CellGrid grid{{}, 1, 1, 1, 1, scratch.cell_start, scratch.cell_sorted, scratch.cell_of};
   const std::size_t n = g.size();
   Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
   double rmax = 0;
@@ -51,32 +61,34 @@ CellGrid make_grid(const Grains& g, double skin) {
   grid.ny = static_cast<int>(std::floor((hi.y - lo.y) / cell)) + 1;
   grid.nz = static_cast<int>(std::floor((hi.z - lo.z) / cell)) + 1;
   const std::size_t ncell = static_cast<std::size_t>(grid.nx) * grid.ny * grid.nz;
-  grid.start.assign(ncell + 1, 0);
-  grid.cell_of.resize(n);
+  assign_with_headroom(grid.start, ncell + 1, 0u);
+  assign_with_headroom(grid.cell_of, n, 0u);
   for (std::size_t k = 0; k < n; ++k) {
     grid.cell_of[k] = grid.cell(g.position[k]);
     ++grid.start[grid.cell_of[k] + 1];
   }
   for (std::size_t c = 0; c < ncell; ++c) grid.start[c + 1] += grid.start[c];
-  grid.sorted.resize(n);
-  std::vector<std::uint32_t> fill(grid.start.begin(), grid.start.end() - 1);
+  assign_with_headroom(grid.sorted, n, 0u);
+  auto& fill = scratch.fill;
+  fill.assign(grid.start.begin(), grid.start.end() - 1);
   for (std::size_t k = 0; k < n; ++k) grid.sorted[fill[grid.cell_of[k]]++] = static_cast<std::uint32_t>(k);
   return grid;
 }
 
 // Candidate j > i of each grain, rows in order of i, each row sorted.
 void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::vector<std::uint32_t>& row_start,
-                     std::vector<std::uint32_t>& js) {
+                     std::vector<std::uint32_t>& js, std::vector<std::vector<std::uint32_t>>& local) {
   const std::size_t n = g.size();
-  row_start.assign(n + 1, 0);
+  assign_with_headroom(row_start, n + 1, 0u);
   const int nthreads = omp_get_max_threads();
-  std::vector<std::vector<std::uint32_t>> local(nthreads);
+  local.resize(static_cast<std::size_t>(nthreads));
 #pragma omp parallel num_threads(nthreads)
   {
     const int t = omp_get_thread_num();
     const std::size_t chunk = (n + nthreads - 1) / nthreads;
     const std::size_t i0 = std::min(n, chunk * t), i1 = std::min(n, i0 + chunk);
-    auto& out = local[t];
+    auto& out = local[static_cast<std::size_t>(t)];
+    out.clear();
     out.reserve((i1 - i0) * 8);
     for (std::size_t i = i0; i < i1; ++i) {
       const Vec3 pi = g.position[i];
@@ -102,7 +114,7 @@ void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::ve
   }
   for (std::size_t i = 0; i < n; ++i) row_start[i + 1] += row_start[i];
   js.clear();
-  js.reserve(row_start[n]);
+  if (js.capacity() < row_start[n]) js.reserve(row_start[n] + row_start[n] / 8);
   for (auto& v : local) js.insert(js.end(), v.begin(), v.end());
 }
 
@@ -110,10 +122,10 @@ void carry_history(const PairList& old, PairList& out, PairFeatures features,
                    std::vector<std::pair<std::uint32_t, std::uint32_t>>& lost_bonds) {
   const std::size_t n = out.row_start.size() - 1;
   const std::size_t np = out.size();
-  out.shear_force.assign(np, {});
-  out.rolling_moment.assign(features.rolling ? np : 0, {});
-  out.bonded.assign(features.bonds ? np : 0, 0);
-  out.active.assign(np, 0);  // the kernel writes an apart pair only when it was active
+  assign_with_headroom(out.shear_force, np, Vec3{});
+  assign_with_headroom(out.rolling_moment, features.rolling ? np : 0, Vec3{});
+  assign_with_headroom(out.bonded, features.bonds ? np : 0, std::uint8_t{0});
+  assign_with_headroom(out.active, np, std::uint8_t{0});  // the kernel writes an apart pair only when it was active
   if (old.row_start.size() != n + 1) return;  // grain count changed: no history to keep
   const bool old_rolling = old.rolling_moment.size() == old.size();
   const bool old_bonds = old.bonded.size() == old.size();
@@ -136,19 +148,19 @@ void carry_history(const PairList& old, PairList& out, PairFeatures features,
 }
 
 // Per grain, the pairs where it is j, k ascending (where it is i, the pairs are its row).
-void build_incidence(std::size_t n, PairList& p) {
-  p.incident_start.assign(n + 1, 0);
+void build_incidence(std::size_t n, PairList& p, std::vector<std::uint32_t>& fill) {
+  assign_with_headroom(p.incident_start, n + 1, 0u);
   for (std::size_t k = 0; k < p.size(); ++k) ++p.incident_start[p.j[k] + 1];
   for (std::size_t g = 0; g < n; ++g) p.incident_start[g + 1] += p.incident_start[g];
-  p.incident.resize(p.incident_start[n]);
-  std::vector<std::uint32_t> fill(p.incident_start.begin(), p.incident_start.end() - 1);
+  assign_with_headroom(p.incident, p.incident_start[n], 0u);
+  fill.assign(p.incident_start.begin(), p.incident_start.end() - 1);
   for (std::size_t k = 0; k < p.size(); ++k) p.incident[fill[p.j[k]]++] = static_cast<std::uint32_t>(k);
 }
 
 }  // namespace
 
 void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
-                     PairList& out) {
+                     PairList& out, NeighbourScratch& scratch) {
   const std::size_t n = grains.size();
   // Emptied, not freed: a scene builds into the same buffers every time (no page faults).
   for (auto* v : {&out.i, &out.j, &out.row_start, &out.incident_start, &out.incident}) v->clear();
@@ -160,11 +172,11 @@ void build_pair_list(const Grains& grains, double skin, PairFeatures features, c
     out.row_start.assign(1, 0);
     return;
   }
-  const CellGrid grid = make_grid(grains, skin);
-  find_candidates(grains, grid, skin, out.row_start, out.j);
+  const CellGrid grid = make_grid(grains, skin, scratch);
+  find_candidates(grains, grid, skin, out.row_start, out.j, scratch.per_thread);
   std::vector<std::pair<std::uint32_t, std::uint32_t>> lost;
   const auto fill_i = [&] {
-    out.i.resize(out.j.size());
+    assign_with_headroom(out.i, out.j.size(), 0u);
     for (std::size_t g = 0; g < n; ++g)
       for (std::uint32_t k = out.row_start[g]; k < out.row_start[g + 1]; ++k) out.i[k] = static_cast<std::uint32_t>(g);
   };
@@ -189,10 +201,10 @@ void build_pair_list(const Grains& grains, double skin, PairFeatures features, c
     carry_history(old, out, features, lost);
   }
   const std::size_t np = out.size();
-  out.force.assign(np, {});
-  out.n_cross_fs.assign(np, {});
-  out.normal_force.assign(np, 0);
-  build_incidence(n, out);
+  assign_with_headroom(out.force, np, Vec3{});
+  assign_with_headroom(out.n_cross_fs, np, Vec3{});
+  assign_with_headroom(out.normal_force, np, 0.0);
+  build_incidence(n, out, scratch.fill);
 }
 
 }  // namespace vgl::engine

@@ -445,7 +445,7 @@ bool Scene::needs_rebuild() const {
 void Scene::rebuild_neighbours() {
   check_escape();
   build_pair_list(grains, skin_, {law.rolling(), pairs.bonded.size() == pairs.size() && !pairs.bonded.empty()}, pairs,
-                  spare_pairs_);
+                  spare_pairs_, neighbour_scratch_);
   std::swap(pairs, spare_pairs_);  // the old list's buffers take the next build
   position_at_build_ = grains.position;
   wall_ref_at_build_.resize(walls.size());
@@ -466,7 +466,10 @@ void Scene::rebuild_neighbours() {
 void Scene::update_time_step() {
   // Conservative: every candidate pair and wall within the skin counts as a contact.
   const std::size_t n = grains.size();
-  std::vector<double> kt(n, 0), kr(n, 0);
+  std::vector<double>& kt = stiffness_sum_;
+  std::vector<double>& kr = rotational_stiffness_sum_;
+  kt.assign(n, 0);
+  kr.assign(n, 0);
   const bool pp = law.stiffness == StiffnessMode::per_particle;
   for (std::size_t k = 0; k < pairs.size(); ++k) {
     const std::uint32_t i = pairs.i[k], j = pairs.j[k];

@@ -1,4 +1,7 @@
 #pragma once
+#include <cstdint>
+#include <vector>
+
 #include "vgl/engine/grains.hpp"
 #include "vgl/engine/pair_list.hpp"
 
@@ -9,9 +12,21 @@ struct PairFeatures {
   bool bonds = false;    // keep bond flags (bonded pairs survive beyond the skin)
 };
 
+// The buffers of a build, kept by a scene: once the sizes settle a rebuild allocates nothing
+// (fresh pages cost 5% of a step at 50,000 grains).
+struct NeighbourScratch {
+  std::vector<std::uint32_t> cell_start, cell_sorted, cell_of, fill;
+  std::vector<std::vector<std::uint32_t>> per_thread;  // candidates found by each thread
+};
+
 // Builds the candidate pairs (|x_i - x_j| < r_i + r_j + skin) with a cell grid in O(N), sorted
 // by (i, j), and carries the history of `old` over by pair key.
 void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
-                     PairList& out);
+                     PairList& out, NeighbourScratch& scratch);
+inline void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
+                            PairList& out) {
+  NeighbourScratch scratch;
+  build_pair_list(grains, skin, features, old, out, scratch);
+}
 
 }  // namespace vgl::engine

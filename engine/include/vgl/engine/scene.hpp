@@ -9,6 +9,7 @@
 
 #include "vgl/engine/contact_law.hpp"
 #include "vgl/engine/grains.hpp"
+#include "vgl/engine/neighbour_search.hpp"
 #include "vgl/engine/pair_list.hpp"
 #include "vgl/engine/walls.hpp"
 
@@ -105,6 +106,8 @@ class Scene {
   void update_time_step();
 
   PairList spare_pairs_;  // the list before the last build: its buffers are reused
+  NeighbourScratch neighbour_scratch_;
+  std::vector<double> stiffness_sum_, rotational_stiffness_sum_;  // update_time_step's, per grain
   std::vector<Vec3> position_at_build_;
   std::vector<Vec3> torque_sum_;  // per grain, the pair kernel's scatter scratch
   std::vector<double> wall_ref_at_build_;
