@@ -219,10 +219,8 @@ double Run::run_b_check(double increment_pa, double bulk_modulus_pa) {
   engine::PoreFluid fluid(settings, probe.fluid_domain(), probe.scene.grains);
   attach_fluid(probe, fluid, true);
   const double target = req_.test.confining_pressure_pa;
-  const auto mean_total_stress = [&probe] {
-    double sum = 0;
-    for (std::size_t w = 0; w < probe.scene.walls.size(); ++w) sum += probe.total_stress_pa(w);
-    return sum / static_cast<double>(probe.scene.walls.size());
+  const auto mean_total_stress = [&probe] {  // p = (sigma_1 + 2 sigma_3) / 3
+    return (probe.total_axial_stress_pa() + 2 * probe.total_lateral_stress_pa()) / 3;
   };
   // As in the laboratory, the sealed specimen first rests at its consolidation stress until the
   // pore pressure is steady: a loose packing still creeps, and against water as stiff as 2.2 GPa
@@ -318,10 +316,8 @@ TriaxialRecord Run::measure() const {
     r.pore_pressure_center_pa = back_pressure_ + fluid_->centre_pressure();
     r.pore_pressure_max_pa = back_pressure_ + fluid_->max_pressure();
     r.fluid_mass_error = fluid_->mass_error();
-    r.sigma1_pa = 0.5 * (cell_.total_stress_pa(cell_.bottom()) + cell_.total_stress_pa(cell_.top()));
-    double s3 = 0;
-    for (std::size_t w : cell_.lateral()) s3 += cell_.total_stress_pa(w);
-    r.sigma3_pa = s3 / static_cast<double>(cell_.lateral().size());
+    r.sigma1_pa = cell_.total_axial_stress_pa();
+    r.sigma3_pa = cell_.total_lateral_stress_pa();
   } else {
     if (req_.test.drainage == Drainage::constant_volume) u = confining_ - s3_eff;  // equivalent pore pressure
     r.pore_pressure_center_pa = u;
@@ -490,10 +486,7 @@ void Run::shear_cyclic() {
     }
     const double phase = std::sin(2 * std::numbers::pi * t / period);
     if (L.deviator_amplitude_pa) {
-      double s3_total = 0;
-      for (std::size_t w : cell_.lateral()) s3_total += cell_.total_stress_pa(w);
-      s3_total /= static_cast<double>(cell_.lateral().size());
-      cell_.servo_axial(s3_total + *L.deviator_amplitude_pa * phase, max_speed);
+      cell_.servo_axial(cell_.total_lateral_stress_pa() + *L.deviator_amplitude_pa * phase, max_speed);
     } else {
       // Strain control: platens follow eps(t) = amplitude sin(2 pi f t).
       const double omega = 2 * std::numbers::pi / period;

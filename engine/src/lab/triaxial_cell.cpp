@@ -102,6 +102,16 @@ double TriaxialCell::total_stress_pa(std::size_t w) const {
   return wall_stress_pa(w) + (pore_pressure ? pore_pressure(w) : 0.0);
 }
 
+double TriaxialCell::total_axial_stress_pa() const {
+  return 0.5 * (total_stress_pa(bottom()) + total_stress_pa(top()));
+}
+
+double TriaxialCell::total_lateral_stress_pa() const {
+  double s = 0;
+  for (std::size_t w : lateral_) s += total_stress_pa(w);
+  return s / static_cast<double>(lateral_.size());
+}
+
 engine::FluidDomain TriaxialCell::fluid_domain() const {
   engine::FluidDomain d;
   d.cylinder = cylinder_;

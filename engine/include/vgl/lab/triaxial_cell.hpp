@@ -33,6 +33,8 @@ class TriaxialCell {
   double wall_stress_pa(std::size_t wall) const;
   // Total stress on a wall: grains plus the pore pressure acting on it (the servos control this).
   double total_stress_pa(std::size_t wall) const;
+  double total_axial_stress_pa() const;    // mean of the two platens
+  double total_lateral_stress_pa() const;  // cylinder, or mean of the four sides
   double wall_area_m2(std::size_t wall) const;
   engine::FluidDomain fluid_domain() const;
 
