@@ -40,8 +40,10 @@ constexpr double kStiffnessPerGrain = 15;    // k^n multiples in the critical-st
 // The engine runs the AVX-512 kernels for the common law only (engine/src/engine/scene.cpp).
 bool runs_vector_kernels(const lab::TestRequest& r) {
   const auto& m = r.material;
-  return engine::vector_kernel_available() && !m.per_particle_stiffness && !m.bonded() && !(m.rolling_friction > 0) &&
-         !(m.viscous_damping > 0);
+  return engine::vector_kernel_available() &&
+         engine::vector_kernel_covers(m.per_particle_stiffness ? engine::StiffnessMode::per_particle
+                                                               : engine::StiffnessMode::contact_modulus,
+                                      m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
 }
 
 double throughput(const lab::TestRequest& r) {

@@ -162,16 +162,13 @@ void build_incidence(std::size_t n, PairList& p, std::vector<std::uint32_t>& fil
 void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
                      PairList& out, NeighbourScratch& scratch) {
   const std::size_t n = grains.size();
-  // Emptied, not freed: a scene builds into the same buffers every time (no page faults).
-  for (auto* v : {&out.i, &out.j, &out.row_start, &out.incident_start, &out.incident}) v->clear();
-  for (auto* v : {&out.shear_force, &out.rolling_moment, &out.force, &out.n_cross_fs}) v->clear();
-  out.bonded.clear();
-  out.normal_force.clear();
-  out.active.clear();
   if (n == 0) {
+    out = PairList{};
     out.row_start.assign(1, 0);
     return;
   }
+  // Every array of `out` is set below within its capacity: a scene builds into the same
+  // buffers every time (no page faults).
   const CellGrid grid = make_grid(grains, skin, scratch);
   find_candidates(grains, grid, skin, out.row_start, out.j, scratch.per_thread);
   std::vector<std::pair<std::uint32_t, std::uint32_t>> lost;

@@ -274,7 +274,8 @@ PairKernel pick_stiffness(bool per_particle, bool bonds, bool rolling, bool visc
   return per_particle ? pick_bonds<S, true>(bonds, rolling, viscous) : pick_bonds<S, false>(bonds, rolling, viscous);
 }
 PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool rolling, bool viscous, bool vector) {
-  if (vector && !per_particle && !bonds && !rolling && !viscous && detail::cpu_has_avx512())
+  const StiffnessMode mode = per_particle ? StiffnessMode::per_particle : StiffnessMode::contact_modulus;
+  if (vector && vector_kernel_covers(mode, bonds, rolling, viscous) && detail::cpu_has_avx512())
     return scatter ? &linear_pair_forces_vector<true> : &linear_pair_forces_vector<false>;
   return scatter ? pick_stiffness<true>(per_particle, bonds, rolling, viscous)
                  : pick_stiffness<false>(per_particle, bonds, rolling, viscous);

@@ -38,6 +38,11 @@ struct SceneSettings {
 
 // Whether this CPU runs the AVX-512 pair kernel (SceneSettings::vector_kernel).
 bool vector_kernel_available();
+// Whether the AVX-512 pair kernel covers a law: the linear contact with slip, contact modulus,
+// no bond, rolling resistance or viscous damping. Every other law runs the scalar kernel.
+inline bool vector_kernel_covers(StiffnessMode stiffness, bool bonds, bool rolling, bool viscous) {
+  return stiffness == StiffnessMode::contact_modulus && !bonds && !rolling && !viscous;
+}
 
 // Seconds spent per stage of the step; filled only in a build with -DVGL_STAGE_TIMERS.
 struct StageSeconds {
