@@ -12,6 +12,13 @@ endif()
 option(VGL_WERROR "Treat warnings as errors" OFF)
 option(VGL_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(VGL_NATIVE "Tune for the build machine (-march=native)" OFF)
+option(VGL_BENCH "Build the benchmarks (bench/)" ON)
+include(CTest)  # BUILD_TESTING (ON by default); OFF builds without Catch2 and tests/
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -39,7 +46,9 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(PNG REQUIRED)
 find_package(CLI11 REQUIRED)
-find_package(Catch2 2.13 REQUIRED)
+if(BUILD_TESTING)
+  find_package(Catch2 2.13 REQUIRED)
+endif()
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 
@@ -48,11 +57,34 @@ add_library(vgl_version INTERFACE)
 target_include_directories(vgl_version INTERFACE ${CMAKE_BINARY_DIR}/generated)
 
 add_subdirectory(engine)
+add_subdirectory(lab)
 add_subdirectory(server)
 add_subdirectory(cli)
 
-include(CTest)
 if(BUILD_TESTING)
   add_subdirectory(tests)
 endif()
-add_subdirectory(bench)
+if(VGL_BENCH)
+  add_subdirectory(bench)
+endif()
+
+# Installed layout: bin/vgl, share/vgl/{presets,web}; vgl finds both relative to its own prefix.
+include(GNUInstallDirs)
+install(TARGETS vgl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY presets/ DESTINATION ${CMAKE_INSTALL_DATADIR}/vgl/presets FILES_MATCHING PATTERN "*.json")
+install(DIRECTORY web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/vgl/web
+        PATTERN "node_modules" EXCLUDE PATTERN "tests" EXCLUDE
+        PATTERN "package.json" EXCLUDE PATTERN "package-lock.json" EXCLUDE)
+install(FILES README.md docs/request.md docs/model.md docs/api.yaml DESTINATION ${CMAKE_INSTALL_DOCDIR})
+
+# A Debian package: cpack -G DEB (in build/). Runtime dependencies are Debian's package names.
+set(CPACK_PACKAGE_NAME vgl)
+set(CPACK_PACKAGE_VENDOR "vgl")
+set(CPACK_PACKAGE_CONTACT "vgl maintainers <vgl@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Virtual geotechnical laboratory: fluid-coupled DEM triaxial tests")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS
+    "libc6, libstdc++6, libgcc-s1, libgomp1, libsqlite3-0, libpng16-16, libosmesa6")
+include(CPack)

@@ -1,20 +1,20 @@
-add_library(vgl_engine
-  src/engine/grains.cpp
-  src/engine/walls.cpp
-  src/engine/neighbour_search.cpp
-  src/engine/scene.cpp
-  src/engine/pair_kernel_avx512.cpp
-  src/engine/integrate_avx512.cpp
-  src/engine/packing.cpp
-  src/engine/pore_fluid.cpp
-  src/lab/triaxial_cell.cpp
-  src/lab/run.cpp
-  src/lab/request.cpp
-  src/lab/presets.cpp
-  src/lab/output.cpp)
-target_include_directories(vgl_engine PUBLIC include)
-# The step's sqrt without the errno branch; the results are the same bits (IEEE sqrt either way).
-set_source_files_properties(src/engine/scene.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
-target_link_libraries(vgl_engine
-  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json
-  PRIVATE vgl_warnings vgl_version)
+# The coupled DEM: grains, contacts, walls, neighbour search, pore fluid. Physics only.
+# A function, so that bench/ can build the same sources once more with stage timers.
+function(vgl_add_engine_library name)
+  add_library(${name}
+    ${PROJECT_SOURCE_DIR}/engine/src/grains.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/walls.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/neighbour_search.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/scene.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/pair_kernel_avx512.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/integrate_avx512.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/packing.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/pore_fluid.cpp)
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/engine/include)
+  target_link_libraries(${name} PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE vgl_warnings)
+  # The step's sqrt without the errno branch; the results are the same bits (IEEE sqrt either way).
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/engine/src/scene.cpp TARGET_DIRECTORY ${name}
+                              PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+endfunction()
+
+vgl_add_engine_library(vgl_engine)

@@ -15,5 +15,5 @@ add_library(vgl_server
   ${CMAKE_CURRENT_BINARY_DIR}/generated/openapi.cpp)
 target_include_directories(vgl_server PUBLIC include PRIVATE src)
 target_link_libraries(vgl_server
-  PUBLIC vgl_engine Boost::headers Threads::Threads nlohmann_json::nlohmann_json
+  PUBLIC vgl_lab Boost::headers Threads::Threads nlohmann_json::nlohmann_json
   PRIVATE vgl_warnings vgl_version SQLite::SQLite3 PNG::PNG PkgConfig::OSMESA)

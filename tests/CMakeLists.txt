@@ -10,34 +10,34 @@ add_test(NAME foundation COMMAND test_foundation)
 
 # Engine: contact law, walls, neighbour search, guards.
 add_executable(test_engine test_engine_contacts.cpp test_engine_scene.cpp $<TARGET_OBJECTS:vgl_test_main>)
-target_link_libraries(test_engine PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
+target_link_libraries(test_engine PRIVATE vgl_lab vgl_warnings Catch2::Catch2)
 add_test(NAME engine COMMAND test_engine)
 # One engine thread per test process: ctest runs suites side by side on a 2-core machine.
 set_tests_properties(engine PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 
 # Triaxial procedure: drained, constant volume, cyclic.
 add_executable(test_triaxial test_triaxial.cpp $<TARGET_OBJECTS:vgl_test_main>)
-target_link_libraries(test_triaxial PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
+target_link_libraries(test_triaxial PRIVATE vgl_lab vgl_warnings Catch2::Catch2)
 add_test(NAME triaxial COMMAND test_triaxial)
 set_tests_properties(triaxial PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 
 # The request contract: parsing, refusals, presets, `vgl validate` / `vgl presets`, docs/request.md.
 add_executable(test_request test_request.cpp $<TARGET_OBJECTS:vgl_test_main>)
-target_link_libraries(test_request PRIVATE vgl_engine vgl_warnings Catch2::Catch2 nlohmann_json::nlohmann_json)
+target_link_libraries(test_request PRIVATE vgl_lab vgl_warnings Catch2::Catch2 nlohmann_json::nlohmann_json)
 target_compile_definitions(test_request PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_request vgl)
 add_test(NAME request COMMAND test_request)
 
 # Pore fluid: diffusion, Skempton's B, coupled undrained against constant volume.
 add_executable(test_fluid test_fluid.cpp $<TARGET_OBJECTS:vgl_test_main>)
-target_link_libraries(test_fluid PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
+target_link_libraries(test_fluid PRIVATE vgl_lab vgl_warnings Catch2::Catch2)
 add_test(NAME fluid COMMAND test_fluid)
 set_tests_properties(fluid PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 
-# The lab service (issue 5): units, the REST API in-process, restarts as a child process.
+# The lab service: units, the REST API in-process, restarts as a child process.
 foreach(suite units api restart)
   add_executable(test_server_${suite} test_server_${suite}.cpp $<TARGET_OBJECTS:vgl_test_main>)
-  target_link_libraries(test_server_${suite} PRIVATE vgl_server vgl_engine vgl_version vgl_warnings Catch2::Catch2
+  target_link_libraries(test_server_${suite} PRIVATE vgl_server vgl_lab vgl_version vgl_warnings Catch2::Catch2
                         Boost::headers Threads::Threads nlohmann_json::nlohmann_json SQLite::SQLite3)
   target_compile_definitions(test_server_${suite} PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(test_server_${suite} vgl)
@@ -46,8 +46,8 @@ foreach(suite units api restart)
 endforeach()
 set_tests_properties(server_restart PROPERTIES RUN_SERIAL TRUE)
 
-# Hard cases (issue 6): requests at the edges of the model end sensibly or with a clear error.
+# Hard cases: requests at the edges of the model end sensibly or with a clear error.
 add_executable(test_hard_cases test_hard_cases.cpp $<TARGET_OBJECTS:vgl_test_main>)
-target_link_libraries(test_hard_cases PRIVATE vgl_engine vgl_warnings Catch2::Catch2)
+target_link_libraries(test_hard_cases PRIVATE vgl_lab vgl_warnings Catch2::Catch2)
 add_test(NAME hard_cases COMMAND test_hard_cases)
 set_tests_properties(hard_cases PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")

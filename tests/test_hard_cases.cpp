@@ -1,4 +1,4 @@
-// Hard cases (issue 6): requests at the edges of what the model can do. Each one either ends
+// Hard cases: requests at the edges of what the model can do. Each one either ends
 // with finite, physically sensible curves, or stops with a SimulationError that names the cause.
 // Every case prints one line of measured numbers (copied into docs/validation.md).
 #include <catch2/catch.hpp>

@@ -27,7 +27,7 @@ namespace {
 
 const std::filesystem::path kSource = VGL_SOURCE_DIR;
 
-// The example request of issue 7, verbatim.
+// A full example request, every group given, as a user writes one.
 const char* const kIssueExample = R"({
   "name": "CU 200 kPa, loose",
   "quality": "balanced",
@@ -91,7 +91,7 @@ std::string read_text(const std::filesystem::path& file) {
 
 }  // namespace
 
-TEST_CASE("the issue's example request parses as written", "[request]") {
+TEST_CASE("a full example request parses as written", "[request]") {
   const auto parsed = parse(kIssueExample);
   INFO(paths_of(parsed.errors));
   REQUIRE(parsed.ok());

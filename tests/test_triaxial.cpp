@@ -1,4 +1,4 @@
-// The triaxial procedure against what soil mechanics knows of sand (issue 7's checks).
+// The triaxial procedure against what soil mechanics knows of sand.
 #include <catch2/catch.hpp>
 
 #include <algorithm>

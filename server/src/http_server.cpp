@@ -240,7 +240,8 @@ struct HttpServer::Impl {
         store(options.db_path),
         queue(store, hub, options.workers, options.run ? options.run : RunFunction(lab::run_triaxial),
               options.engine_threads),
-        context{store, queue, hub, options.limits, options.web_root,
+        context{store, queue, hub, options.limits,
+                options.web_root.empty() ? lab::shipped_data_dir("web", "VGL_WEB_ROOT").string() : options.web_root,
                 options.presets_dir.empty() ? lab::default_presets_dir().string() : options.presets_dir},
         handlers(static_cast<std::size_t>(std::max(1, options.handler_threads))) {
     if (!options.token_file.empty()) router.set_token(read_token(options.token_file));

@@ -13,7 +13,7 @@ struct ServerOptions {
   std::string host = "127.0.0.1";
   std::uint16_t port = 8080;  // 0 picks a free port
   std::string db_path = "var/vgl.sqlite";
-  std::string web_root = "web";
+  std::string web_root;     // empty: vgl::lab::shipped_data_dir("web", "VGL_WEB_ROOT")
   std::string presets_dir;  // empty: vgl::lab::default_presets_dir()
   int workers = 2;
   std::string token_file;  // empty: no token needed

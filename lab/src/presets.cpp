@@ -58,15 +58,18 @@ const Preset* find_preset(const std::vector<Preset>& presets, std::string_view n
   return it == presets.end() ? nullptr : &*it;
 }
 
-std::filesystem::path default_presets_dir() {
-  if (const char* env = std::getenv("VGL_PRESETS_DIR"); env && *env) return env;
+std::filesystem::path shipped_data_dir(std::string_view name, const char* env_var) {
+  if (const char* env = std::getenv(env_var); env && *env) return env;
   std::error_code ec;
   const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
   if (!ec) {
-    const auto beside = exe.parent_path() / ".." / ".." / "presets";
-    if (std::filesystem::is_directory(beside, ec)) return beside.lexically_normal();
+    const auto bin = exe.parent_path();
+    for (const auto& candidate : {bin / ".." / "share" / "vgl" / name, bin / ".." / ".." / name})
+      if (std::filesystem::is_directory(candidate, ec)) return candidate.lexically_normal();
   }
-  return "presets";
+  return std::filesystem::path(name);
 }
+
+std::filesystem::path default_presets_dir() { return shipped_data_dir("presets", "VGL_PRESETS_DIR"); }
 
 }  // namespace vgl::lab

@@ -29,8 +29,12 @@ std::vector<Preset> load_presets(const std::filesystem::path& dir);
 // The preset of that name, or nullptr.
 const Preset* find_preset(const std::vector<Preset>& presets, std::string_view name);
 
-// $VGL_PRESETS_DIR if set; else <folder of this program>/../../presets (build/bin/vgl in the
-// source tree) if it exists; else ./presets.
+// A folder of the data vgl ships (presets, web): $env_var if set; else, beside this program,
+// <prefix>/share/vgl/<name> (an installed bin/vgl) or <source>/<name> (build/bin/vgl in the
+// source tree), the first that exists; else ./<name>.
+std::filesystem::path shipped_data_dir(std::string_view name, const char* env_var);
+
+// shipped_data_dir("presets", "VGL_PRESETS_DIR").
 std::filesystem::path default_presets_dir();
 
 // A preset file wraps a request ({"name", "description", "request"}); anything else is the
