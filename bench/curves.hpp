@@ -72,10 +72,14 @@ inline bool load_curve_csv(const std::string& path, std::vector<lab::TriaxialRec
     lab::TriaxialRecord r;
     for (std::size_t k = 0; k < names.size() && std::getline(row, c, ','); ++k) {
       const double v = std::atof(c.c_str());
-      if (names[k] == "axial_strain") r.axial_strain = v;
-      else if (names[k] == "q_pa") r.q_pa = v;
-      else if (names[k] == "volumetric_strain") r.volumetric_strain = v;
-      else if (names[k] == "pore_pressure_pa") r.pore_pressure_pa = v;
+      if (names[k] == "axial_strain")
+        r.axial_strain = v;
+      else if (names[k] == "q_pa")
+        r.q_pa = v;
+      else if (names[k] == "volumetric_strain")
+        r.volumetric_strain = v;
+      else if (names[k] == "pore_pressure_pa")
+        r.pore_pressure_pa = v;
     }
     out.push_back(r);
   }

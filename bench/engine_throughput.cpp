@@ -117,13 +117,15 @@ Settled settle(int n, int threads) {
 void write_packing(const std::string& dir, const vgl::engine::Scene& s, std::uint64_t steps) {
   const auto& g = s.grains;
   const std::string base = dir + "/packing_" + std::to_string(g.size());
-  const double xlo = s.walls[2].point.x, xhi = s.walls[3].point.x, ylo = s.walls[4].point.y,
-               yhi = s.walls[5].point.y, zlo = s.walls[0].point.z, zhi = s.walls[1].point.z;
+  const double xlo = s.walls[2].point.x, xhi = s.walls[3].point.x, ylo = s.walls[4].point.y, yhi = s.walls[5].point.y,
+               zlo = s.walls[0].point.z, zhi = s.walls[1].point.z;
   std::ofstream data(base + ".data");
   data.precision(17);
   data << "vgl settled packing: " << g.size() << " grains (bench/engine_throughput)\n\n"
        << g.size() << " atoms\n1 atom types\n\n"
-       << xlo << " " << xhi << " xlo xhi\n" << ylo << " " << yhi << " ylo yhi\n" << zlo << " " << zhi << " zlo zhi\n\n"
+       << xlo << " " << xhi << " xlo xhi\n"
+       << ylo << " " << yhi << " ylo yhi\n"
+       << zlo << " " << zhi << " zlo zhi\n\n"
        << "Atoms\n\n";
   for (std::size_t k = 0; k < g.size(); ++k) {
     const double volume = 4.0 / 3.0 * 3.14159265358979323846 * g.radius[k] * g.radius[k] * g.radius[k];
@@ -162,19 +164,27 @@ int main(int argc, char** argv) {
   double particle_steps = 1e7;  // per timed repeat: about 1 s at 1e7 particle-steps/s
   int repeats = 3;
   std::string packing_dir;
-  int prepare_threads = 1;     // the packing does not depend on it (bitwise), only its time
-  double max_seconds = 6;       // per (N, threads): no further repeat once this is spent
+  int prepare_threads = 1;  // the packing does not depend on it (bitwise), only its time
+  double max_seconds = 6;   // per (N, threads): no further repeat once this is spent
   std::string kernel = "vector";
   for (int a = 1; a + 1 < argc; a += 2) {
     const std::string k = argv[a], v = argv[a + 1];
-    if (k == "--n") ns = parse_list(v);
-    else if (k == "--threads") threads = parse_list(v);
-    else if (k == "--particle-steps") particle_steps = std::stod(v);
-    else if (k == "--repeats") repeats = std::max(1, std::stoi(v));
-    else if (k == "--write-packing") packing_dir = v;
-    else if (k == "--prepare-threads") prepare_threads = std::max(1, std::stoi(v));
-    else if (k == "--max-seconds") max_seconds = std::stod(v);
-    else if (k == "--kernel" && (v == "vector" || v == "scalar")) kernel = v;
+    if (k == "--n")
+      ns = parse_list(v);
+    else if (k == "--threads")
+      threads = parse_list(v);
+    else if (k == "--particle-steps")
+      particle_steps = std::stod(v);
+    else if (k == "--repeats")
+      repeats = std::max(1, std::stoi(v));
+    else if (k == "--write-packing")
+      packing_dir = v;
+    else if (k == "--prepare-threads")
+      prepare_threads = std::max(1, std::stoi(v));
+    else if (k == "--max-seconds")
+      max_seconds = std::stod(v);
+    else if (k == "--kernel" && (v == "vector" || v == "scalar"))
+      kernel = v;
     else {
       std::cerr << "unknown option " << k << "\n";
       return 2;
@@ -245,9 +255,12 @@ int main(int argc, char** argv) {
 #ifdef VGL_STAGE_TIMERS
       const auto& st = last.stats.seconds;
       const double total = st.neighbours + st.pairs + st.gather + st.walls + st.extra + st.integrate + st.other;
-      line["stage_fraction"] = {{"neighbours", st.neighbours / total}, {"pairs", st.pairs / total},
-                                {"gather", st.gather / total},         {"walls", st.walls / total},
-                                {"extra", st.extra / total},           {"integrate", st.integrate / total},
+      line["stage_fraction"] = {{"neighbours", st.neighbours / total},
+                                {"pairs", st.pairs / total},
+                                {"gather", st.gather / total},
+                                {"walls", st.walls / total},
+                                {"extra", st.extra / total},
+                                {"integrate", st.integrate / total},
                                 {"other", st.other / total}};
       line["stage_timers"] = true;
 #endif

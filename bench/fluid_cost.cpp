@@ -34,11 +34,12 @@ void run(const std::string& label, const TestRequest& r) {
   NullSink sink;
   const auto res = run_triaxial(r, sink, 1);
   const auto& shear = res.cost["phases"]["shearing"];
-  std::printf("{\"case\":\"%s\",\"grains\":%d,\"shearing_wall_s\":%.3f,\"shearing_steps\":%llu,"
-              "\"particle_steps_per_s\":%.4g,\"fluid_cells\":%s,\"q_end_pa\":%.0f,\"u_end_pa\":%.0f}\n",
-              label.c_str(), r.specimen.particles, shear["wall_s"].get<double>(),
-              static_cast<unsigned long long>(shear["steps"].get<std::uint64_t>()), shear["particle_steps_per_s"].get<double>(),
-              res.summary["fluid"].is_null() ? "null" : res.summary["fluid"]["cells"].dump().c_str(), sink.q_end, sink.u_end);
+  std::printf(
+      "{\"case\":\"%s\",\"grains\":%d,\"shearing_wall_s\":%.3f,\"shearing_steps\":%llu,"
+      "\"particle_steps_per_s\":%.4g,\"fluid_cells\":%s,\"q_end_pa\":%.0f,\"u_end_pa\":%.0f}\n",
+      label.c_str(), r.specimen.particles, shear["wall_s"].get<double>(),
+      static_cast<unsigned long long>(shear["steps"].get<std::uint64_t>()), shear["particle_steps_per_s"].get<double>(),
+      res.summary["fluid"].is_null() ? "null" : res.summary["fluid"]["cells"].dump().c_str(), sink.q_end, sink.u_end);
   std::fflush(stdout);
 }
 
@@ -66,7 +67,8 @@ int main(int argc, char** argv) {
   const double a = coupled.specimen.radius_min_m, b = coupled.specimen.radius_max_m;
   const double mean_r3 = (b * b * b * b - a * a * a * a) / (4 * (b - a));
   const double volume = coupled.specimen.width_m * coupled.specimen.width_m * coupled.specimen.height_m;
-  const double scale = std::cbrt((1 - coupled.specimen.porosity) * volume / (particles * 4.0 / 3.0 * 3.14159265358979 * mean_r3));
+  const double scale =
+      std::cbrt((1 - coupled.specimen.porosity) * volume / (particles * 4.0 / 3.0 * 3.14159265358979 * mean_r3));
   const double d_mean = (a + b) * scale;
   for (double cells_d : {3.0, 6.0}) {
     auto r = coupled;

@@ -86,15 +86,24 @@ int main(int argc, char** argv) {
   double perturb = 0;
   for (int a = 1; a + 1 < argc; a += 2) {
     const std::string k = argv[a], v = argv[a + 1];
-    if (k == "--particles") particles = std::atoi(v.c_str());
-    else if (k == "--strain") strain = std::atof(v.c_str());
-    else if (k == "--seeds") seeds = parse_seeds(v);
-    else if (k == "--only") only = v;
-    else if (k == "--out") out_dir = v;
-    else if (k == "--estimate-only") estimate_only = v == "1";
-    else if (k == "--halved") with_halved = v != "0";
-    else if (k == "--compare-with") compare_dir = v;
-    else if (k == "--perturb") perturb = std::atof(v.c_str());
+    if (k == "--particles")
+      particles = std::atoi(v.c_str());
+    else if (k == "--strain")
+      strain = std::atof(v.c_str());
+    else if (k == "--seeds")
+      seeds = parse_seeds(v);
+    else if (k == "--only")
+      only = v;
+    else if (k == "--out")
+      out_dir = v;
+    else if (k == "--estimate-only")
+      estimate_only = v == "1";
+    else if (k == "--halved")
+      with_halved = v != "0";
+    else if (k == "--compare-with")
+      compare_dir = v;
+    else if (k == "--perturb")
+      perturb = std::atof(v.c_str());
     else {
       std::cerr << "unknown option " << k << "\n";
       return 2;
@@ -105,11 +114,12 @@ int main(int argc, char** argv) {
 
   for (bool undrained : {false, true})
     for (double confining : {100e3, 400e3}) {
-      const std::string test = std::string(undrained ? "undrained" : "drained") + "-" +
-                               std::to_string(static_cast<int>(confining / 1e3));
+      const std::string test =
+          std::string(undrained ? "undrained" : "drained") + "-" + std::to_string(static_cast<int>(confining / 1e3));
       // --only drained | undrained | 100 | 400 | drained-100 ...: a group, a pressure or a test.
       const bool picked = only.empty() || test == only || test.rfind(only + "-", 0) == 0 ||
-                          (test.size() > only.size() && test.compare(test.size() - only.size() - 1, std::string::npos, "-" + only) == 0);
+                          (test.size() > only.size() &&
+                           test.compare(test.size() - only.size() - 1, std::string::npos, "-" + only) == 0);
       if (!picked) continue;
       Curve first;
       double first_peak = 0;
@@ -124,8 +134,12 @@ int main(int argc, char** argv) {
         req.numerics.time_step_safety *= 1 + perturb;
         const auto e = vgl::server::estimate_run(req);  // the server's up-front estimate (uncalibrated)
         if (estimate_only) {
-          std::cout << nlohmann::json{{"test", test}, {"seed", seed}, {"halved", halved}, {"server_estimate_s", e.seconds},
-                                      {"server_estimate_steps", e.steps}}.dump()
+          std::cout << nlohmann::json{{"test", test},
+                                      {"seed", seed},
+                                      {"halved", halved},
+                                      {"server_estimate_s", e.seconds},
+                                      {"server_estimate_steps", e.steps}}
+                           .dump()
                     << std::endl;
           continue;
         }
@@ -167,8 +181,10 @@ int main(int argc, char** argv) {
           for (const auto& r : other) other_peak = std::max(other_peak, r.q_pa);
           line["compared_with"] = compare_dir + "/" + name;
           line["peak_q_change_vs_compared"] = (peak - other_peak) / other_peak;
-          line["q_l2_vs_compared"] = vgl::bench::relative_l2(curve.records, other, &TriaxialRecord::q_pa, strain, other_peak);
-          line["u_l2_vs_compared"] = vgl::bench::relative_l2(curve.records, other, &TriaxialRecord::pore_pressure_pa, strain, 1e3);
+          line["q_l2_vs_compared"] =
+              vgl::bench::relative_l2(curve.records, other, &TriaxialRecord::q_pa, strain, other_peak);
+          line["u_l2_vs_compared"] =
+              vgl::bench::relative_l2(curve.records, other, &TriaxialRecord::pore_pressure_pa, strain, 1e3);
         }
         if (halved) {
           line["peak_q_change"] = (peak - first_peak) / first_peak;

@@ -76,10 +76,11 @@ void report(const std::string& group, const std::string& knob, const TestRequest
     ev_l2 = relative_l2(o, *ref, &TriaxialRecord::volumetric_strain, max_strain, 1e-3);
     u_l2 = relative_l2(o, *ref, &TriaxialRecord::pore_pressure_pa, max_strain, 1e3);
   }
-  std::printf("{\"group\":\"%s\",\"knob\":\"%s\",\"grains\":%d,\"threads\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,"
-              "\"peak_q_pa\":%.0f,\"peak_q_error\":%.4f,\"q_l2\":%.4f,\"ev_l2\":%.4f,\"u_l2\":%.4f}\n",
-              group.c_str(), knob.c_str(), r.specimen.particles, threads, o.wall_s, o.cpu_s, o.steps, o.peak_q, peak_err, q_l2,
-              ev_l2, u_l2);
+  std::printf(
+      "{\"group\":\"%s\",\"knob\":\"%s\",\"grains\":%d,\"threads\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,"
+      "\"peak_q_pa\":%.0f,\"peak_q_error\":%.4f,\"q_l2\":%.4f,\"ev_l2\":%.4f,\"u_l2\":%.4f}\n",
+      group.c_str(), knob.c_str(), r.specimen.particles, threads, o.wall_s, o.cpu_s, o.steps, o.peak_q, peak_err, q_l2,
+      ev_l2, u_l2);
   std::fflush(stdout);
 }
 
@@ -118,21 +119,25 @@ int main(int argc, char** argv) {
   const Outcome ref = run(ref_req, 1);
   Outcome stored;
   const bool have_stored = !ref_dir.empty() && load_curve(ref_dir + "/drained-100-seed1.csv", stored);
-  std::printf("{\"group\":\"drained\",\"knob\":\"reference rate 0.2/s safety 0.3\",\"grains\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f,\"same_peak_as_reference_bench\":%s}\n",
-              particles, ref.wall_s, ref.cpu_s, ref.steps, ref.peak_q,
-              have_stored ? (std::abs(stored.peak_q - ref.peak_q) <= 0.5 ? "true" : "false") : "null");
+  std::printf(
+      "{\"group\":\"drained\",\"knob\":\"reference rate 0.2/s safety "
+      "0.3\",\"grains\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f,\"same_peak_as_reference_"
+      "bench\":%s}\n",
+      particles, ref.wall_s, ref.cpu_s, ref.steps, ref.peak_q,
+      have_stored ? (std::abs(stored.peak_q - ref.peak_q) <= 0.5 ? "true" : "false") : "null");
   std::fflush(stdout);
   auto half = ref_req;
   half.test.loading.axial_strain_rate_per_s = 0.1;
   half.numerics.time_step_safety = 0.15;
   Outcome halved;
   if (!ref_dir.empty() && load_curve(ref_dir + "/drained-100-seed1-halved.csv", halved)) {
-    std::printf("{\"group\":\"drained\",\"knob\":\"rate and time step halved\",\"grains\":%d,\"peak_q_pa\":%.0f,"
-                "\"peak_q_error\":%.4f,\"q_l2\":%.4f,\"ev_l2\":%.4f,\"from\":\"%s\"}\n",
-                particles, halved.peak_q, std::abs(halved.peak_q - ref.peak_q) / ref.peak_q,
-                relative_l2(halved, ref, &TriaxialRecord::q_pa, strain, ref.peak_q),
-                relative_l2(halved, ref, &TriaxialRecord::volumetric_strain, strain, 1e-3),
-                (ref_dir + "/drained-100-seed1-halved.csv").c_str());
+    std::printf(
+        "{\"group\":\"drained\",\"knob\":\"rate and time step halved\",\"grains\":%d,\"peak_q_pa\":%.0f,"
+        "\"peak_q_error\":%.4f,\"q_l2\":%.4f,\"ev_l2\":%.4f,\"from\":\"%s\"}\n",
+        particles, halved.peak_q, std::abs(halved.peak_q - ref.peak_q) / ref.peak_q,
+        relative_l2(halved, ref, &TriaxialRecord::q_pa, strain, ref.peak_q),
+        relative_l2(halved, ref, &TriaxialRecord::volumetric_strain, strain, 1e-3),
+        (ref_dir + "/drained-100-seed1-halved.csv").c_str());
   } else {
     report("drained", "rate and time step halved", half, 1, &ref, strain);
   }
@@ -162,8 +167,10 @@ int main(int argc, char** argv) {
   const TestRequest uref_req = base(particles, strain, Drainage::undrained);
   if (g_only.empty() || g_only.find("undrained") != std::string::npos) {
     const Outcome uref = run(uref_req, 1);
-    std::printf("{\"group\":\"undrained\",\"knob\":\"reference interval 10, K_f 2.2e9\",\"grains\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
-                particles, uref.wall_s, uref.cpu_s, uref.steps, uref.peak_q);
+    std::printf(
+        "{\"group\":\"undrained\",\"knob\":\"reference interval 10, K_f "
+        "2.2e9\",\"grains\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
+        particles, uref.wall_s, uref.cpu_s, uref.steps, uref.peak_q);
     std::fflush(stdout);
     for (int interval : {1, 50}) {
       auto r = uref_req;
@@ -180,7 +187,8 @@ int main(int argc, char** argv) {
       const double a = r.specimen.radius_min_m, b = r.specimen.radius_max_m;
       const double mean_r3 = (b * b * b * b - a * a * a * a) / (4 * (b - a));
       const double volume = r.specimen.width_m * r.specimen.width_m * r.specimen.height_m;
-      const double scale = std::cbrt((1 - r.specimen.porosity) * volume / (particles * 4.0 / 3.0 * 3.14159265358979 * mean_r3));
+      const double scale =
+          std::cbrt((1 - r.specimen.porosity) * volume / (particles * 4.0 / 3.0 * 3.14159265358979 * mean_r3));
       r.fluid->cell_size_m = cell * (a + b) * scale;
       report("undrained", "cell size " + std::to_string(static_cast<int>(cell)) + " d", r, 1, &uref, strain);
     }

@@ -47,11 +47,12 @@ void run(const std::string& label, const TestRequest& r) {
     cpu = std::min(cpu, static_cast<double>(sink.last - sink.first) / CLOCKS_PER_SEC);
   }
   const auto steps = res.cost["phases"]["shearing"]["steps"].get<std::uint64_t>();
-  std::printf("{\"case\":\"%s\",\"grains\":%d,\"shearing_cpu_s\":%.3f,\"shearing_steps\":%llu,\"cpu_us_per_step\":%.2f,"
-              "\"bonds_installed\":%s,\"bonds_broken\":%s,\"q_end_pa\":%.0f}\n",
-              label.c_str(), r.specimen.particles, cpu, static_cast<unsigned long long>(steps),
-              steps ? 1e6 * cpu / static_cast<double>(steps) : 0.0, res.summary["bonds_installed"].dump().c_str(),
-              res.summary["bonds_broken"].dump().c_str(), sink.q_end);
+  std::printf(
+      "{\"case\":\"%s\",\"grains\":%d,\"shearing_cpu_s\":%.3f,\"shearing_steps\":%llu,\"cpu_us_per_step\":%.2f,"
+      "\"bonds_installed\":%s,\"bonds_broken\":%s,\"q_end_pa\":%.0f}\n",
+      label.c_str(), r.specimen.particles, cpu, static_cast<unsigned long long>(steps),
+      steps ? 1e6 * cpu / static_cast<double>(steps) : 0.0, res.summary["bonds_installed"].dump().c_str(),
+      res.summary["bonds_broken"].dump().c_str(), sink.q_end);
   std::fflush(stdout);
 }
 

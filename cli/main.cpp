@@ -20,15 +20,19 @@ int main(int argc, char** argv) {
   serve->add_option("--port", serve_opts.port, "Port (0 picks a free one)")->capture_default_str();
   serve->add_option("--db", serve_opts.db_path, "SQLite database file")->capture_default_str();
   serve->add_option("--workers", serve_opts.workers, "Worker threads running tests")
-      ->check(CLI::Range(1, 64))->capture_default_str();
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
   serve->add_option("--token-file", serve_opts.token_file, "Bearer token for mutating requests");
   serve->add_option("--web-root", serve_opts.web_root, "Folder of the web UI (default: the one installed with vgl)");
   serve->add_option("--presets-dir", serve_opts.presets_dir, "Folder of the preset requests (default: as vgl presets)");
   serve->add_option("--max-particles", serve_opts.limits.max_particles, "Refuse tests with more grains (422)")
-      ->check(CLI::PositiveNumber)->capture_default_str();
-  serve->add_option("--max-run-seconds", serve_opts.limits.max_estimated_s,
-                    "Refuse tests whose estimated run time is longer (422)")
-      ->check(CLI::PositiveNumber)->capture_default_str();
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  serve
+      ->add_option("--max-run-seconds", serve_opts.limits.max_estimated_s,
+                   "Refuse tests whose estimated run time is longer (422)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   serve->callback([&] {
     try {
       vgl::server::HttpServer server(serve_opts);

@@ -65,7 +65,8 @@ int presets(const std::string& dir, const std::string& name) {
     if (name.empty()) {
       std::size_t width = 0;
       for (const auto& p : all) width = std::max(width, p.name.size());
-      for (const auto& p : all) std::cout << p.name << std::string(width + 2 - p.name.size(), ' ') << p.description << '\n';
+      for (const auto& p : all)
+        std::cout << p.name << std::string(width + 2 - p.name.size(), ' ') << p.description << '\n';
       return 0;
     }
     if (const auto* p = lab::find_preset(all, name)) {

@@ -51,7 +51,8 @@ class FileSink : public lab::TestSink {
   void on_snapshot(const lab::Snapshot& s) override {
     const fs::path file = dir_ / "snapshots" / ("snapshot-" + std::to_string(s.index) + ".vtk");
     std::ofstream(file) << lab::to_vtk(s);
-    snapshots_.push_back({{"index", s.index}, {"axial_strain", s.axial_strain}, {"file", fs::relative(file, dir_).string()}});
+    snapshots_.push_back(
+        {{"index", s.index}, {"axial_strain", s.axial_strain}, {"file", fs::relative(file, dir_).string()}});
   }
   bool cancelled() const override { return g_interrupted.load(); }
 
@@ -101,7 +102,8 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
       name << k << "-" << static_cast<long>(req.test.confining_pressure_pa / 1000 + 0.5) << "kPa";
       dir /= name.str();
     }
-    const std::string label = parsed.is_series ? "test " + std::to_string(k + 1) + "/" + std::to_string(parsed.tests.size()) : "test";
+    const std::string label =
+        parsed.is_series ? "test " + std::to_string(k + 1) + "/" + std::to_string(parsed.tests.size()) : "test";
     FileSink sink(dir, label, quiet);
     nlohmann::json result = {{"vgl_version", kVersion}, {"request", lab::to_json(req)}};
     try {
@@ -122,8 +124,10 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
     result["snapshots"] = sink.snapshots_;
     result["records"] = sink.records_;
     write_json(dir / "result.json", result);
-    series.push_back({{"name", req.name}, {"confining_pressure_pa", req.test.confining_pressure_pa},
-                      {"folder", fs::relative(dir, out_dir).string()}, {"status", result["status"]}});
+    series.push_back({{"name", req.name},
+                      {"confining_pressure_pa", req.test.confining_pressure_pa},
+                      {"folder", fs::relative(dir, out_dir).string()},
+                      {"status", result["status"]}});
     if (g_interrupted) break;
   }
   if (parsed.is_series) write_json(fs::path(out_dir) / "series.json", {{"tests", series}});

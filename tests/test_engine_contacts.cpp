@@ -149,7 +149,8 @@ TEST_CASE("contact bond: carries tension and breaks at the normal strength, forc
   CHECK(broke);
 }
 
-TEST_CASE("contact bond: shear failure keeps admissible forces, otherwise the friction law takes over", "[engine][bond]") {
+TEST_CASE("contact bond: shear failure keeps admissible forces, otherwise the friction law takes over",
+          "[engine][bond]") {
   const double r = 1e-3;
   const double overlap = 1e-5;
   auto run_shear = [&](double shear_strength, double friction) {
@@ -168,7 +169,9 @@ TEST_CASE("contact bond: shear failure keeps admissible forces, otherwise the fr
     const double vt = 1e-3;  // on a circle around grain 0: the overlap stays exact
     double angle = 0, fs_before = 0, fs_after = 0;
     for (int k = 0; k < 400000; ++k) {
-      drive(s, 1, {{dist * std::cos(angle), dist * std::sin(angle), 0}, {-vt * std::sin(angle), vt * std::cos(angle), 0}, {}});
+      drive(
+          s, 1,
+          {{dist * std::cos(angle), dist * std::sin(angle), 0}, {-vt * std::sin(angle), vt * std::cos(angle), 0}, {}});
       const bool bonded = s.bond_count() == 1;
       s.step();
       angle += vt * s.dt / dist;
@@ -191,7 +194,7 @@ TEST_CASE("contact bond: shear failure keeps admissible forces, otherwise the fr
   SECTION("bonded contacts do not slip; past the friction limit the force is capped at break") {
     auto [bonds, before, after, fn] = run_shear(0.8, 0.5);  // mu Fn = 0.5 < strength
     CHECK(bonds == 0);
-    CHECK(before > 0.5);   // exceeded mu Fn while bonded: no slip
+    CHECK(before > 0.5);  // exceeded mu Fn while bonded: no slip
     CHECK(after == Approx(0.5 * fn).epsilon(1e-9));
   }
 }
@@ -232,7 +235,8 @@ TEST_CASE("per-particle stiffness combines in series (PFC), the modulus scales w
   CHECK(c.ks == Approx(1e4));
 }
 
-TEST_CASE("the AVX-512 pair kernel takes the contact law's rare branches with the scalar kernel's bits", "[engine][contact]") {
+TEST_CASE("the AVX-512 pair kernel takes the contact law's rare branches with the scalar kernel's bits",
+          "[engine][contact]") {
   // 43 isolated pairs (5 blocks of eight and a scalar tail of three): each pair slides until
   // its shear force has history, then every other pair's contact plane turns by 5 degrees in
   // one step (the rotation's large-angle branch) and every fifth pair is pulled apart (an
@@ -258,7 +262,8 @@ TEST_CASE("the AVX-512 pair kernel takes the contact law's rare branches with th
   // Grain j slides past the fixed grain i at a prescribed velocity (kinematic): the shear force
   // builds up, on some pairs to mu F^n.
   const auto step = [](Scene& s) {
-    for (int k = 0; k < 43; ++k) s.grains.velocity[2 * static_cast<std::size_t>(k) + 1] = {0, 2e-3 * (1 + k % 3), 1e-3 * (k % 2)};
+    for (int k = 0; k < 43; ++k)
+      s.grains.velocity[2 * static_cast<std::size_t>(k) + 1] = {0, 2e-3 * (1 + k % 3), 1e-3 * (k % 2)};
     s.step();
   };
   const auto disturb = [](Scene& s) {

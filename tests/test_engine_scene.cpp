@@ -1,6 +1,6 @@
 // Whole scenes: gravity settling, walls, neighbour search, reproducibility, guards.
-#include <catch2/catch.hpp>
 #include <omp.h>
+#include <catch2/catch.hpp>
 
 #include <cmath>
 #include <random>
@@ -26,8 +26,8 @@ Scene box_scene(int n, double L, double H, double rmin, double rmax, std::uint64
   PlacementRegion region{false, {0, 0, 0}, {L, L, H}, 0};
   const auto pos = place_without_overlap(radii, region, seed);
   for (int k = 0; k < n; ++k) s.grains.add(pos[k], radii[k], kDensity);
-  s.walls = {make_plane({0, 0, 0}, {0, 0, 1}), make_plane({0, 0, H}, {0, 0, -1}), make_plane({0, 0, 0}, {1, 0, 0}),
-             make_plane({L, 0, 0}, {-1, 0, 0}),  make_plane({0, 0, 0}, {0, 1, 0}),  make_plane({0, L, 0}, {0, -1, 0})};
+  s.walls = {make_plane({0, 0, 0}, {0, 0, 1}),  make_plane({0, 0, H}, {0, 0, -1}), make_plane({0, 0, 0}, {1, 0, 0}),
+             make_plane({L, 0, 0}, {-1, 0, 0}), make_plane({0, 0, 0}, {0, 1, 0}),  make_plane({0, L, 0}, {0, -1, 0})};
   s.law.contact_modulus_pa = 2e7;
   s.law.friction = 0.5;
   return s;

@@ -13,11 +13,11 @@
 #include "vgl/lab/triaxial_cell.hpp"
 
 using namespace vgl::lab;
-using vgl::test::CollectingSink;
 using vgl::engine::FluidDomain;
 using vgl::engine::PoreFluid;
 using vgl::engine::PoreFluidSettings;
 using vgl::engine::Vec3;
+using vgl::test::CollectingSink;
 
 namespace {
 
@@ -80,12 +80,19 @@ TEST_CASE("with the grains held fixed, pressure diffuses as the 1D analytical so
       for (int i = 0; i < 2; ++i) g.add({(i + 0.5) * h / 2, (j + 0.5) * h / 2, (k + 0.5) * h / 2}, r, 2650);
   const double n = 1 - 8 * (4.0 / 3.0 * std::numbers::pi * r * r * r) / (h * h * h);
   FluidDomain d;
-  d.x0 = 0; d.x1 = h; d.y0 = 0; d.y1 = h; d.z0 = 0; d.z1 = nz * h;
+  d.x0 = 0;
+  d.x1 = h;
+  d.y0 = 0;
+  d.y1 = h;
+  d.z0 = 0;
+  d.z1 = nz * h;
   PoreFluidSettings s;
   s.bulk_modulus_pa = 2.2e9;
   s.viscosity_pa_s = 1e-3;
   s.permeability_m2 = 1e-12;
-  s.n1 = 1; s.n2 = 1; s.n3 = nz;
+  s.n1 = 1;
+  s.n2 = 1;
+  s.n3 = nz;
   s.drained_top = true;  // sealed bottom and sides
   PoreFluid fluid(s, d, g);
   REQUIRE(fluid.porosity()[3] == Approx(n).epsilon(1e-9));
@@ -117,11 +124,18 @@ TEST_CASE("the explicit update matches the implicit one and refuses steps beyond
   vgl::engine::Grains g;
   for (int k = 0; k < 40; ++k) g.add({0.005, 0.005, (k + 0.5) * 0.005}, 0.002, 2650);
   FluidDomain d;
-  d.x0 = 0; d.x1 = 0.01; d.y0 = 0; d.y1 = 0.01; d.z0 = 0; d.z1 = 0.2;
+  d.x0 = 0;
+  d.x1 = 0.01;
+  d.y0 = 0;
+  d.y1 = 0.01;
+  d.z0 = 0;
+  d.z1 = 0.2;
   PoreFluidSettings s;
   s.bulk_modulus_pa = 1e7;
   s.permeability_m2 = 1e-12;
-  s.n1 = 1; s.n2 = 1; s.n3 = 10;
+  s.n1 = 1;
+  s.n2 = 1;
+  s.n3 = 10;
   s.drained_top = true;
   PoreFluid implicit_fluid(s, d, g);
   s.implicit = false;
@@ -157,7 +171,8 @@ TEST_CASE("Skempton's B from an undrained increment matches 1/(1 + n K_skel/K_f)
   }
 }
 
-TEST_CASE("coupled undrained and constant volume give the same q and u (the paper's main claim)", "[fluid][undrained]") {
+TEST_CASE("coupled undrained and constant volume give the same q and u (the paper's main claim)",
+          "[fluid][undrained]") {
   // A medium-dense specimen: contraction, phase transformation, then dilation (u falls below 0).
   // (A liquefying loose specimen of 600 grains is chaotic: a 10% change of the time step alone
   // moves its q curve by more than the 10% this test allows.)
@@ -167,7 +182,8 @@ TEST_CASE("coupled undrained and constant volume give the same q and u (the pape
   // (the usual way to state it); q's as a relative L2 distance. Two specimens.
   for (std::uint64_t seed : {1u, 2u}) {
     CollectingSink coupled, cv;
-    auto undrained = small_test(0.40, 0.2, Drainage::undrained), constant_volume = small_test(0.40, 0.2, Drainage::constant_volume);
+    auto undrained = small_test(0.40, 0.2, Drainage::undrained),
+         constant_volume = small_test(0.40, 0.2, Drainage::constant_volume);
     undrained.specimen.shape = constant_volume.specimen.shape = SpecimenShape::cylinder;
     undrained.specimen.seed = constant_volume.specimen.seed = seed;
     const auto rc = run_triaxial(undrained, coupled, 1);
@@ -176,7 +192,8 @@ TEST_CASE("coupled undrained and constant volume give the same q and u (the pape
     double q_diff = 0, q_norm = 0, u_diff = 0, mass_err = 0;
     int points = 0;
     for (double eps = 0.005; eps <= 0.095 + 1e-9; eps += 0.0025, ++points) {
-      const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa), qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
+      const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa),
+                   qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
       const double uc = value_at(coupled.records, eps, &TriaxialRecord::pore_pressure_pa);
       const double uv = value_at(cv.records, eps, &TriaxialRecord::pore_pressure_pa);
       q_diff += (qc - qv) * (qc - qv);
@@ -232,11 +249,11 @@ TEST_CASE("a drained test with a pore fluid stays drained where the permeability
 
 // One specimen's consolidation under a load step, timed against Terzaghi's theory.
 struct Consolidation {
-  double t50 = -1, t90 = -1;                   // simulated, s
-  double u_at_t50 = -1, u_at_t90 = -1;         // degree of consolidation at Terzaghi's t50, t90
-  double t50_theory = 0, t90_theory = 0;       // Terzaghi with c_v from the drained copy's M
-  double worst_u = 1;                          // max |U - U_Terzaghi| beyond 0.2 t50
-  double m_copy = 0, m_settlement = 0;         // constrained moduli, Pa
+  double t50 = -1, t90 = -1;              // simulated, s
+  double u_at_t50 = -1, u_at_t90 = -1;    // degree of consolidation at Terzaghi's t50, t90
+  double t50_theory = 0, t90_theory = 0;  // Terzaghi with c_v from the drained copy's M
+  double worst_u = 1;                     // max |U - U_Terzaghi| beyond 0.2 t50
+  double m_copy = 0, m_settlement = 0;    // constrained moduli, Pa
 };
 
 Consolidation consolidate(std::uint64_t seed, bool elastic) {
@@ -311,7 +328,9 @@ Consolidation consolidate(std::uint64_t seed, bool elastic) {
   fs.bulk_modulus_pa = kf;
   fs.viscosity_pa_s = mu;
   fs.permeability_m2 = k;
-  fs.n1 = 1; fs.n2 = 1; fs.n3 = 8;
+  fs.n1 = 1;
+  fs.n2 = 1;
+  fs.n3 = 8;
   fs.drained_top = true;
   PoreFluid fluid(fs, cell.fluid_domain(), scene.grains);
   cell.pore_pressure = [&](std::size_t w) {
@@ -356,7 +375,8 @@ Consolidation consolidate(std::uint64_t seed, bool elastic) {
   return out;
 }
 
-TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom, rigid sides, a load step", "[fluid][terzaghi]") {
+TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom, rigid sides, a load step",
+          "[fluid][terzaghi]") {
   // The theory's skeleton is elastic, so is this one (every contact bonded). Four specimens.
   double u50 = 0, u90 = 0;
   const std::vector<std::uint64_t> seeds{1, 2, 3, 4};
@@ -383,7 +403,8 @@ TEST_CASE("Terzaghi's one-dimensional consolidation: drained top, sealed bottom,
   CHECK(std::abs(u90 - 0.9) / 0.9 < 0.05);
 }
 
-TEST_CASE("the paper's findings: undrained q rises with the confining pressure while the stress ratio at peak falls", "[fluid][undrained]") {
+TEST_CASE("the paper's findings: undrained q rises with the confining pressure while the stress ratio at peak falls",
+          "[fluid][undrained]") {
   // A bonded specimen, as the paper's clayey silt: cohesion weighs less at higher pressure.
   // Measured 2026-12-14 on three seeds: q/p' at peak 1.06-1.35 at 100 kPa, 0.83-0.87 at 400
   // kPa; between 100 and 200 kPa the seeds scatter (+-0.15) more than the trend, so the test

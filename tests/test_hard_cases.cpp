@@ -65,7 +65,8 @@ Refusal run_expecting_refusal(const char* name, const TestRequest& req) {
   }
   r.records = sink.records.size();
   std::printf("hard case %s: wall %.2f s, records %zu, error: %s\n", name,
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), r.records, r.message.c_str());
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), r.records,
+              r.message.c_str());
   return r;
 }
 
@@ -130,8 +131,9 @@ TEST_CASE("hard 1: real water (K_f 2.2e9) coupled undrained, implicit: mass kept
     u_min = std::min(u_min, r.pore_pressure_pa);
   }
   const double b = o.result.summary["skempton_b"].get<double>();
-  print("1", o, "B " + num(b) + ", max fluid_mass_error " + num(mass_err) + ", u " + num(u_min) + ".." + num(u_max) +
-                    " Pa, end q " + num(o.sink.records.back().q_pa));
+  print("1", o,
+        "B " + num(b) + ", max fluid_mass_error " + num(mass_err) + ", u " + num(u_min) + ".." + num(u_max) +
+            " Pa, end q " + num(o.sink.records.back().q_pa));
   check_sensible(req, o, 0.10);
   CHECK(mass_err < 1e-6);
   CHECK(b == Approx(1.0).margin(0.05));
@@ -142,7 +144,8 @@ TEST_CASE("hard 1: real water (K_f 2.2e9) coupled undrained, implicit: mass kept
   }
 }
 
-TEST_CASE("hard 2: loosest packing at constant volume liquefies statically and stays finite as contacts vanish", "[hard][cv]") {
+TEST_CASE("hard 2: loosest packing at constant volume liquefies statically and stays finite as contacts vanish",
+          "[hard][cv]") {
   // Target porosity 0.49 with a preparation friction of 1.0 (about the loosest the preparation
   // holds); sheared with the default friction 0.5, and with 0.2, which takes p' nearer to zero.
   for (const double friction : {0.5, 0.2}) {
@@ -160,10 +163,10 @@ TEST_CASE("hard 2: loosest packing at constant volume liquefies statically and s
     }
     print(friction < 0.5 ? "2 (friction 0.2)" : "2 (friction 0.5)", o,
           "porosity consolidated " + num(o.result.summary["porosity_after_consolidation"].get<double>()) + ", p'0 " +
-              num(rec.front().p_eff_pa) + ", p'_min " + num(p_min) + ", end p' " + num(rec.back().p_eff_pa) + ", peak q " +
-              num(o.result.summary["peak_q_pa"].get<double>()) + ", coordination " + num(rec.front().coordination) +
-              " -> min " + num(z_min) + ", end u " + num(rec.back().pore_pressure_pa) + ", max q/p' " + num(ratio_max) +
-              ", max inertial number " + num(inertial_max));
+              num(rec.front().p_eff_pa) + ", p'_min " + num(p_min) + ", end p' " + num(rec.back().p_eff_pa) +
+              ", peak q " + num(o.result.summary["peak_q_pa"].get<double>()) + ", coordination " +
+              num(rec.front().coordination) + " -> min " + num(z_min) + ", end u " + num(rec.back().pore_pressure_pa) +
+              ", max q/p' " + num(ratio_max) + ", max inertial number " + num(inertial_max));
     check_sensible(req, o, 1e-9);
     CHECK(p_min < 0.1 * rec.front().p_eff_pa);
     CHECK(rec.back().pore_pressure_pa <= req.test.confining_pressure_pa * (1 + 1e-9));
@@ -177,7 +180,9 @@ TEST_CASE("hard 2: loosest packing at constant volume liquefies statically and s
   }
 }
 
-TEST_CASE("hard 3: 5 MPa confining: the default contact modulus is refused by name, a stiffer one gives a sensible curve", "[hard][stiffness]") {
+TEST_CASE(
+    "hard 3: 5 MPa confining: the default contact modulus is refused by name, a stiffer one gives a sensible curve",
+    "[hard][stiffness]") {
   // E_c = 5e7 at 5 MPa: overlaps of ~9% of r_i + r_j and a porosity of 0.14, which no packing of
   // rigid grains reaches: a clear error rather than that curve.
   auto soft = small_test(0.40, 0.2, Drainage::drained, 5e6);
@@ -192,9 +197,10 @@ TEST_CASE("hard 3: 5 MPa confining: the default contact modulus is refused by na
   const auto o = run(stiff);
   const auto& rec = o.sink.records;
   const double overlap = o.result.summary["error_indicators"]["mean_overlap_after_consolidation"].get<double>();
-  print("3 (E_c 5e8)", o, "porosity consolidated " + num(o.result.summary["porosity_after_consolidation"].get<double>()) +
-                    ", mean overlap " + num(overlap) + ", end q " + num(rec.back().q_pa) + ", end phi " +
-                    num(o.result.summary["friction_angle_end_deg"].get<double>()));
+  print("3 (E_c 5e8)", o,
+        "porosity consolidated " + num(o.result.summary["porosity_after_consolidation"].get<double>()) +
+            ", mean overlap " + num(overlap) + ", end q " + num(rec.back().q_pa) + ", end phi " +
+            num(o.result.summary["friction_angle_end_deg"].get<double>()));
   check_sensible(stiff, o, 0.05);
   CHECK(overlap < 0.02);
   CHECK(o.result.summary["porosity_after_consolidation"].get<double>() > 0.3);
@@ -207,8 +213,9 @@ TEST_CASE("hard 4: zero friction: q stays small, no NaN", "[hard][friction]") {
   const auto& rec = o.sink.records;
   double ratio_max = 0;
   for (const auto& r : rec) ratio_max = std::max(ratio_max, r.stress_ratio);
-  print("4", o, "end q " + num(rec.back().q_pa) + ", max q/p' " + num(ratio_max) + ", end phi " +
-                    num(o.result.summary["friction_angle_end_deg"].get<double>()));
+  print("4", o,
+        "end q " + num(rec.back().q_pa) + ", max q/p' " + num(ratio_max) + ", end phi " +
+            num(o.result.summary["friction_angle_end_deg"].get<double>()));
   check_sensible(req, o, 0.05);
   CHECK(ratio_max < 0.5);
 }
@@ -223,10 +230,12 @@ TEST_CASE("hard 5: radius ratio 10: the neighbour grid's cost stays bounded", "[
   const auto ob = run(base);
   const auto ow = run(wide);
   const auto pss = [](const Outcome& o) { return o.result.cost["particle_steps_per_s"].get<double>(); };
-  print("5 (ratio 1.5)", ob, "particle-steps/s " + num(pss(ob)) + ", dt " + num(ob.result.cost["time_step_s"].get<double>()) +
-                             ", builds " + num(ob.result.cost["neighbour_builds"].get<double>()));
-  print("5 (ratio 10)", ow, "particle-steps/s " + num(pss(ow)) + ", dt " + num(ow.result.cost["time_step_s"].get<double>()) +
-                            ", builds " + num(ow.result.cost["neighbour_builds"].get<double>()) + ", end q " + num(ow.sink.records.back().q_pa));
+  print("5 (ratio 1.5)", ob,
+        "particle-steps/s " + num(pss(ob)) + ", dt " + num(ob.result.cost["time_step_s"].get<double>()) + ", builds " +
+            num(ob.result.cost["neighbour_builds"].get<double>()));
+  print("5 (ratio 10)", ow,
+        "particle-steps/s " + num(pss(ow)) + ", dt " + num(ow.result.cost["time_step_s"].get<double>()) + ", builds " +
+            num(ow.result.cost["neighbour_builds"].get<double>()) + ", end q " + num(ow.sink.records.back().q_pa));
   check_sensible(wide, ow, 0.05);
 }
 
@@ -237,8 +246,9 @@ TEST_CASE("hard 6: 30% axial strain", "[hard][strain]") {
   req.output.record_every_axial_strain = 0.005;
   const auto o = run(req);
   const auto& rec = o.sink.records;
-  print("6", o, "end strain " + num(rec.back().axial_strain) + ", end q " + num(rec.back().q_pa) + ", end ev " +
-                    num(rec.back().volumetric_strain) + ", end porosity " + num(rec.back().porosity));
+  print("6", o,
+        "end strain " + num(rec.back().axial_strain) + ", end q " + num(rec.back().q_pa) + ", end ev " +
+            num(rec.back().volumetric_strain) + ", end porosity " + num(rec.back().porosity));
   check_sensible(req, o, 0.05);
   CHECK(rec.back().axial_strain >= 0.30 - 1e-9);
 }
@@ -256,8 +266,9 @@ TEST_CASE("hard 7: a bonded specimen that loses all its bonds", "[hard][bonds]")
       when = num(r.axial_strain);
       break;
     }
-  print("7", o, "bonds installed " + std::to_string(installed) + ", broken " + std::to_string(broken) +
-                    ", all broken at axial strain " + when + ", end q " + num(o.sink.records.back().q_pa));
+  print("7", o,
+        "bonds installed " + std::to_string(installed) + ", broken " + std::to_string(broken) +
+            ", all broken at axial strain " + when + ", end q " + num(o.sink.records.back().q_pa));
   check_sensible(req, o, 0.05);
   CHECK(installed > 0);
   CHECK(broken == installed);

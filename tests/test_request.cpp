@@ -71,7 +71,6 @@ double uniform_radius_solid_volume(const SpecimenSpec& s) {
   return s.particles * 4.0 / 3.0 * std::numbers::pi * (b * b * b * b - a * a * a * a) / (4 * (b - a));
 }
 
-
 // A scratch file that removes itself.
 struct TempFile {
   std::filesystem::path path;
@@ -534,7 +533,8 @@ TEST_CASE("a broken preset is an error naming its file", "[presets]") {
   std::filesystem::create_directories(dir);
   std::ofstream(dir / "good.json") << R"({"name": "good", "description": "fine", "request": {}})";
   SECTION("a refused request") {
-    std::ofstream(dir / "bad.json") << R"({"name": "bad", "description": "x", "request": {"specimen": {"porosity": 2}}})";
+    std::ofstream(dir / "bad.json")
+        << R"({"name": "bad", "description": "x", "request": {"specimen": {"porosity": 2}}})";
     CHECK_THROWS_WITH(load_presets(dir), Catch::Contains("bad.json") && Catch::Contains("specimen.porosity"));
   }
   SECTION("not JSON") {
@@ -587,7 +587,8 @@ TEST_CASE("vgl validate prints the resolved request of a valid one", "[cli][requ
   CHECK(resolved == to_json(expected.tests[0]));
 
   const TempFile series("series.json", R"({"test": {"confining_pressure_pa": [100e3, 200e3, 300e3]}})");
-  const auto series_out = run_command(std::string(VGL_BINARY) + " validate " + series.path.string() + " 2>&1 >/dev/null", status);
+  const auto series_out =
+      run_command(std::string(VGL_BINARY) + " validate " + series.path.string() + " 2>&1 >/dev/null", status);
   CHECK(status == 0);
   CHECK_THAT(series_out, Catch::Contains("a series of 3 tests"));
 }
@@ -628,8 +629,7 @@ TEST_CASE("docs/request.md documents every field and the code's quality table", 
       if (value.is_object()) self(self, value, path);
     }
   };
-  for (const char* body :
-       {kIssueExample, R"({"specimen": {"shape": "cuboid", "gradation": [[0.003, 0], [0.004, 100]]},
+  for (const char* body : {kIssueExample, R"({"specimen": {"shape": "cuboid", "gradation": [[0.003, 0], [0.004, 100]]},
                           "material": {"kn_n_per_m": 1e5},
                           "fluid": {"permeability_m2": 1e-11}})"})
     collect(collect, to_json(parse_one(body)), "");

@@ -104,8 +104,10 @@ TEST_CASE("round trip with the quick preset: submit, events, done, curve as JSON
     REQUIRE(values.size() == direct.records.size());
     for (std::size_t i = 0; i < values.size(); ++i) {
       const double expected = vgl::lab::column_value(direct.records[i], k);
-      if (std::isnan(expected)) CHECK(values[i].is_null());
-      else CHECK(values[i].get<double>() == expected);  // bitwise: one engine thread is deterministic
+      if (std::isnan(expected))
+        CHECK(values[i].is_null());
+      else
+        CHECK(values[i].get<double>() == expected);  // bitwise: one engine thread is deterministic
     }
   }
 
@@ -167,7 +169,8 @@ TEST_CASE("a list of confining pressures makes a series", "[server]") {
   const auto json = r.json();
   REQUIRE(json.at("ids").size() == 3);
   CHECK(json.at("series_id") == json.at("id"));
-  const auto list = get(server.port, "/api/tests?series=" + std::to_string(json.at("series_id").get<std::int64_t>())).json();
+  const auto list =
+      get(server.port, "/api/tests?series=" + std::to_string(json.at("series_id").get<std::int64_t>())).json();
   CHECK(list.at("total") == 3);
   const auto page = get(server.port, "/api/tests?limit=2&offset=2").json();
   CHECK(page.at("tests").size() == 1);
@@ -203,20 +206,30 @@ TEST_CASE("malformed and out-of-range requests get a 4xx naming the field; the s
       {"a JSON number", http::verb::post, tests, "42", "application/json", 400, ""},
       {"unknown top-level key", http::verb::post, tests, R"({"colour":"red"})", "application/json", 400, "colour"},
       {"priority in the body", http::verb::post, tests, R"({"priority":5})", "application/json", 400, "priority"},
-      {"particles as a string", http::verb::post, tests, R"({"specimen":{"particles":"many"}})", "application/json", 400, "specimen.particles"},
-      {"particles not an integer", http::verb::post, tests, R"({"specimen":{"particles":1.5}})", "application/json", 400, "specimen.particles"},
-      {"porosity above 1", http::verb::post, tests, R"({"specimen":{"porosity":2}})", "application/json", 400, "specimen.porosity"},
-      {"negative porosity", http::verb::post, tests, R"({"specimen":{"porosity":-0.1}})", "application/json", 400, "specimen.porosity"},
-      {"unknown specimen key", http::verb::post, tests, R"({"specimen":{"bogus":1}})", "application/json", 400, "specimen.bogus"},
+      {"particles as a string", http::verb::post, tests, R"({"specimen":{"particles":"many"}})", "application/json",
+       400, "specimen.particles"},
+      {"particles not an integer", http::verb::post, tests, R"({"specimen":{"particles":1.5}})", "application/json",
+       400, "specimen.particles"},
+      {"porosity above 1", http::verb::post, tests, R"({"specimen":{"porosity":2}})", "application/json", 400,
+       "specimen.porosity"},
+      {"negative porosity", http::verb::post, tests, R"({"specimen":{"porosity":-0.1}})", "application/json", 400,
+       "specimen.porosity"},
+      {"unknown specimen key", http::verb::post, tests, R"({"specimen":{"bogus":1}})", "application/json", 400,
+       "specimen.bogus"},
       {"specimen not an object", http::verb::post, tests, R"({"specimen":5})", "application/json", 400, "specimen"},
       {"name not a string", http::verb::post, tests, R"({"name":42})", "application/json", 400, "name"},
-      {"negative confining pressure", http::verb::post, tests, R"({"test":{"confining_pressure_pa":-5}})", "application/json", 400, "test.confining_pressure_pa"},
-      {"bad series entry", http::verb::post, tests, R"({"test":{"confining_pressure_pa":[1e5,"x"]}})", "application/json", 400, "test.confining_pressure_pa[1]"},
-      {"strain out of range", http::verb::post, tests, R"({"test":{"loading":{"max_axial_strain":5}}})", "application/json", 400, "test.loading.max_axial_strain"},
+      {"negative confining pressure", http::verb::post, tests, R"({"test":{"confining_pressure_pa":-5}})",
+       "application/json", 400, "test.confining_pressure_pa"},
+      {"bad series entry", http::verb::post, tests, R"({"test":{"confining_pressure_pa":[1e5,"x"]}})",
+       "application/json", 400, "test.confining_pressure_pa[1]"},
+      {"strain out of range", http::verb::post, tests, R"({"test":{"loading":{"max_axial_strain":5}}})",
+       "application/json", 400, "test.loading.max_axial_strain"},
       {"priority not a number", http::verb::post, tests + "?priority=abc", "{}", "application/json", 400, "priority"},
       {"priority out of range", http::verb::post, tests + "?priority=99999", "{}", "application/json", 400, "priority"},
-      {"too many grains for this server", http::verb::post, tests, R"({"specimen":{"particles":20000}})", "application/json", 422, "specimen.particles"},
-      {"oversized body", http::verb::post, tests, "[" + std::string(2 << 20, ' ') + "]", "application/json", 413, "body"},
+      {"too many grains for this server", http::verb::post, tests, R"({"specimen":{"particles":20000}})",
+       "application/json", 422, "specimen.particles"},
+      {"oversized body", http::verb::post, tests, "[" + std::string(2 << 20, ' ') + "]", "application/json", 413,
+       "body"},
       {"id not a number", http::verb::get, tests + "/abc", "", "", 400, "id"},
       {"id zero", http::verb::get, tests + "/0", "", "", 400, "id"},
       {"negative id", http::verb::get, tests + "/-1", "", "", 400, "id"},
@@ -287,7 +300,8 @@ TEST_CASE("malformed and out-of-range requests get a 4xx naming the field; the s
   }
   // Random mutations of a valid request: whatever comes back, the server answers the next one.
   std::mt19937 rng(12345);
-  const std::string valid = "POST /api/tests HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 2\r\n\r\n{}";
+  const std::string valid =
+      "POST /api/tests HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 2\r\n\r\n{}";
   for (int i = 0; i < 40; ++i) {
     std::string bytes = valid;
     for (int k = 0; k < 4; ++k) bytes[rng() % bytes.size()] = static_cast<char>(rng() % 256);
@@ -306,19 +320,20 @@ TEST_CASE("cancel stops a running test within a second", "[server]") {
   vgl::test::TempDir dir;
   vgl::test::InProcessServer server(options_for(dir));
   const auto id = submit(server.port, vgl::test::slow_request());
-  const auto running = vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "running"); }, 30s);
+  const auto running = vgl::test::wait_for_test(
+      server.port, id, [](const auto& v) { return has_status(v, "running"); }, 30s);
   REQUIRE(has_status(running, "running"));
   const auto t0 = Clock::now();
   const auto del = request(server.port, http::verb::delete_, "/api/tests/" + std::to_string(id));
   CHECK(del.status == 202);
-  const auto view = vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "cancelled"); },
-                                             3s, 5ms);
+  const auto view = vgl::test::wait_for_test(
+      server.port, id, [](const auto& v) { return has_status(v, "cancelled"); }, 3s, 5ms);
   const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
   CHECK(has_status(view, "cancelled"));
   CHECK(elapsed < 1.0);
-  const auto metrics = vgl::test::wait_for_test(server.port, id, [&](const auto&) {
-    return get(server.port, "/api/metrics").json().at("busy_workers") == 0;
-  }, 2s);
+  const auto metrics = vgl::test::wait_for_test(
+      server.port, id, [&](const auto&) { return get(server.port, "/api/metrics").json().at("busy_workers") == 0; },
+      2s);
   CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 0);
 
   // A queued test is cancelled at once (one worker busy with a slow test, the next waits).
@@ -340,10 +355,13 @@ TEST_CASE("priorities: a higher ?priority= runs first", "[server]") {
   o.workers = 1;
   vgl::test::InProcessServer server(o);
   const auto blocker = submit(server.port, vgl::test::slow_request(2000, 0.10));
-  REQUIRE(has_status(vgl::test::wait_for_test(server.port, blocker, [](const auto& v) { return has_status(v, "running"); }, 30s), "running"));
+  REQUIRE(has_status(vgl::test::wait_for_test(
+                         server.port, blocker, [](const auto& v) { return has_status(v, "running"); }, 30s),
+                     "running"));
   const auto low = submit(server.port, vgl::test::quick_request());
   const auto high = submit(server.port, vgl::test::quick_request(), "?priority=5");
-  const auto done_high = vgl::test::wait_for_test(server.port, high, [](const auto& v) { return has_status(v, "done"); }, 120s, 50ms);
+  const auto done_high = vgl::test::wait_for_test(
+      server.port, high, [](const auto& v) { return has_status(v, "done"); }, 120s, 50ms);
   REQUIRE(has_status(done_high, "done"));
   const auto low_view = get(server.port, "/api/tests/" + std::to_string(low)).json();
   // The low-priority test started no earlier than the high-priority one.
@@ -358,7 +376,9 @@ TEST_CASE("200 concurrent clients read status while both workers run", "[server]
   const auto a = submit(server.port, vgl::test::slow_request());
   const auto b = submit(server.port, vgl::test::slow_request());
   for (auto id : {a, b})
-    REQUIRE(has_status(vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "running"); }, 30s), "running"));
+    REQUIRE(has_status(vgl::test::wait_for_test(
+                           server.port, id, [](const auto& v) { return has_status(v, "running"); }, 30s),
+                       "running"));
   CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 2);
 
   constexpr int kClients = 200, kRequestsEach = 5;
@@ -371,8 +391,10 @@ TEST_CASE("200 concurrent clients read status while both workers run", "[server]
           const auto id = (c + i) % 2 ? a : b;
           const auto r = get(server.port, "/api/tests/" + std::to_string(id));
           const auto json = r.json();
-          if (r.status == 200 && json.is_object() && json.at("id") == id) ++ok;
-          else ++failed;
+          if (r.status == 200 && json.is_object() && json.at("id") == id)
+            ++ok;
+          else
+            ++failed;
         } catch (const std::exception&) {
           ++failed;
         }
@@ -387,23 +409,26 @@ TEST_CASE("200 concurrent clients read status while both workers run", "[server]
 
 TEST_CASE("with --token-file, mutating needs the bearer token; reads stay open", "[server][security]") {
   vgl::test::TempDir dir;
-  {
-    std::ofstream(dir.file("token")) << "s3cret-token\n";
-  }
+  { std::ofstream(dir.file("token")) << "s3cret-token\n"; }
   auto o = options_for(dir);
   o.token_file = dir.file("token");
   vgl::test::InProcessServer server(o);
   const auto body = vgl::test::quick_request().dump();
   CHECK(request(server.port, http::verb::post, "/api/tests", body).status == 401);
-  CHECK(request(server.port, http::verb::post, "/api/tests", body, "application/json", {{"Authorization", "Bearer wrong"}}).status == 401);
-  CHECK(request(server.port, http::verb::post, "/api/tests", body, "application/json", {{"Authorization", "s3cret-token"}}).status == 401);
+  CHECK(request(server.port, http::verb::post, "/api/tests", body, "application/json",
+                {{"Authorization", "Bearer wrong"}})
+            .status == 401);
+  CHECK(request(server.port, http::verb::post, "/api/tests", body, "application/json",
+                {{"Authorization", "s3cret-token"}})
+            .status == 401);
   const auto id = submit(server.port, vgl::test::quick_request(), "", {{"Authorization", "Bearer s3cret-token"}});
   const auto target = "/api/tests/" + std::to_string(id);
   CHECK(get(server.port, target).status == 200);
   CHECK(get(server.port, "/api/tests").status == 200);
   CHECK(get(server.port, "/api/health").status == 200);
   CHECK(request(server.port, http::verb::delete_, target).status == 401);
-  const auto del = request(server.port, http::verb::delete_, target, "", "", {{"Authorization", "Bearer s3cret-token"}});
+  const auto del =
+      request(server.port, http::verb::delete_, target, "", "", {{"Authorization", "Bearer s3cret-token"}});
   CHECK((del.status == 200 || del.status == 202));
 }
 

@@ -12,8 +12,10 @@ using vgl::test::get;
 namespace {
 
 std::vector<std::string> serve_args(const vgl::test::TempDir& dir, int workers) {
-  return {"--db", dir.file("vgl.sqlite"), "--workers", std::to_string(workers), "--web-root",
-          std::string(VGL_SOURCE_DIR) + "/web", "--presets-dir", std::string(VGL_SOURCE_DIR) + "/presets"};
+  return {"--db",          dir.file("vgl.sqlite"),
+          "--workers",     std::to_string(workers),
+          "--web-root",    std::string(VGL_SOURCE_DIR) + "/web",
+          "--presets-dir", std::string(VGL_SOURCE_DIR) + "/presets"};
 }
 
 std::int64_t submit(std::uint16_t port, const nlohmann::json& body) {
@@ -41,10 +43,13 @@ TEST_CASE("kill -9 while a test runs; the restarted server completes it", "[serv
   {
     vgl::test::ChildServer server(VGL_BINARY, serve_args(dir, 1));
     finished = submit(server.port, vgl::test::quick_request());
-    REQUIRE(has_status(vgl::test::wait_for_test(server.port, finished, [](const auto& v) { return has_status(v, "done"); }, 120s, 50ms), "done"));
+    REQUIRE(has_status(vgl::test::wait_for_test(
+                           server.port, finished, [](const auto& v) { return has_status(v, "done"); }, 120s, 50ms),
+                       "done"));
     running = submit(server.port, vgl::test::slow_request(2000, 0.10));
     queued = submit(server.port, vgl::test::quick_request());
-    const auto view = vgl::test::wait_for_test(server.port, running, [](const auto& v) { return has_status(v, "running"); }, 60s);
+    const auto view = vgl::test::wait_for_test(
+        server.port, running, [](const auto& v) { return has_status(v, "running"); }, 60s);
     REQUIRE(has_status(view, "running"));
     std::this_thread::sleep_for(1500ms);  // well into the run, records written
     CHECK(get(server.port, "/api/tests/" + std::to_string(queued)).json().at("status") == "queued");
@@ -54,7 +59,8 @@ TEST_CASE("kill -9 while a test runs; the restarted server completes it", "[serv
   vgl::test::ChildServer server(VGL_BINARY, serve_args(dir, 1));
   CHECK(get(server.port, "/api/tests/" + std::to_string(finished)).json().at("status") == "done");
   for (auto id : {running, queued}) {
-    const auto view = vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "done"); }, 180s, 100ms);
+    const auto view = vgl::test::wait_for_test(
+        server.port, id, [](const auto& v) { return has_status(v, "done"); }, 180s, 100ms);
     INFO(view.dump());
     REQUIRE(has_status(view, "done"));
     check_complete_curve(server.port, id);
@@ -69,7 +75,9 @@ TEST_CASE("SIGTERM stops gracefully: the running test is re-queued, not lost", "
   {
     vgl::test::ChildServer server(VGL_BINARY, serve_args(dir, 2));
     id = submit(server.port, vgl::test::slow_request(2000, 0.10));
-    REQUIRE(has_status(vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "running"); }, 60s), "running"));
+    REQUIRE(has_status(vgl::test::wait_for_test(
+                           server.port, id, [](const auto& v) { return has_status(v, "running"); }, 60s),
+                       "running"));
     const auto t0 = vgl::test::Clock::now();
     const int status = server.kill_now(SIGTERM);
     CHECK(WIFEXITED(status));
@@ -77,7 +85,8 @@ TEST_CASE("SIGTERM stops gracefully: the running test is re-queued, not lost", "
     CHECK(vgl::test::Clock::now() - t0 < 5s);
   }
   vgl::test::ChildServer server(VGL_BINARY, serve_args(dir, 2));
-  const auto view = vgl::test::wait_for_test(server.port, id, [](const auto& v) { return has_status(v, "done"); }, 180s, 100ms);
+  const auto view = vgl::test::wait_for_test(
+      server.port, id, [](const auto& v) { return has_status(v, "done"); }, 180s, 100ms);
   REQUIRE(has_status(view, "done"));
   check_complete_curve(server.port, id);
 }

@@ -95,11 +95,15 @@ TEST_CASE("store: schema version, WAL, records exact, recovery re-queues running
 TEST_CASE("router: params, 405 with Allow, 401 without token, percent-decoding", "[router]") {
   vgl::server::Router router;
   router.add(http::verb::get, "/api/x/{id}", [](const vgl::server::Request& req, const vgl::server::RouteMatch& m) {
-    return vgl::server::json_response(req, http::status::ok, {{"id", m.params.at("id")}, {"q", m.query.count("q") ? m.query.at("q") : ""}});
+    return vgl::server::json_response(req, http::status::ok,
+                                      {{"id", m.params.at("id")}, {"q", m.query.count("q") ? m.query.at("q") : ""}});
   });
-  router.add(http::verb::post, "/api/x/{id}", [](const vgl::server::Request& req, const vgl::server::RouteMatch&) {
-    return vgl::server::json_response(req, http::status::ok, nlohmann::json::object());
-  }, true);
+  router.add(
+      http::verb::post, "/api/x/{id}",
+      [](const vgl::server::Request& req, const vgl::server::RouteMatch&) {
+        return vgl::server::json_response(req, http::status::ok, nlohmann::json::object());
+      },
+      true);
   router.set_token("t");
   vgl::server::Request req{http::verb::get, "/api/x/a%20b?q=1+2", 11};
   auto res = router.handle(req);

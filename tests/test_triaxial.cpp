@@ -29,7 +29,8 @@ double end_q(const std::vector<TriaxialRecord>& rec, std::size_t n = 5) {
 
 }  // namespace
 
-TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one contracts without a marked peak", "[triaxial]") {
+TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one contracts without a marked peak",
+          "[triaxial]") {
   CollectingSink dense, loose;
   auto dense_request = small_test(0.36, 0.0, Drainage::drained);
   dense_request.output.snapshot_axial_strains = {0.0, 0.05};
@@ -41,8 +42,10 @@ TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one con
                           << " at " << peak(dense.records).axial_strain << ", end q " << end_q(dense.records)
                           << ", end ev " << dense.records.back().volumetric_strain);
   INFO("loose: porosity " << rl.summary["porosity_after_consolidation"] << ", peak q " << peak(loose.records).q_pa
-                          << ", end q " << end_q(loose.records) << ", end ev " << loose.records.back().volumetric_strain);
-  CHECK(rd.summary["porosity_after_consolidation"].get<double>() < rl.summary["porosity_after_consolidation"].get<double>());
+                          << ", end q " << end_q(loose.records) << ", end ev "
+                          << loose.records.back().volumetric_strain);
+  CHECK(rd.summary["porosity_after_consolidation"].get<double>() <
+        rl.summary["porosity_after_consolidation"].get<double>());
   // Dense: a peak well inside the test, then softening, and dilation (volumetric strain < 0).
   CHECK(peak(dense.records).axial_strain < 0.07);
   CHECK(end_q(dense.records) < 0.9 * peak(dense.records).q_pa);
@@ -61,7 +64,8 @@ TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one con
   CHECK(dense.snapshots.size() == 2);
 }
 
-TEST_CASE("drained: q at the end rises with the confining pressure, the friction angle stays about the same", "[triaxial]") {
+TEST_CASE("drained: q at the end rises with the confining pressure, the friction angle stays about the same",
+          "[triaxial]") {
   std::vector<double> q, phi;
   for (double pc : {100e3, 200e3, 400e3}) {
     CollectingSink sink;
@@ -71,7 +75,8 @@ TEST_CASE("drained: q at the end rises with the confining pressure, the friction
     q.push_back(end_q(sink.records));
     phi.push_back(res.summary["friction_angle_end_deg"].get<double>());
   }
-  INFO("q_end " << q[0] << ", " << q[1] << ", " << q[2] << " Pa; phi_end " << phi[0] << ", " << phi[1] << ", " << phi[2]);
+  INFO("q_end " << q[0] << ", " << q[1] << ", " << q[2] << " Pa; phi_end " << phi[0] << ", " << phi[1] << ", "
+                << phi[2]);
   CHECK(q[1] > 1.5 * q[0]);
   CHECK(q[2] > 1.5 * q[1]);
   const auto [lo, hi] = std::minmax_element(phi.begin(), phi.end());
@@ -97,8 +102,8 @@ TEST_CASE("constant volume holds the volume within 1e-4; a loose specimen liquef
     CHECK(res.summary["error_indicators"]["max_volume_error"].get<double>() < 1e-4);
     const auto& p = peak(sink.records);
     const auto& last = sink.records.back();
-    INFO("seed " << seed << ": peak q " << p.q_pa << " at " << p.axial_strain << ", end q " << last.q_pa
-                 << ", end p' " << last.p_eff_pa << ", end u " << last.pore_pressure_pa);
+    INFO("seed " << seed << ": peak q " << p.q_pa << " at " << p.axial_strain << ", end q " << last.q_pa << ", end p' "
+                 << last.p_eff_pa << ", end u " << last.pore_pressure_pa);
     CHECK(end_q(sink.records) < 0.75 * p.q_pa);
     CHECK(last.p_eff_pa < 0.25 * sink.records.front().p_eff_pa);
     // Equivalent pore pressure u = sigma_3 - sigma'_3 rose towards the confining pressure.
@@ -124,7 +129,8 @@ TEST_CASE("constant volume in the cylindrical cell holds its volume too", "[tria
   CHECK((1 - last.radial_strain) * (1 - last.radial_strain) * (1 - last.axial_strain) == Approx(1.0).epsilon(1e-4));
 }
 
-TEST_CASE("cyclic loading of a loose specimen builds pore pressure cycle by cycle and stops at the criterion", "[triaxial][cyclic]") {
+TEST_CASE("cyclic loading of a loose specimen builds pore pressure cycle by cycle and stops at the criterion",
+          "[triaxial][cyclic]") {
   CollectingSink sink;
   auto req = small_test(0.44, 0.5, Drainage::constant_volume);
   req.test.loading.type = LoadingType::cyclic;

@@ -62,7 +62,9 @@ VGL_AVX512 inline V3 add(const V3& a, const V3& b) { return {add(a.x, b.x), add(
 VGL_AVX512 inline V3 sub(const V3& a, const V3& b) { return {sub(a.x, b.x), sub(a.y, b.y), sub(a.z, b.z)}; }
 VGL_AVX512 inline V3 mul(const V3& a, __m512d s) { return {mul(a.x, s), mul(a.y, s), mul(a.z, s)}; }
 // As vec3.hpp: (a.x b.x + a.y b.y) + a.z b.z, and the same cross product.
-VGL_AVX512 inline __m512d dot(const V3& a, const V3& b) { return add(add(mul(a.x, b.x), mul(a.y, b.y)), mul(a.z, b.z)); }
+VGL_AVX512 inline __m512d dot(const V3& a, const V3& b) {
+  return add(add(mul(a.x, b.x), mul(a.y, b.y)), mul(a.z, b.z));
+}
 VGL_AVX512 inline V3 cross(const V3& a, const V3& b) {
   return {sub(mul(a.y, b.z), mul(a.z, b.y)), sub(mul(a.z, b.x), mul(a.x, b.z)), sub(mul(a.x, b.y), mul(a.y, b.x))};
 }

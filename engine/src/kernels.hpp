@@ -31,8 +31,7 @@ constexpr std::size_t kMaxVectorGrains = 700'000'000;
 // computes: the same operations in the same order, lane by lane (IEEE sqrt and division are
 // exact in both, and neither contracts to a fused multiply-add). With scatter it also adds
 // each touching pair's force and n x F^s into the grains, in pair order as the scalar kernel.
-void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
-                               bool scatter);
+void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter);
 
 // Sums the integration stage returns (its guards' inputs).
 struct IntegrateSums {

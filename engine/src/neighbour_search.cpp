@@ -126,7 +126,7 @@ void carry_history(const PairList& old, PairList& out, PairFeatures features,
   assign_with_headroom(out.rolling_moment, features.rolling ? np : 0, Vec3{});
   assign_with_headroom(out.bonded, features.bonds ? np : 0, std::uint8_t{0});
   assign_with_headroom(out.active, np, std::uint8_t{0});  // the kernel writes an apart pair only when it was active
-  if (old.row_start.size() != n + 1) return;  // grain count changed: no history to keep
+  if (old.row_start.size() != n + 1) return;              // grain count changed: no history to keep
   const bool old_rolling = old.rolling_moment.size() == old.size();
   const bool old_bonds = old.bonded.size() == old.size();
   for (std::size_t i = 0; i < n; ++i) {
@@ -159,8 +159,8 @@ void build_incidence(std::size_t n, PairList& p, std::vector<std::uint32_t>& fil
 
 }  // namespace
 
-void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
-                     PairList& out, NeighbourScratch& scratch) {
+void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old, PairList& out,
+                     NeighbourScratch& scratch) {
   const std::size_t n = grains.size();
   if (n == 0) {
     out = PairList{};

@@ -66,8 +66,9 @@ std::vector<Vec3> place_without_overlap(const std::vector<double>& radii, const 
       }
     }
     if (!ok)
-      throw std::runtime_error("could place only " + std::to_string(placed) + " of " + std::to_string(n) +
-                               " grains without overlap: the region is too small for the grains at the placement radius");
+      throw std::runtime_error(
+          "could place only " + std::to_string(placed) + " of " + std::to_string(n) +
+          " grains without overlap: the region is too small for the grains at the placement radius");
     ++placed;
   }
   return pos;

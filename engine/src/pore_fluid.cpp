@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
-#include <stdexcept>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 
 #include "vgl/engine/scene.hpp"
@@ -61,9 +61,7 @@ Axis axis_weights(double u, int n, bool periodic, bool drained_low = false, bool
 }
 }  // namespace
 
-double FluidDomain::volume() const {
-  return (cylinder ? kPi * radius * radius : (x1 - x0) * (y1 - y0)) * (z1 - z0);
-}
+double FluidDomain::volume() const { return (cylinder ? kPi * radius * radius : (x1 - x0) * (y1 - y0)) * (z1 - z0); }
 
 PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domain, const Grains& grains)
     : s_(settings), domain_(domain) {
@@ -79,14 +77,22 @@ PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domai
   for (int k = 0; k < s_.n3; ++k)
     for (int j = 0; j < s_.n2; ++j)
       for (int i = 0; i < s_.n1; ++i) {
-        if (i + 1 < s_.n1) { face_a_.push_back(index(i, j, k)); face_b_.push_back(index(i + 1, j, k)); face_dir_.push_back(0); }
+        if (i + 1 < s_.n1) {
+          face_a_.push_back(index(i, j, k));
+          face_b_.push_back(index(i + 1, j, k));
+          face_dir_.push_back(0);
+        }
         const bool wrap = domain_.cylinder && s_.n2 > 1 && j + 1 == s_.n2;
         if (j + 1 < s_.n2 || wrap) {
           face_a_.push_back(index(i, j, k));
           face_b_.push_back(index(i, (j + 1) % s_.n2, k));
           face_dir_.push_back(1);
         }
-        if (k + 1 < s_.n3) { face_a_.push_back(index(i, j, k)); face_b_.push_back(index(i, j, k + 1)); face_dir_.push_back(2); }
+        if (k + 1 < s_.n3) {
+          face_a_.push_back(index(i, j, k));
+          face_b_.push_back(index(i, j, k + 1));
+          face_dir_.push_back(2);
+        }
       }
   face_t_.assign(face_a_.size(), 0);
   spread_solid(grains);
@@ -98,12 +104,16 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
   double u, v, w, du[3], dv[3], dwz[3];
   const double H = domain_.z1 - domain_.z0;
   w = s_.n3 * (p.z - domain_.z0) / H;
-  dwz[0] = 0; dwz[1] = 0; dwz[2] = s_.n3 / H;
+  dwz[0] = 0;
+  dwz[1] = 0;
+  dwz[2] = s_.n3 / H;
   if (domain_.cylinder) {
     const double R2 = domain_.radius * domain_.radius;
     const double rho2 = p.x * p.x + p.y * p.y;
     u = s_.n1 * rho2 / R2;
-    du[0] = 2 * s_.n1 * p.x / R2; du[1] = 2 * s_.n1 * p.y / R2; du[2] = 0;
+    du[0] = 2 * s_.n1 * p.x / R2;
+    du[1] = 2 * s_.n1 * p.y / R2;
+    du[2] = 0;
     double theta = std::atan2(p.y, p.x);
     if (theta < 0) theta += 2 * kPi;
     v = s_.n2 * theta / (2 * kPi);
@@ -112,18 +122,24 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
     const double rho_fade2 = 0.25 * R2 / s_.n1;
     const double fade = rho2 < rho_fade2 ? rho2 / rho_fade2 : 1.0;
     const double inv = rho2 > 0 ? fade * s_.n2 / (2 * kPi * rho2) : 0;
-    dv[0] = -p.y * inv; dv[1] = p.x * inv; dv[2] = 0;
+    dv[0] = -p.y * inv;
+    dv[1] = p.x * inv;
+    dv[2] = 0;
   } else {
     const double Lx = domain_.x1 - domain_.x0, Ly = domain_.y1 - domain_.y0;
     u = s_.n1 * (p.x - domain_.x0) / Lx;
     v = s_.n2 * (p.y - domain_.y0) / Ly;
-    du[0] = s_.n1 / Lx; du[1] = 0; du[2] = 0;
-    dv[0] = 0; dv[1] = s_.n2 / Ly; dv[2] = 0;
+    du[0] = s_.n1 / Lx;
+    du[1] = 0;
+    du[2] = 0;
+    dv[0] = 0;
+    dv[1] = s_.n2 / Ly;
+    dv[2] = 0;
   }
   const bool lat = s_.drained_lateral;
   const Axis a = axis_weights(u, s_.n1, false, lat && !domain_.cylinder, lat),  // the cylinder's u = 0 is its axis
       b = axis_weights(v, s_.n2, domain_.cylinder, lat, lat),
-      c = axis_weights(w, s_.n3, false, s_.drained_bottom, s_.drained_top);
+             c = axis_weights(w, s_.n3, false, s_.drained_bottom, s_.drained_top);
   Weights out;
   int m = 0;
   for (int kk = 0; kk < 2; ++kk)
@@ -131,7 +147,8 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
       for (int ii = 0; ii < 2; ++ii, ++m) {
         out.cell[m] = index(a.i[ii], b.i[jj], c.i[kk]);
         out.w[m] = a.w[ii] * b.w[jj] * c.w[kk];
-        const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk], gw = a.w[ii] * b.w[jj] * c.dw[kk];
+        const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk],
+                     gw = a.w[ii] * b.w[jj] * c.dw[kk];
         for (int d = 0; d < 3; ++d) out.grad[m][d] = gu * du[d] + gv * dv[d] + gw * dwz[d];
       }
   return out;
@@ -189,7 +206,7 @@ void PoreFluid::assemble_transmissibility() {
           const std::uint32_t c = index(i, j, k);
           const double kc = permeability(porosity_[c]);
           const double axial_area = kPi * R * R / (s_.n1 * s_.n2);
-          if ((k == 0 && s_.drained_bottom) ) boundary_t_[c] += kc * axial_area / (mu * 0.5 * dz);
+          if ((k == 0 && s_.drained_bottom)) boundary_t_[c] += kc * axial_area / (mu * 0.5 * dz);
           if ((k == s_.n3 - 1 && s_.drained_top)) boundary_t_[c] += kc * axial_area / (mu * 0.5 * dz);
           if (i == s_.n1 - 1 && s_.drained_lateral) boundary_t_[c] += kc * R * dth * dz / (mu * (R - r_centre(i)));
         }
@@ -198,7 +215,8 @@ void PoreFluid::assemble_transmissibility() {
     const double area[3] = {dy * dz, dx * dz, dx * dy}, len[3] = {dx, dy, dz};
     for (std::size_t f = 0; f < face_a_.size(); ++f) {
       const int d = face_dir_[f];
-      face_t_[f] = harmonic(permeability(porosity_[face_a_[f]]), permeability(porosity_[face_b_[f]])) * area[d] / (mu * len[d]);
+      face_t_[f] =
+          harmonic(permeability(porosity_[face_a_[f]]), permeability(porosity_[face_b_[f]])) * area[d] / (mu * len[d]);
     }
     for (int k = 0; k < s_.n3; ++k)
       for (int j = 0; j < s_.n2; ++j)
@@ -260,9 +278,10 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
       if (tsum[c] > 0) limit = std::min(limit, void_volume_[c] / (kf * tsum[c]));
     const double m = std::ceil(dt / (0.9 * limit));
     if (m > kMaxExplicitSubsteps)
-      throw SimulationFailure("pore fluid: the explicit update needs " + std::to_string(static_cast<long long>(std::min(m, 9e18))) +
-                              " sub-steps for one fluid step of " + describe(dt) + " s (stability limit " + describe(limit) +
-                              " s, at most " + std::to_string(kMaxExplicitSubsteps) +
+      throw SimulationFailure("pore fluid: the explicit update needs " +
+                              std::to_string(static_cast<long long>(std::min(m, 9e18))) +
+                              " sub-steps for one fluid step of " + describe(dt) + " s (stability limit " +
+                              describe(limit) + " s, at most " + std::to_string(kMaxExplicitSubsteps) +
                               "); use the implicit solver, or a smaller K_f or permeability");
     const int steps = std::max(1, static_cast<int>(m));
     const double h = dt / steps;
@@ -331,17 +350,18 @@ double PoreFluid::pressure_at(const Vec3& p) const {
 
 double PoreFluid::centre_pressure() const {
   const Vec3 c = domain_.cylinder ? Vec3{0, 0, 0.5 * (domain_.z0 + domain_.z1)}
-                                  : Vec3{0.5 * (domain_.x0 + domain_.x1), 0.5 * (domain_.y0 + domain_.y1), 0.5 * (domain_.z0 + domain_.z1)};
+                                  : Vec3{0.5 * (domain_.x0 + domain_.x1), 0.5 * (domain_.y0 + domain_.y1),
+                                         0.5 * (domain_.z0 + domain_.z1)};
   if (!domain_.cylinder) return pressure_at(c);
   // On the axis: the mean over the inner ring's sectors at mid-height.
   double s = 0;
   const int k = s_.n3 / 2;
   for (int j = 0; j < s_.n2; ++j) s += pressure_[index(0, j, k)];
   return s_.n3 % 2 == 1 ? s / s_.n2 : 0.5 * (s / s_.n2 + [&] {
-    double t = 0;
-    for (int j = 0; j < s_.n2; ++j) t += pressure_[index(0, j, k - 1)];
-    return t / s_.n2;
-  }());
+                                        double t = 0;
+                                        for (int j = 0; j < s_.n2; ++j) t += pressure_[index(0, j, k - 1)];
+                                        return t / s_.n2;
+                                      }());
 }
 
 double PoreFluid::max_pressure() const { return *std::max_element(pressure_.begin(), pressure_.end()); }

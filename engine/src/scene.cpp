@@ -226,8 +226,8 @@ void finish_scatter(const PairKernelArgs& a) {
 template <bool kScatter, bool kPerParticle, bool kBonds, bool kRolling, bool kViscous>
 std::uint64_t pair_forces(PairKernelArgs a) {
   if constexpr (kScatter) start_scatter<kRolling>(a);
-  const std::uint64_t broken =
-      pair_forces_range<kScatter, kPerParticle, kBonds, kRolling, kViscous>(a, 0, static_cast<std::int64_t>(a.p.size()));
+  const std::uint64_t broken = pair_forces_range<kScatter, kPerParticle, kBonds, kRolling, kViscous>(
+      a, 0, static_cast<std::int64_t>(a.p.size()));
   if constexpr (kScatter) finish_scatter<kRolling>(a);
   return broken;
 }
@@ -397,7 +397,7 @@ detail::IntegrateSums integrate(Grains& g, const std::vector<Vec3>& position_at_
     return total;
   }
   std::vector<detail::IntegrateSums> part(static_cast<std::size_t>(omp_get_max_threads()));
-#pragma omp parallel num_threads(static_cast<int>(part.size()))
+#pragma omp parallel num_threads(static_cast <int>(part.size()))
   share(omp_get_thread_num(), omp_get_num_threads(), part[static_cast<std::size_t>(omp_get_thread_num())]);
   for (const auto& s : part) {  // in thread order
     total.max_displacement2 = std::max(total.max_displacement2, s.max_displacement2);
@@ -421,7 +421,8 @@ std::string describe(double v) {
 bool vector_kernel_available() { return detail::cpu_has_avx512(); }
 
 void Scene::initialise() {
-  if (law.stiffness == StiffnessMode::per_particle && (grains.kn.size() != grains.size() || grains.ks.size() != grains.size()))
+  if (law.stiffness == StiffnessMode::per_particle &&
+      (grains.kn.size() != grains.size() || grains.ks.size() != grains.size()))
     throw std::invalid_argument("per-particle stiffness needs kn and ks for every grain");
   if (settings.skin > 0) {
     skin_ = settings.skin;
@@ -515,7 +516,8 @@ struct StageTimer {
   ~StageTimer() { seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); }
 };
 }  // namespace
-#define VGL_STAGE_TIMER(field) const StageTimer stage_timer_{stats.seconds.field}
+#define VGL_STAGE_TIMER(field) \
+  const StageTimer stage_timer_ { stats.seconds.field }
 #else
 #define VGL_STAGE_TIMER(field) \
   do {                         \
@@ -532,11 +534,12 @@ void Scene::step() {
   const bool scatter = !parallel;
   {
     VGL_STAGE_TIMER(pairs);
-    const PairKernel kernel = pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle,
-                                               !pairs.bonded.empty(), law.rolling(), law.viscous(),
-                                               settings.vector_kernel && grains.size() <= detail::kMaxVectorGrains);
+    const PairKernel kernel =
+        pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(), law.rolling(),
+                         law.viscous(), settings.vector_kernel && grains.size() <= detail::kMaxVectorGrains);
     if (scatter) torque_sum_.resize(grains.size());
-    vector_pair_kernel_used_ = kernel == &linear_pair_forces_vector<true> || kernel == &linear_pair_forces_vector<false>;
+    vector_pair_kernel_used_ =
+        kernel == &linear_pair_forces_vector<true> || kernel == &linear_pair_forces_vector<false>;
     bonds_broken_ += kernel({grains, law, pairs, torque_sum_, settings.gravity, dt, parallel});
   }
   if (!scatter) {
@@ -575,7 +578,8 @@ void Scene::step() {
   time += dt;
   ++stats.steps;
   stats.particle_steps += grains.size();
-  if (settings.energy_check_interval > 0 && stats.steps % static_cast<std::uint64_t>(settings.energy_check_interval) == 0)
+  if (settings.energy_check_interval > 0 &&
+      stats.steps % static_cast<std::uint64_t>(settings.energy_check_interval) == 0)
     check_energy();
 }
 

@@ -50,13 +50,11 @@ constexpr Named<Quality> kQualityNames[] = {
     {Quality::fast, "fast"}, {Quality::balanced, "balanced"}, {Quality::accurate, "accurate"}};
 constexpr Named<SpecimenShape> kShapeNames[] = {{SpecimenShape::cylinder, "cylinder"},
                                                 {SpecimenShape::cuboid, "cuboid"}};
-constexpr Named<Drainage> kDrainageNames[] = {{Drainage::drained, "drained"},
-                                              {Drainage::undrained, "undrained"},
-                                              {Drainage::constant_volume, "constant_volume"}};
+constexpr Named<Drainage> kDrainageNames[] = {
+    {Drainage::drained, "drained"}, {Drainage::undrained, "undrained"}, {Drainage::constant_volume, "constant_volume"}};
 constexpr Named<DrainageBoundary> kBoundaryNames[] = {{DrainageBoundary::platens, "platens"},
                                                       {DrainageBoundary::all_sides, "all_sides"}};
-constexpr Named<LoadingType> kLoadingNames[] = {{LoadingType::monotonic, "monotonic"},
-                                                {LoadingType::cyclic, "cyclic"}};
+constexpr Named<LoadingType> kLoadingNames[] = {{LoadingType::monotonic, "monotonic"}, {LoadingType::cyclic, "cyclic"}};
 constexpr Named<FluidSolver> kSolverNames[] = {{FluidSolver::implicit, "implicit"},
                                                {FluidSolver::explicit_, "explicit"}};
 
@@ -132,9 +130,7 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
 struct Range {
   double lo, hi;
   bool lo_open, hi_open;
-  bool contains(double v) const {
-    return (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
-  }
+  bool contains(double v) const { return (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi); }
   std::string text() const {
     if (hi == kInf) return std::string(lo_open ? "> " : ">= ") + num(lo);
     return "in " + std::string(lo_open ? "(" : "[") + num(lo) + ", " + num(hi) + (hi_open ? ")" : "]");
@@ -160,18 +156,12 @@ constexpr int kParticlesMin = 10, kParticlesMax = 2'000'000;
 std::string join(std::string_view base, std::string_view key) {
   return base.empty() ? std::string(key) : std::string(base) + "." + std::string(key);
 }
-std::string item(std::string_view base, std::size_t i) {
-  return std::string(base) + "[" + std::to_string(i) + "]";
-}
+std::string item(std::string_view base, std::size_t i) { return std::string(base) + "[" + std::to_string(i) + "]"; }
 
 struct Issues {
   std::vector<ValidationError> errors, notes;
-  void error(std::string path, std::string message) {
-    errors.push_back({std::move(path), std::move(message)});
-  }
-  void note(std::string path, std::string message) {
-    notes.push_back({std::move(path), std::move(message)});
-  }
+  void error(std::string path, std::string message) { errors.push_back({std::move(path), std::move(message)}); }
+  void note(std::string path, std::string message) { notes.push_back({std::move(path), std::move(message)}); }
   // Whether the field at path, or anything inside it, was refused (cross-field checks skip it).
   bool failed(std::string_view path) const {
     return std::any_of(errors.begin(), errors.end(), [&](const ValidationError& e) {
@@ -289,8 +279,7 @@ class Fields {
     const json* v = get(key);
     if (!v || (optional && v->is_null())) return nullptr;
     if (!v->is_object()) {
-      issues_.error(path(key), std::string("must be an object") + (optional ? " or null" : "") + ", got " +
-                                   shown(*v));
+      issues_.error(path(key), std::string("must be an object") + (optional ? " or null" : "") + ", got " + shown(*v));
       return nullptr;
     }
     return v;
@@ -356,13 +345,13 @@ void read_gradation(Issues& issues, Fields& f, std::vector<std::pair<double, dou
       continue;
     }
     if (!points.empty() && *size <= points.back().first) {
-      issues.error(at + "[0]", "sizes must increase along the curve, got " + num(*size) + " after " +
-                                   num(points.back().first));
+      issues.error(at + "[0]",
+                   "sizes must increase along the curve, got " + num(*size) + " after " + num(points.back().first));
       ok = false;
     }
     if (!points.empty() && *percent < points.back().second) {
-      issues.error(at + "[1]", "percent passing must not decrease along the curve, got " + num(*percent) +
-                                   " after " + num(points.back().second));
+      issues.error(at + "[1]", "percent passing must not decrease along the curve, got " + num(*percent) + " after " +
+                                   num(points.back().second));
       ok = false;
     }
     if (i + 1 < v->size() && *percent >= 100) {
@@ -419,8 +408,8 @@ void read_fluid(Issues& issues, const json* object, FluidSpec& fl, Given& g) {
   g.permeability = f.number("permeability_m2", fl.permeability_m2, closed(1e-20, 1e-6));
   f.number("cell_size_m", fl.cell_size_m, above(0, 1));
   f.choice("solver", fl.solver);
-  if (f.number("max_bulk_modulus_ratio", fl.max_bulk_modulus_ratio, closed(0, 1e6)) &&
-      fl.max_bulk_modulus_ratio > 0 && fl.max_bulk_modulus_ratio < 1)
+  if (f.number("max_bulk_modulus_ratio", fl.max_bulk_modulus_ratio, closed(0, 1e6)) && fl.max_bulk_modulus_ratio > 0 &&
+      fl.max_bulk_modulus_ratio < 1)
     issues.error(f.path("max_bulk_modulus_ratio"),
                  "must be 0 (never reduce K_f) or in [1, 1e6], got " + num(fl.max_bulk_modulus_ratio));
   f.finish();
@@ -432,8 +421,10 @@ void read_confining(Issues& issues, Fields& f, std::vector<double>& pressures, b
   if (!v) return;
   const std::string path = f.path("confining_pressure_pa");
   if (!v->is_array()) {
-    if (auto x = read_number(issues, *v, path, kStress)) pressures = {*x};
-    else pressures.clear();
+    if (auto x = read_number(issues, *v, path, kStress))
+      pressures = {*x};
+    else
+      pressures.clear();
     return;
   }
   series = true;
@@ -447,8 +438,8 @@ void read_confining(Issues& issues, Fields& f, std::vector<double>& pressures, b
     if (!x) continue;
     const auto twin = std::find(pressures.begin(), pressures.end(), *x);
     if (twin != pressures.end())
-      issues.error(item(path, i), "repeats " + num(*x) + " Pa, item [" +
-                                      std::to_string(twin - pressures.begin()) + "]; a series needs distinct pressures");
+      issues.error(item(path, i), "repeats " + num(*x) + " Pa, item [" + std::to_string(twin - pressures.begin()) +
+                                      "]; a series needs distinct pressures");
     pressures.push_back(*x);
   }
 }
@@ -513,8 +504,8 @@ void read_output(Issues& issues, const json* object, OutputSpec& o, Given& g) {
         const auto x = read_number(issues, (*v)[i], item(path, i), closed(0, kStrain.hi));
         if (!x) continue;
         if (!o.snapshot_axial_strains.empty() && *x <= o.snapshot_axial_strains.back())
-          issues.error(item(path, i), "strains must increase, got " + num(*x) + " after " +
-                                          num(o.snapshot_axial_strains.back()));
+          issues.error(item(path, i),
+                       "strains must increase, got " + num(*x) + " after " + num(o.snapshot_axial_strains.back()));
         o.snapshot_axial_strains.push_back(*x);
       }
     }
@@ -525,9 +516,7 @@ void read_output(Issues& issues, const json* object, OutputSpec& o, Given& g) {
 // ---------------------------------------------------------------------------------------------
 // Resolving (defaults that depend on other fields) and checks across fields.
 
-const char* side_field(const SpecimenSpec& s) {
-  return s.shape == SpecimenShape::cylinder ? "diameter_m" : "width_m";
-}
+const char* side_field(const SpecimenSpec& s) { return s.shape == SpecimenShape::cylinder ? "diameter_m" : "width_m"; }
 double side(const SpecimenSpec& s) { return s.shape == SpecimenShape::cylinder ? s.diameter_m : s.width_m; }
 
 double sphere_volume(double diameter) { return std::numbers::pi / 6 * diameter * diameter * diameter; }
@@ -566,12 +555,11 @@ void resolve_specimen(Issues& issues, SpecimenSpec& s, const Given& g) {
   if (!issues.any_failed("specimen.radius_min_m", "specimen.radius_max_m") && s.radius_max_m < s.radius_min_m)
     issues.error("specimen.radius_max_m",
                  "must be >= radius_min_m (" + num(s.radius_min_m) + "), got " + num(s.radius_max_m));
-  if (issues.any_failed("specimen.shape", "specimen.diameter_m", "specimen.width_m", "specimen.height_m"))
-    return;
+  if (issues.any_failed("specimen.shape", "specimen.diameter_m", "specimen.width_m", "specimen.height_m")) return;
   if (const double aspect = s.height_m / side(s); aspect < kAspectMin || aspect > kAspectMax)
     issues.error("specimen.height_m", "height_m / " + std::string(side_field(s)) + " must be in [" + num(kAspectMin) +
-                                          ", " + num(kAspectMax) + "], got " + num(s.height_m) + " / " +
-                                          num(side(s)) + " = " + num(aspect));
+                                          ", " + num(kAspectMax) + "], got " + num(s.height_m) + " / " + num(side(s)) +
+                                          " = " + num(aspect));
   if (issues.failed("specimen")) return;  // the sizes below need every specimen field
   if (g.gradation) radii_from_gradation(s);
 
@@ -604,8 +592,8 @@ void resolve_specimen(Issues& issues, SpecimenSpec& s, const Given& g) {
   const double limit = kLargestGrainFraction * smallest;
   if (2 * s.radius_max_m >= limit) {
     std::string message = "the largest grain (diameter " + mm(2 * s.radius_max_m) +
-                          ") must be smaller than a quarter of the specimen's smallest side (" + smallest_field +
-                          " " + mm(smallest) + ", so below " + mm(limit) + ")";
+                          ") must be smaller than a quarter of the specimen's smallest side (" + smallest_field + " " +
+                          mm(smallest) + ", so below " + mm(limit) + ")";
     if (!g.sizes()) {
       const double needed = s.particles * std::pow(2 * s.radius_max_m / limit, 3);
       message += "; the sizes follow from particles: use at least " +
@@ -614,7 +602,9 @@ void resolve_specimen(Issues& issues, SpecimenSpec& s, const Given& g) {
       message += "; the grains were grown by " + num(growth) + " to reach the porosity with " +
                  std::to_string(s.particles) + " particles: use more particles";
     }
-    issues.error(!g.sizes() ? "specimen.particles" : g.gradation ? "specimen.gradation" : "specimen.radius_max_m",
+    issues.error(!g.sizes()    ? "specimen.particles"
+                 : g.gradation ? "specimen.gradation"
+                               : "specimen.radius_max_m",
                  message);
   }
 }
@@ -626,12 +616,10 @@ void resolve_material(Issues& issues, MaterialSpec& m, const Given& g) {
   if (g.kn && g.contact_modulus)
     return issues.error("material.kn_n_per_m",
                         "give contact_modulus_pa (with stiffness_ratio) or kn_n_per_m/ks_n_per_m, not both");
-  if (g.ks && !g.kn)
-    return issues.error("material.ks_n_per_m", "ks_n_per_m needs kn_n_per_m (per-particle stiffness)");
+  if (g.ks && !g.kn) return issues.error("material.ks_n_per_m", "ks_n_per_m needs kn_n_per_m (per-particle stiffness)");
   if (!g.kn) return;
   if (g.ks && g.stiffness_ratio)
-    return issues.error("material.stiffness_ratio",
-                        "give ks_n_per_m or stiffness_ratio with kn_n_per_m, not both");
+    return issues.error("material.stiffness_ratio", "give ks_n_per_m or stiffness_ratio with kn_n_per_m, not both");
   m.per_particle_stiffness = true;
   if (!g.ks) m.ks_n_per_m = m.stiffness_ratio * m.kn_n_per_m;
   m.stiffness_ratio = m.ks_n_per_m / m.kn_n_per_m;
@@ -657,14 +645,15 @@ void check_fluid(Issues& issues, const TestRequest& r, const Given& g) {
     if (cell < largest || cell > most)
       issues.error("fluid.cell_size_m", "must be in [" + num(largest) + ", " + num(most) +
                                             "] (from the largest grain's diameter to half the specimen's smallest "
-                                            "side), got " + num(cell));
+                                            "side), got " +
+                                            num(cell));
   }
 }
 
 void check_loading(Issues& issues, const TestRequest& r, const Given& g, const std::vector<double>& pressures) {
   const auto& l = r.test.loading;
-  if (issues.any_failed("test.loading.type", "test.loading.deviator_amplitude_pa", "test.loading.axial_strain_amplitude",
-                        "test.loading.max_axial_strain"))
+  if (issues.any_failed("test.loading.type", "test.loading.deviator_amplitude_pa",
+                        "test.loading.axial_strain_amplitude", "test.loading.max_axial_strain"))
     return;
   if (l.type == LoadingType::monotonic) {
     if (g.deviator_amplitude || g.strain_amplitude)
@@ -737,7 +726,6 @@ double mean_grain_volume(const SpecimenSpec& s) {
   const double mean_r3 = b > a ? (b * b * b * b - a * a * a * a) / (4 * (b - a)) : a * a * a;
   return 4.0 / 3.0 * std::numbers::pi * mean_r3;
 }
-
 
 // ---------------------------------------------------------------------------------------------
 
@@ -857,25 +845,24 @@ json to_json(const TestRequest& r) {
 
   const auto& t = r.test;
   const auto& l = t.loading;
-  json test = {
-      {"drainage", name_json(t.drainage)},
-      {"drainage_boundary", name_json(t.drainage_boundary)},
-      {"confining_pressure_pa", t.confining_pressure_pa},
-      {"back_pressure_pa", t.back_pressure_pa},
-      {"b_check", t.b_check ? json{{"increment_pa", t.b_check->increment_pa}} : json(nullptr)},
-      {"consolidation",
-       {{"stress_tolerance", t.consolidation.stress_tolerance},
-        {"unbalanced_force_max", t.consolidation.unbalanced_force_max}}},
-      {"loading",
-       {{"type", name_json(l.type)},
-        {"axial_strain_rate_per_s", l.axial_strain_rate_per_s},
-        {"max_axial_strain", l.max_axial_strain},
-        {"deviator_amplitude_pa", optional_number(l.deviator_amplitude_pa)},
-        {"axial_strain_amplitude", optional_number(l.axial_strain_amplitude)},
-        {"cycles", l.cycles},
-        {"frequency_hz", l.frequency_hz},
-        {"stop_double_amplitude_strain", l.stop_double_amplitude_strain},
-        {"stop_pore_pressure_ratio", l.stop_pore_pressure_ratio}}}};
+  json test = {{"drainage", name_json(t.drainage)},
+               {"drainage_boundary", name_json(t.drainage_boundary)},
+               {"confining_pressure_pa", t.confining_pressure_pa},
+               {"back_pressure_pa", t.back_pressure_pa},
+               {"b_check", t.b_check ? json{{"increment_pa", t.b_check->increment_pa}} : json(nullptr)},
+               {"consolidation",
+                {{"stress_tolerance", t.consolidation.stress_tolerance},
+                 {"unbalanced_force_max", t.consolidation.unbalanced_force_max}}},
+               {"loading",
+                {{"type", name_json(l.type)},
+                 {"axial_strain_rate_per_s", l.axial_strain_rate_per_s},
+                 {"max_axial_strain", l.max_axial_strain},
+                 {"deviator_amplitude_pa", optional_number(l.deviator_amplitude_pa)},
+                 {"axial_strain_amplitude", optional_number(l.axial_strain_amplitude)},
+                 {"cycles", l.cycles},
+                 {"frequency_hz", l.frequency_hz},
+                 {"stop_double_amplitude_strain", l.stop_double_amplitude_strain},
+                 {"stop_pore_pressure_ratio", l.stop_pore_pressure_ratio}}}};
 
   return {{"name", r.name},
           {"quality", name_json(r.quality)},

@@ -257,14 +257,14 @@ void Run::check_overlap() {
   const std::string advice = m.per_particle_stiffness
                                  ? "kn_n_per_m (and ks_n_per_m) of about " + fmt(factor * m.kn_n_per_m) + " N/m"
                                  : "contact_modulus_pa of about " + fmt(factor * m.contact_modulus_pa) + " Pa";
-  const std::string what = "the mean contact overlap after consolidation is " + fmt(100 * ov) +
-                           "% of r_i + r_j at " + fmt(req_.test.confining_pressure_pa - back_pressure_) +
-                           " Pa (porosity " + fmt(porosity_consolidated_) + ")";
+  const std::string what = "the mean contact overlap after consolidation is " + fmt(100 * ov) + "% of r_i + r_j at " +
+                           fmt(req_.test.confining_pressure_pa - back_pressure_) + " Pa (porosity " +
+                           fmt(porosity_consolidated_) + ")";
   if (ov > kLimit)
     throw SimulationError("consolidation: " + what +
                           ": the contacts are too soft for the confining pressure, so the grains no longer behave as "
-                          "rigid and the porosity and strains are not those of the soil; use " + advice +
-                          " (1% overlap; overlap scales as pressure / stiffness)");
+                          "rigid and the porosity and strains are not those of the soil; use " +
+                          advice + " (1% overlap; overlap scales as pressure / stiffness)");
   notes_.push_back(what + ": above 1%, strains include grain interpenetration; a " + advice + " would bring it to 1%");
 }
 
@@ -287,14 +287,16 @@ void Run::consolidate() {
       worst = std::max(worst, std::abs(cell_.wall_stress_pa(w) - target) / target);
     const double unbalanced = scene.unbalanced_force_ratio();
     converged_checks = (worst < c.stress_tolerance && unbalanced < c.unbalanced_force_max) ? converged_checks + 1 : 0;
-    if (k % 1000 == 0) report("consolidation", plan_.preparation, plan_.consolidation, std::min(1.0, 0.1 / std::max(worst, 0.1 * c.stress_tolerance)));
+    if (k % 1000 == 0)
+      report("consolidation", plan_.preparation, plan_.consolidation,
+             std::min(1.0, 0.1 / std::max(worst, 0.1 * c.stress_tolerance)));
     if (converged_checks >= 3) break;
     if (k >= max_steps)
-      throw SimulationError("consolidation did not converge in " + std::to_string(max_steps) +
-                            " steps: worst wall stress error " + fmt(100 * worst) + "% (tolerance " +
-                            fmt(100 * c.stress_tolerance) + "%), unbalanced force " + fmt(unbalanced) +
-                            " (limit " + fmt(c.unbalanced_force_max) +
-                            "); likely cause: a specimen too loose to carry the confining pressure, or too low a damping");
+      throw SimulationError(
+          "consolidation did not converge in " + std::to_string(max_steps) + " steps: worst wall stress error " +
+          fmt(100 * worst) + "% (tolerance " + fmt(100 * c.stress_tolerance) + "%), unbalanced force " +
+          fmt(unbalanced) + " (limit " + fmt(c.unbalanced_force_max) +
+          "); likely cause: a specimen too loose to carry the confining pressure, or too low a damping");
   }
   cell_.stop_walls();
 }
@@ -366,9 +368,15 @@ void Run::take_snapshot(double axial_strain) {
   const auto& w = cell_.scene.walls;
   if (cell_.cylinder()) {
     const double R = cell_.radius_m();
-    s.bounds[0] = -R; s.bounds[1] = R; s.bounds[2] = -R; s.bounds[3] = R;
+    s.bounds[0] = -R;
+    s.bounds[1] = R;
+    s.bounds[2] = -R;
+    s.bounds[3] = R;
   } else {
-    s.bounds[0] = w[2].point.x; s.bounds[1] = w[3].point.x; s.bounds[2] = w[4].point.y; s.bounds[3] = w[5].point.y;
+    s.bounds[0] = w[2].point.x;
+    s.bounds[1] = w[3].point.x;
+    s.bounds[2] = w[4].point.y;
+    s.bounds[3] = w[5].point.y;
   }
   s.bounds[4] = w[0].point.z;
   s.bounds[5] = w[1].point.z;
@@ -386,7 +394,8 @@ void Run::lateral_control() {
     std::vector<double> feed_forward;
     for (std::size_t w : cell_.lateral()) feed_forward.push_back(cell_.scene.walls[w].velocity);
     cell_.servo_lateral(confining_, max_speed);
-    for (std::size_t k = 0; k < cell_.lateral().size(); ++k) cell_.scene.walls[cell_.lateral()[k]].velocity += feed_forward[k];
+    for (std::size_t k = 0; k < cell_.lateral().size(); ++k)
+      cell_.scene.walls[cell_.lateral()[k]].velocity += feed_forward[k];
   } else {
     cell_.servo_lateral(confining_, max_speed);
   }
@@ -467,7 +476,8 @@ void Run::shear_cyclic() {
       check_specimen();
       const auto& r = records_.back();
       const double ru = sigma3_eff0 > 0 ? (r.pore_pressure_pa - back_pressure_) / sigma3_eff0 : 0;
-      if (!cycles_to_liquefaction_ && (ru >= L.stop_pore_pressure_ratio || cycle_max - cycle_min >= L.stop_double_amplitude_strain)) {
+      if (!cycles_to_liquefaction_ &&
+          (ru >= L.stop_pore_pressure_ratio || cycle_max - cycle_min >= L.stop_double_amplitude_strain)) {
         cycles_to_liquefaction_ = t / period;
         take_snapshot(eps);
         break;
@@ -527,7 +537,8 @@ nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_
     for (std::size_t k = 0; k < rec.size(); ++k)
       if (rec[k].p_eff_pa < rec[imin].p_eff_pa) imin = k;
     if (imin > 0 && imin + 1 < rec.size())
-      s["phase_transformation"] = {{"axial_strain", rec[imin].axial_strain}, {"q_pa", rec[imin].q_pa}, {"p_eff_pa", rec[imin].p_eff_pa}};
+      s["phase_transformation"] = {
+          {"axial_strain", rec[imin].axial_strain}, {"q_pa", rec[imin].q_pa}, {"p_eff_pa", rec[imin].p_eff_pa}};
     else
       s["phase_transformation"] = nullptr;
     double umax = rec[0].pore_pressure_pa;
@@ -578,38 +589,41 @@ TestResult Run::execute() {
   }
   // The pore fluid: K_skel where needed, the B check, then the fluid stage for shearing.
   if (req_.models_pore_fluid()) try {
-    t0 = Clock::now();
-    s0 = scene.stats.steps;
-    const FluidSpec& f = *req_.fluid;
-    const bool sealed = req_.test.drainage == Drainage::undrained;
-    const double increment = req_.test.b_check ? req_.test.b_check->increment_pa : 0.05 * req_.test.confining_pressure_pa;
-    std::optional<double> k_skel;
-    if (req_.test.b_check || f.max_bulk_modulus_ratio > 0) k_skel = measure_skeleton_bulk_modulus(increment);
-    bulk_modulus_used_ = f.bulk_modulus_pa;
-    if (f.max_bulk_modulus_ratio > 0 && f.bulk_modulus_pa > f.max_bulk_modulus_ratio * *k_skel) {
-      bulk_modulus_used_ = f.max_bulk_modulus_ratio * *k_skel;
-      notes_.push_back("fluid bulk modulus reduced from " + fmt(f.bulk_modulus_pa) + " Pa to " + fmt(bulk_modulus_used_) +
-                       " Pa (" + fmt(f.max_bulk_modulus_ratio) + " x K_skel), which implies Skempton B = " +
-                       fmt(1 / (1 + porosity_consolidated_ * *k_skel / bulk_modulus_used_)));
+      t0 = Clock::now();
+      s0 = scene.stats.steps;
+      const FluidSpec& f = *req_.fluid;
+      const bool sealed = req_.test.drainage == Drainage::undrained;
+      const double increment =
+          req_.test.b_check ? req_.test.b_check->increment_pa : 0.05 * req_.test.confining_pressure_pa;
+      std::optional<double> k_skel;
+      if (req_.test.b_check || f.max_bulk_modulus_ratio > 0) k_skel = measure_skeleton_bulk_modulus(increment);
+      bulk_modulus_used_ = f.bulk_modulus_pa;
+      if (f.max_bulk_modulus_ratio > 0 && f.bulk_modulus_pa > f.max_bulk_modulus_ratio * *k_skel) {
+        bulk_modulus_used_ = f.max_bulk_modulus_ratio * *k_skel;
+        notes_.push_back("fluid bulk modulus reduced from " + fmt(f.bulk_modulus_pa) + " Pa to " +
+                         fmt(bulk_modulus_used_) + " Pa (" + fmt(f.max_bulk_modulus_ratio) +
+                         " x K_skel), which implies Skempton B = " +
+                         fmt(1 / (1 + porosity_consolidated_ * *k_skel / bulk_modulus_used_)));
+      }
+      fluid_summary_ = {{"bulk_modulus_requested_pa", f.bulk_modulus_pa},
+                        {"bulk_modulus_used_pa", bulk_modulus_used_},
+                        {"sealed", sealed}};
+      if (k_skel) {
+        fluid_summary_["skeleton_bulk_modulus_pa"] = *k_skel;
+        fluid_summary_["skempton_b_theory"] = 1 / (1 + porosity_consolidated_ * *k_skel / bulk_modulus_used_);
+      }
+      if (req_.test.b_check) {
+        report("b_check", plan_.preparation + plan_.consolidation, 0, 0);
+        skempton_b_ = run_b_check(req_.test.b_check->increment_pa, bulk_modulus_used_);
+      }
+      count_phase("b_check", t0, s0);
+      fluid_ = std::make_unique<engine::PoreFluid>(fluid_settings(sealed), cell_.fluid_domain(), scene.grains);
+      fluid_time_ = scene.time;
+      attach_fluid(cell_, *fluid_, sealed);
+      fluid_summary_["cells"] = fluid_->cells();
+    } catch (const engine::SimulationFailure& e) {
+      throw SimulationError(std::string("the pore fluid's setup (K_skel, B check): ") + e.what());
     }
-    fluid_summary_ = {{"bulk_modulus_requested_pa", f.bulk_modulus_pa}, {"bulk_modulus_used_pa", bulk_modulus_used_},
-                      {"sealed", sealed}};
-    if (k_skel) {
-      fluid_summary_["skeleton_bulk_modulus_pa"] = *k_skel;
-      fluid_summary_["skempton_b_theory"] = 1 / (1 + porosity_consolidated_ * *k_skel / bulk_modulus_used_);
-    }
-    if (req_.test.b_check) {
-      report("b_check", plan_.preparation + plan_.consolidation, 0, 0);
-      skempton_b_ = run_b_check(req_.test.b_check->increment_pa, bulk_modulus_used_);
-    }
-    count_phase("b_check", t0, s0);
-    fluid_ = std::make_unique<engine::PoreFluid>(fluid_settings(sealed), cell_.fluid_domain(), scene.grains);
-    fluid_time_ = scene.time;
-    attach_fluid(cell_, *fluid_, sealed);
-    fluid_summary_["cells"] = fluid_->cells();
-  } catch (const engine::SimulationFailure& e) {
-    throw SimulationError(std::string("the pore fluid's setup (K_skel, B check): ") + e.what());
-  }
   // Shearing.
   t0 = Clock::now();
   s0 = scene.stats.steps;
@@ -637,7 +651,8 @@ TestResult Run::execute() {
   result.summary["fluid"] = fluid_summary_;
   if (req_.test.loading.type == LoadingType::cyclic) {
     result.summary["cycles_done"] = cycles_done_;
-    result.summary["cycles_to_liquefaction"] = cycles_to_liquefaction_ ? nlohmann::json(*cycles_to_liquefaction_) : nlohmann::json(nullptr);
+    result.summary["cycles_to_liquefaction"] =
+        cycles_to_liquefaction_ ? nlohmann::json(*cycles_to_liquefaction_) : nlohmann::json(nullptr);
   }
   // Error indicators.
   double max_unbalanced = 0, max_inertial = 0;

@@ -64,7 +64,8 @@ TriaxialCell::TriaxialCell(const TestRequest& request)
     lateral_ = {2, 3, 4, 5};
   }
   auto& law = scene.law;
-  law.stiffness = mat.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus;
+  law.stiffness =
+      mat.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus;
   law.contact_modulus_pa = mat.contact_modulus_pa;
   law.stiffness_ratio = mat.stiffness_ratio;
   law.friction = sp.preparation_friction;
@@ -219,7 +220,8 @@ double TriaxialCell::prepare(const std::function<void(double)>& progress, const 
   if (cylinder_) {
     region = {true, {-radius_m(), -radius_m(), 0}, {radius_m(), radius_m(), height_m()}, radius_m()};
   } else {
-    region = {false, {-0.5 * width_x_m(), -0.5 * width_y_m(), 0}, {0.5 * width_x_m(), 0.5 * width_y_m(), height_m()}, 0};
+    region = {
+        false, {-0.5 * width_x_m(), -0.5 * width_y_m(), 0}, {0.5 * width_x_m(), 0.5 * width_y_m(), height_m()}, 0};
   }
   std::vector<Vec3> positions = engine::place_without_overlap(radii, region, sp.seed ^ 0x9e3779b97f4a7c15ull);
   {

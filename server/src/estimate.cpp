@@ -33,17 +33,17 @@ struct Throughput {
 constexpr Throughput kVectorKernels{1.5e7, 0.26, 1.31};
 constexpr Throughput kScalarKernels{7e6, 0.35, 1.12};
 constexpr double kCacheGrains = 5000;
-constexpr double kFluidStepFactor = 1.02;    // more steps with the pore fluid
-constexpr double kSetupSteps = 10000;        // preparation + consolidation (+ B check), typical
-constexpr double kStiffnessPerGrain = 15;    // k^n multiples in the critical-step estimate
+constexpr double kFluidStepFactor = 1.02;  // more steps with the pore fluid
+constexpr double kSetupSteps = 10000;      // preparation + consolidation (+ B check), typical
+constexpr double kStiffnessPerGrain = 15;  // k^n multiples in the critical-step estimate
 
 // The engine runs the AVX-512 kernels for the common law only (engine/src/engine/scene.cpp).
 bool runs_vector_kernels(const lab::TestRequest& r) {
   const auto& m = r.material;
   return engine::vector_kernel_available() &&
-         engine::vector_kernel_covers(m.per_particle_stiffness ? engine::StiffnessMode::per_particle
-                                                               : engine::StiffnessMode::contact_modulus,
-                                      m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
+         engine::vector_kernel_covers(
+             m.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus,
+             m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
 }
 
 double throughput(const lab::TestRequest& r) {
@@ -63,7 +63,8 @@ RunEstimate estimate_run(const lab::TestRequest& r) {
   const double solid = static_cast<double>(std::max<std::int64_t>(sp.particles, 1)) * lab::mean_grain_volume(sp);
   if (solid > 0) r_min *= std::cbrt((1 - sp.porosity) * lab::specimen_volume(sp) / solid);
   r_min = std::max(r_min, 1e-6);
-  const double mass = r.material.density_kg_m3 * r.numerics.density_scaling * 4.0 / 3.0 * std::numbers::pi * r_min * r_min * r_min;
+  const double mass =
+      r.material.density_kg_m3 * r.numerics.density_scaling * 4.0 / 3.0 * std::numbers::pi * r_min * r_min * r_min;
   const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m
                                                      : r.material.contact_modulus_pa * r_min;  // 2E r r/(2r)
   double dt = r.numerics.time_step_safety * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));

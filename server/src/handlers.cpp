@@ -83,11 +83,12 @@ bool is_json_content_type(std::string_view ct) {
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto ct = req[http::field::content_type];
   if (!is_json_content_type(std::string_view(ct.data(), ct.size()))) {
-    auto res = json_response(req, status::unsupported_media_type,
-                             {{"error", "the body must be JSON"},
-                              {"reason", "content_type"},
-                              {"errors", {{{"path", ""}, {"message", "Content-Type must be application/json, got '" +
-                                                                        std::string(ct) + "'"}}}}});
+    auto res = json_response(
+        req, status::unsupported_media_type,
+        {{"error", "the body must be JSON"},
+         {"reason", "content_type"},
+         {"errors",
+          {{{"path", ""}, {"message", "Content-Type must be application/json, got '" + std::string(ct) + "'"}}}}});
     res.set("Accept-Post", "application/json");
     return res;
   }
@@ -95,10 +96,11 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   try {
     body = nlohmann::json::parse(req.body());
   } catch (const nlohmann::json::parse_error& e) {
-    return json_response(req, status::unsupported_media_type,
-                         {{"error", "the body must be JSON"},
-                          {"reason", "parse"},
-                          {"errors", {{{"path", ""}, {"message", std::string("the body is not valid JSON: ") + e.what()}}}}});
+    return json_response(
+        req, status::unsupported_media_type,
+        {{"error", "the body must be JSON"},
+         {"reason", "parse"},
+         {"errors", {{{"path", ""}, {"message", std::string("the body is not valid JSON: ") + e.what()}}}}});
   }
   int priority = 0;
   if (auto it = m.query.find("priority"); it != m.query.end()) {
@@ -110,9 +112,9 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto parsed = lab::parse_request(body);
   if (!parsed.ok()) {
     auto errors = lab::to_json(parsed.errors);
-    return json_response(req, status::bad_request,
-                         {{"error", "the request has " + std::to_string(parsed.errors.size()) + " error(s)"},
-                          {"errors", errors}});
+    return json_response(
+        req, status::bad_request,
+        {{"error", "the request has " + std::to_string(parsed.errors.size()) + " error(s)"}, {"errors", errors}});
   }
   std::vector<NewTest> tests;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
@@ -122,12 +124,17 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     if (auto reason = refusal(estimate, ctx.limits))
       return json_response(req, status::unprocessable_entity,
                            {{"error", *reason},
-                            {"errors", {{{"path", estimate.particles > ctx.limits.max_particles ? "specimen.particles" : ""},
-                                         {"message", *reason}}}},
-                            {"estimate", {{"seconds", estimate.seconds}, {"particle_steps", estimate.particle_steps},
-                                          {"steps", estimate.steps}, {"calibration", calibration.factor},
-                                          {"calibration_samples", calibration.samples}}}});
-    tests.push_back({t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
+                            {"errors",
+                             {{{"path", estimate.particles > ctx.limits.max_particles ? "specimen.particles" : ""},
+                               {"message", *reason}}}},
+                            {"estimate",
+                             {{"seconds", estimate.seconds},
+                              {"particle_steps", estimate.particle_steps},
+                              {"steps", estimate.steps},
+                              {"calibration", calibration.factor},
+                              {"calibration_samples", calibration.samples}}}});
+    tests.push_back(
+        {t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
   }
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   for (auto id : ids) {
@@ -142,9 +149,10 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
                            {{"id", ids.front()},
                             {"ids", ids},
                             {"series_id", parsed.is_series ? nlohmann::json(ids.front()) : nlohmann::json(nullptr)},
-                            {"estimate", {{"seconds", total_estimate_s},
-                                          {"calibration", calibration.factor},
-                                          {"calibration_samples", calibration.samples}}}});
+                            {"estimate",
+                             {{"seconds", total_estimate_s},
+                              {"calibration", calibration.factor},
+                              {"calibration_samples", calibration.samples}}}});
   res.set(http::field::location, "/api/tests/" + std::to_string(ids.front()));
   return res;
 }
@@ -154,8 +162,8 @@ Response list_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   if (auto it = m.query.find("status"); it != m.query.end()) {
     f.status = parse_status(it->second);
     if (!f.status)
-      return error_response(req, status::bad_request,
-                            "status must be one of queued, running, done, failed, cancelled", "status");
+      return error_response(req, status::bad_request, "status must be one of queued, running, done, failed, cancelled",
+                            "status");
   }
   if (auto it = m.query.find("series"); it != m.query.end()) {
     const auto s = parse_integer<std::int64_t>(it->second);
@@ -164,7 +172,8 @@ Response list_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   }
   if (auto it = m.query.find("limit"); it != m.query.end()) {
     const auto l = parse_integer<int>(it->second);
-    if (!l || *l < 1 || *l > 1000) return error_response(req, status::bad_request, "limit must be in [1, 1000]", "limit");
+    if (!l || *l < 1 || *l > 1000)
+      return error_response(req, status::bad_request, "limit must be in [1, 1000]", "limit");
     f.limit = *l;
   }
   if (auto it = m.query.find("offset"); it != m.query.end()) {
@@ -201,7 +210,8 @@ Response delete_test(ApiContext& ctx, const Request& req, const RouteMatch& m) {
       return json_response(req, status::ok, {{"id", *id}, {"status", "cancelled"}});
     case CancelOutcome::stopping_running:
       return json_response(req, status::accepted, {{"id", *id}, {"status", "cancelling"}});
-    case CancelOutcome::not_active: break;
+    case CancelOutcome::not_active:
+      break;
   }
   // Between states (a worker just finished it or has just picked it up): ask again.
   return error_response(req, status::conflict, "test " + std::to_string(*id) + " is changing state; try again", "id");
@@ -264,8 +274,9 @@ Response get_snapshot(ApiContext& ctx, const Request& req, const RouteMatch& m) 
                               std::to_string(*index) + ".vtk and open it in ParaView",
                           "n");
   auto vtk = ctx.store.snapshot_vtk(*id, *index);
-  if (!vtk) return error_response(req, status::not_found, "test " + std::to_string(*id) + " has no snapshot " +
-                                                              std::to_string(*index), "n");
+  if (!vtk)
+    return error_response(req, status::not_found,
+                          "test " + std::to_string(*id) + " has no snapshot " + std::to_string(*index), "n");
   auto res = text_response(req, status::ok, std::move(*vtk), "application/octet-stream");
   res.set(http::field::content_disposition,
           "attachment; filename=\"test-" + std::to_string(*id) + "-snapshot-" + std::to_string(*index) + ".vtk\"");
@@ -298,7 +309,8 @@ Response get_preset(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     return error_response(req, status::internal_server_error, e.what());
   }
   if (const auto* p = lab::find_preset(presets, name))
-    return json_response(req, status::ok, {{"name", p->name}, {"description", p->description}, {"request", p->request}});
+    return json_response(req, status::ok,
+                         {{"name", p->name}, {"description", p->description}, {"request", p->request}});
   return error_response(req, status::not_found, "no preset named '" + name + "'", "name");
 }
 
@@ -351,7 +363,8 @@ void install_routes(Router& router, ApiContext& ctx) {
 Response serve_static(const Request& req, const RouteMatch& m, const std::string& web_root) {
   std::string path = m.path.empty() ? "/" : m.path;
   // Reject before touching the file system: traversal, encoded separators, NUL (percent_decode refuses %00).
-  if (path.find("..") != std::string::npos || path.find('\\') != std::string::npos || path.find('\0') != std::string::npos)
+  if (path.find("..") != std::string::npos || path.find('\\') != std::string::npos ||
+      path.find('\0') != std::string::npos)
     return error_response(req, status::bad_request, "path traversal is not allowed", "path");
   if (path.back() == '/') path += "index.html";
   std::error_code ec;
@@ -365,11 +378,14 @@ Response serve_static(const Request& req, const RouteMatch& m, const std::string
   std::ifstream in(file, std::ios::binary);
   std::ostringstream body;
   body << in.rdbuf();
-  static const std::map<std::string, std::string> kTypes = {
-      {".html", "text/html; charset=utf-8"}, {".js", "text/javascript; charset=utf-8"},
-      {".css", "text/css; charset=utf-8"},   {".json", "application/json"},
-      {".svg", "image/svg+xml"},             {".png", "image/png"},
-      {".yaml", "application/yaml"},         {".txt", "text/plain; charset=utf-8"}};
+  static const std::map<std::string, std::string> kTypes = {{".html", "text/html; charset=utf-8"},
+                                                            {".js", "text/javascript; charset=utf-8"},
+                                                            {".css", "text/css; charset=utf-8"},
+                                                            {".json", "application/json"},
+                                                            {".svg", "image/svg+xml"},
+                                                            {".png", "image/png"},
+                                                            {".yaml", "application/yaml"},
+                                                            {".txt", "text/plain; charset=utf-8"}};
   const auto it = kTypes.find(file.extension().string());
   auto res = text_response(req, status::ok, body.str(), it == kTypes.end() ? "application/octet-stream" : it->second);
   res.set("X-Content-Type-Options", "nosniff");

@@ -1,8 +1,8 @@
 #include "vgl/server/http_server.hpp"
 
-#include <utility>  // Boost 1.74 asio uses std::exchange without including it
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
+#include <utility>  // Boost 1.74 asio uses std::exchange without including it
 
 #include <charconv>
 #include <deque>
@@ -66,10 +66,11 @@ class EventStream : public EventSubscriber, public std::enable_shared_from_this<
   }
   // The client sends nothing more; a completed read means it closed (or misbehaves).
   void watch_close() {
-    stream_.socket().async_read_some(asio::buffer(scratch_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) return self->close();
-      self->watch_close();
-    });
+    stream_.socket().async_read_some(asio::buffer(scratch_),
+                                     [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                                       if (ec) return self->close();
+                                       self->watch_close();
+                                     });
   }
   void heartbeat() {
     timer_.expires_after(kHeartbeat);
@@ -156,9 +157,10 @@ class Session : public std::enable_shared_from_this<Session> {
       stream_.expires_after(std::chrono::seconds(2));
     }
     if (dropped > kMaxLingerBytes) return;
-    stream_.async_read_some(asio::buffer(discard_), [self = shared_from_this(), dropped](beast::error_code ec, std::size_t n) {
-      if (!ec) self->linger(dropped + n);
-    });
+    stream_.async_read_some(asio::buffer(discard_),
+                            [self = shared_from_this(), dropped](beast::error_code ec, std::size_t n) {
+                              if (!ec) self->linger(dropped + n);
+                            });
   }
 
   void dispatch() {
@@ -240,7 +242,10 @@ struct HttpServer::Impl {
         store(options.db_path),
         queue(store, hub, options.workers, options.run ? options.run : RunFunction(lab::run_triaxial),
               options.engine_threads),
-        context{store, queue, hub, options.limits,
+        context{store,
+                queue,
+                hub,
+                options.limits,
                 options.web_root.empty() ? lab::shipped_data_dir("web", "VGL_WEB_ROOT").string() : options.web_root,
                 options.presets_dir.empty() ? lab::default_presets_dir().string() : options.presets_dir},
         handlers(static_cast<std::size_t>(std::max(1, options.handler_threads))) {

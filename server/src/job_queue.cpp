@@ -11,9 +11,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-nlohmann::json status_event(std::int64_t id, TestStatus status) {
-  return {{"id", id}, {"status", name_of(status)}};
-}
+nlohmann::json status_event(std::int64_t id, TestStatus status) { return {{"id", id}, {"status", name_of(status)}}; }
 
 // Writes what the engine produces to the store, in batches, and publishes progress at a
 // bounded rate (the engine may report far more often than anyone can read).
@@ -33,10 +31,13 @@ class StoreSink final : public lab::TestSink {
     last_phase_ = p.phase;
     last_progress_ = now;
     store_.set_progress(id_, p);
-    hub_.publish("progress", {{"id", id_}, {"status", "running"}, {"progress", p.fraction}, {"phase", p.phase},
-                              {"eta_s", p.eta_s}});
+    hub_.publish(
+        "progress",
+        {{"id", id_}, {"status", "running"}, {"progress", p.fraction}, {"phase", p.phase}, {"eta_s", p.eta_s}});
   }
-  void on_snapshot(const lab::Snapshot& snapshot) override { store_.add_snapshot(id_, snapshot, lab::to_vtk(snapshot)); }
+  void on_snapshot(const lab::Snapshot& snapshot) override {
+    store_.add_snapshot(id_, snapshot, lab::to_vtk(snapshot));
+  }
   bool cancelled() const override { return cancel_->load() || stopping_.load(); }
 
   void flush() {

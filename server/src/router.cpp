@@ -120,8 +120,10 @@ Response Router::handle(const Request& req) const {
       if (!decoded) return error_response(req, http::status::bad_request, "malformed percent-encoding in the path");
       segments.push_back(std::move(*decoded));
     }
-    if (auto p = percent_decode(raw_path)) match.path = *p;
-    else return error_response(req, http::status::bad_request, "malformed percent-encoding in the path");
+    if (auto p = percent_decode(raw_path))
+      match.path = *p;
+    else
+      return error_response(req, http::status::bad_request, "malformed percent-encoding in the path");
 
     std::string allowed;
     for (const auto& route : routes_) {
@@ -130,8 +132,10 @@ Response Router::handle(const Request& req) const {
       bool ok = true;
       for (std::size_t i = 0; ok && i < segments.size(); ++i) {
         const auto& pat = route.segments[i];
-        if (pat.size() > 2 && pat.front() == '{' && pat.back() == '}') params[pat.substr(1, pat.size() - 2)] = segments[i];
-        else ok = pat == segments[i];
+        if (pat.size() > 2 && pat.front() == '{' && pat.back() == '}')
+          params[pat.substr(1, pat.size() - 2)] = segments[i];
+        else
+          ok = pat == segments[i];
       }
       if (!ok) continue;
       if (route.method != req.method()) {
@@ -157,8 +161,8 @@ Response Router::handle(const Request& req) const {
     const bool api = raw_path == "/api" || raw_path.starts_with("/api/");
     if (!api && fallback_ && (req.method() == http::verb::get || req.method() == http::verb::head))
       return fallback_(req, match);
-    return error_response(req, http::status::not_found, "no route for " + std::string(req.method_string()) + " " +
-                                                            std::string(raw_path));
+    return error_response(req, http::status::not_found,
+                          "no route for " + std::string(req.method_string()) + " " + std::string(raw_path));
   } catch (const std::exception& e) {
     std::cerr << "vgl serve: handler failed: " << e.what() << std::endl;
     return error_response(req, http::status::internal_server_error, std::string("internal error: ") + e.what());

@@ -27,7 +27,8 @@ void EventHub::publish(std::string_view event, const nlohmann::json& data) {
     for (const auto& w : subscribers_)
       if (auto s = w.lock()) live.push_back(std::move(s));
   }
-  const std::int64_t test_id = data.is_object() && data.contains("id") && data["id"].is_number_integer() ? data["id"].get<std::int64_t>() : 0;
+  const std::int64_t test_id =
+      data.is_object() && data.contains("id") && data["id"].is_number_integer() ? data["id"].get<std::int64_t>() : 0;
   for (const auto& s : live) s->deliver(test_id, frame);
 }
 

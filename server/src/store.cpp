@@ -54,9 +54,7 @@ CREATE INDEX events_test ON events(test_id);
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
+double now_s() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
 
 [[noreturn]] void fail(sqlite3* db, const char* what) {
   throw std::runtime_error(std::string("store: ") + what + ": " + sqlite3_errmsg(db));
@@ -173,11 +171,16 @@ TestRow read_test(const Stmt& s) {
 
 std::string_view name_of(TestStatus status) {
   switch (status) {
-    case TestStatus::queued: return "queued";
-    case TestStatus::running: return "running";
-    case TestStatus::done: return "done";
-    case TestStatus::failed: return "failed";
-    case TestStatus::cancelled: return "cancelled";
+    case TestStatus::queued:
+      return "queued";
+    case TestStatus::running:
+      return "running";
+    case TestStatus::done:
+      return "done";
+    case TestStatus::failed:
+      return "failed";
+    case TestStatus::cancelled:
+      return "cancelled";
   }
   return "unknown";
 }
@@ -242,8 +245,10 @@ std::vector<std::int64_t> Store::insert_tests(const std::vector<NewTest>& tests,
   for (const auto& t : tests) {
     insert.reset();
     insert.bind(1, t.name).bind(2, t.priority);
-    if (series && !ids.empty()) insert.bind(3, ids.front());
-    else insert.bind_null(3);
+    if (series && !ids.empty())
+      insert.bind(3, ids.front());
+    else
+      insert.bind_null(3);
     insert.bind(4, t.request.dump()).bind(5, t.estimated_s).bind(6, t.particle_steps).bind(7, now);
     insert.run();
     ids.push_back(sqlite3_last_insert_rowid(db_));
@@ -268,10 +273,14 @@ std::vector<TestRow> Store::list_tests(const TestFilter& f, std::int64_t& total)
   Stmt count(db_, (std::string("SELECT COUNT(*)") + where).c_str());
   Stmt rows(db_, (std::string("SELECT ") + kTestColumns + where + " ORDER BY id LIMIT ?3 OFFSET ?4").c_str());
   for (Stmt* s : {&count, &rows}) {
-    if (f.status) s->bind(1, name_of(*f.status));
-    else s->bind_null(1);
-    if (f.series_id) s->bind(2, *f.series_id);
-    else s->bind_null(2);
+    if (f.status)
+      s->bind(1, name_of(*f.status));
+    else
+      s->bind_null(1);
+    if (f.series_id)
+      s->bind(2, *f.series_id);
+    else
+      s->bind_null(2);
   }
   count.step();
   total = count.int64(0);
@@ -292,7 +301,9 @@ std::optional<TestStatus> Store::status(std::int64_t id) {
 void Store::mark_running(std::int64_t id) {
   std::lock_guard lock(mutex_);
   Stmt(db_, "UPDATE tests SET status = 'running', started_at = ?2, progress = 0, phase = '', eta_s = 0 WHERE id = ?1")
-      .bind(1, id).bind(2, now_s()).run();
+      .bind(1, id)
+      .bind(2, now_s())
+      .run();
 }
 
 void Store::mark_done(std::int64_t id, const lab::TestResult& result) {
@@ -300,14 +311,21 @@ void Store::mark_done(std::int64_t id, const lab::TestResult& result) {
   Stmt(db_,
        "UPDATE tests SET status = 'done', progress = 1, eta_s = 0, summary = ?2, cost = ?3, notes = ?4, "
        "finished_at = ?5 WHERE id = ?1")
-      .bind(1, id).bind(2, result.summary.dump()).bind(3, result.cost.dump()).bind(4, result.notes.dump())
-      .bind(5, now_s()).run();
+      .bind(1, id)
+      .bind(2, result.summary.dump())
+      .bind(3, result.cost.dump())
+      .bind(4, result.notes.dump())
+      .bind(5, now_s())
+      .run();
 }
 
 void Store::mark_failed(std::int64_t id, const std::string& error) {
   std::lock_guard lock(mutex_);
   Stmt(db_, "UPDATE tests SET status = 'failed', error = ?2, finished_at = ?3 WHERE id = ?1")
-      .bind(1, id).bind(2, error).bind(3, now_s()).run();
+      .bind(1, id)
+      .bind(2, error)
+      .bind(3, now_s())
+      .run();
 }
 
 void Store::mark_cancelled(std::int64_t id) {
@@ -321,14 +339,19 @@ void Store::requeue(std::int64_t id) {
   Stmt(db_, "DELETE FROM records WHERE test_id = ?1").bind(1, id).run();
   Stmt(db_, "DELETE FROM snapshots WHERE test_id = ?1").bind(1, id).run();
   Stmt(db_, "UPDATE tests SET status = 'queued', progress = 0, phase = '', eta_s = 0, started_at = NULL WHERE id = ?1")
-      .bind(1, id).run();
+      .bind(1, id)
+      .run();
   tx.commit();
 }
 
 void Store::set_progress(std::int64_t id, const lab::Progress& p) {
   std::lock_guard lock(mutex_);
   Stmt(db_, "UPDATE tests SET progress = ?2, phase = ?3, eta_s = ?4 WHERE id = ?1 AND status = 'running'")
-      .bind(1, id).bind(2, p.fraction).bind(3, p.phase).bind(4, p.eta_s).run();
+      .bind(1, id)
+      .bind(2, p.fraction)
+      .bind(3, p.phase)
+      .bind(4, p.eta_s)
+      .run();
 }
 
 bool Store::delete_test(std::int64_t id) {
@@ -364,7 +387,9 @@ void Store::append_records(std::int64_t id, std::int64_t first_seq, const std::v
   for (std::size_t i = 0; i < records.size(); ++i) {
     for (std::size_t k = 0; k < values.size(); ++k) values[k] = lab::column_value(records[i], k);
     insert.reset();
-    insert.bind(1, id).bind(2, first_seq + static_cast<std::int64_t>(i)).bind_blob(3, values.data(), values.size() * sizeof(double));
+    insert.bind(1, id)
+        .bind(2, first_seq + static_cast<std::int64_t>(i))
+        .bind_blob(3, values.data(), values.size() * sizeof(double));
     insert.run();
   }
   tx.commit();
@@ -394,8 +419,12 @@ void Store::add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const s
   if (!snapshot.pore_pressure_pa.empty()) fields.push_back("pore_pressure");
   std::lock_guard lock(mutex_);
   Stmt(db_, "INSERT OR REPLACE INTO snapshots (test_id, idx, axial_strain, fields, vtk) VALUES (?1, ?2, ?3, ?4, ?5)")
-      .bind(1, id).bind(2, snapshot.index).bind(3, snapshot.axial_strain).bind(4, fields.dump())
-      .bind_blob(5, vtk.data(), vtk.size()).run();
+      .bind(1, id)
+      .bind(2, snapshot.index)
+      .bind(3, snapshot.axial_strain)
+      .bind(4, fields.dump())
+      .bind_blob(5, vtk.data(), vtk.size())
+      .run();
 }
 
 std::vector<SnapshotRow> Store::snapshots(std::int64_t id) {
@@ -426,7 +455,11 @@ std::optional<std::string> Store::snapshot_vtk(std::int64_t id, int index) {
 void Store::add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data) {
   std::lock_guard lock(mutex_);
   Stmt(db_, "INSERT INTO events (test_id, at, kind, data) VALUES (?1, ?2, ?3, ?4)")
-      .bind(1, id).bind(2, now_s()).bind(3, kind).bind(4, data.dump()).run();
+      .bind(1, id)
+      .bind(2, now_s())
+      .bind(3, kind)
+      .bind(4, data.dump())
+      .run();
 }
 
 std::int64_t Store::count_with_status(TestStatus status) {

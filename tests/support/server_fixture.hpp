@@ -8,10 +8,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <utility>  // Boost 1.74 asio uses std::exchange without including it
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <nlohmann/json.hpp>
+#include <utility>  // Boost 1.74 asio uses std::exchange without including it
 
 #include <chrono>
 #include <cstdlib>
@@ -172,7 +172,8 @@ class InProcessServer {
     std::promise<std::uint16_t> bound;
     auto future = bound.get_future();
     thread_ = std::thread([this, &bound] { server_.run([&](std::uint16_t p) { bound.set_value(p); }); });
-    if (future.wait_for(std::chrono::seconds(10)) != std::future_status::ready) throw std::runtime_error("server did not start");
+    if (future.wait_for(std::chrono::seconds(10)) != std::future_status::ready)
+      throw std::runtime_error("server did not start");
     port = future.get();
   }
   ~InProcessServer() {

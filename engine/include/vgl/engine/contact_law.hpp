@@ -15,10 +15,10 @@ struct ContactLaw {
   StiffnessMode stiffness = StiffnessMode::contact_modulus;
   double contact_modulus_pa = 5e7;
   double stiffness_ratio = 0.5;
-  double wall_kn_n_per_m = 0;       // per_particle mode: wall stiffness (0: the grain's own kn)
-  double friction = 0.5;            // mu, grain-grain
-  double rolling_friction = 0;      // mu_r; 0 disables the rolling stage
-  double viscous_damping = 0;       // normal, fraction of critical; 0 disables
+  double wall_kn_n_per_m = 0;   // per_particle mode: wall stiffness (0: the grain's own kn)
+  double friction = 0.5;        // mu, grain-grain
+  double rolling_friction = 0;  // mu_r; 0 disables the rolling stage
+  double viscous_damping = 0;   // normal, fraction of critical; 0 disables
   double bond_normal_strength_n = 0;
   double bond_shear_strength_n = 0;
 

@@ -21,8 +21,8 @@ struct NeighbourScratch {
 
 // Builds the candidate pairs (|x_i - x_j| < r_i + r_j + skin) with a cell grid in O(N), sorted
 // by (i, j), and carries the history of `old` over by pair key.
-void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
-                     PairList& out, NeighbourScratch& scratch);
+void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old, PairList& out,
+                     NeighbourScratch& scratch);
 inline void build_pair_list(const Grains& grains, double skin, PairFeatures features, const PairList& old,
                             PairList& out) {
   NeighbourScratch scratch;

@@ -28,9 +28,9 @@ struct PoreFluidSettings {
   double bulk_modulus_pa = 2.2e9;
   double viscosity_pa_s = 1e-3;
   double kozeny_carman_factor = 1.0;
-  double permeability_m2 = 0;        // > 0: a constant intrinsic permeability instead of Kozeny-Carman
-  double grain_diameter_m = 0;       // representative d for Kozeny-Carman
-  int n1 = 2, n2 = 2, n3 = 2;        // cells: cuboid nx, ny, nz; cylinder n_rings, n_sectors, nz
+  double permeability_m2 = 0;   // > 0: a constant intrinsic permeability instead of Kozeny-Carman
+  double grain_diameter_m = 0;  // representative d for Kozeny-Carman
+  int n1 = 2, n2 = 2, n3 = 2;   // cells: cuboid nx, ny, nz; cylinder n_rings, n_sectors, nz
   bool drained_bottom = false, drained_top = false, drained_lateral = false;
   bool implicit = true;
 };
@@ -100,9 +100,7 @@ class PoreFluid {
   double drained_volume_ = 0;
   int last_substeps_ = 1;
 
-  std::uint32_t index(int i, int j, int k) const {
-    return static_cast<std::uint32_t>((k * s_.n2 + j) * s_.n1 + i);
-  }
+  std::uint32_t index(int i, int j, int k) const { return static_cast<std::uint32_t>((k * s_.n2 + j) * s_.n1 + i); }
 };
 
 }  // namespace vgl::engine

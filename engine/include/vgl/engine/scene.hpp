@@ -22,11 +22,11 @@ struct SimulationFailure : std::runtime_error {
 
 struct SceneSettings {
   Vec3 gravity{0, 0, 0};
-  double local_damping = 0.7;      // PFC's alpha
-  double time_step_safety = 0.5;   // fraction of min sqrt(m / k_sum)
-  double skin = 0;                 // Verlet skin, m (0: 0.3 of the mean radius)
-  double max_time_step = 0;        // optional cap, s (0: none)
-  int energy_check_interval = 200; // steps between runaway-energy checks
+  double local_damping = 0.7;       // PFC's alpha
+  double time_step_safety = 0.5;    // fraction of min sqrt(m / k_sum)
+  double skin = 0;                  // Verlet skin, m (0: 0.3 of the mean radius)
+  double max_time_step = 0;         // optional cap, s (0: none)
+  int energy_check_interval = 200;  // steps between runaway-energy checks
   // Fewer grains run on one thread whatever OpenMP offers: a step's parallel regions cost more
   // than they save (this project's 2-vCPU machine, passive waits, 2026-12-14: 2 threads gave
   // 0.72x at 2,000 grains, 1.9x at 5,000; a 600-grain test took 9x as long).
@@ -75,7 +75,9 @@ class Scene {
   // scale_radii): builds the neighbour list and the time step.
   void initialise();
   void step();
-  void run(std::uint64_t n) { for (std::uint64_t k = 0; k < n; ++k) step(); }
+  void run(std::uint64_t n) {
+    for (std::uint64_t k = 0; k < n; ++k) step();
+  }
 
   // Multiplies all radii (preparation by radius expansion), masses follow the density.
   void scale_radii(double factor, double density_kg_m3, double mass_scaling);
@@ -117,16 +119,16 @@ class Scene {
   std::vector<Vec3> torque_sum_;  // per grain, the pair kernel's scatter scratch
   std::vector<double> wall_ref_at_build_;
   std::vector<std::vector<std::uint32_t>> wall_candidates_;
-  double radius_growth_ = 0;       // max radius increase since the last build, m
-  double max_displacement_ = 0;    // max grain displacement since the last build, m
+  double radius_growth_ = 0;     // max radius increase since the last build, m
+  double max_displacement_ = 0;  // max grain displacement since the last build, m
   double skin_ = 0;
   double dt_critical_ = 0;
   bool force_rebuild_ = true;
   bool vector_pair_kernel_used_ = false;
   std::uint64_t bonds_broken_ = 0;
-  double external_work_ = 0;       // by gravity and extra forces, J
-  double external_work_walls_ = 0; // by the walls, J
-  double energy_reference_ = -1;   // kinetic + elastic at the first check
+  double external_work_ = 0;        // by gravity and extra forces, J
+  double external_work_walls_ = 0;  // by the walls, J
+  double energy_reference_ = -1;    // kinetic + elastic at the first check
   double work_at_reference_ = 0;
 };
 

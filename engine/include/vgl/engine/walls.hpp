@@ -20,11 +20,11 @@ struct Wall {
   double axis_x = 0, axis_y = 0, radius = 0;
 
   // Summed every step over the wall's contacts:
-  Vec3 force;                  // force the grains exert on the wall, N
-  double normal_force = 0;     // compressive force along the wall's normal (cylinder: radial), N
-  double stiffness_sum = 0;    // sum of contact stiffnesses, N/m (servo gain)
+  Vec3 force;                // force the grains exert on the wall, N
+  double normal_force = 0;   // compressive force along the wall's normal (cylinder: radial), N
+  double stiffness_sum = 0;  // sum of contact stiffnesses, N/m (servo gain)
   int contacts = 0;
-  double work_on_grains = 0;   // cumulative work done by the wall on the grains, J
+  double work_on_grains = 0;  // cumulative work done by the wall on the grains, J
 
   // Current signed gap between a sphere centre and the wall's face (positive inside).
   double distance(const Vec3& p) const;
@@ -32,7 +32,9 @@ struct Wall {
   Vec3 inward_normal(const Vec3& p) const;
   void advance(double dt);
   // How far the wall moved since the last neighbour build (a Verlet skin criterion).
-  double displacement_since(double ref) const { return kind == WallKind::plane ? std::abs(offset() - ref) : std::abs(radius - ref); }
+  double displacement_since(double ref) const {
+    return kind == WallKind::plane ? std::abs(offset() - ref) : std::abs(radius - ref);
+  }
   double offset() const { return dot(point, normal); }
   double reference() const { return kind == WallKind::plane ? offset() : radius; }
 };

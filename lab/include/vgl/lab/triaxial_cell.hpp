@@ -19,8 +19,8 @@ class TriaxialCell {
 
   // Geometry from the wall positions.
   double height_m() const;
-  double radius_m() const;               // cylinder
-  double width_x_m() const;              // cuboid
+  double radius_m() const;   // cylinder
+  double width_x_m() const;  // cuboid
   double width_y_m() const;
   double volume_m3() const;
   double solid_volume_m3() const { return solid_volume_; }
@@ -28,8 +28,8 @@ class TriaxialCell {
   double mean_diameter_m() const { return mean_diameter_; }
 
   // Stresses the grains put on the walls (effective), compression positive.
-  double axial_stress_pa() const;        // mean of the two platens
-  double lateral_stress_pa() const;      // cylinder, or mean of the four sides
+  double axial_stress_pa() const;    // mean of the two platens
+  double lateral_stress_pa() const;  // cylinder, or mean of the four sides
   double wall_stress_pa(std::size_t wall) const;
   // Total stress on a wall: grains plus the pore pressure acting on it (the servos control this).
   double total_stress_pa(std::size_t wall) const;
@@ -47,8 +47,8 @@ class TriaxialCell {
   void servo_axial(double target_pa, double max_speed_m_s);
   void servo_lateral(double target_pa, double max_speed_m_s);
   void servo_isotropic(double target_pa, double max_speed_m_s);  // every wall to the same stress
-  void move_platens(double closing_speed_m_s);  // both platens, total closing speed
-  void hold_volume(double volume_m3);           // lateral wall keeps this volume after the step
+  void move_platens(double closing_speed_m_s);                   // both platens, total closing speed
+  void hold_volume(double volume_m3);                            // lateral wall keeps this volume after the step
   void stop_walls();
 
   std::size_t bottom() const { return 0; }

@@ -2,9 +2,9 @@
 // From method and path to a handler. Patterns are paths with {name} segments; a path that
 // matches with another method gets 405 and an Allow header. Mutating routes need the bearer
 // token when one is configured. Anything else under GET goes to the fallback (static files).
-#include <utility>  // Boost 1.74 asio uses std::exchange without including it
 #include <boost/beast/http.hpp>
 #include <nlohmann/json.hpp>
+#include <utility>  // Boost 1.74 asio uses std::exchange without including it
 
 #include <atomic>
 #include <functional>
@@ -22,7 +22,7 @@ using Response = http::response<http::string_body>;
 struct RouteMatch {
   std::map<std::string, std::string> params;  // {name} segments, percent-decoded
   std::map<std::string, std::string> query;   // ?a=b&c=d, percent-decoded
-  std::string path;                            // percent-decoded path
+  std::string path;                           // percent-decoded path
 };
 
 using Handler = std::function<Response(const Request&, const RouteMatch&)>;

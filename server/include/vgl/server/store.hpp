@@ -20,7 +20,9 @@ namespace vgl::server {
 enum class TestStatus { queued, running, done, failed, cancelled };
 std::string_view name_of(TestStatus status);
 std::optional<TestStatus> parse_status(std::string_view name);
-inline bool is_finished(TestStatus s) { return s == TestStatus::done || s == TestStatus::failed || s == TestStatus::cancelled; }
+inline bool is_finished(TestStatus s) {
+  return s == TestStatus::done || s == TestStatus::failed || s == TestStatus::cancelled;
+}
 
 struct NewTest {
   std::string name;
