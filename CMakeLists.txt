@@ -85,6 +85,6 @@ set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Virtual geotechnical laboratory: fluid-co
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
-set(CPACK_DEBIAN_PACKAGE_DEPENDS
-    "libc6, libstdc++6, libgcc-s1, libgomp1, libsqlite3-0, libpng16-16, libosmesa6")
+# dpkg-shlibdeps reads the program's own shared libraries, so the list is always the one it needs.
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 include(CPack)

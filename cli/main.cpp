@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "request_commands.hpp"
+#include "exit_codes.hpp"
 #include "run_command.hpp"
 #include "vgl/server/http_server.hpp"
 #include "vgl/version.hpp"
@@ -13,6 +14,11 @@ int main(int argc, char** argv) {
   CLI::App app{"vgl - virtual geotechnical laboratory: fluid-coupled DEM triaxial tests"};
   app.set_version_flag("--version", std::string("vgl ") + vgl::kVersion);
   app.require_subcommand(1);
+  app.footer(
+      "Exit codes:\n"
+      "  0  done: the tests ran to the end, the request is valid\n"
+      "  1  a test failed or was cancelled, or its results could not be written\n"
+      "  2  bad usage or a bad request: nothing was run\n");
 
   vgl::server::ServerOptions serve_opts;
   auto* serve = app.add_subcommand("serve", "Run the lab service (REST API and web UI)");
@@ -68,6 +74,11 @@ int main(int argc, char** argv) {
     exit_code = 2;
   });
 
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);  // prints help, the version, or what is wrong
+    return code == 0 ? vgl::cli::kExitDone : vgl::cli::kExitBadRequest;
+  }
   return exit_code;
 }

@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "vgl/lab/presets.hpp"
+#include "exit_codes.hpp"
 #include "vgl/lab/request.hpp"
 
 namespace vgl::cli {
@@ -23,7 +24,7 @@ int validate(const std::string& file) {
     std::ifstream in(file, std::ios::binary);
     if (!in) {
       std::cerr << file << ": cannot be read\n";
-      return 1;
+      return kExitBadRequest;
     }
     text.assign(std::istreambuf_iterator<char>(in), {});
   }
@@ -32,10 +33,10 @@ int validate(const std::string& file) {
     body = nlohmann::json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
     std::cerr << file << ": not valid JSON (byte " << e.byte << "): " << e.what() << '\n';
-    return 1;
+    return kExitBadRequest;
   } catch (const nlohmann::json::exception& e) {  // e.g. a number too large for a double
     std::cerr << file << ": not valid JSON: " << e.what() << '\n';
-    return 1;
+    return kExitBadRequest;
   }
   const auto parsed = lab::parse_request(lab::request_in(body));
   const auto where = [](const lab::ValidationError& e) { return e.path.empty() ? std::string("request") : e.path; };
@@ -43,7 +44,7 @@ int validate(const std::string& file) {
   for (const auto& n : parsed.notes) std::cerr << "note: " << where(n) << ": " << n.message << '\n';
   if (!parsed.ok()) {
     std::cerr << file << ": " << parsed.errors.size() << (parsed.errors.size() == 1 ? " error" : " errors") << '\n';
-    return 1;
+    return kExitBadRequest;
   }
   if (parsed.is_series) {
     nlohmann::json all = nlohmann::json::array();
@@ -56,7 +57,7 @@ int validate(const std::string& file) {
     std::cout << lab::to_json(parsed.tests.front()).dump(2) << '\n';
     std::cerr << file << ": valid, one test\n";
   }
-  return 0;
+  return kExitDone;
 }
 
 int presets(const std::string& dir, const std::string& name) {
@@ -67,11 +68,11 @@ int presets(const std::string& dir, const std::string& name) {
       for (const auto& p : all) width = std::max(width, p.name.size());
       for (const auto& p : all)
         std::cout << p.name << std::string(width + 2 - p.name.size(), ' ') << p.description << '\n';
-      return 0;
+      return kExitDone;
     }
     if (const auto* p = lab::find_preset(all, name)) {
       std::cout << p->request.dump(2) << '\n';
-      return 0;
+      return kExitDone;
     }
     std::cerr << "no preset \"" << name << "\"; presets:";
     for (const auto& p : all) std::cerr << ' ' << p.name;
@@ -79,7 +80,7 @@ int presets(const std::string& dir, const std::string& name) {
   } catch (const lab::PresetError& e) {
     std::cerr << e.what() << '\n';
   }
-  return 1;
+  return kExitBadRequest;
 }
 
 }  // namespace
@@ -96,7 +97,7 @@ void add_request_commands(CLI::App& app, int& exit_code) {
   auto* presets_cmd =
       app.add_subcommand("presets", "List the ready test requests (one line each), or print one's request");
   presets_cmd->add_option("NAME", *name, "The preset whose request to print");
-  presets_cmd->add_option("--dir", *dir, "Preset folder (default: $VGL_PRESETS_DIR, else the source tree's presets/)");
+  presets_cmd->add_option("--dir", *dir, "Preset folder (default: $VGL_PRESETS_DIR, else the presets installed with vgl)");
   presets_cmd->callback([name, dir, &exit_code] { exit_code = presets(*dir, *name); });
 }
 

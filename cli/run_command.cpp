@@ -7,7 +7,10 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
+
+#include <unistd.h>
 
 #include "vgl/lab/output.hpp"
 #include "vgl/lab/presets.hpp"
@@ -30,6 +33,7 @@ class FileSink : public lab::TestSink {
   FileSink(const fs::path& dir, std::string label, bool quiet) : dir_(dir), label_(std::move(label)), quiet_(quiet) {
     fs::create_directories(dir_ / "snapshots");
     curve_.open(dir_ / "curve.csv");
+    if (!curve_) throw std::runtime_error("cannot create " + (dir_ / "curve.csv").string());
     curve_ << lab::curve_csv_header();
   }
   void on_record(const lab::TriaxialRecord& r) override {
@@ -76,20 +80,28 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
   std::ifstream in(spec_path);
   if (!in) {
     std::cerr << "vgl run: cannot read " << spec_path << '\n';
-    return 1;
+    return kExitBadRequest;
   }
   nlohmann::json body;
   try {
     body = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {
     std::cerr << "vgl run: " << spec_path << " is not JSON: " << e.what() << '\n';
-    return 1;
+    return kExitBadRequest;
   }
   const lab::ParsedRequest parsed = lab::parse_request(lab::request_in(body));
   if (!parsed.ok()) {
     for (const auto& e : parsed.errors) std::cerr << e.path << ": " << e.message << '\n';
-    return 1;
+    return kExitBadRequest;
   }
+  // The output folder must be one: a file there would make every write below fail.
+  std::error_code ec;
+  if (fs::exists(out_dir, ec) && !fs::is_directory(out_dir, ec)) {
+    std::cerr << "vgl run: --out " << out_dir << " exists and is not a folder; name a folder (it is created)\n";
+    return kExitBadRequest;
+  }
+  // A progress bar only where someone watches it: a log file gets none.
+  quiet = quiet || !isatty(STDERR_FILENO);
   std::signal(SIGINT, on_interrupt);
   std::signal(SIGTERM, on_interrupt);
   nlohmann::json series = nlohmann::json::array();
@@ -104,10 +116,16 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
     }
     const std::string label =
         parsed.is_series ? "test " + std::to_string(k + 1) + "/" + std::to_string(parsed.tests.size()) : "test";
-    FileSink sink(dir, label, quiet);
+    std::optional<FileSink> sink;
+    try {
+      sink.emplace(dir, label, quiet);
+    } catch (const std::exception& e) {
+      std::cerr << "vgl run: cannot write the results in " << dir.string() << ": " << e.what() << '\n';
+      return kExitFailed;
+    }
     nlohmann::json result = {{"vgl_version", kVersion}, {"request", lab::to_json(req)}};
     try {
-      const lab::TestResult r = lab::run_triaxial(req, sink, threads);
+      const lab::TestResult r = lab::run_triaxial(req, *sink, threads);
       result["status"] = "done";
       result["summary"] = r.summary;
       result["cost"] = r.cost;
@@ -121,8 +139,8 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
       std::cerr << "\nvgl run: " << label << " failed: " << e.what() << '\n';
       ++failures;
     }
-    result["snapshots"] = sink.snapshots_;
-    result["records"] = sink.records_;
+    result["snapshots"] = sink->snapshots_;
+    result["records"] = sink->records_;
     write_json(dir / "result.json", result);
     series.push_back({{"name", req.name},
                       {"confining_pressure_pa", req.test.confining_pressure_pa},
@@ -132,7 +150,7 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
   }
   if (parsed.is_series) write_json(fs::path(out_dir) / "series.json", {{"tests", series}});
   if (!quiet) std::cerr << "vgl run: results in " << out_dir << '\n';
-  return failures == 0 ? 0 : 2;
+  return failures == 0 ? kExitDone : kExitFailed;
 }
 
 }  // namespace vgl::cli

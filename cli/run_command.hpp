@@ -1,6 +1,8 @@
 #pragma once
 #include <string>
 
+#include "exit_codes.hpp"
+
 namespace vgl::cli {
 
 // `vgl run SPEC.json --out DIR`: runs the test (or the series) and writes curve.csv,

@@ -51,3 +51,22 @@ add_executable(test_hard_cases test_hard_cases.cpp $<TARGET_OBJECTS:vgl_test_mai
 target_link_libraries(test_hard_cases PRIVATE vgl_lab vgl_warnings Catch2::Catch2)
 add_test(NAME hard_cases COMMAND test_hard_cases)
 set_tests_properties(hard_cases PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# Pinned results: a short drained and a short coupled test hash to the values in the test.
+add_executable(test_pinned_results test_pinned_results.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_pinned_results PRIVATE vgl_lab vgl_warnings Catch2::Catch2)
+target_compile_definitions(test_pinned_results PRIVATE VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_test(NAME pinned_results COMMAND test_pinned_results)
+set_tests_properties(pinned_results PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# The command line: exit codes, --out checks, no progress bar off a terminal.
+add_executable(test_cli test_cli.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_cli PRIVATE vgl_warnings Catch2::Catch2 nlohmann_json::nlohmann_json)
+target_compile_definitions(test_cli PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_cli vgl)
+add_test(NAME cli COMMAND test_cli)
+set_tests_properties(cli PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# Installed: cmake --install, vgl serve from another folder, cpack -G DEB with its dependencies.
+add_test(NAME install COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(install PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)

@@ -1,0 +1,91 @@
+// The vgl program as a user meets it: exit codes (0 done, 1 failed, 2 bad usage or request),
+// a clear error for an --out that is a file, and no progress bar where no terminal watches.
+#include <sys/wait.h>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+#include "support/run_command.hpp"
+
+namespace fs = std::filesystem;
+using vgl::test::run_command;
+
+namespace {
+
+const std::string vgl_bin = VGL_BINARY;
+const std::string quick = std::string(VGL_SOURCE_DIR) + "/presets/quick.json";
+
+int exit_code(int status) { return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status); }
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("vgl-test-cli-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+}  // namespace
+
+TEST_CASE("vgl --help documents the exit codes", "[cli]") {
+  int status = -1;
+  const auto out = run_command(vgl_bin + " --help", status);
+  CHECK(exit_code(status) == 0);
+  CHECK(out.find("Exit codes") != std::string::npos);
+  CHECK(out.find("0  done") != std::string::npos);
+  CHECK(out.find("1  a test failed") != std::string::npos);
+  CHECK(out.find("2  bad usage") != std::string::npos);
+}
+
+TEST_CASE("bad usage exits with 2", "[cli]") {
+  int status = -1;
+  run_command(vgl_bin + " run --no-such-flag 2>&1", status);
+  CHECK(exit_code(status) == 2);
+  run_command(vgl_bin + " 2>&1", status);
+  CHECK(exit_code(status) == 2);
+  run_command(vgl_bin + " run /no/such/request.json --out /tmp/x 2>&1", status);
+  CHECK(exit_code(status) == 2);
+}
+
+TEST_CASE("a refused request exits with 2 from vgl validate and vgl run", "[cli]") {
+  const auto dir = fresh_dir("bad");
+  std::ofstream(dir / "bad.json") << R"({"specimen": {"porosity": 2}})";
+  int status = -1;
+  const auto out = run_command(vgl_bin + " validate " + (dir / "bad.json").string() + " 2>&1", status);
+  CHECK(exit_code(status) == 2);
+  CHECK(out.find("specimen.porosity") != std::string::npos);
+  run_command(vgl_bin + " run " + (dir / "bad.json").string() + " --out " + (dir / "out").string() + " 2>&1", status);
+  CHECK(exit_code(status) == 2);
+  CHECK_FALSE(fs::exists(dir / "out"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("vgl run --out naming a file is a clear error, not a crash", "[cli]") {
+  const auto dir = fresh_dir("outfile");
+  std::ofstream(dir / "a-file") << "keep me";
+  int status = -1;
+  const auto out = run_command(vgl_bin + " run " + quick + " --out " + (dir / "a-file").string() + " 2>&1", status);
+  CHECK(exit_code(status) == 2);
+  CHECK(out.find("--out") != std::string::npos);
+  CHECK(out.find("not a folder") != std::string::npos);
+  std::ifstream kept(dir / "a-file");
+  std::string text((std::istreambuf_iterator<char>(kept)), {});
+  CHECK(text == "keep me");
+  fs::remove_all(dir);
+}
+
+TEST_CASE("vgl run off a terminal draws no progress bar, and exits 0 when done", "[cli]") {
+  const auto dir = fresh_dir("run");
+  int status = -1;
+  // stderr into the pipe: a progress bar would show as carriage returns.
+  const auto out = run_command(vgl_bin + " run " + quick + " --out " + (dir / "out").string() + " 2>&1", status);
+  CHECK(exit_code(status) == 0);
+  CHECK(out.find('\r') == std::string::npos);
+  std::ifstream in(dir / "out" / "result.json");
+  REQUIRE(in);
+  const auto result = nlohmann::json::parse(in);
+  CHECK(result.at("status") == "done");
+  fs::remove_all(dir);
+}

@@ -1,0 +1,92 @@
+// Pinned results, in the spirit of Box2D's determinism checks: a short drained and a short
+// coupled test whose every record and final grain positions hash to the value written here.
+// A commit that changes results on purpose updates the hash in the same commit and says why;
+// one that changes them by accident fails here. The run is deterministic on one engine thread
+// (and bitwise the same on two, and with or without the AVX-512 kernels: tests/test_engine).
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include <bit>
+#include <cinttypes>
+#include <cstdint>
+#include <cstdio>
+
+#include "support/lab_requests.hpp"
+#include "vgl/lab/request.hpp"
+#include "vgl/lab/run.hpp"
+
+namespace {
+
+// FNV-1a over the bits of every value: a change in any last bit changes the hash.
+struct Fnv1a {
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  void add(double x) {
+    const auto bits = std::bit_cast<std::uint64_t>(x);
+    for (int b = 0; b < 8; ++b) {
+      h ^= (bits >> (8 * b)) & 0xffu;
+      h *= 0x100000001b3ull;
+    }
+  }
+};
+
+struct HashingSink : vgl::lab::TestSink {
+  Fnv1a records, state;
+  std::size_t n_records = 0, n_grains = 0;
+  void on_record(const vgl::lab::TriaxialRecord& r) override {
+    for (std::size_t k = 0; k < vgl::lab::kRecordColumns.size(); ++k) records.add(vgl::lab::column_value(r, k));
+    ++n_records;
+  }
+  void on_progress(const vgl::lab::Progress&) override {}
+  void on_snapshot(const vgl::lab::Snapshot& s) override {
+    state = {};  // the last snapshot (at the final strain) is the final state
+    n_grains = s.x.size();
+    for (std::size_t i = 0; i < s.x.size(); ++i) {
+      state.add(s.x[i]);
+      state.add(s.y[i]);
+      state.add(s.z[i]);
+    }
+  }
+};
+
+std::string hex(std::uint64_t h) {
+  char buf[19];
+  std::snprintf(buf, sizeof buf, "0x%016" PRIx64, h);
+  return buf;
+}
+
+// Runs the request on one thread and compares both hashes with the pinned ones.
+void check_pinned(const nlohmann::json& body, const char* records_hash, const char* state_hash) {
+  const auto parsed = vgl::lab::parse_request(body);
+  REQUIRE(parsed.ok());
+  HashingSink sink;
+  vgl::lab::run_triaxial(parsed.tests.front(), sink, 1);
+  REQUIRE(sink.n_records > 10);
+  REQUIRE(sink.n_grains > 100);
+  INFO("records " << sink.n_records << ", grains " << sink.n_grains
+                  << ". If the results changed on purpose, pin the new hashes in tests/test_pinned_results.cpp "
+                     "in the same commit and say why there.");
+  CHECK(hex(sink.records.h) == records_hash);
+  CHECK(hex(sink.state.h) == state_hash);
+}
+
+nlohmann::json short_test(const char* drainage) {
+  auto r = vgl::test::quick_request();
+  r["specimen"]["particles"] = 300;
+  r["test"]["drainage"] = drainage;
+  r["test"]["loading"]["max_axial_strain"] = 0.01;
+  r["output"]["record_every_axial_strain"] = 0.0005;
+  r["output"]["snapshot_axial_strains"] = {0.01};
+  return r;
+}
+
+}  // namespace
+
+TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
+  check_pinned(short_test("drained"), "0xd14764474c68522f", "0xdafc168ca10d75a7");
+}
+
+TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
+  auto r = short_test("undrained");
+  r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
+  check_pinned(r, "0x19ffde0577e3076b", "0x2106d03adc651cd5");
+}
