@@ -83,8 +83,8 @@ std::uint64_t pair_forces_range(const PairKernelArgs& a, std::int64_t k_begin, s
     }
     const double dist = std::sqrt(dist2);
     // One division gives three reciprocals: 1 / dist (the normal), 1 / (r_i + r_j) (the
-    // stiffness) and 1 / |F^s_old|^2 (the rotation below). Three divisions per contact took
-    // 4% longer (docs/benchmarks.md, third round).
+    // stiffness) and 1 / |F^s_old|^2 (the rotation below): the divider bounds this loop
+    // (docs/design.md).
     Vec3 fs = shear[k];
     const double fs_old2 = norm2(fs);
     const double fs_w = fs_old2 > 1e-200 ? fs_old2 : 1.0;  // no reciprocal of a vanishing force

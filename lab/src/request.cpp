@@ -18,10 +18,8 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // ---------------------------------------------------------------------------------------------
 // The quality table: the one place where a quality level's knobs are set, chosen from
-// bench/speed_error on 5,000 grains against bench/reference (docs/benchmarks.md, 2026-12-14):
-// peak q moved 4% at 0.5 /s, 6% at 1 /s, 15% at 2 /s; the time-step safety up to 1.0 moved it
-// by no more than the DEM's own scatter (0.4-3.5%, the halved reference 1.5%) at a third of the
-// cost; halving 0.2 /s changed peak q by 1.5%, so `accurate` needs no slower rate.
+// bench/speed_error against bench/reference; the error each level costs is in
+// docs/benchmarks.md ("What error does each quality level buy").
 struct QualityRow {
   Quality quality;
   QualitySettings settings;

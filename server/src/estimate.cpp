@@ -9,20 +9,15 @@
 namespace vgl::server {
 
 namespace {
-// The cost model, from measurements on the project's machine (AMD EPYC VM, one engine thread,
-// 2026-12-14; docs/benchmarks.md "Server estimate"):
-//  - throughput with the AVX-512 kernels (the common law on a CPU that has them): whole runs of
-//    bench/reference at 5,000 grains gave 1.59e7 particle-steps/s drained, the YADE comparison
-//    1.66e7, bench/engine_throughput 1.39e7 on a settled packing; 7.6e6 at 50,000 (N^-0.26);
-//  - with the scalar kernels (bonds, rolling, viscous damping, per-particle stiffness, or no
-//    AVX-512): 7e6 up to ~5,000 grains, falling as N^-0.35 (3e6 at 50,000);
-//  - the pore fluid's cost per step is the same in seconds, so it weighs more beside the faster
-//    kernels: coupled undrained bench/reference ran at 1.22e7 against 1.59e7 drained (x1.31);
-//    with the scalar kernels x1.12. It barely shortens the step (1.02x the steps of drained);
+// The cost model, fitted to whole runs on the project's machine (the measurements behind each
+// constant: docs/benchmarks.md, "How the server estimates a run"):
+//  - throughput per kernel: the AVX-512 kernels (the common law on a CPU that has them), or the
+//    scalar ones (bonds, rolling, viscous damping, per-particle stiffness, or no AVX-512),
+//    falling as a power of N once the grains leave the cache;
+//  - the pore fluid's cost per step as a factor on the dry step;
 //  - the critical step: vgl sums k^n + k^s (1.5 k^n) over every candidate pair within the skin,
-//    and the step is the least over the grains (a small grain with many neighbours): an
-//    effective 15 k^n on the smallest grain, radii scaled as the lab scales them, matched the
-//    steps of bench/reference (157,000 for 5,000 grains at 0.2 /s, safety 0.3) within 3%;
+//    and the step is the least over the grains: an effective 15 k^n on the smallest grain,
+//    radii scaled as the lab scales them;
 //  - preparation and consolidation: about 10,000 steps.
 // What the machine does at the moment (load, threads) is left to the calibration.
 struct Throughput {

@@ -13,7 +13,7 @@ struct PairFeatures {
 };
 
 // The buffers of a build, kept by a scene: once the sizes settle a rebuild allocates nothing
-// (fresh pages cost 5% of a step at 50,000 grains).
+// (fresh pages were a visible part of a large step: docs/design.md).
 struct NeighbourScratch {
   std::vector<std::uint32_t> cell_start, cell_sorted, cell_of, fill;
   std::vector<std::vector<std::uint32_t>> per_thread;  // candidates found by each thread

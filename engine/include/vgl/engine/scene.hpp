@@ -28,8 +28,7 @@ struct SceneSettings {
   double max_time_step = 0;         // optional cap, s (0: none)
   int energy_check_interval = 200;  // steps between runaway-energy checks
   // Fewer grains run on one thread whatever OpenMP offers: a step's parallel regions cost more
-  // than they save (this project's 2-vCPU machine, passive waits, 2026-12-14: 2 threads gave
-  // 0.72x at 2,000 grains, 1.9x at 5,000; a 600-grain test took 9x as long).
+  // than they save (the threshold's measurement: docs/benchmarks.md, "Two threads").
   std::size_t parallel_min_grains = 4000;
   // The AVX-512 pair kernel where the CPU has it and the law is the common case (no bond,
   // rolling or viscous term). Same bits as the scalar kernel; off only to compare the two.
