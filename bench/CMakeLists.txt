@@ -20,6 +20,6 @@ set_target_properties(vgl_lab_timed PROPERTIES EXCLUDE_FROM_ALL ON)
 add_executable(engine_stage_times EXCLUDE_FROM_ALL engine_throughput.cpp)
 target_link_libraries(engine_stage_times PRIVATE vgl_lab_timed vgl_warnings nlohmann_json::nlohmann_json)
 
-# Reference solutions for the standard tests (bench/run_references.sh).
+# Reference solutions for the standard tests (bench/run_all.sh runs it).
 add_executable(reference reference.cpp)
 target_link_libraries(reference PRIVATE vgl_lab vgl_server vgl_warnings nlohmann_json::nlohmann_json)

@@ -32,7 +32,7 @@ constexpr double kFluidStepFactor = 1.02;  // more steps with the pore fluid
 constexpr double kSetupSteps = 10000;      // preparation + consolidation (+ B check), typical
 constexpr double kStiffnessPerGrain = 15;  // k^n multiples in the critical-step estimate
 
-// The engine runs the AVX-512 kernels for the common law only (engine/src/engine/scene.cpp).
+// The engine runs the AVX-512 kernels for the common law only (engine/src/scene.cpp).
 bool runs_vector_kernels(const lab::TestRequest& r) {
   const auto& m = r.material;
   return engine::vector_kernel_available() &&
