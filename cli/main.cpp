@@ -7,6 +7,7 @@
 #include "request_commands.hpp"
 #include "exit_codes.hpp"
 #include "run_command.hpp"
+#include "sweep_command.hpp"
 #include "vgl/server/http_server.hpp"
 #include "vgl/version.hpp"
 
@@ -39,6 +40,18 @@ int main(int argc, char** argv) {
                    "Refuse tests whose estimated run time is longer (422)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  serve->add_option("--executor", serve_opts.executor, "Where tests run: local (worker threads) or slurm")
+      ->check(CLI::IsMember({"local", "slurm"}))
+      ->capture_default_str();
+  serve->add_option("--slurm-partition", serve_opts.slurm.partition, "Slurm partition the jobs go to");
+  serve->add_option("--slurm-account", serve_opts.slurm.account, "Slurm account to charge");
+  serve->add_option("--slurm-time-limit", serve_opts.slurm.time_limit_min,
+                    "Every job's time limit in minutes (default: 3x the estimate + 2 min)")
+      ->check(CLI::PositiveNumber);
+  serve->add_option("--shared-dir", serve_opts.slurm.shared_dir,
+                    "Folder shared with the cluster's nodes: a folder per test (request, job script, results)");
+  serve->add_option("--slurm-vgl", serve_opts.slurm.vgl_binary,
+                    "The vgl program the jobs run on the nodes (default: this one)");
   serve->callback([&] {
     try {
       vgl::server::HttpServer server(serve_opts);
@@ -54,16 +67,19 @@ int main(int argc, char** argv) {
 
   int exit_code = 0;
   vgl::cli::add_request_commands(app, exit_code);
+  vgl::cli::add_sweep_command(app, exit_code);
 
   std::string spec, out_dir;
   int threads = 1;
   bool quiet = false;
+  std::string progress_file;
   auto* run = app.add_subcommand("run", "Run a test (or a series) from a request file and write its results");
   run->add_option("spec", spec, "Request JSON file (or a preset file)")->required()->check(CLI::ExistingFile);
   run->add_option("--out", out_dir, "Output folder: curve.csv, result.json, snapshots/")->required();
   run->add_option("--threads", threads, "Engine threads")->check(CLI::Range(1, 256))->capture_default_str();
   run->add_flag("--quiet", quiet, "No progress bar");
-  run->callback([&] { exit_code = vgl::cli::run_tests(spec, out_dir, threads, quiet); });
+  run->add_option("--progress-file", progress_file, "Keep the latest progress in this file as JSON (for a follower)");
+  run->callback([&] { exit_code = vgl::cli::run_tests(spec, out_dir, threads, quiet, progress_file); });
 
   // The off-screen renderer comes with a later issue; until then the command says so.
   auto* render = app.add_subcommand("render", "Render snapshots to PNG (not built yet)");

@@ -30,7 +30,8 @@ extern "C" void on_interrupt(int) { g_interrupted = true; }
 // Streams records to curve.csv, snapshots to VTK files, progress to a bar on stderr.
 class FileSink : public lab::TestSink {
  public:
-  FileSink(const fs::path& dir, std::string label, bool quiet) : dir_(dir), label_(std::move(label)), quiet_(quiet) {
+  FileSink(const fs::path& dir, std::string label, bool quiet, fs::path progress_file)
+      : dir_(dir), label_(std::move(label)), quiet_(quiet), progress_file_(std::move(progress_file)) {
     fs::create_directories(dir_ / "snapshots");
     curve_.open(dir_ / "curve.csv");
     if (!curve_) throw std::runtime_error("cannot create " + (dir_ / "curve.csv").string());
@@ -42,6 +43,7 @@ class FileSink : public lab::TestSink {
     ++records_;
   }
   void on_progress(const lab::Progress& p) override {
+    if (!progress_file_.empty()) write_progress(p);
     if (quiet_) return;
     const auto now = std::chrono::steady_clock::now();
     if (p.phase == last_phase_ && now - last_draw_ < std::chrono::milliseconds(200) && p.fraction < 1) return;
@@ -60,6 +62,23 @@ class FileSink : public lab::TestSink {
   }
   bool cancelled() const override { return g_interrupted.load(); }
 
+  // The progress for whoever follows this run from outside (a server following a cluster job):
+  // a small JSON file replaced whole (write, then rename), at most a few times a second.
+  void write_progress(const lab::Progress& p) {
+    const auto now = std::chrono::steady_clock::now();
+    if (p.phase == progress_phase_ && now - progress_written_ < std::chrono::milliseconds(300) && p.fraction < 1)
+      return;
+    progress_written_ = now;
+    progress_phase_ = p.phase;
+    const fs::path tmp = progress_file_.string() + ".tmp";
+    std::ofstream(tmp) << nlohmann::json{{"phase", p.phase}, {"progress", p.fraction}, {"eta_s", p.eta_s},
+                                         {"records", records_}, {"test", label_}}
+                              .dump()
+                       << '\n';
+    std::error_code ec;
+    fs::rename(tmp, progress_file_, ec);
+  }
+
   nlohmann::json snapshots_ = nlohmann::json::array();
   std::size_t records_ = 0;
 
@@ -67,6 +86,9 @@ class FileSink : public lab::TestSink {
   fs::path dir_;
   std::string label_;
   bool quiet_;
+  fs::path progress_file_;
+  std::string progress_phase_;
+  std::chrono::steady_clock::time_point progress_written_{};
   std::ofstream curve_;
   std::string last_phase_;
   std::chrono::steady_clock::time_point last_draw_{};
@@ -76,7 +98,8 @@ void write_json(const fs::path& file, const nlohmann::json& j) { std::ofstream(f
 
 }  // namespace
 
-int run_tests(const std::string& spec_path, const std::string& out_dir, int threads, bool quiet) {
+int run_tests(const std::string& spec_path, const std::string& out_dir, int threads, bool quiet,
+              const std::string& progress_file) {
   std::ifstream in(spec_path);
   if (!in) {
     std::cerr << "vgl run: cannot read " << spec_path << '\n';
@@ -89,6 +112,11 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
     std::cerr << "vgl run: " << spec_path << " is not JSON: " << e.what() << '\n';
     return kExitBadRequest;
   }
+  return run_body(body, out_dir, threads, quiet, progress_file);
+}
+
+int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
+             const std::string& progress_file) {
   const lab::ParsedRequest parsed = lab::parse_request(lab::request_in(body));
   if (!parsed.ok()) {
     for (const auto& e : parsed.errors) std::cerr << e.path << ": " << e.message << '\n';
@@ -118,7 +146,7 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
         parsed.is_series ? "test " + std::to_string(k + 1) + "/" + std::to_string(parsed.tests.size()) : "test";
     std::optional<FileSink> sink;
     try {
-      sink.emplace(dir, label, quiet);
+      sink.emplace(dir, label, quiet, progress_file);
     } catch (const std::exception& e) {
       std::cerr << "vgl run: cannot write the results in " << dir.string() << ": " << e.what() << '\n';
       return kExitFailed;

@@ -1,4 +1,6 @@
 #pragma once
+#include <nlohmann/json.hpp>
+
 #include <string>
 
 #include "exit_codes.hpp"
@@ -6,7 +8,13 @@
 namespace vgl::cli {
 
 // `vgl run SPEC.json --out DIR`: runs the test (or the series) and writes curve.csv,
-// result.json and the snapshots as VTK files. Returns the process exit code.
-int run_tests(const std::string& spec_path, const std::string& out_dir, int threads, bool quiet);
+// result.json and the snapshots as VTK files. With a progress_file, the latest progress is
+// kept there as JSON ({"phase", "progress", "eta_s", "records"}). Returns the exit code.
+int run_tests(const std::string& spec_path, const std::string& out_dir, int threads, bool quiet,
+              const std::string& progress_file = {});
+
+// The same for a request already read (a preset file's body or the request itself).
+int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
+             const std::string& progress_file = {});
 
 }  // namespace vgl::cli

@@ -9,6 +9,7 @@ add_library(vgl_server
   src/router.cpp
   src/handlers.cpp
   src/job_queue.cpp
+  src/slurm_executor.cpp
   src/store.cpp
   src/sse.cpp
   src/estimate.cpp

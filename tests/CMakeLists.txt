@@ -70,3 +70,18 @@ set_tests_properties(cli PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 # Installed: cmake --install, vgl serve from another folder, cpack -G DEB with its dependencies.
 add_test(NAME install COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${CMAKE_BINARY_DIR})
 set_tests_properties(install PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
+
+# Sweeps (expansion, vgl sweep, /api/sweeps) and the Slurm executor's pure parts.
+add_executable(test_sweep test_sweep.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_sweep PRIVATE vgl_server vgl_lab vgl_version vgl_warnings Catch2::Catch2 Boost::headers
+                      Threads::Threads nlohmann_json::nlohmann_json)
+target_compile_definitions(test_sweep PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_sweep vgl)
+add_test(NAME sweep COMMAND test_sweep)
+set_tests_properties(sweep PROPERTIES TIMEOUT 300 ENVIRONMENT "OMP_NUM_THREADS=1")
+
+# The Slurm executor end to end on a one-node cluster this test starts (slurm-wlm, munge).
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME slurm COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm_executor.py
+                              $<TARGET_FILE:vgl> ${PROJECT_SOURCE_DIR})
+set_tests_properties(slurm PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)

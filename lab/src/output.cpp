@@ -1,5 +1,6 @@
 #include "vgl/lab/output.hpp"
 
+#include <charconv>
 #include <cstdio>
 
 namespace vgl::lab {
@@ -78,6 +79,44 @@ std::string curve_csv_row(const TriaxialRecord& record) {
   }
   out += '\n';
   return out;
+}
+
+namespace {
+// The comma-separated fields of a line, trailing '\r' dropped.
+std::vector<std::string_view> split_csv(std::string_view line) {
+  if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+  std::vector<std::string_view> fields;
+  std::size_t start = 0;
+  for (;;) {
+    const auto comma = line.find(',', start);
+    fields.push_back(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    if (comma == std::string_view::npos) return fields;
+    start = comma + 1;
+  }
+}
+}  // namespace
+
+CurveCsvReader::CurveCsvReader(std::string_view header_line) {
+  for (const auto name : split_csv(header_line)) {
+    int index = -1;
+    for (std::size_t k = 0; k < kRecordColumns.size(); ++k)
+      if (kRecordColumns[k] == name) index = static_cast<int>(k);
+    column_of_.push_back(index);
+  }
+}
+
+std::optional<TriaxialRecord> CurveCsvReader::row(std::string_view line) const {
+  const auto fields = split_csv(line);
+  if (fields.size() != column_of_.size()) return std::nullopt;
+  TriaxialRecord r;
+  for (std::size_t c = 0; c < fields.size(); ++c) {
+    double value = 0;
+    const auto* end = fields[c].data() + fields[c].size();
+    const auto [ptr, ec] = std::from_chars(fields[c].data(), end, value);
+    if (ec != std::errc() || ptr != end) return std::nullopt;
+    if (column_of_[c] >= 0) set_column_value(r, static_cast<std::size_t>(column_of_[c]), value);
+  }
+  return r;
 }
 
 }  // namespace vgl::lab

@@ -3,11 +3,13 @@
 #include <charconv>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "vgl/lab/output.hpp"
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
+#include "vgl/lab/sweep.hpp"
 #include "vgl/version.hpp"
 
 namespace vgl::server {
@@ -155,6 +157,129 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
                               {"calibration_samples", calibration.samples}}}});
   res.set(http::field::location, "/api/tests/" + std::to_string(ids.front()));
   return res;
+}
+
+// ---- sweeps --------------------------------------------------------------------------
+
+// POST /api/sweeps {"request": R, "vary": [{"path", "values" | "range"}]}: the product of the
+// values over R, queued as one group (its tests share series_id = the sweep's id).
+Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
+  const auto ct = req[http::field::content_type];
+  if (!is_json_content_type(std::string_view(ct.data(), ct.size())))
+    return error_response(req, status::unsupported_media_type, "the body must be JSON (Content-Type application/json)",
+                          "");
+  const auto body = nlohmann::json::parse(req.body(), nullptr, false);
+  if (body.is_discarded() || !body.is_object())
+    return error_response(req, status::bad_request, "the body must be a JSON object {\"request\", \"vary\"}", "");
+  if (!body.contains("request") || !body["request"].is_object())
+    return error_response(req, status::bad_request, "request must be a test request object", "request");
+  if (!body.contains("vary") || !body["vary"].is_array())
+    return error_response(req, status::bad_request, "vary must be a list of {path, values} or {path, range}", "vary");
+  std::vector<lab::SweepAxis> axes;
+  std::vector<lab::SweepTest> sweep;
+  try {
+    for (const auto& v : body["vary"]) axes.push_back(lab::sweep_axis_from_json(v));
+    sweep = lab::expand_sweep(body["request"], axes);
+  } catch (const lab::SweepError& e) {
+    return error_response(req, status::bad_request, e.what(), "vary");
+  }
+  if (sweep.size() > ctx.limits.max_series_tests)
+    return error_response(req, status::payload_too_large,
+                          "the sweep has " + std::to_string(sweep.size()) + " tests; this server takes at most " +
+                              std::to_string(ctx.limits.max_series_tests) + " in one request",
+                          "vary");
+  std::vector<NewTest> tests;
+  nlohmann::json labels = nlohmann::json::array(), errors = nlohmann::json::array();
+  const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
+  double total_estimate_s = 0;
+  for (std::size_t k = 0; k < sweep.size(); ++k) {
+    const auto parsed = lab::parse_request(sweep[k].request);
+    for (const auto& e : parsed.errors)
+      errors.push_back({{"path", "request." + e.path}, {"message", "test " + std::to_string(k) + " (" + sweep[k].label +
+                                                                       "): " + e.message}});
+    if (!parsed.ok()) continue;
+    if (parsed.tests.size() != 1) {
+      errors.push_back({{"path", "request.test.confining_pressure_pa"},
+                        {"message", "a sweep's tests are single tests: vary test.confining_pressure_pa instead of "
+                                    "giving a list"}});
+      continue;
+    }
+    auto estimate = estimate_run(parsed.tests.front());
+    estimate.seconds *= calibration.factor;
+    if (auto reason = refusal(estimate, ctx.limits))
+      return error_response(req, status::unprocessable_entity, "test " + std::to_string(k) + ": " + *reason, "");
+    total_estimate_s += estimate.seconds;
+    tests.push_back({parsed.tests.front().name, lab::to_json(parsed.tests.front()), 0, estimate.seconds,
+                     static_cast<std::int64_t>(estimate.particle_steps)});
+    labels.push_back({{"label", sweep[k].label}, {"values", sweep[k].values}});
+  }
+  if (!errors.empty())
+    return json_response(req, status::bad_request,
+                         {{"error", "the sweep has " + std::to_string(errors.size()) + " error(s)"}, {"errors", errors}});
+  const auto ids = ctx.store.insert_tests(tests, true);
+  nlohmann::json axes_json = nlohmann::json::array();
+  for (const auto& a : axes) axes_json.push_back(lab::to_json(a));
+  ctx.store.insert_sweep(ids.front(), axes_json, labels);
+  for (auto id : ids) {
+    const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
+    ctx.store.add_event(id, "status", event);
+    ctx.hub.publish("status", event);
+    ctx.queue.enqueue(id, 0);
+  }
+  auto res = json_response(req, status::created,
+                           {{"id", ids.front()},
+                            {"ids", ids},
+                            {"estimate", {{"seconds", total_estimate_s}, {"calibration", calibration.factor}}},
+                            {"links", {{"self", "/api/sweeps/" + std::to_string(ids.front())}}}});
+  res.set(http::field::location, "/api/sweeps/" + std::to_string(ids.front()));
+  return res;
+}
+
+// GET /api/sweeps/{id}: the sweep's axes, its tests, and a table: one row per test with the
+// varied values, the status and every number of its summary.
+Response get_sweep(ApiContext& ctx, const Request& req, const RouteMatch& m) {
+  const auto id = parse_id(m);
+  if (!id) return bad_id(req, m);
+  const auto sweep = ctx.store.sweep(*id);
+  if (!sweep) return error_response(req, status::not_found, "no sweep with id " + std::to_string(*id), "id");
+  TestFilter filter;
+  filter.series_id = *id;
+  filter.limit = static_cast<int>(lab::kMaxSweepTests);
+  std::int64_t total = 0;
+  const auto rows = ctx.store.list_tests(filter, total);
+  std::vector<std::string> columns = {"id"};
+  for (const auto& a : sweep->axes) columns.push_back(a.at("path").get<std::string>());
+  columns.push_back("status");
+  std::set<std::string> numbers;
+  std::vector<TestRow> full;
+  for (const auto& r : rows)
+    if (auto t = ctx.store.test(r.id)) full.push_back(std::move(*t));
+  for (const auto& t : full)
+    if (t.summary.is_object())
+      for (const auto& [key, value] : t.summary.items())
+        if (value.is_number()) numbers.insert(key);
+  columns.insert(columns.end(), numbers.begin(), numbers.end());
+  nlohmann::json tests = nlohmann::json::array(), table_rows = nlohmann::json::array();
+  for (std::size_t k = 0; k < full.size(); ++k) {
+    const auto& t = full[k];
+    const nlohmann::json label = k < sweep->labels.size() ? sweep->labels[k] : nlohmann::json::object();
+    auto view = test_view(t, false);
+    view["label"] = label.value("label", "");
+    view["values"] = label.value("values", nlohmann::json::object());
+    tests.push_back(view);
+    nlohmann::json row = nlohmann::json::array({t.id});
+    for (const auto& a : sweep->axes) row.push_back(view["values"].value(a.at("path").get<std::string>(), nlohmann::json()));
+    row.push_back(name_of(t.status));
+    for (const auto& key : numbers)
+      row.push_back(t.summary.is_object() && t.summary.contains(key) ? t.summary[key] : nlohmann::json());
+    table_rows.push_back(row);
+  }
+  return json_response(req, status::ok,
+                       {{"id", *id},
+                        {"axes", sweep->axes},
+                        {"created_at", sweep->created_at},
+                        {"tests", tests},
+                        {"table", {{"columns", columns}, {"rows", table_rows}}}});
 }
 
 Response list_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
@@ -353,6 +478,8 @@ void install_routes(Router& router, ApiContext& ctx) {
   router.add(verb::get, "/api/tests/{id}/curve", bind(get_curve));
   router.add(verb::get, "/api/tests/{id}/snapshots", bind(list_snapshots));
   router.add(verb::get, "/api/tests/{id}/snapshots/{file}", bind(get_snapshot));
+  router.add(verb::post, "/api/sweeps", bind(post_sweeps), true);
+  router.add(verb::get, "/api/sweeps/{id}", bind(get_sweep));
   router.add(verb::get, "/api/presets", bind(list_presets));
   router.add(verb::get, "/api/presets/{name}", bind(get_preset));
   router.add(verb::get, "/api/metrics", bind(metrics));

@@ -13,6 +13,7 @@
 #include "vgl/lab/presets.hpp"
 #include "vgl/server/handlers.hpp"
 #include "vgl/server/router.hpp"
+#include "vgl/server/slurm_executor.hpp"
 
 namespace vgl::server {
 
@@ -225,11 +226,23 @@ std::string read_token(const std::string& file) {
 
 }  // namespace
 
+std::unique_ptr<Executor> make_executor(const ServerOptions& options, Store& store, EventHub& hub) {
+  if (options.executor == "slurm") {
+    SlurmOptions slurm = options.slurm;
+    slurm.engine_threads = options.engine_threads;
+    return std::make_unique<SlurmExecutor>(store, hub, std::move(slurm));
+  }
+  if (options.executor != "local")
+    throw std::invalid_argument("--executor must be local or slurm, got '" + options.executor + "'");
+  return std::make_unique<JobQueue>(store, hub, options.workers,
+                                    options.run ? options.run : RunFunction(lab::run_triaxial), options.engine_threads);
+}
+
 struct HttpServer::Impl {
   ServerOptions options;
   Store store;
   EventHub hub;
-  JobQueue queue;
+  std::unique_ptr<Executor> queue;
   ApiContext context;
   Router router;
   asio::io_context io{1};
@@ -240,10 +253,9 @@ struct HttpServer::Impl {
   explicit Impl(ServerOptions opts)
       : options(std::move(opts)),
         store(options.db_path),
-        queue(store, hub, options.workers, options.run ? options.run : RunFunction(lab::run_triaxial),
-              options.engine_threads),
+        queue(make_executor(options, store, hub)),
         context{store,
-                queue,
+                *queue,
                 hub,
                 options.limits,
                 options.web_root.empty() ? lab::shipped_data_dir("web", "VGL_WEB_ROOT").string() : options.web_root,
@@ -276,13 +288,13 @@ void HttpServer::run(const std::function<void(std::uint16_t)>& on_listening) {
     if (!ec) stop();
   });
   // Tests that were running when the server last died go back to the queue first.
-  for (const auto& t : s.store.recover_queue()) s.queue.enqueue(t.id, t.priority);
-  s.queue.start();
+  for (const auto& t : s.store.recover_queue()) s.queue->enqueue(t.id, t.priority);
+  s.queue->start();
   s.accept();
   if (on_listening) on_listening(s.acceptor.local_endpoint().port());
   s.io.run();
   s.handlers.join();
-  s.queue.shutdown();  // running tests are stopped and re-queued
+  s.queue->shutdown();  // local tests are stopped and re-queued; cluster jobs go on
 }
 
 void HttpServer::stop() {

@@ -51,6 +51,14 @@ CREATE TABLE events (
   data TEXT NOT NULL);
 CREATE INDEX events_test ON events(test_id);
 )sql",
+    // A sweep: the tests of one submission (their series_id is the sweep's id) and its axes.
+    R"sql(
+CREATE TABLE sweeps (
+  id INTEGER PRIMARY KEY,
+  axes TEXT NOT NULL,
+  labels TEXT NOT NULL,
+  created_at REAL NOT NULL);
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -499,6 +507,24 @@ std::vector<double> Store::recent_estimate_ratios(int limit) {
       out.push_back(cost["wall_s"].get<double>() / estimated);
   }
   return out;
+}
+
+void Store::insert_sweep(std::int64_t id, const nlohmann::json& axes, const nlohmann::json& labels) {
+  std::lock_guard lock(mutex_);
+  Stmt(db_, "INSERT INTO sweeps (id, axes, labels, created_at) VALUES (?1, ?2, ?3, ?4)")
+      .bind(1, id)
+      .bind(2, axes.dump())
+      .bind(3, labels.dump())
+      .bind(4, now_s())
+      .run();
+}
+
+std::optional<SweepRow> Store::sweep(std::int64_t id) {
+  std::lock_guard lock(mutex_);
+  Stmt s(db_, "SELECT axes, labels, created_at FROM sweeps WHERE id = ?1");
+  s.bind(1, id);
+  if (!s.step()) return std::nullopt;
+  return SweepRow{id, s.json(0), s.json(1), s.real(2)};
 }
 
 }  // namespace vgl::server

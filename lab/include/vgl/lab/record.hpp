@@ -50,4 +50,17 @@ inline double column_value(const TriaxialRecord& r, std::size_t k) {
   return 0.0 / 0.0;
 }
 
+// Sets column k of a record (kRecordColumns order); false if there is no such column.
+inline bool set_column_value(TriaxialRecord& r, std::size_t k, double value) {
+  std::size_t i = 0;
+#define VGL_SET(name)  \
+  if (k == i++) {      \
+    r.name = value;    \
+    return true;       \
+  }
+  VGL_RECORD_COLUMNS(VGL_SET)
+#undef VGL_SET
+  return false;
+}
+
 }  // namespace vgl::lab

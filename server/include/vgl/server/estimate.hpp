@@ -20,6 +20,7 @@ struct RunEstimate {
 struct RunLimits {
   std::int64_t max_particles = 100000;
   double max_estimated_s = 2 * 3600.0;
+  std::size_t max_series_tests = 1000;  // tests in one request (a series or a sweep)
 };
 
 RunEstimate estimate_run(const lab::TestRequest& request);

@@ -6,7 +6,7 @@
 #include <string>
 
 #include "vgl/server/estimate.hpp"
-#include "vgl/server/job_queue.hpp"
+#include "vgl/server/executor.hpp"
 #include "vgl/server/router.hpp"
 #include "vgl/server/sse.hpp"
 #include "vgl/server/store.hpp"
@@ -15,7 +15,7 @@ namespace vgl::server {
 
 struct ApiContext {
   Store& store;
-  JobQueue& queue;
+  Executor& queue;
   EventHub& hub;
   RunLimits limits;
   std::string web_root;

@@ -6,6 +6,7 @@
 
 #include "vgl/server/estimate.hpp"
 #include "vgl/server/job_queue.hpp"
+#include "vgl/server/slurm_executor.hpp"
 
 namespace vgl::server {
 
@@ -22,7 +23,9 @@ struct ServerOptions {
   int handler_threads = 2;  // run the handlers, off the I/O thread
   int engine_threads = 1;   // per test (1: deterministic)
   RunLimits limits;
-  RunFunction run;  // empty: vgl::lab::run_triaxial
+  RunFunction run;                 // empty: vgl::lab::run_triaxial (local executor)
+  std::string executor = "local";  // "local": worker threads here; "slurm": batch jobs
+  SlurmOptions slurm;              // for the Slurm executor
 };
 
 // Runs the lab service until stop() or SIGINT/SIGTERM: one I/O thread (listener, sessions,

@@ -1,7 +1,7 @@
 #pragma once
-// The job queue: FIFO within a priority (higher first), a fixed set of worker threads, each
-// running one test at a time through vgl::lab::run_triaxial with a sink that writes to the
-// store and publishes events. Cancellation is a flag the engine polls (TestSink::cancelled).
+// The local executor: FIFO within a priority (higher first), a fixed set of worker threads,
+// each running one test at a time through vgl::lab::run_triaxial with a sink that writes to
+// the store and publishes events. Cancellation is a flag the engine polls (TestSink::cancelled).
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "vgl/lab/run.hpp"
+#include "vgl/server/executor.hpp"
 #include "vgl/server/sse.hpp"
 #include "vgl/server/store.hpp"
 
@@ -22,27 +23,19 @@ namespace vgl::server {
 
 using RunFunction = std::function<lab::TestResult(const lab::TestRequest&, lab::TestSink&, int threads)>;
 
-struct QueueStats {
-  std::size_t queued = 0;
-  int busy = 0;
-  int workers = 0;
-};
-
-enum class CancelOutcome { removed_from_queue, stopping_running, not_active };
-
-class JobQueue {
+class JobQueue final : public Executor {
  public:
   JobQueue(Store& store, EventHub& hub, int workers, RunFunction run, int engine_threads = 1);
   ~JobQueue();
   JobQueue(const JobQueue&) = delete;
   JobQueue& operator=(const JobQueue&) = delete;
 
-  void start();
-  void enqueue(std::int64_t id, int priority);
-  CancelOutcome cancel(std::int64_t id);
+  void start() override;
+  void enqueue(std::int64_t id, int priority) override;
+  CancelOutcome cancel(std::int64_t id) override;
   // Running tests are stopped and go back to the queue (status queued); joins the workers.
-  void shutdown();
-  QueueStats stats();
+  void shutdown() override;
+  QueueStats stats() override;
 
  private:
   void work();

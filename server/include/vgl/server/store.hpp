@@ -55,6 +55,13 @@ struct SnapshotRow {
   std::vector<std::string> fields;
 };
 
+struct SweepRow {
+  std::int64_t id = 0;         // = the series_id of its tests
+  nlohmann::json axes;         // [{"path", "values"}]
+  nlohmann::json labels;       // per test, in id order: {"label", "values"}
+  double created_at = 0;
+};
+
 struct TestFilter {
   std::optional<TestStatus> status;
   std::optional<std::int64_t> series_id;
@@ -103,6 +110,10 @@ class Store {
   std::optional<std::string> snapshot_vtk(std::int64_t id, int index);
 
   void add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data);
+
+  // A sweep's axes and per-test labels, keyed by its tests' series_id.
+  void insert_sweep(std::int64_t id, const nlohmann::json& axes, const nlohmann::json& labels);
+  std::optional<SweepRow> sweep(std::int64_t id);
   std::int64_t count_with_status(TestStatus status);
   // Mean particle-steps per second of the last finished tests (from their cost), 0 if none.
   double recent_particle_steps_per_s();

@@ -1,0 +1,202 @@
+// Parameter sweeps and the cluster executor's pure parts: the product expansion, the --vary
+// syntax, `vgl sweep` (dry run, Slurm job array, a small local sweep), POST/GET /api/sweeps,
+// and what each way a Slurm job can end means for its test.
+#include <sys/wait.h>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "support/lab_requests.hpp"
+#include "support/run_command.hpp"
+#include "support/server_fixture.hpp"
+#include "vgl/lab/request.hpp"
+#include "vgl/lab/sweep.hpp"
+#include "vgl/server/slurm_executor.hpp"
+
+using namespace std::chrono_literals;
+using vgl::lab::SweepError;
+namespace fs = std::filesystem;
+namespace http = boost::beast::http;
+
+namespace {
+int exit_code(int status) { return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status); }
+const std::string vgl_bin = VGL_BINARY;
+const std::string quick = std::string(VGL_SOURCE_DIR) + "/presets/quick.json";
+}  // namespace
+
+TEST_CASE("--vary takes start:stop:count with both ends, or a list", "[sweep]") {
+  const auto range = vgl::lab::parse_vary("material.friction=0.3:0.7:5");
+  CHECK(range.path == "material.friction");
+  REQUIRE(range.values.size() == 5);
+  for (int i = 0; i < 5; ++i) CHECK(range.values[i].get<double>() == Approx(0.3 + 0.1 * i));
+  const auto list = vgl::lab::parse_vary("test.confining_pressure_pa=100e3,200e3,400e3");
+  REQUIRE(list.values.size() == 3);
+  CHECK(list.values[2].get<double>() == 400e3);
+  const auto words = vgl::lab::parse_vary("test.drainage=drained,undrained");
+  CHECK(words.values[1] == "undrained");
+  CHECK_THROWS_AS(vgl::lab::parse_vary("material.friction"), SweepError);
+  CHECK_THROWS_AS(vgl::lab::parse_vary("material.friction=0.3:0.7"), SweepError);
+  CHECK_THROWS_AS(vgl::lab::parse_vary("material.friction=0.3:0.7:2.5"), SweepError);
+  CHECK_THROWS_AS(vgl::lab::parse_vary("material.friction=0.3,,0.5"), SweepError);
+  CHECK_THROWS_AS(vgl::lab::parse_vary("material..friction=1"), SweepError);
+}
+
+TEST_CASE("a sweep is the product of its axes, the first varying slowest", "[sweep]") {
+  const auto request = vgl::test::quick_request();
+  const auto tests = vgl::lab::expand_sweep(
+      request, {vgl::lab::parse_vary("material.friction=0.3:0.7:5"),
+                vgl::lab::parse_vary("test.confining_pressure_pa=100e3,200e3,400e3")});
+  REQUIRE(tests.size() == 15);
+  CHECK(tests[0].request["material"]["friction"].get<double>() == Approx(0.3));
+  CHECK(tests[0].request["test"]["confining_pressure_pa"].get<double>() == 100e3);
+  CHECK(tests[1].request["test"]["confining_pressure_pa"].get<double>() == 200e3);
+  CHECK(tests[3].request["material"]["friction"].get<double>() == Approx(0.4));
+  CHECK(tests[14].request["material"]["friction"].get<double>() == Approx(0.7));
+  CHECK(tests[14].request["test"]["confining_pressure_pa"].get<double>() == 400e3);
+  CHECK(tests[14].values["material.friction"].get<double>() == Approx(0.7));
+  CHECK(tests[4].label == "friction=0.4, confining_pressure_pa=200000");
+  // Everything else is the base request's, and every test is a valid request.
+  for (const auto& t : tests) {
+    CHECK(t.request["specimen"] == request["specimen"]);
+    CHECK(vgl::lab::parse_request(t.request).ok());
+  }
+  // A field the base request does not give is created.
+  const auto seeds = vgl::lab::expand_sweep(nlohmann::json::object(), {vgl::lab::parse_vary("specimen.seed=1,2")});
+  CHECK(seeds[1].request["specimen"]["seed"] == 2);
+}
+
+TEST_CASE("a sweep too large, empty or through a non-object is refused with the reason", "[sweep]") {
+  const auto request = vgl::test::quick_request();
+  CHECK_THROWS_AS(vgl::lab::expand_sweep(request, {}), SweepError);
+  CHECK_THROWS_AS(vgl::lab::expand_sweep(request, {vgl::lab::parse_vary("a=0:1:1000"), vgl::lab::parse_vary("b=0:1:11")}),
+                  SweepError);
+  CHECK_THROWS_WITH(vgl::lab::expand_sweep(request, {vgl::lab::parse_vary("name.x=1,2")}), Catch::Contains("name.x"));
+  CHECK_THROWS_WITH(vgl::lab::expand_sweep(request, {vgl::lab::parse_vary("a=1,2"), vgl::lab::parse_vary("a=3")}),
+                    Catch::Contains("twice"));
+}
+
+TEST_CASE("each way a Slurm job ends is a test status with Slurm's reason", "[sweep][slurm]") {
+  using vgl::server::job_end;
+  using vgl::server::TestStatus;
+  const nlohmann::json done = {{"status", "done"}};
+  const nlohmann::json failed = {{"status", "failed"}, {"error", "grain escaped: the fluid ..."}};
+  CHECK(job_end("COMPLETED", "None", done, false, "7", 5).status == TestStatus::done);
+  const auto run_failed = job_end("FAILED", "NonZeroExitCode", failed, false, "7", 5);
+  CHECK(run_failed.status == TestStatus::failed);
+  CHECK(run_failed.error == "grain escaped: the fluid ...");
+  const auto timeout = job_end("TIMEOUT", "TimeLimit", nullptr, false, "7", 5);
+  CHECK(timeout.status == TestStatus::failed);
+  CHECK_THAT(timeout.error, Catch::Contains("TIMEOUT") && Catch::Contains("5 min") && Catch::Contains("job 7"));
+  CHECK(job_end("CANCELLED", "None", nullptr, true, "7", 5).status == TestStatus::cancelled);
+  const auto admin = job_end("CANCELLED", "None", nullptr, false, "7", 5);
+  CHECK(admin.status == TestStatus::failed);
+  CHECK_THAT(admin.error, Catch::Contains("CANCELLED"));
+  CHECK_THAT(job_end("FAILED", "NonZeroExitCode", nullptr, false, "7", 5).error,
+             Catch::Contains("FAILED") && Catch::Contains("NonZeroExitCode"));
+  CHECK_THAT(job_end("NODE_FAIL", "", nullptr, false, "7", 5).error, Catch::Contains("NODE_FAIL"));
+  CHECK_THAT(job_end("OUT_OF_MEMORY", "", nullptr, false, "7", 5).error, Catch::Contains("memory"));
+  CHECK(job_end("COMPLETED", "None", nullptr, false, "7", 5).status == TestStatus::failed);
+}
+
+TEST_CASE("vgl sweep --dry-run prints the expanded requests as JSON lines", "[sweep][cli]") {
+  int status = -1;
+  const auto out = vgl::test::run_command(vgl_bin + " sweep " + quick +
+                                              " --vary material.friction=0.3:0.7:5"
+                                              " --vary test.confining_pressure_pa=100e3,200e3,400e3 --dry-run",
+                                          status);
+  CHECK(exit_code(status) == 0);
+  std::istringstream lines(out);
+  int n = 0;
+  for (std::string line; std::getline(lines, line); ++n) {
+    const auto r = nlohmann::json::parse(line);
+    CHECK(vgl::lab::parse_request(r).ok());
+    if (n == 14) CHECK(r["material"]["friction"].get<double>() == Approx(0.7));
+  }
+  CHECK(n == 15);
+  vgl::test::run_command(vgl_bin + " sweep " + quick + " --vary specimen.porosity=0.4,0.9 --dry-run 2>&1", status);
+  CHECK(exit_code(status) == 2);  // porosity 0.9 is refused before anything runs
+}
+
+TEST_CASE("vgl sweep --slurm-array writes the requests and one array script", "[sweep][cli][slurm]") {
+  vgl::test::TempDir dir;
+  int status = -1;
+  vgl::test::run_command(vgl_bin + " sweep " + quick + " --vary material.friction=0.3:0.5:3 --vary specimen.seed=1,2" +
+                             " --slurm-array " + dir.file("array") + " --slurm-partition vgl 2>&1",
+                         status);
+  CHECK(exit_code(status) == 0);
+  for (int k = 0; k < 6; ++k) CHECK(fs::exists(dir.file("array/requests/" + std::to_string(k) + ".json")));
+  CHECK_FALSE(fs::exists(dir.file("array/requests/6.json")));
+  const auto script = vgl::test::read_text(dir.file("array/sweep.sbatch"));
+  CHECK_THAT(script, Catch::Contains("#SBATCH --array=0-5") && Catch::Contains("#SBATCH --partition=vgl") &&
+                         Catch::Contains("$SLURM_ARRAY_TASK_ID"));
+  const auto index = nlohmann::json::parse(vgl::test::read_text(dir.file("array/sweep.json")));
+  CHECK(index["tests"].size() == 6);
+  CHECK(index["tests"][5]["values"]["specimen.seed"] == 2);
+}
+
+TEST_CASE("vgl sweep --out runs a small sweep here and tables it", "[sweep][cli]") {
+  vgl::test::TempDir dir;
+  auto request = vgl::test::quick_request();
+  request["specimen"]["particles"] = 300;
+  request["test"]["loading"]["max_axial_strain"] = 0.01;
+  std::ofstream(dir.file("spec.json")) << request.dump();
+  int status = -1;
+  vgl::test::run_command(vgl_bin + " sweep " + dir.file("spec.json") + " --vary material.friction=0.3,0.6 --out " +
+                             dir.file("out") + " 2>&1",
+                         status);
+  CHECK(exit_code(status) == 0);
+  const auto index = nlohmann::json::parse(vgl::test::read_text(dir.file("out/sweep.json")));
+  REQUIRE(index["tests"].size() == 2);
+  for (const auto& t : index["tests"]) CHECK(t["status"] == "done");
+}
+
+TEST_CASE("POST /api/sweeps queues the product as one group; GET tables it", "[sweep][server]") {
+  vgl::test::TempDir dir;
+  vgl::server::ServerOptions o;
+  o.db_path = dir.file("vgl.sqlite");
+  o.presets_dir = std::string(VGL_SOURCE_DIR) + "/presets";
+  o.workers = 2;
+  vgl::test::InProcessServer server(o);
+  auto request = vgl::test::quick_request();
+  request["specimen"]["particles"] = 300;
+  request["test"]["loading"]["max_axial_strain"] = 0.01;
+  const nlohmann::json body = {{"request", request},
+                               {"vary", {{{"path", "material.friction"}, {"range", {0.3, 0.6, 2}}},
+                                         {{"path", "test.confining_pressure_pa"}, {"values", {50e3, 100e3}}}}}};
+  const auto r = vgl::test::request(server.port, http::verb::post, "/api/sweeps", body.dump(), "application/json");
+  INFO(r.body);
+  REQUIRE(r.status == 201);
+  const auto id = r.json().at("id").get<std::int64_t>();
+  CHECK(r.json().at("ids").size() == 4);
+  nlohmann::json sweep;
+  const auto deadline = vgl::test::Clock::now() + 120s;
+  for (;;) {
+    sweep = vgl::test::get(server.port, "/api/sweeps/" + std::to_string(id)).json();
+    bool all_done = true;
+    for (const auto& t : sweep["tests"]) all_done = all_done && t["status"] == "done";
+    if (all_done || vgl::test::Clock::now() > deadline) break;
+    std::this_thread::sleep_for(100ms);
+  }
+  REQUIRE(sweep["tests"].size() == 4);
+  CHECK(sweep["tests"][3]["values"]["test.confining_pressure_pa"].get<double>() == 100e3);
+  const auto& columns = sweep["table"]["columns"];
+  CHECK(columns[1] == "material.friction");
+  CHECK(columns[2] == "test.confining_pressure_pa");
+  CHECK(columns[3] == "status");
+  CHECK(columns.size() > 4);  // the summary's numbers
+  for (const auto& row : sweep["table"]["rows"]) CHECK(row[3] == "done");
+  // Refusals name the field.
+  const auto bad = vgl::test::request(server.port, http::verb::post, "/api/sweeps",
+                                      nlohmann::json{{"request", request}, {"vary", {{{"path", "specimen.porosity"},
+                                                                                    {"values", {0.4, 0.9}}}}}}
+                                          .dump(),
+                                      "application/json");
+  CHECK(bad.status == 400);
+  CHECK_THAT(bad.body, Catch::Contains("request.specimen.porosity") && Catch::Contains("test 1"));
+  CHECK(vgl::test::get(server.port, "/api/sweeps/999").status == 404);
+}
