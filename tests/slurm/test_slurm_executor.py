@@ -99,7 +99,7 @@ server = None
 try:
     server = Server()
     # 1. A series of two, through Slurm to done, with its curve in the API.
-    body = quick()
+    body = quick(1000, 0.03)
     body["test"]["confining_pressure_pa"] = [50e3, 100e3]
     status, reply = server.call("POST", "/api/tests", body)
     check(status == 201, f"the series is accepted ({status})")
