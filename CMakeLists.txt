@@ -45,6 +45,7 @@ find_package(Threads REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(PNG REQUIRED)
+find_package(Freetype REQUIRED)
 find_package(CLI11 REQUIRED)
 if(BUILD_TESTING)
   find_package(Catch2 2.13 REQUIRED)
@@ -58,6 +59,7 @@ target_include_directories(vgl_version INTERFACE ${CMAKE_BINARY_DIR}/generated)
 
 add_subdirectory(engine)
 add_subdirectory(lab)
+add_subdirectory(renderer)
 add_subdirectory(server)
 add_subdirectory(cli)
 
@@ -85,6 +87,8 @@ set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Virtual geotechnical laboratory: fluid-co
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
-# dpkg-shlibdeps reads the program's own shared libraries, so the list is always the one it needs.
+# dpkg-shlibdeps reads the program's own shared libraries, so the list is always the one it needs;
+# the caption font is data, which it cannot see.
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "fonts-dejavu-core")
 include(CPack)

@@ -23,3 +23,7 @@ target_link_libraries(engine_stage_times PRIVATE vgl_lab_timed vgl_warnings nloh
 # Reference solutions for the standard tests (bench/run_all.sh runs it).
 add_executable(reference reference.cpp)
 target_link_libraries(reference PRIVATE vgl_lab vgl_server vgl_warnings nlohmann_json::nlohmann_json)
+
+# Milliseconds per frame of the off-screen renderer (docs/benchmarks.md, "How fast is a picture").
+add_executable(render_cost render_cost.cpp)
+target_link_libraries(render_cost PRIVATE vgl_render vgl_warnings)

@@ -8,7 +8,8 @@ function(vgl_add_lab_library name engine)
     ${PROJECT_SOURCE_DIR}/lab/src/request.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/presets.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/output.cpp
-    ${PROJECT_SOURCE_DIR}/lab/src/sweep.cpp)
+    ${PROJECT_SOURCE_DIR}/lab/src/sweep.cpp
+    ${PROJECT_SOURCE_DIR}/lab/src/snapshot.cpp)
   target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/lab/include)
   target_link_libraries(${name} PUBLIC ${engine} nlohmann_json::nlohmann_json PRIVATE vgl_warnings)
 endfunction()

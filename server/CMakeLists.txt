@@ -17,4 +17,4 @@ add_library(vgl_server
 target_include_directories(vgl_server PUBLIC include PRIVATE src)
 target_link_libraries(vgl_server
   PUBLIC vgl_lab Boost::headers Threads::Threads nlohmann_json::nlohmann_json
-  PRIVATE vgl_warnings vgl_version SQLite::SQLite3 PNG::PNG PkgConfig::OSMESA)
+  PRIVATE vgl_warnings vgl_version SQLite::SQLite3 vgl_render)

@@ -55,7 +55,9 @@ std::string to_vtk(const Snapshot& s) {
     return r;
   };
   append_scalars(out, "radius", sized(s.radius));
-  append_scalars(out, "speed", sized(s.speed_m_s));
+  std::vector<double> speed(n);
+  for (std::size_t i = 0; i < n && i < s.vx.size(); ++i) speed[i] = s.speed(i);
+  append_scalars(out, "speed", speed);
   if (!s.pore_pressure_pa.empty()) append_scalars(out, "pore_pressure", sized(s.pore_pressure_pa));
   return out;
 }

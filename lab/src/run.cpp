@@ -51,6 +51,7 @@ class Run {
   void shear_cyclic();
   void lateral_control();
   TriaxialRecord measure() const;
+  void mark_shearing_start();
   void take_snapshot(double axial_strain);
   void check_specimen() const;
   void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0);
@@ -83,6 +84,10 @@ class Run {
   int cycles_done_ = 0;
   std::optional<double> cycles_to_liquefaction_;
   double max_volume_error_ = 0;
+  // When shearing began (mark_shearing_start), per grain.
+  std::vector<engine::Vec3> position0_;
+  std::vector<std::uint8_t> layer_;
+  std::vector<int> bonds0_;
 
   // The pore fluid, present only when the test models one (undrained, or drained with a fluid).
   std::unique_ptr<engine::PoreFluid> fluid_;
@@ -343,29 +348,84 @@ TriaxialRecord Run::measure() const {
   return r;
 }
 
-void Run::take_snapshot(double axial_strain) {
+// Bonds each grain holds now (0 everywhere without bonds).
+std::vector<int> bonds_per_grain(const engine::Scene& scene) {
+  std::vector<int> count(scene.grains.size(), 0);
+  const auto& p = scene.pairs;
+  if (p.bonded.size() != p.size()) return count;
+  for (std::size_t k = 0; k < p.size(); ++k)
+    if (p.bonded[k]) {
+      ++count[p.i[k]];
+      ++count[p.j[k]];
+    }
+  return count;
+}
+
+// Positions, layers and bonds when shearing begins: displacements, the layer colouring and
+// broken bonds are measured from them. Taken once; snapshots only read them.
+void Run::mark_shearing_start() {
   const auto& g = cell_.scene.grains;
+  position0_ = g.position;
+  layer_.assign(g.size(), 0);
+  const double zb = cell_.scene.walls[cell_.bottom()].point.z, h = cell_.height_m();
+  for (std::size_t k = 0; k < g.size(); ++k)
+    layer_[k] = static_cast<std::uint8_t>(std::clamp(static_cast<int>((g.position[k].z - zb) / h * kLayerCount), 0,
+                                                     kLayerCount - 1));
+  bonds0_ = bonds_per_grain(cell_.scene);
+}
+
+void Run::take_snapshot(double axial_strain) {
+  const auto& scene = cell_.scene;
+  const auto& g = scene.grains;
   Snapshot s;
   s.index = snapshot_index_++;
   s.axial_strain = axial_strain;
+  s.stage = "shearing";
+  s.test_name = req_.name;
+  s.confining_pressure_pa = req_.test.confining_pressure_pa;
+  s.back_pressure_pa = back_pressure_;
+  s.record = measure();
   s.shape = cell_.cylinder() ? "cylinder" : "cuboid";
   const std::size_t n = g.size();
-  s.x.resize(n);
-  s.y.resize(n);
-  s.z.resize(n);
+  for (auto* v : {&s.x, &s.y, &s.z, &s.vx, &s.vy, &s.vz, &s.dx, &s.dy, &s.dz, &s.rotation_rate_rad_s}) v->resize(n);
   s.radius = g.radius;
-  s.speed_m_s.resize(n);
+  const std::vector<int> bonds = bonds_per_grain(scene);
+  s.broken_bonds.resize(n);
   for (std::size_t k = 0; k < n; ++k) {
-    s.x[k] = g.position[k].x;
-    s.y[k] = g.position[k].y;
-    s.z[k] = g.position[k].z;
-    s.speed_m_s[k] = engine::norm(g.velocity[k]);
+    const engine::Vec3& p = g.position[k];
+    const engine::Vec3 d = p - position0_[k];
+    s.x[k] = p.x;
+    s.y[k] = p.y;
+    s.z[k] = p.z;
+    s.vx[k] = g.velocity[k].x;
+    s.vy[k] = g.velocity[k].y;
+    s.vz[k] = g.velocity[k].z;
+    s.dx[k] = d.x;
+    s.dy[k] = d.y;
+    s.dz[k] = d.z;
+    s.rotation_rate_rad_s[k] = engine::norm(g.angular_velocity[k]);
+    s.broken_bonds[k] = static_cast<std::uint16_t>(std::max(0, bonds0_[k] - bonds[k]));
+  }
+  s.layer = layer_;
+  // Grain-grain contacts: the force on j split along the line of centres (i to j) and across it.
+  const auto& pr = scene.pairs;
+  for (std::size_t k = 0; k < pr.size(); ++k) {
+    if (!pr.active[k]) continue;
+    const engine::Vec3 c = g.position[pr.j[k]] - g.position[pr.i[k]];
+    const double len = engine::norm(c);
+    if (!(len > 0)) continue;
+    const engine::Vec3 nrm = c * (1.0 / len);
+    const double fn = engine::dot(pr.force[k], nrm);
+    s.contact_i.push_back(pr.i[k]);
+    s.contact_j.push_back(pr.j[k]);
+    s.contact_normal_force_n.push_back(fn);
+    s.contact_shear_force_n.push_back(engine::norm(pr.force[k] - nrm * fn));
   }
   if (fluid_) {
     s.pore_pressure_pa = fluid_->grain_pressures(g);
     for (auto& p : s.pore_pressure_pa) p += back_pressure_;
   }
-  const auto& w = cell_.scene.walls;
+  const auto& w = scene.walls;
   if (cell_.cylinder()) {
     const double R = cell_.radius_m();
     s.bounds[0] = -R;
@@ -415,6 +475,7 @@ void Run::shear() {
   }
   confining_ = req_.test.confining_pressure_pa;
   time0_ = scene.time;
+  mark_shearing_start();
   if (req_.test.loading.type == LoadingType::monotonic)
     shear_monotonic();
   else

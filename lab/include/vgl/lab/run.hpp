@@ -9,6 +9,7 @@
 
 #include "vgl/lab/record.hpp"
 #include "vgl/lab/request.hpp"
+#include "vgl/lab/snapshot.hpp"
 
 namespace vgl::lab {
 
@@ -16,18 +17,6 @@ struct Progress {
   std::string phase;    // "preparation", "consolidation", "b_check", "shearing"
   double fraction = 0;  // of the whole test, 0..1
   double eta_s = 0;     // estimated seconds left
-};
-
-// The grains at one moment, for VTK files and the renderer.
-struct Snapshot {
-  int index = 0;
-  double axial_strain = 0;
-  std::vector<double> x, y, z, radius;   // grain centres and radii, m
-  std::vector<double> speed_m_s;         // per grain
-  std::vector<double> pore_pressure_pa;  // per grain (pressure of its fluid cell), empty without fluid
-  // The cell: cylinder (radius, z range) or cuboid (x, y, z ranges), m.
-  std::string shape;
-  double bounds[6] = {0, 0, 0, 0, 0, 0};  // xmin xmax ymin ymax zmin zmax of the walls
 };
 
 class TestSink {
