@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <iostream>
 
+#include "render_command.hpp"
 #include "request_commands.hpp"
 #include "exit_codes.hpp"
 #include "run_command.hpp"
@@ -81,14 +82,7 @@ int main(int argc, char** argv) {
   run->add_option("--progress-file", progress_file, "Keep the latest progress in this file as JSON (for a follower)");
   run->callback([&] { exit_code = vgl::cli::run_tests(spec, out_dir, threads, quiet, progress_file); });
 
-  // The off-screen renderer comes with a later issue; until then the command says so.
-  auto* render = app.add_subcommand("render", "Render snapshots to PNG (not built yet)");
-  render->allow_extras();
-  render->callback([&] {
-    std::cerr << "vgl render: the off-screen renderer is not built yet; the VTK snapshots that `vgl run` "
-                 "writes open in ParaView\n";
-    exit_code = 2;
-  });
+  vgl::cli::add_render_command(app, exit_code);
 
   try {
     app.parse(argc, argv);

@@ -16,6 +16,7 @@
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/run.hpp"
+#include "vgl/lab/snapshot.hpp"
 #include "vgl/version.hpp"
 
 namespace vgl::cli {
@@ -54,11 +55,26 @@ class FileSink : public lab::TestSink {
                  std::string(width - filled, '.').c_str(), 100 * p.fraction, p.phase.c_str(), p.eta_s);
     if (p.fraction >= 1) std::fprintf(stderr, "\n");
   }
-  void on_snapshot(const lab::Snapshot& s) override {
-    const fs::path file = dir_ / "snapshots" / ("snapshot-" + std::to_string(s.index) + ".vtk");
-    std::ofstream(file) << lab::to_vtk(s);
-    snapshots_.push_back(
-        {{"index", s.index}, {"axial_strain", s.axial_strain}, {"file", fs::relative(file, dir_).string()}});
+  // Each snapshot: its binary state (what `vgl render` reads), made into VTK XML files for
+  // ParaView (grains, contacts, walls) and a .pvd series that opens them all in one step.
+  void on_snapshot(const lab::Snapshot& taken) override {
+    const std::string state = lab::encode_snapshot(taken);
+    const lab::Snapshot s = lab::decode_snapshot(state);  // the files hold what the state holds
+    const std::string stem = "snapshots/snapshot-" + std::to_string(s.index);
+    std::ofstream(dir_ / (stem + ".vgls"), std::ios::binary) << state;
+    nlohmann::json vtu = nlohmann::json::object();
+    for (lab::VtkPart part : {lab::VtkPart::grains, lab::VtkPart::contacts, lab::VtkPart::walls}) {
+      const std::string file = stem + "-" + std::string(lab::name_of(part)) + ".vtu";
+      std::ofstream(dir_ / file, std::ios::binary) << lab::to_vtu(s, part);
+      pvd_.push_back({s.axial_strain, part, file});
+      vtu[std::string(lab::name_of(part))] = file;
+    }
+    std::ofstream(dir_ / "snapshots.pvd") << lab::to_pvd(pvd_);
+    snapshots_.push_back({{"index", s.index},
+                          {"axial_strain", s.axial_strain},
+                          {"stage", s.stage},
+                          {"state", stem + ".vgls"},
+                          {"vtu", vtu}});
   }
   bool cancelled() const override { return g_interrupted.load(); }
 
@@ -90,6 +106,7 @@ class FileSink : public lab::TestSink {
   std::string progress_phase_;
   std::chrono::steady_clock::time_point progress_written_{};
   std::ofstream curve_;
+  std::vector<lab::PvdEntry> pvd_;
   std::string last_phase_;
   std::chrono::steady_clock::time_point last_draw_{};
 };

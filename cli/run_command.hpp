@@ -8,8 +8,9 @@
 namespace vgl::cli {
 
 // `vgl run SPEC.json --out DIR`: runs the test (or the series) and writes curve.csv,
-// result.json and the snapshots as VTK files. With a progress_file, the latest progress is
-// kept there as JSON ({"phase", "progress", "eta_s", "records"}). Returns the exit code.
+// result.json, snapshots/ (binary state .vgls and VTK XML .vtu) and snapshots.pvd. With a
+// progress_file, the latest progress is kept there as JSON ({"phase", "progress", "eta_s",
+// "records"}). Returns the exit code.
 int run_tests(const std::string& spec_path, const std::string& out_dir, int threads, bool quiet,
               const std::string& progress_file = {});
 

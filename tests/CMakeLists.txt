@@ -37,7 +37,7 @@ set_tests_properties(fluid PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 # The lab service: units, the REST API in-process, restarts as a child process.
 foreach(suite units api restart)
   add_executable(test_server_${suite} test_server_${suite}.cpp $<TARGET_OBJECTS:vgl_test_main>)
-  target_link_libraries(test_server_${suite} PRIVATE vgl_server vgl_lab vgl_version vgl_warnings Catch2::Catch2
+  target_link_libraries(test_server_${suite} PRIVATE vgl_server vgl_lab vgl_render vgl_version vgl_warnings Catch2::Catch2
                         Boost::headers Threads::Threads nlohmann_json::nlohmann_json SQLite::SQLite3)
   target_compile_definitions(test_server_${suite} PRIVATE VGL_BINARY="$<TARGET_FILE:vgl>" VGL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(test_server_${suite} vgl)
@@ -85,3 +85,9 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME slurm COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm_executor.py
                               $<TARGET_FILE:vgl> ${PROJECT_SOURCE_DIR})
 set_tests_properties(slurm PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
+# The renderer and the snapshot state: known scenes, round trips, VTK XML, force chains.
+add_executable(test_render test_render.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_render PRIVATE vgl_render vgl_lab vgl_warnings Catch2::Catch2)
+add_test(NAME render COMMAND test_render)
+set_tests_properties(render PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;LP_NUM_THREADS=1")

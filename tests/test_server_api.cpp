@@ -10,6 +10,7 @@
 #include "support/server_fixture.hpp"
 #include "vgl/lab/output.hpp"
 #include "vgl/lab/run.hpp"
+#include "vgl/render/render.hpp"
 
 using namespace std::chrono_literals;
 using vgl::test::Clock;
@@ -128,21 +129,62 @@ TEST_CASE("round trip with the quick preset: submit, events, done, curve as JSON
     status = std::system(cmd.c_str());
     REQUIRE(status == 0);
     CHECK(vgl::test::read_text(out + "/curve.csv") == csv.body);
-    const auto first = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots/0.vtk");
-    if (first.status == 200) CHECK(vgl::test::read_text(out + "/snapshots/snapshot-0.vtk") == first.body);
+    // The same state gives the same VTK XML, whether `vgl run` or the server wrote it.
+    const auto first = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots/0.vtu");
+    REQUIRE(first.status == 200);
+    CHECK(vgl::test::read_text(out + "/snapshots/snapshot-0-grains.vtu") == first.body);
+    const std::string pvd = vgl::test::read_text(out + "/snapshots.pvd");
+    CHECK(pvd.find("file=\"snapshots/snapshot-0-contacts.vtu\"") != std::string::npos);
+    // `vgl render` on the folder: a PNG of the asked size.
+    const std::string png_file = dir.file("render.png");
+    const std::string render_cmd = std::string(VGL_BINARY) + " render " + out + " --snapshot 0 --field layers " +
+                                   "--width 240 --height 180 -o " + png_file + " > /dev/null 2>&1";
+    REQUIRE(std::system(render_cmd.c_str()) == 0);
+    const auto drawn = vgl::render::decode_png(vgl::test::read_text(png_file));
+    CHECK(drawn.width == 240);
+    CHECK(drawn.height == 180);
+    const std::string bad_cmd = std::string(VGL_BINARY) + " render " + out + " --snapshot 99 -o " + png_file +
+                                " > /dev/null 2>&1";
+    CHECK(std::system(bad_cmd.c_str()) != 0);
   }
 
-  // Snapshots: the list and the VTK files it links.
+  // Snapshots: the list names fields and views, and links PNG and VTK made from the stored state.
   const auto snaps = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots").json();
   REQUIRE(snaps.at("snapshots").is_array());
+  REQUIRE(!snaps.at("snapshots").empty());
+  CHECK(snaps.at("fields").size() == vgl::render::fields().size());
+  CHECK(snaps.at("fields")[0].at("name") == "pore_pressure");
+  CHECK(snaps.at("views").size() == 3);
   for (const auto& s : snaps.at("snapshots")) {
+    CHECK(s.at("stage") == "shearing");
     const auto vtk = get(server.port, s.at("url").get<std::string>());
     CHECK(vtk.status == 200);
     CHECK(vtk.body.rfind("# vtk DataFile Version 3.0\n", 0) == 0);
+    const auto vtu = get(server.port, s.at("vtk").get<std::string>() + "?part=walls");
+    CHECK(vtu.status == 200);
+    CHECK(vtu.body.find("Name=\"wall\"") != std::string::npos);
   }
-  const auto png = get(server.port, "/api/tests/" + std::to_string(id) + "/snapshots/0.png");
-  CHECK(png.status == 404);
-  CHECK(png.json().at("error").get<std::string>().find("renderer") != std::string::npos);
+  // A picture of the real test: a PNG of the asked size, the specimen where the camera puts it.
+  const std::string png_url = snaps.at("snapshots").back().at("png").get<std::string>() +
+                              "?field=displacement&view=section&width=200&height=160";
+  const auto png = get(server.port, png_url);
+  REQUIRE(png.status == 200);
+  CHECK(png.headers.at("Content-Type") == "image/png");
+  CHECK(png.headers.at("X-Vgl-Cache") == "miss");
+  const auto img = vgl::render::decode_png(png.body);
+  CHECK(img.width == 200);
+  CHECK(img.height == 160);
+  const auto area = vgl::render::specimen_area(200, 160);
+  CHECK(!(img.at(area.x + area.width / 2, area.y + area.height / 2) == vgl::render::kBackground));
+  CHECK(img.at(0, 0) == vgl::render::kBackground);
+  CHECK(img.at(199, 159) == vgl::render::kBackground);
+  const auto again = get(server.port, png_url);  // drawn once, then from the cache
+  CHECK(again.headers.at("X-Vgl-Cache") == "hit");
+  CHECK(again.body == png.body);
+  const auto other = get(server.port, snaps.at("snapshots").back().at("png").get<std::string>() +
+                                          "?field=force_chains&view=section&width=200&height=160");
+  CHECK(other.status == 200);
+  CHECK(other.body != png.body);
 
   // Listing and metrics.
   const auto list = get(server.port, "/api/tests?status=done&limit=10&offset=0").json();
@@ -245,7 +287,13 @@ TEST_CASE("malformed and out-of-range requests get a 4xx naming the field; the s
       {"bad curve format", http::verb::get, ex + "/curve?format=xml", "", "", 400, "format"},
       {"bad snapshot name", http::verb::get, ex + "/snapshots/abc.vtk", "", "", 404, "n"},
       {"missing snapshot", http::verb::get, ex + "/snapshots/77.vtk", "", "", 404, "n"},
-      {"PNG not built", http::verb::get, ex + "/snapshots/0.png", "", "", 404, "n"},
+      {"missing snapshot picture", http::verb::get, ex + "/snapshots/77.png", "", "", 404, "n"},
+      {"unknown picture field", http::verb::get, ex + "/snapshots/0.png?field=colour", "", "", 400, "field"},
+      {"unknown picture view", http::verb::get, ex + "/snapshots/0.png?view=side", "", "", 400, "view"},
+      {"picture too narrow", http::verb::get, ex + "/snapshots/0.png?width=63", "", "", 400, "width"},
+      {"picture too tall", http::verb::get, ex + "/snapshots/0.png?height=2049", "", "", 400, "height"},
+      {"picture height not a number", http::verb::get, ex + "/snapshots/0.png?height=big", "", "", 400, "height"},
+      {"unknown VTK part", http::verb::get, ex + "/snapshots/0.vtu?part=fluid", "", "", 400, "part"},
       {"PUT on the collection", http::verb::put, tests, "{}", "application/json", 405, ""},
       {"PATCH on a test", http::verb::patch, ex, "{}", "application/json", 405, ""},
       {"DELETE with a bad id", http::verb::delete_, tests + "/abc", "", "", 400, "id"},

@@ -37,7 +37,9 @@ TEST_CASE("VTK: legacy ASCII POLYDATA with radius, speed and pore pressure", "[o
   s.y = {0, 0};
   s.z = {0, 0.5};
   s.radius = {0.001, 0.002};
-  s.speed_m_s = {0.1, 0.2};
+  s.vx = {0.1, 0.2};
+  s.vy = {0, 0};
+  s.vz = {0, 0};
   auto vtk = vgl::lab::to_vtk(s);
   CHECK(vtk.rfind("# vtk DataFile Version 3.0\n", 0) == 0);
   CHECK(vtk.find("\nASCII\nDATASET POLYDATA\nPOINTS 2 double\n0 0 0\n1 0 0.5\n") != std::string::npos);

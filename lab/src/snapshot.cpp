@@ -157,14 +157,14 @@ Snapshot decode_snapshot(std::string_view blob) {
   for (double& b : s.bounds) b = r.get<double>();
   const std::size_t n = r.get<std::uint32_t>();
   const bool fluid = (r.get<std::uint8_t>() & 1) != 0;
-  if (n > r.left() / 47) throw SnapshotFormatError("snapshot state: grain count " + std::to_string(n) + " exceeds the blob");
+  if (n > r.left() / 47) throw SnapshotFormatError("snapshot state: truncated: grain count " + std::to_string(n) + " exceeds the blob");
   for (auto* v : {&s.x, &s.y, &s.z, &s.radius, &s.vx, &s.vy, &s.vz, &s.dx, &s.dy, &s.dz, &s.rotation_rate_rad_s})
     *v = r.floats(n);
   if (fluid) s.pore_pressure_pa = r.floats(n);
   s.layer = r.ints<std::uint8_t>(n);
   s.broken_bonds = r.ints<std::uint16_t>(n);
   const std::size_t m = r.get<std::uint32_t>();
-  if (m > r.left() / 16) throw SnapshotFormatError("snapshot state: contact count " + std::to_string(m) + " exceeds the blob");
+  if (m > r.left() / 16) throw SnapshotFormatError("snapshot state: truncated: contact count " + std::to_string(m) + " exceeds the blob");
   s.contact_i = r.ints<std::uint32_t>(m);
   s.contact_j = r.ints<std::uint32_t>(m);
   for (std::size_t k = 0; k < m; ++k)

@@ -742,6 +742,16 @@ std::string gl_version() {
   return gl.version();
 }
 
+Rect specimen_area(int W, int H) {
+  const int caption = static_cast<int>(std::clamp(H * 0.12, 24.0, 160.0));
+  Rect r;
+  r.x = W / 80;
+  r.width = static_cast<int>(W * 0.78) - W / 40;
+  r.height = H - caption - H / 30;
+  r.y = H - H / 60 - r.height;
+  return r;
+}
+
 Image render(const lab::Snapshot& s, const RenderOptions& o) {
   if (o.width < kMinSize || o.width > kMaxSize)
     throw RenderError("width must be " + std::to_string(kMinSize) + " to " + std::to_string(kMaxSize) + ", got " +
@@ -763,8 +773,8 @@ Image render(const lab::Snapshot& s, const RenderOptions& o) {
   // The specimen takes the left of the image, the colour bar the right; the caption the top.
   const int W = o.width, H = o.height;
   const int bar_x = static_cast<int>(W * 0.78);
-  const int caption = static_cast<int>(std::clamp(H * 0.12, 24.0, 160.0));
-  const int vw = bar_x - W / 40, vh = H - caption - H / 30;
+  const Rect area = specimen_area(W, H);
+  const int vw = area.width, vh = area.height;
   const Cut cut{o.view, f};
   const Camera cam = camera_for(o.view, f, static_cast<double>(vw) / vh);
   // The key light: above and to the left of the eye, in view space.
@@ -833,7 +843,7 @@ Image render(const lab::Snapshot& s, const RenderOptions& o) {
     glClearColor(kBackground.r / 255.0f, kBackground.g / 255.0f, kBackground.b / 255.0f, 1.0f);
     glClearDepth(1.0);
     glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
-    glViewport(W / 80, H / 60, vw, vh);
+    glViewport(area.x, H - area.y - area.height, vw, vh);
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(GL_LESS);
     glDisable(GL_CULL_FACE);

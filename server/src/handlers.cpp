@@ -9,7 +9,9 @@
 #include "vgl/lab/output.hpp"
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
+#include "vgl/lab/snapshot.hpp"
 #include "vgl/lab/sweep.hpp"
+#include "vgl/render/render.hpp"
 #include "vgl/version.hpp"
 
 namespace vgl::server {
@@ -369,17 +371,145 @@ Response get_curve(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   return json_response(req, status::ok, {{"id", *id}, {"columns", columns}, {"data", data}, {"rows", records.size()}});
 }
 
+nlohmann::json snapshot_fields_and_views() {
+  auto fields = nlohmann::json::array(), views = nlohmann::json::array();
+  for (const auto& f : render::fields()) fields.push_back({{"name", f.name}, {"label", f.label}, {"units", f.units}});
+  for (const auto& v : render::views()) views.push_back({{"name", v.name}, {"label", v.label}});
+  return {{"fields", fields}, {"views", views}};
+}
+
 Response list_snapshots(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto id = parse_id(m);
   if (!id) return bad_id(req, m);
   if (!ctx.store.status(*id)) return no_test(req, *id);
   auto list = nlohmann::json::array();
-  for (const auto& s : ctx.store.snapshots(*id))
-    list.push_back({{"index", s.index},
-                    {"axial_strain", s.axial_strain},
-                    {"fields", s.fields},
-                    {"url", "/api/tests/" + std::to_string(*id) + "/snapshots/" + std::to_string(s.index) + ".vtk"}});
-  return json_response(req, status::ok, {{"id", *id}, {"snapshots", list}});
+  const std::string base = "/api/tests/" + std::to_string(*id) + "/snapshots/";
+  for (const auto& s : ctx.store.snapshots(*id)) {
+    const std::string n = std::to_string(s.index);
+    nlohmann::json e = {{"index", s.index},
+                        {"axial_strain", s.axial_strain},
+                        {"stage", s.stage},
+                        {"fields", s.fields},
+                        {"url", base + n + ".vtk"}};
+    // Stores older than schema 2 hold VTK text only: no picture, no VTK XML.
+    e["png"] = s.has_state ? nlohmann::json(base + n + ".png") : nlohmann::json(nullptr);
+    e["vtk"] = s.has_state ? nlohmann::json(base + n + ".vtu") : nlohmann::json(nullptr);
+    list.push_back(std::move(e));
+  }
+  nlohmann::json body = snapshot_fields_and_views();
+  body["id"] = *id;
+  body["snapshots"] = std::move(list);
+  return json_response(req, status::ok, body);
+}
+
+Response no_snapshot(const Request& req, std::int64_t id, int index) {
+  return error_response(req, status::not_found,
+                        "test " + std::to_string(id) + " has no snapshot " + std::to_string(index), "n");
+}
+
+// GET {n}.png?field=F&view=V&width=W&height=H: drawn from the stored state once, then cached.
+Response get_snapshot_png(ApiContext& ctx, const Request& req, const RouteMatch& m, std::int64_t id, int index) {
+  render::RenderOptions o;
+  o.field = render::Field::displacement;
+  o.width = 800;
+  o.height = 600;
+  if (auto it = m.query.find("field"); it != m.query.end()) {
+    const auto f = render::field_named(it->second);
+    if (!f) {
+      std::string names;
+      for (const auto& fi : render::fields()) names += (names.empty() ? "" : ", ") + std::string(fi.name);
+      return error_response(req, status::bad_request, "field must be one of " + names + ", got '" + it->second + "'",
+                            "field");
+    }
+    o.field = *f;
+  }
+  if (auto it = m.query.find("view"); it != m.query.end()) {
+    const auto v = render::view_named(it->second);
+    if (!v) {
+      std::string names;
+      for (const auto& vi : render::views()) names += (names.empty() ? "" : ", ") + std::string(vi.name);
+      return error_response(req, status::bad_request, "view must be one of " + names + ", got '" + it->second + "'",
+                            "view");
+    }
+    o.view = *v;
+  }
+  for (auto [name, target] : {std::pair<const char*, int*>{"width", &o.width}, {"height", &o.height}}) {
+    const auto it = m.query.find(name);
+    if (it == m.query.end()) continue;
+    const auto v = parse_integer<int>(it->second);
+    if (!v || *v < render::kMinSize || *v > render::kMaxSize)
+      return error_response(req, status::bad_request,
+                            std::string(name) + " must be an integer from " + std::to_string(render::kMinSize) +
+                                " to " + std::to_string(render::kMaxSize) + ", got '" + it->second + "'",
+                            name);
+    *target = *v;
+  }
+  const std::string key = "field=" + std::string(render::info(o.field).name) +
+                          "&view=" + std::string(render::info(o.view).name) + "&width=" + std::to_string(o.width) +
+                          "&height=" + std::to_string(o.height);
+  auto png = ctx.store.snapshot_image(id, index, key);
+  const bool cached = png.has_value();
+  if (!png) {
+    const auto state = ctx.store.snapshot_state(id, index);
+    if (!state) {
+      if (ctx.store.snapshot_vtk(id, index))
+        return error_response(req, status::not_found,
+                              "snapshot " + std::to_string(index) +
+                                  " was stored before vgl kept snapshot state (VTK text only); download " +
+                                  std::to_string(index) + ".vtk",
+                              "n");
+      return no_snapshot(req, id, index);
+    }
+    try {
+      png = render::encode_png(render::render(lab::decode_snapshot(*state), o));
+    } catch (const std::exception& e) {
+      return error_response(req, status::internal_server_error, e.what());
+    }
+    constexpr std::size_t kCacheBytes = 64u << 20;
+    ctx.store.add_snapshot_image(id, index, key, *png, kCacheBytes);
+  }
+  auto res = text_response(req, status::ok, std::move(*png), "image/png");
+  res.set("X-Vgl-Cache", cached ? "hit" : "miss");
+  return res;
+}
+
+// GET {n}.vtu?part=grains|contacts|walls and {n}.vtk (legacy ASCII), both from the stored state.
+Response get_snapshot_vtk(ApiContext& ctx, const Request& req, const RouteMatch& m, std::int64_t id, int index,
+                          const std::string& ext) {
+  lab::VtkPart part = lab::VtkPart::grains;
+  if (auto it = m.query.find("part"); it != m.query.end() && ext == "vtu") {
+    if (it->second == "contacts")
+      part = lab::VtkPart::contacts;
+    else if (it->second == "walls")
+      part = lab::VtkPart::walls;
+    else if (it->second != "grains")
+      return error_response(req, status::bad_request,
+                            "part must be one of grains, contacts, walls, got '" + it->second + "'", "part");
+  }
+  const auto state = ctx.store.snapshot_state(id, index);
+  std::string body;
+  std::string name = "test-" + std::to_string(id) + "-snapshot-" + std::to_string(index);
+  if (!state) {
+    auto legacy = ext == "vtk" ? ctx.store.snapshot_vtk(id, index) : std::nullopt;
+    if (!legacy) return no_snapshot(req, id, index);
+    body = std::move(*legacy);
+  } else {
+    lab::Snapshot s;
+    try {
+      s = lab::decode_snapshot(*state);
+    } catch (const std::exception& e) {
+      return error_response(req, status::internal_server_error, e.what());
+    }
+    if (ext == "vtk") {
+      body = lab::to_vtk(s);
+    } else {
+      body = lab::to_vtu(s, part);
+      name += "-" + std::string(lab::name_of(part));
+    }
+  }
+  auto res = text_response(req, status::ok, std::move(body), "application/octet-stream");
+  res.set(http::field::content_disposition, "attachment; filename=\"" + name + "." + ext + "\"");
+  return res;
 }
 
 Response get_snapshot(ApiContext& ctx, const Request& req, const RouteMatch& m) {
@@ -389,23 +519,12 @@ Response get_snapshot(ApiContext& ctx, const Request& req, const RouteMatch& m) 
   const auto dot = file.rfind('.');
   const std::string ext = dot == std::string::npos ? "" : file.substr(dot + 1);
   const auto index = parse_integer<int>(std::string_view(file).substr(0, dot));
-  if (!index || (ext != "vtk" && ext != "png"))
-    return error_response(req, status::not_found, "snapshot files are named {n}.vtk (or {n}.png), got '" + file + "'",
-                          "n");
+  if (!index || (ext != "vtk" && ext != "vtu" && ext != "png"))
+    return error_response(req, status::not_found,
+                          "snapshot files are named {n}.png, {n}.vtu or {n}.vtk, got '" + file + "'", "n");
   if (!ctx.store.status(*id)) return no_test(req, *id);
-  if (ext == "png")
-    return error_response(req, status::not_found,
-                          "PNG images need the off-screen renderer, which is not built yet; download " +
-                              std::to_string(*index) + ".vtk and open it in ParaView",
-                          "n");
-  auto vtk = ctx.store.snapshot_vtk(*id, *index);
-  if (!vtk)
-    return error_response(req, status::not_found,
-                          "test " + std::to_string(*id) + " has no snapshot " + std::to_string(*index), "n");
-  auto res = text_response(req, status::ok, std::move(*vtk), "application/octet-stream");
-  res.set(http::field::content_disposition,
-          "attachment; filename=\"test-" + std::to_string(*id) + "-snapshot-" + std::to_string(*index) + ".vtk\"");
-  return res;
+  if (ext == "png") return get_snapshot_png(ctx, req, m, *id, *index);
+  return get_snapshot_vtk(ctx, req, m, *id, *index, ext);
 }
 
 // ---- presets, health, metrics -----------------------------------------------------------

@@ -36,7 +36,7 @@ class StoreSink final : public lab::TestSink {
         {{"id", id_}, {"status", "running"}, {"progress", p.fraction}, {"phase", p.phase}, {"eta_s", p.eta_s}});
   }
   void on_snapshot(const lab::Snapshot& snapshot) override {
-    store_.add_snapshot(id_, snapshot, lab::to_vtk(snapshot));
+    store_.add_snapshot(id_, snapshot, lab::encode_snapshot(snapshot));
   }
   bool cancelled() const override { return cancel_->load() || stopping_.load(); }
 

@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cstring>
 #include <stdexcept>
+#include <tuple>
+#include <vector>
 
 namespace vgl::server {
 
@@ -58,6 +60,21 @@ CREATE TABLE sweeps (
   axes TEXT NOT NULL,
   labels TEXT NOT NULL,
   created_at REAL NOT NULL);
+)sql",
+    // 2 -> 3: snapshots hold the binary state (lab/snapshot.hpp) instead of VTK text; rows of
+    // older stores keep their VTK text (served as .vtk) and have no state. Drawn PNGs are cached.
+    R"sql(
+ALTER TABLE snapshots ADD COLUMN stage TEXT NOT NULL DEFAULT 'shearing';
+ALTER TABLE snapshots ADD COLUMN state BLOB;
+CREATE TABLE snapshot_images (
+  test_id INTEGER NOT NULL,
+  idx INTEGER NOT NULL,
+  options TEXT NOT NULL,
+  png BLOB NOT NULL,
+  used_at REAL NOT NULL,
+  PRIMARY KEY (test_id, idx, options),
+  FOREIGN KEY (test_id, idx) REFERENCES snapshots(test_id, idx) ON DELETE CASCADE) WITHOUT ROWID;
+CREATE INDEX snapshot_images_used ON snapshot_images(used_at);
 )sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
@@ -345,6 +362,7 @@ void Store::requeue(std::int64_t id) {
   std::lock_guard lock(mutex_);
   Transaction tx(db_);
   Stmt(db_, "DELETE FROM records WHERE test_id = ?1").bind(1, id).run();
+  Stmt(db_, "DELETE FROM snapshot_images WHERE test_id = ?1").bind(1, id).run();
   Stmt(db_, "DELETE FROM snapshots WHERE test_id = ?1").bind(1, id).run();
   Stmt(db_, "UPDATE tests SET status = 'queued', progress = 0, phase = '', eta_s = 0, started_at = NULL WHERE id = ?1")
       .bind(1, id)
@@ -422,22 +440,28 @@ std::vector<lab::TriaxialRecord> Store::records(std::int64_t id) {
   return out;
 }
 
-void Store::add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& vtk) {
+void Store::add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& state) {
   nlohmann::json fields = {"radius", "speed"};
   if (!snapshot.pore_pressure_pa.empty()) fields.push_back("pore_pressure");
   std::lock_guard lock(mutex_);
-  Stmt(db_, "INSERT OR REPLACE INTO snapshots (test_id, idx, axial_strain, fields, vtk) VALUES (?1, ?2, ?3, ?4, ?5)")
+  // A snapshot taken again (a rerun) replaces the old one; its cached pictures go with it.
+  Stmt(db_, "DELETE FROM snapshot_images WHERE test_id = ?1 AND idx = ?2").bind(1, id).bind(2, snapshot.index).run();
+  Stmt(db_,
+       "INSERT OR REPLACE INTO snapshots (test_id, idx, axial_strain, fields, vtk, stage, state) "
+       "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
       .bind(1, id)
       .bind(2, snapshot.index)
       .bind(3, snapshot.axial_strain)
       .bind(4, fields.dump())
-      .bind_blob(5, vtk.data(), vtk.size())
+      .bind_blob(5, "", 0)
+      .bind(6, snapshot.stage)
+      .bind_blob(7, state.data(), state.size())
       .run();
 }
 
 std::vector<SnapshotRow> Store::snapshots(std::int64_t id) {
   std::lock_guard lock(mutex_);
-  Stmt s(db_, "SELECT idx, axial_strain, fields FROM snapshots WHERE test_id = ?1 ORDER BY idx");
+  Stmt s(db_, "SELECT idx, axial_strain, fields, stage, state IS NOT NULL FROM snapshots WHERE test_id = ?1 ORDER BY idx");
   s.bind(1, id);
   std::vector<SnapshotRow> out;
   while (s.step()) {
@@ -447,6 +471,8 @@ std::vector<SnapshotRow> Store::snapshots(std::int64_t id) {
     const auto fields = s.json(2);
     if (fields.is_array())
       for (const auto& f : fields) r.fields.push_back(f.get<std::string>());
+    r.stage = s.text(3);
+    r.has_state = s.int64(4) != 0;
     out.push_back(r);
   }
   return out;
@@ -454,10 +480,62 @@ std::vector<SnapshotRow> Store::snapshots(std::int64_t id) {
 
 std::optional<std::string> Store::snapshot_vtk(std::int64_t id, int index) {
   std::lock_guard lock(mutex_);
-  Stmt s(db_, "SELECT vtk FROM snapshots WHERE test_id = ?1 AND idx = ?2");
+  Stmt s(db_, "SELECT vtk FROM snapshots WHERE test_id = ?1 AND idx = ?2 AND state IS NULL");
   s.bind(1, id).bind(2, index);
   if (!s.step()) return std::nullopt;
   return s.blob(0);
+}
+
+std::optional<std::string> Store::snapshot_state(std::int64_t id, int index) {
+  std::lock_guard lock(mutex_);
+  Stmt s(db_, "SELECT state FROM snapshots WHERE test_id = ?1 AND idx = ?2 AND state IS NOT NULL");
+  s.bind(1, id).bind(2, index);
+  if (!s.step()) return std::nullopt;
+  return s.blob(0);
+}
+
+std::optional<std::string> Store::snapshot_image(std::int64_t id, int index, const std::string& options) {
+  std::lock_guard lock(mutex_);
+  Stmt s(db_, "SELECT png FROM snapshot_images WHERE test_id = ?1 AND idx = ?2 AND options = ?3");
+  s.bind(1, id).bind(2, index).bind(3, options);
+  if (!s.step()) return std::nullopt;
+  std::string png = s.blob(0);
+  Stmt(db_, "UPDATE snapshot_images SET used_at = ?4 WHERE test_id = ?1 AND idx = ?2 AND options = ?3")
+      .bind(1, id)
+      .bind(2, index)
+      .bind(3, options)
+      .bind(4, now_s())
+      .run();
+  return png;
+}
+
+void Store::add_snapshot_image(std::int64_t id, int index, const std::string& options, const std::string& png,
+                               std::size_t keep_bytes) {
+  std::lock_guard lock(mutex_);
+  Stmt(db_, "INSERT OR REPLACE INTO snapshot_images (test_id, idx, options, png, used_at) VALUES (?1, ?2, ?3, ?4, ?5)")
+      .bind(1, id)
+      .bind(2, index)
+      .bind(3, options)
+      .bind_blob(4, png.data(), png.size())
+      .bind(5, now_s())
+      .run();
+  // Bounded: the least recently used pictures go once the cache holds more than keep_bytes.
+  Stmt total(db_, "SELECT COALESCE(SUM(LENGTH(png)), 0) FROM snapshot_images");
+  total.step();
+  std::int64_t bytes = total.int64(0);
+  if (bytes <= static_cast<std::int64_t>(keep_bytes)) return;
+  Stmt oldest(db_, "SELECT test_id, idx, options, LENGTH(png) FROM snapshot_images ORDER BY used_at");
+  std::vector<std::tuple<std::int64_t, std::int64_t, std::string>> drop;
+  while (bytes > static_cast<std::int64_t>(keep_bytes) && oldest.step()) {
+    drop.emplace_back(oldest.int64(0), oldest.int64(1), oldest.text(2));
+    bytes -= oldest.int64(3);
+  }
+  for (const auto& [t, i, o] : drop)
+    Stmt(db_, "DELETE FROM snapshot_images WHERE test_id = ?1 AND idx = ?2 AND options = ?3")
+        .bind(1, t)
+        .bind(2, i)
+        .bind(3, o)
+        .run();
 }
 
 void Store::add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data) {

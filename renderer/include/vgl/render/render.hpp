@@ -68,6 +68,14 @@ struct RenderError : std::runtime_error {
 
 Image render(const lab::Snapshot& snapshot, const RenderOptions& options);
 
+// Where the specimen is drawn in a width x height picture (pixels, rows from the top): the
+// camera puts the cell's centre at this rectangle's centre. The caption is above it, the
+// colour bar to its right.
+struct Rect {
+  int x = 0, y = 0, width = 0, height = 0;
+};
+Rect specimen_area(int width, int height);
+
 // The colour a field gives at t in [0, 1] of its colour bar (layers: t = layer / (kLayerCount - 1)).
 Rgb colour_of(Field field, double t);
 // The image's background, where no grain, wall or text is.

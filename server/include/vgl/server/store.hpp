@@ -53,6 +53,8 @@ struct SnapshotRow {
   int index = 0;
   double axial_strain = 0;
   std::vector<std::string> fields;
+  std::string stage;
+  bool has_state = false;  // false: a row of a store before schema 2, VTK text only
 };
 
 struct SweepRow {
@@ -105,9 +107,17 @@ class Store {
 
   void append_records(std::int64_t id, std::int64_t first_seq, const std::vector<lab::TriaxialRecord>& records);
   std::vector<lab::TriaxialRecord> records(std::int64_t id);
-  void add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& vtk);
+  // state: lab::encode_snapshot(snapshot), the form PNG and VTK files are made from.
+  void add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& state);
   std::vector<SnapshotRow> snapshots(std::int64_t id);
+  std::optional<std::string> snapshot_state(std::int64_t id, int index);
+  // The VTK text of a snapshot stored before schema 2 (those have no state).
   std::optional<std::string> snapshot_vtk(std::int64_t id, int index);
+  // Drawn pictures, keyed by their options ("field=..&view=..&width=..&height=.."); the cache
+  // keeps the most recently used up to keep_bytes in all.
+  std::optional<std::string> snapshot_image(std::int64_t id, int index, const std::string& options);
+  void add_snapshot_image(std::int64_t id, int index, const std::string& options, const std::string& png,
+                          std::size_t keep_bytes);
 
   void add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data);
 
