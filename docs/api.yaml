@@ -229,7 +229,7 @@ paths:
   /api/tests/{id}/snapshots:
     parameters: [{$ref: '#/components/parameters/id'}]
     get:
-      summary: the snapshots of the grains taken so far
+      summary: the snapshots of the grains taken so far, and the fields and views their pictures offer
       responses:
         '200':
           description: list
@@ -238,6 +238,19 @@ paths:
               schema:
                 type: object
                 properties:
+                  id: {type: integer}
+                  fields:
+                    type: array
+                    description: 'what a picture can colour by: pore_pressure, displacement, rotation, speed, layers, broken_bonds, force_chains'
+                    items:
+                      type: object
+                      properties: {name: {type: string}, label: {type: string}, units: {type: string}}
+                  views:
+                    type: array
+                    description: 'cameras: perspective (3/4, near half cut away), section (vertical slab through the axis), top (from above onto a cut at mid-height)'
+                    items:
+                      type: object
+                      properties: {name: {type: string}, label: {type: string}}
                   snapshots:
                     type: array
                     items:
@@ -245,18 +258,38 @@ paths:
                       properties:
                         index: {type: integer}
                         axial_strain: {type: number}
-                        fields: {type: array, items: {type: string}, description: 'point data in the VTK file: radius, speed, pore_pressure'}
-                        url: {type: string}
+                        stage: {type: string, description: 'when it was taken: shearing'}
+                        fields: {type: array, items: {type: string}, description: 'point data in the legacy VTK file: radius, speed, pore_pressure'}
+                        url: {type: string, description: 'legacy ASCII VTK ({n}.vtk)'}
+                        png: {type: string, nullable: true, description: 'the picture ({n}.png); null for snapshots stored before schema 2'}
+                        vtk: {type: string, nullable: true, description: 'VTK XML ({n}.vtu); null for snapshots stored before schema 2'}
         '404': {$ref: '#/components/responses/NotFound'}
   /api/tests/{id}/snapshots/{file}:
     parameters:
       - {$ref: '#/components/parameters/id'}
-      - {name: file, in: path, required: true, description: '{n}.vtk or {n}.png', schema: {type: string}}
+      - {name: file, in: path, required: true, description: '{n}.png, {n}.vtu or {n}.vtk', schema: {type: string}}
     get:
-      summary: a snapshot as legacy ASCII VTK (POLYDATA, opens in ParaView); .png answers 404 until the off-screen renderer is built
+      summary: a snapshot as a picture (PNG, drawn off-screen once and cached), VTK XML or legacy ASCII VTK
+      description: |
+        All three are made from the snapshot's stored binary state. `.png` takes `field`
+        (default displacement), `view` (default perspective), `width` (default 800) and
+        `height` (default 600), each 64 to 2048; `.vtu` takes `part` (grains, contacts or walls;
+        default grains): appended-binary UnstructuredGrids that ParaView opens.
+      parameters:
+        - {name: field, in: query, schema: {type: string, enum: [pore_pressure, displacement, rotation, speed, layers, broken_bonds, force_chains]}}
+        - {name: view, in: query, schema: {type: string, enum: [perspective, section, top]}}
+        - {name: width, in: query, schema: {type: integer, minimum: 64, maximum: 2048}}
+        - {name: height, in: query, schema: {type: integer, minimum: 64, maximum: 2048}}
+        - {name: part, in: query, schema: {type: string, enum: [grains, contacts, walls]}}
       responses:
-        '200': {description: the VTK file, content: {application/octet-stream: {}}}
+        '200':
+          description: the picture or the VTK file (header X-Vgl-Cache says whether a picture came from the cache)
+          content:
+            image/png: {}
+            application/octet-stream: {}
+        '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/NotFound'}
+        '500': {description: the renderer has no OpenGL context or font (the message says which)}
   /api/events:
     get:
       summary: Server-Sent Events of progress and state changes

@@ -255,3 +255,40 @@ TEST_CASE("a specimen at 400 kPa draws more force-chain ink than at 100 kPa", "[
   CHECK(ink_low > 100);
   CHECK(ink_high > 1.5 * static_cast<double>(ink_low));
 }
+
+TEST_CASE("the pore-pressure picture of a liquefied loose specimen differs from its first snapshot",
+          "[render][liquefaction]") {
+  // A loose specimen at constant volume: the (equivalent) pore pressure rises towards sigma_3.
+  test::CollectingSink sink;
+  auto r = test::small_test(0.46, 0.8, lab::Drainage::constant_volume);
+  r.test.loading.max_axial_strain = 0.08;
+  r.output.snapshot_axial_strains = {0.0, 0.08};
+  lab::run_triaxial(r, sink, 1);
+  REQUIRE(sink.snapshots.size() == 2);
+  const lab::Snapshot &first = sink.snapshots.front(), &last = sink.snapshots.back();
+  INFO("u at the start " << first.record.pore_pressure_pa << " Pa, at 8% " << last.record.pore_pressure_pa << " Pa");
+  REQUIRE(last.record.pore_pressure_pa > 0.5 * r.test.confining_pressure_pa);
+  render::RenderOptions o;
+  o.field = render::Field::pore_pressure;
+  o.view = render::View::section;
+  o.width = 200;
+  o.height = 160;
+  const render::Image a = render::render(first, o), b = render::render(last, o);
+  // Mean red minus blue over the specimen: blue at the back pressure, red towards sigma_3.
+  const auto warmth = [](const render::Image& img) {
+    const render::Rect area = render::specimen_area(img.width, img.height);
+    double sum = 0;
+    std::size_t n = 0;
+    for (int y = area.y; y < area.y + area.height; ++y)
+      for (int x = area.x; x < area.x + area.width; ++x) {
+        const Rgb c = img.at(x, y);
+        if (std::max({c.r, c.g, c.b}) - std::min({c.r, c.g, c.b}) < 40) continue;  // greys: walls, background
+        sum += c.r - c.b;
+        ++n;
+      }
+    return n ? sum / static_cast<double>(n) : 0.0;
+  };
+  INFO("warmth first " << warmth(a) << ", liquefied " << warmth(b));
+  CHECK(warmth(a) < -50);
+  CHECK(warmth(b) > warmth(a) + 60);
+}
