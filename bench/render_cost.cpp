@@ -2,7 +2,8 @@
 // specimen (a jittered lattice filling a cylinder, contacts between touching neighbours, fields
 // that vary over the specimen), and the process's peak memory. Results: docs/benchmarks.md.
 //   render_cost [GRAINS ...] [--width W --height H] [--repeat R] [--out DIR]
-// llvmpipe's threads: LP_NUM_THREADS (set it to 1 for the one-core figure).
+// llvmpipe's rasteriser threads: LP_NUM_THREADS (0: all drawing on the calling thread, one core).
+// cpu_ms is the process's CPU time per frame (all threads): the one-core cost.
 #include <sys/resource.h>
 
 #include <chrono>
@@ -82,14 +83,24 @@ vgl::lab::Snapshot lattice(int grains, double d_scale) {
           for (std::uint32_t j : cell[static_cast<std::size_t>((jz * nc + jy) * nc + jx)]) {
             if (j <= k) continue;
             const double dist = std::hypot(s.x[k] - s.x[j], s.y[k] - s.y[j], s.z[k] - s.z[j]);
-            if (dist > 1.05 * (s.radius[k] + s.radius[j])) continue;
+            if (dist > 1.2 * (s.radius[k] + s.radius[j])) continue;
             s.contact_i.push_back(static_cast<std::uint32_t>(k));
             s.contact_j.push_back(j);
-            s.contact_normal_force_n.push_back(200e3 * d * d * force(rng));
-            s.contact_shear_force_n.push_back(0);
           }
         }
   }
+  // Keep a coordination number of about 5.5 (2.75 contacts per grain), as a consolidated packing has.
+  std::bernoulli_distribution keep(std::min(1.0, 2.75 * static_cast<double>(n) / static_cast<double>(s.contacts())));
+  std::vector<std::uint32_t> ci, cj;
+  for (std::size_t c = 0; c < s.contacts(); ++c)
+    if (keep(rng)) {
+      ci.push_back(s.contact_i[c]);
+      cj.push_back(s.contact_j[c]);
+      s.contact_normal_force_n.push_back(200e3 * d * d * force(rng));
+      s.contact_shear_force_n.push_back(0);
+    }
+  s.contact_i = ci;
+  s.contact_j = cj;
   s.bounds[0] = s.bounds[2] = -R;
   s.bounds[1] = s.bounds[3] = R;
   s.bounds[4] = 0;
@@ -106,6 +117,15 @@ vgl::lab::Snapshot synthetic(int grains) {
     s = lattice(grains, scale);
   }
   return s;
+}
+
+double lab_state_mb(const vgl::lab::Snapshot& s) { return vgl::lab::encode_snapshot(s).size() / 1e6; }
+
+// CPU time of the whole process (every llvmpipe thread), ms.
+double cpu_ms() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return 1e3 * (u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-3 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
 double peak_rss_mb() {
@@ -132,9 +152,12 @@ int main(int argc, char** argv) {
   if (sizes.empty()) sizes = {5000, 50000};
   std::printf("# %s, %dx%d, LP_NUM_THREADS=%s, best of %d\n", gl_version().c_str(), width, height,
               std::getenv("LP_NUM_THREADS") ? std::getenv("LP_NUM_THREADS") : "(default)", repeat);
-  std::printf("%-8s %-14s %-12s %9s %9s\n", "grains", "field", "view", "ms/frame", "rss_MB");
+  std::printf("%-8s %-14s %-12s %9s %9s %9s\n", "grains", "field", "view", "ms/frame", "cpu_ms", "rss_MB");
   for (int grains : sizes) {
+    const double rss0 = peak_rss_mb();
     const vgl::lab::Snapshot s = synthetic(grains);
+    std::printf("# %zu grains, %zu contacts: snapshot %.1f MB as state (encode_snapshot), peak RSS %.0f MB before drawing\n",
+                s.grains(), s.contacts(), lab_state_mb(s), rss0);
     render(s, RenderOptions{});  // the first frame compiles the shaders
     for (const auto& f : fields())
       for (const auto& v : views()) {
@@ -143,15 +166,17 @@ int main(int argc, char** argv) {
         o.view = v.view;
         o.width = width;
         o.height = height;
-        double best = 1e300;
+        double best = 1e300, best_cpu = 1e300;
         Image img;
         for (int r = 0; r < repeat; ++r) {
           const auto t0 = std::chrono::steady_clock::now();
+          const double c0 = cpu_ms();
           img = render(s, o);
+          best_cpu = std::min(best_cpu, cpu_ms() - c0);
           best = std::min(best, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
         }
-        std::printf("%-8zu %-14s %-12s %9.1f %9.0f\n", s.grains(), std::string(f.name).c_str(),
-                    std::string(v.name).c_str(), best, peak_rss_mb());
+        std::printf("%-8zu %-14s %-12s %9.1f %9.1f %9.0f\n", s.grains(), std::string(f.name).c_str(),
+                    std::string(v.name).c_str(), best, best_cpu, peak_rss_mb());
         std::fflush(stdout);
         if (!out.empty())
           std::ofstream(out + "/" + std::to_string(grains) + "-" + std::string(f.name) + "-" + std::string(v.name) +
