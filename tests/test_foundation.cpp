@@ -20,11 +20,14 @@ TEST_CASE("vgl --version prints the project version", "[cli]") {
   CHECK(out.find(std::string("vgl ") + vgl::kVersion) != std::string::npos);
 }
 
-TEST_CASE("vgl render says the renderer is not built yet, and fails", "[cli]") {
+TEST_CASE("vgl render without a result folder, or on a folder that is not one, fails saying why", "[cli]") {
   int status = 0;
-  const auto out = run_command(std::string(VGL_BINARY) + " render 2>&1", status);
+  auto out = run_command(std::string(VGL_BINARY) + " render 2>&1", status);
   CHECK(status != 0);
-  CHECK(out.find("not built yet") != std::string::npos);
+  CHECK(out.find("result") != std::string::npos);
+  out = run_command(std::string(VGL_BINARY) + " render / -o /dev/null 2>&1", status);
+  CHECK(status != 0);
+  CHECK(out.find("no result.json") != std::string::npos);
 }
 
 TEST_CASE("vgl without a subcommand fails with usage", "[cli]") {

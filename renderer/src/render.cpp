@@ -782,7 +782,8 @@ Image render(const lab::Snapshot& s, const RenderOptions& o) {
 
   // Instances: grains (centre, radius, colour), front to back so that the depth test spares work.
   const bool chains = o.field == Field::force_chains;
-  const double grain_slab = 0.6 * f.mean_d;
+  // The section keeps a slab about a grain thick; the top view every grain below its cut.
+  const double grain_slab = o.view == View::top ? 1e300 : 0.6 * f.mean_d;
   std::vector<std::pair<float, std::uint32_t>> order;
   order.reserve(n);
   for (std::size_t k = 0; k < n; ++k) {
