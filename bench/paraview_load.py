@@ -12,12 +12,19 @@ times = list(reader.TimestepValues) if hasattr(reader.TimestepValues, "__iter__"
 print("time steps (axial strain):", times)
 assert len(times) >= 1, "no time steps"
 need_grains = {"id", "radius", "velocity", "speed", "displacement", "rotation_rate", "layer", "broken_bonds"}
+def leaf(block):
+    """The dataset of a part (ParaView nests each part's pieces in a block of their own)."""
+    while block is not None and block.IsA("vtkMultiBlockDataSet"):
+        block = block.GetBlock(0)
+    return block
+
+
 for t in times:
     UpdatePipeline(time=t, proxy=reader)
     data = servermanager.Fetch(reader)
     blocks = data.GetNumberOfBlocks()
     assert blocks == 3, f"expected 3 parts (grains, contacts, walls), got {blocks}"
-    grains, contacts, walls = (data.GetBlock(k) for k in range(3))
+    grains, contacts, walls = (leaf(data.GetBlock(k)) for k in range(3))
     names = {grains.GetPointData().GetArrayName(k) for k in range(grains.GetPointData().GetNumberOfArrays())}
     assert need_grains <= names, f"grain arrays missing: {need_grains - names}"
     forces = {contacts.GetCellData().GetArrayName(k) for k in range(contacts.GetCellData().GetNumberOfArrays())}
