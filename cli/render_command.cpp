@@ -7,6 +7,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "exit_codes.hpp"
 #include "vgl/lab/snapshot.hpp"
 #include "vgl/render/render.hpp"
 
@@ -15,6 +16,11 @@ namespace vgl::cli {
 namespace fs = std::filesystem;
 
 namespace {
+
+// A request that cannot be drawn (unknown field, no such snapshot, not a result folder): exit 2.
+struct BadUsage : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 struct RenderArgs {
   std::string source, out, field = "displacement", view = "perspective";
@@ -40,21 +46,21 @@ std::vector<std::pair<int, fs::path>> state_files(const fs::path& source) {
   }
   const fs::path result = source / "result.json";
   if (!fs::exists(result))
-    throw std::runtime_error(source.string() + " is not a `vgl run` result folder (no result.json)");
+    throw BadUsage(source.string() + " is not a `vgl run` result folder (no result.json)");
   const auto j = nlohmann::json::parse(read_file(result));
   for (const auto& s : j.value("snapshots", nlohmann::json::array()))
     if (s.contains("state")) out.emplace_back(s.at("index").get<int>(), source / s.at("state").get<std::string>());
   if (out.empty())
-    throw std::runtime_error(result.string() +
-                             " lists no snapshot state (a result of an older vgl, or a test without snapshots)");
+    throw BadUsage(result.string() +
+                   " lists no snapshot state (a result of an older vgl, or a test without snapshots)");
   return out;
 }
 
 int run_render(const RenderArgs& a) {
   const auto field = render::field_named(a.field);
   const auto view = render::view_named(a.view);
-  if (!field) throw std::runtime_error("--field: unknown field '" + a.field + "'");
-  if (!view) throw std::runtime_error("--view: unknown view '" + a.view + "'");
+  if (!field) throw BadUsage("--field: unknown field '" + a.field + "'");
+  if (!view) throw BadUsage("--view: unknown view '" + a.view + "'");
   render::RenderOptions o;
   o.field = *field;
   o.view = *view;
@@ -67,7 +73,7 @@ int run_render(const RenderArgs& a) {
     } else {
       const auto it = std::find_if(files.begin(), files.end(), [&](const auto& f) { return f.first == a.snapshot; });
       if (it == files.end())
-        throw std::runtime_error("--snapshot: " + a.source + " has no snapshot " + std::to_string(a.snapshot) +
+        throw BadUsage("--snapshot: " + a.source + " has no snapshot " + std::to_string(a.snapshot) +
                                  " (it has 0 to " + std::to_string(files.back().first) + ")");
       files = {*it};
     }
@@ -83,7 +89,7 @@ int run_render(const RenderArgs& a) {
     f << render::encode_png(render::render(s, o));
     std::cerr << "vgl render: " << out.string() << '\n';
   }
-  return 0;
+  return kExitDone;
 }
 
 }  // namespace
@@ -108,9 +114,15 @@ void add_render_command(CLI::App& app, int& exit_code) {
   cmd->callback([args, &exit_code] {
     try {
       exit_code = run_render(*args);
-    } catch (const std::exception& e) {
+    } catch (const BadUsage& e) {
       std::cerr << "vgl render: " << e.what() << '\n';
-      exit_code = 1;
+      exit_code = kExitBadRequest;
+    } catch (const lab::SnapshotFormatError& e) {
+      std::cerr << "vgl render: " << e.what() << '\n';
+      exit_code = kExitBadRequest;
+    } catch (const std::exception& e) {  // no OpenGL context or font, a file that cannot be written
+      std::cerr << "vgl render: " << e.what() << '\n';
+      exit_code = kExitFailed;
     }
   });
 }
