@@ -279,6 +279,8 @@ class Gl {
       glGenBuffers(3, vbo_);
     }
   }
+  // Unbinds the context from this thread, so that another thread may bind it next.
+  void release() { OSMesaMakeCurrent(nullptr, nullptr, 0, 0, 0); }
   const std::vector<std::uint8_t>& buffer() const { return buffer_; }
   const std::string& version() const { return version_; }
   GLuint sphere_ = 0, chain_ = 0, mesh_ = 0, vao_ = 0, vbo_[3] = {0, 0, 0};
@@ -739,6 +741,7 @@ std::string gl_version() {
   Gl& gl = Gl::get();
   std::lock_guard lock(gl.mutex);
   gl.bind(kMinSize, kMinSize);
+  gl.release();
   return gl.version();
 }
 
@@ -882,6 +885,7 @@ Image render(const lab::Snapshot& s, const RenderOptions& o) {
         dst[3 * x + 2] = src[4 * x + 2];
       }
     }
+    gl.release();
   }
   Scale bar = sc;
   if (chains) {
