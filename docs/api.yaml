@@ -261,8 +261,8 @@ paths:
                         stage: {type: string, description: 'when it was taken: shearing'}
                         fields: {type: array, items: {type: string}, description: 'point data in the legacy VTK file: radius, speed, pore_pressure'}
                         url: {type: string, description: 'legacy ASCII VTK ({n}.vtk)'}
-                        png: {type: string, nullable: true, description: 'the picture ({n}.png); null for snapshots stored before schema 2'}
-                        vtk: {type: string, nullable: true, description: 'VTK XML ({n}.vtu); null for snapshots stored before schema 2'}
+                        png: {type: string, nullable: true, description: 'the picture ({n}.png); null for snapshots stored before schema 3'}
+                        vtk: {type: string, nullable: true, description: 'VTK XML ({n}.vtu); null for snapshots stored before schema 3'}
         '404': {$ref: '#/components/responses/NotFound'}
   /api/tests/{id}/snapshots/{file}:
     parameters:

@@ -391,7 +391,7 @@ Response list_snapshots(ApiContext& ctx, const Request& req, const RouteMatch& m
                         {"stage", s.stage},
                         {"fields", s.fields},
                         {"url", base + n + ".vtk"}};
-    // Stores older than schema 2 hold VTK text only: no picture, no VTK XML.
+    // Stores older than schema 3 hold VTK text only: no picture, no VTK XML.
     e["png"] = s.has_state ? nlohmann::json(base + n + ".png") : nlohmann::json(nullptr);
     e["vtk"] = s.has_state ? nlohmann::json(base + n + ".vtu") : nlohmann::json(nullptr);
     list.push_back(std::move(e));

@@ -54,7 +54,7 @@ struct SnapshotRow {
   double axial_strain = 0;
   std::vector<std::string> fields;
   std::string stage;
-  bool has_state = false;  // false: a row of a store before schema 2, VTK text only
+  bool has_state = false;  // false: a row of a store before schema 3, VTK text only
 };
 
 struct SweepRow {
@@ -111,7 +111,7 @@ class Store {
   void add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& state);
   std::vector<SnapshotRow> snapshots(std::int64_t id);
   std::optional<std::string> snapshot_state(std::int64_t id, int index);
-  // The VTK text of a snapshot stored before schema 2 (those have no state).
+  // The VTK text of a snapshot stored before schema 3 (those have no state).
   std::optional<std::string> snapshot_vtk(std::int64_t id, int index);
   // Drawn pictures, keyed by their options ("field=..&view=..&width=..&height=.."); the cache
   // keeps the most recently used up to keep_bytes in all.
