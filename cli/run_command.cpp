@@ -28,7 +28,7 @@ namespace {
 std::atomic<bool> g_interrupted{false};
 extern "C" void on_interrupt(int) { g_interrupted = true; }
 
-// Streams records to curve.csv, snapshots to VTK files, progress to a bar on stderr.
+// Streams records to curve.csv, snapshots to state and VTK XML files, progress to a bar on stderr.
 class FileSink : public lab::TestSink {
  public:
   FileSink(const fs::path& dir, std::string label, bool quiet, fs::path progress_file)
