@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "vgl/lab/request.hpp"
+#include "vgl/lab/snapshot.hpp"
 
 extern char** environ;
 
@@ -358,6 +359,7 @@ void SlurmExecutor::on_state(Job& job, const std::string& state, const std::stri
   if (state == "RUNNING" || state == "COMPLETING") {
     ingest_curve(job);
     ingest_progress(job);
+    ingest_snapshots(job);
   }
   if (slurm_finished(state)) finish(job, state, reason);
 }
@@ -397,8 +399,28 @@ void SlurmExecutor::ingest_progress(Job& job) {
                             {"eta_s", progress.eta_s}});
 }
 
+// The state files `vgl run` writes (snapshots/snapshot-N.vgls); one still being written does
+// not decode yet and is read again next round.
+void SlurmExecutor::ingest_snapshots(Job& job) {
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(job.dir / "out" / "snapshots", ec)) {
+    const auto name = entry.path().filename().string();
+    if (entry.path().extension() != ".vgls" || job.snapshots_seen.count(name)) continue;
+    const auto blob = read_file(entry.path());
+    if (!blob) continue;
+    try {
+      const lab::Snapshot snapshot = lab::decode_snapshot(*blob);
+      store_.add_snapshot(job.test_id, snapshot, *blob);
+      job.snapshots_seen.insert(name);
+    } catch (const std::exception&) {
+      // truncated: the job is still writing it
+    }
+  }
+}
+
 void SlurmExecutor::finish(Job& job, const std::string& state, const std::string& reason) {
   ingest_curve(job);
+  ingest_snapshots(job);
   const auto status = store_.status(job.test_id);
   if (!status || is_finished(*status)) return;  // deleted meanwhile
   const auto result = read_json(job.dir / "out" / "result.json");

@@ -126,6 +126,12 @@ try:
         check(len(rows) > 10, f"test {tid}: its curve is in the API ({len(rows)} records)")
         check(t["summary"] and t["cost"].get("executor", {}).get("kind") == "slurm",
               f"test {tid}: summary ingested, cost names the Slurm job")
+        snaps = server.call("GET", f"/api/tests/{tid}/snapshots")[1].get("snapshots", [])
+        check(len(snaps) >= 1, f"test {tid}: its snapshots were ingested ({len(snaps)})")
+        if snaps:
+            with urllib.request.urlopen(f"http://127.0.0.1:{server.port}{snaps[-1]['png']}", timeout=60) as r:
+                png = r.read()
+            check(png[:8] == b"\x89PNG\r\n\x1a\n", f"test {tid}: a snapshot of a Slurm job draws as a PNG")
 
     # 2. Cancel a running job.
     status, reply = server.call("POST", "/api/tests", quick(3000, 0.15, "slurm cancel"))

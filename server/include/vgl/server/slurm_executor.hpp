@@ -2,7 +2,7 @@
 // The Slurm executor: each test becomes a batch job that runs `vgl run` in a folder of a
 // directory shared with the cluster's nodes; the server follows the job with squeue (and
 // scontrol for jobs squeue has dropped), reads the progress and curve rows the job writes as
-// it runs, and ingests the result when the job ends. Cancel is scancel. A job Slurm reports
+// it runs (and the snapshots' state files), and ingests the result when the job ends. Cancel is scancel. A job Slurm reports
 // failed, cancelled, timed out or lost becomes a failed test with Slurm's reason. The job id
 // is kept in the test's folder, so a restarted server re-attaches instead of submitting again.
 #include <atomic>
@@ -69,6 +69,7 @@ class SlurmExecutor final : public Executor {
     std::optional<lab::CurveCsvReader> curve;
     std::int64_t next_seq = 0;
     std::string progress_seen;  // the progress file's text last published
+    std::set<std::string> snapshots_seen;  // state files already stored
   };
 
   void follow();
@@ -78,6 +79,7 @@ class SlurmExecutor final : public Executor {
   void on_state(Job& job, const std::string& state, const std::string& reason);
   void ingest_curve(Job& job);
   void ingest_progress(Job& job);
+  void ingest_snapshots(Job& job);
   void finish(Job& job, const std::string& state, const std::string& reason);
   void publish(std::int64_t id, TestStatus status, nlohmann::json extra = nlohmann::json::object());
   std::filesystem::path folder_of(std::int64_t id) const;
