@@ -41,10 +41,11 @@ components:
           enum: [content_type, parse]
           description: on 415, whether the Content-Type or the JSON parse was at fault
     TestRequest:
-      type: object
       description: The test request of docs/request.md (vgl::lab::parse_request). A list of
-        confining pressures in test.confining_pressure_pa makes a series of tests.
-      additionalProperties: true
+        confining pressures in test.confining_pressure_pa makes a series of tests. Its JSON
+        Schema (every field with its range, SI unit, the unit people write, default and order)
+        is served by GET /api/schema, generated from the parser's own field table.
+      allOf: [{$ref: '/api/schema'}]
     Status:
       type: string
       enum: [queued, running, done, failed, cancelled]
@@ -125,6 +126,12 @@ paths:
           in: query
           description: higher runs first; FIFO within a priority (it is not part of the request body)
           schema: {type: integer, minimum: -1000, maximum: 1000, default: 0}
+        - name: dry_run
+          in: query
+          description: 'true: validate and estimate only; answers 200 with the parsed tests and
+            their estimates ({"dry_run", "series", "tests": [{"name", "request", "estimate"}],
+            "notes", "estimate"}) and queues nothing; errors answer as without it'
+          schema: {type: boolean, default: false}
       requestBody:
         required: true
         content:
@@ -211,6 +218,11 @@ paths:
       summary: the recorded curve so far (columns of vgl::lab::kRecordColumns)
       parameters:
         - {name: format, in: query, schema: {type: string, enum: [json, csv], default: json}}
+        - name: since
+          in: query
+          description: only the rows from this one on (rows count from 0); a client following a
+            running test asks again with the answer's `next`
+          schema: {type: integer, minimum: 0, default: 0}
       responses:
         '200':
           description: 'JSON columns, or CSV whose header is exactly the column names'
@@ -222,7 +234,9 @@ paths:
                   id: {type: integer}
                   columns: {type: array, items: {type: string}}
                   data: {type: object, additionalProperties: {type: array, items: {type: number, nullable: true}}}
-                  rows: {type: integer}
+                  rows: {type: integer, description: rows in this answer}
+                  since: {type: integer}
+                  next: {type: integer, description: 'since + rows: the ?since= of the next call'}
             text/csv: {}
         '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -296,15 +310,33 @@ paths:
       description: |
         `event: status` on every state change, `event: progress` while a test runs (at most
         about five a second per test); `data` is one line of JSON (schema Event). A comment
-        line arrives every 15 s. `?test=ID` limits the stream to one test.
+        line arrives every 15 s. `?test=ID` limits the stream to one test. Status frames carry
+        an `id:` (the stored event's row); a client reconnecting with `Last-Event-ID` (browsers
+        send it by themselves) first gets the status events stored after it and the current
+        progress of the running tests, so it loses no state. Progress frames carry no id.
       parameters:
         - {name: test, in: query, schema: {type: integer}}
+        - {name: Last-Event-ID, in: header, schema: {type: integer, minimum: 0}}
       responses:
         '200':
           description: the event stream
           content:
             text/event-stream:
               schema: {$ref: '#/components/schemas/Event'}
+  /api/schema:
+    get:
+      summary: the JSON Schema (2020-12) of TestRequest, from the request parser's field table
+      description: |
+        Every field with its bounds (minimum / exclusiveMinimum ...), `default` (absent where it
+        follows from other fields; `x-default-from` says from what), `x-unit` (SI, as in the
+        key's name), `x-shown` ({unit, scale}: the unit people write, value x scale) and, per
+        object, `x-order` (the fields in lab-sheet order). The UI builds its form from it.
+      responses:
+        '200':
+          description: the schema
+          content:
+            application/schema+json:
+              schema: {type: object}
   /api/presets:
     get:
       summary: the ready test requests

@@ -91,3 +91,14 @@ add_executable(test_render test_render.cpp $<TARGET_OBJECTS:vgl_test_main>)
 target_link_libraries(test_render PRIVATE vgl_render vgl_lab vgl_warnings Catch2::Catch2)
 add_test(NAME render COMMAND test_render)
 set_tests_properties(render PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;LP_NUM_THREADS=1")
+
+# The browser laboratory in Debian's chromium (playwright-core and axe-core from web/'s lock file;
+# scripts/install-deps installs them). Screenshots: build/web-artifacts/.
+find_program(VGL_NODE node)
+if(VGL_NODE)
+  add_test(NAME web COMMAND ${VGL_NODE} --test ${PROJECT_SOURCE_DIR}/tests/web/ui.test.mjs)
+  set_tests_properties(web PROPERTIES TIMEOUT 300 LABELS web
+    ENVIRONMENT "VGL_BINARY=$<TARGET_FILE:vgl>;VGL_SOURCE_DIR=${PROJECT_SOURCE_DIR};VGL_ARTIFACTS=${CMAKE_BINARY_DIR}/web-artifacts;OMP_NUM_THREADS=1")
+else()
+  message(WARNING "node not found: the browser tests (tests/web) are not registered; run scripts/install-deps")
+endif()

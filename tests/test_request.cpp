@@ -654,3 +654,92 @@ TEST_CASE("docs/request.md documents every field and the code's quality table", 
     CHECK(std::stod(safety) == s.time_step_safety);
   }
 }
+
+namespace {
+// Every leaf of a schema: dotted path -> its node (objects are walked, not listed).
+void schema_leaves(const json& node, const std::string& path, std::map<std::string, json>& out) {
+  if (node.contains("properties")) {
+    for (const auto& [key, child] : node["properties"].items())
+      schema_leaves(child, path.empty() ? key : path + "." + key, out);
+    return;
+  }
+  out[path] = node;
+}
+void request_leaves(const json& node, const std::string& path, std::set<std::string>& out) {
+  if (node.is_object()) {
+    for (const auto& [key, child] : node.items()) request_leaves(child, path.empty() ? key : path + "." + key, out);
+    return;
+  }
+  out.insert(path);
+}
+// {"a": {"b": v}} from "a.b".
+json at_path(const std::string& path, const json& value) {
+  const auto dot = path.find('.');
+  if (dot == std::string::npos) return {{path, value}};
+  return {{path.substr(0, dot), at_path(path.substr(dot + 1), value)}};
+}
+}  // namespace
+
+TEST_CASE("the request schema is the parser's table: same fields, same ranges", "[request][schema]") {
+  const json schema = request_schema();
+  std::map<std::string, json> leaves;
+  schema_leaves(schema, "", leaves);
+
+  // Every field of a resolved request (with a fluid and a B check) is in the schema.
+  const auto full = parse_request(json::parse(R"({"fluid": {"permeability_m2": 1e-12, "cell_size_m": 0.02},
+      "test": {"drainage": "undrained", "b_check": {}}})"));
+  REQUIRE(full.ok());
+  std::set<std::string> written;
+  request_leaves(to_json(full.tests[0]), "", written);
+  for (const auto& path : written) {
+    INFO(path);
+    CHECK(leaves.count(path) == 1);
+  }
+  // And the schema names nothing the parser would call unknown.
+  for (const auto& [path, node] : leaves) {
+    INFO(path);
+    const auto r = parse_request(at_path(path, nullptr));
+    for (const auto& e : r.errors) CHECK(e.message.find("unknown field") == std::string::npos);
+  }
+
+  // Each bound the schema states is the one the parser enforces, at that field's path.
+  int bounded = 0;
+  for (const auto& [path, node] : leaves) {
+    if (node.value("type", json()) != "number" && node.value("type", json()) != "integer" &&
+        node.value("type", json()) != json{"number", "null"})
+      continue;
+    INFO(path);
+    if (path == "specimen.seed") continue;  // [0, 2^64 - 1]: nothing beyond it fits in a JSON number we write
+    for (const char* key : {"minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum"}) {
+      if (!node.contains(key)) continue;
+      const double bound = node[key].get<double>();
+      const bool low = key[0] == 'm' ? std::string(key) == "minimum" : std::string(key) == "exclusiveMinimum";
+      const bool exclusive = std::string(key).starts_with("exclusive");
+      const double outside = exclusive ? bound : low ? bound - std::max(1.0, std::abs(bound)) : bound * 2 + 1;
+      const auto r = parse_request(at_path(path, outside));
+      const auto* e = find_path(r.errors, path);
+      INFO(key << " " << outside << ": " << paths_of(r.errors));
+      REQUIRE(e != nullptr);
+      ++bounded;
+    }
+  }
+  CHECK(bounded > 80);
+
+  // Known answers from docs/request.md.
+  const auto& porosity = leaves.at("specimen.porosity");
+  CHECK(porosity["minimum"] == 0.2);
+  CHECK(porosity["maximum"] == 0.7);
+  CHECK(porosity["default"] == 0.42);
+  CHECK(porosity["x-shown"]["unit"] == "%");
+  const auto& cell = leaves.at("test.confining_pressure_pa");
+  CHECK(cell["x-unit"] == "Pa");
+  CHECK(cell["x-shown"]["unit"] == "kPa");
+  CHECK(cell["oneOf"][0]["minimum"] == 1);
+  CHECK(cell["default"] == 100e3);
+  CHECK(leaves.at("test.drainage")["enum"] == json{"drained", "undrained", "constant_volume"});
+  CHECK(leaves.at("material.local_damping")["exclusiveMaximum"] == 1);
+  CHECK(leaves.at("fluid.bulk_modulus_pa")["default"] == 2.2e9);
+  CHECK(leaves.at("specimen.particles")["x-default-from"] == "quality");
+  CHECK_FALSE(leaves.at("specimen.particles").contains("default"));
+  CHECK(schema["x-order"].front() == "name");
+}

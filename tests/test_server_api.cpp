@@ -503,3 +503,89 @@ TEST_CASE("static files, the OpenAPI document and presets", "[server]") {
     CHECK(one.status == 200);
   }
 }
+
+TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and estimates, queuing nothing",
+          "[server][schema]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));
+  const auto schema = get(server.port, "/api/schema");
+  REQUIRE(schema.status == 200);
+  const auto s = schema.json();
+  CHECK(s.at("title") == "TestRequest");
+  const auto& porosity = s.at("properties").at("specimen").at("properties").at("porosity");
+  CHECK(porosity.at("minimum") == 0.2);
+  CHECK(porosity.at("maximum") == 0.7);
+  CHECK(s.at("properties").at("test").at("properties").at("drainage").at("enum").size() == 3);
+
+  auto body = vgl::test::quick_request();
+  body["test"]["confining_pressure_pa"] = {50e3, 100e3};
+  const auto dry = request(server.port, http::verb::post, "/api/tests?dry_run=true", body.dump(), "application/json");
+  INFO(dry.body);
+  REQUIRE(dry.status == 200);
+  const auto d = dry.json();
+  REQUIRE(d.at("tests").size() == 2);
+  CHECK(d.at("series") == true);
+  CHECK(d.at("tests")[1].at("request").at("test").at("confining_pressure_pa") == 100e3);
+  for (const auto& t : d.at("tests")) CHECK(t.at("estimate").at("seconds").get<double>() > 0);
+  CHECK(d.at("estimate").at("seconds").get<double>() ==
+        Approx(d["tests"][0]["estimate"]["seconds"].get<double>() + d["tests"][1]["estimate"]["seconds"].get<double>()));
+  CHECK(get(server.port, "/api/tests").json().at("total") == 0);
+
+  body["specimen"]["porosity"] = 0.9;
+  const auto bad = request(server.port, http::verb::post, "/api/tests?dry_run=true", body.dump(), "application/json");
+  CHECK(bad.status == 400);
+  CHECK(bad.json().at("errors")[0].at("path") == "specimen.porosity");
+  const auto odd = request(server.port, http::verb::post, "/api/tests?dry_run=yes", "{}", "application/json");
+  CHECK(odd.status == 400);
+  CHECK(get(server.port, "/api/tests").json().at("total") == 0);
+}
+
+TEST_CASE("curves ?since=ROW send only the newer rows; /api/events replays after Last-Event-ID", "[server][events]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));
+  const auto id = submit(server.port, vgl::test::quick_request());
+  const auto done = vgl::test::wait_for_test(
+      server.port, id, [](const nlohmann::json& v) { return v.value("status", "") == "done"; }, 120s);
+  REQUIRE(done.value("status", "") == "done");
+
+  const std::string curve = "/api/tests/" + std::to_string(id) + "/curve";
+  const auto all = get(server.port, curve).json();
+  const auto rows = all.at("rows").get<std::int64_t>();
+  REQUIRE(rows > 5);
+  CHECK(all.at("next") == rows);
+  const auto tail = get(server.port, curve + "?since=" + std::to_string(rows - 3)).json();
+  CHECK(tail.at("rows") == 3);
+  CHECK(tail.at("since") == rows - 3);
+  CHECK(tail.at("next") == rows);
+  CHECK(tail.at("data").at("axial_strain")[0] == all.at("data").at("axial_strain")[rows - 3]);
+  CHECK(get(server.port, curve + "?since=" + std::to_string(rows)).json().at("rows") == 0);
+  CHECK(get(server.port, curve + "?since=-1").status == 400);
+  CHECK(get(server.port, curve + "?since=x&format=csv").status == 400);
+
+  // From the start: every stored status event of the test, in order, each with its id.
+  std::vector<std::pair<std::string, std::string>> seen;  // (status, SSE id)
+  {
+    vgl::test::EventReader replay(server.port, "/api/events", "Last-Event-ID: 0\r\n");
+    const auto deadline = Clock::now() + 5s;
+    while (seen.empty() || seen.back().first != "done") {
+      auto e = replay.next(deadline);
+      REQUIRE(e.has_value());
+      if (e->name == "status" && e->data.value("id", std::int64_t{0}) == id)
+        seen.emplace_back(e->data.value("status", ""), e->id);
+    }
+  }
+  REQUIRE(seen.size() == 3);
+  CHECK(seen[0].first == "queued");
+  CHECK(seen[1].first == "running");
+  CHECK(std::stoll(seen[0].second) < std::stoll(seen[1].second));
+  CHECK(std::stoll(seen[1].second) < std::stoll(seen[2].second));
+  // After the "running" event: only "done" comes back.
+  vgl::test::EventReader resumed(server.port, "/api/events?test=" + std::to_string(id),
+                                 "Last-Event-ID: " + seen[1].second + "\r\n");
+  const auto e = resumed.next(Clock::now() + 5s);
+  REQUIRE(e.has_value());
+  CHECK(e->name == "status");
+  CHECK(e->data.value("status", "") == "done");
+  CHECK(e->id == seen[2].second);
+  CHECK_FALSE(resumed.next(Clock::now() + 300ms).has_value());
+}

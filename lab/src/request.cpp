@@ -149,6 +149,142 @@ constexpr Range kSmallFraction = above(0, 0.1);
 constexpr int kParticlesMin = 10, kParticlesMax = 2'000'000;
 
 // ---------------------------------------------------------------------------------------------
+// The field table: the one place for each field's range, unit and meaning. The parser takes
+// ranges from here and request_schema() publishes it, so the UI and the parser cannot disagree.
+enum class Kind { number, integer, seed, choice, text, object, gradation, pressures, strains };
+
+template <const auto& table>
+std::vector<std::string> choice_names() {
+  std::vector<std::string> out;
+  for (const auto& n : table) out.emplace_back(n.name);
+  return out;
+}
+
+struct Field {
+  std::string_view path;  // dotted, as in error messages
+  Kind kind;
+  Range range;             // number, integer (whole-number ends), text (length), list items
+  std::string_view unit;   // SI, as in the key's name; empty: a pure number
+  std::string_view label;  // as a lab sheet names it
+  std::string_view help;
+  std::string_view shown_unit = {};  // how people write it: value * shown_scale in shown_unit
+  double shown_scale = 1;
+  std::vector<std::string> (*choices)() = nullptr;
+  bool nullable = false;           // null means "not given"
+  std::string_view derived = {};   // where the default comes from, when not a constant
+};
+
+constexpr Range kAny = closed(0, 0);
+constexpr Field kFields[] = {
+    {"name", Kind::text, closed(1, 200), "", "Name", "shown in lists; a series appends each pressure"},
+    {"quality", Kind::choice, kAny, "", "Quality", "fills grain count, strain rate and time-step safety not given",
+     {}, 1, choice_names<kQualityNames>},
+    {"specimen", Kind::object, kAny, "", "Specimen", "shape, size, grains and their packing"},
+    {"specimen.shape", Kind::choice, kAny, "", "Shape", "cylinder (diameter) or cuboid (square width)", {}, 1,
+     choice_names<kShapeNames>},
+    {"specimen.diameter_m", Kind::number, kSpecimenSide, "m", "Diameter", "cylinder only", "mm", 1e3},
+    {"specimen.width_m", Kind::number, kSpecimenSide, "m", "Width", "cuboid only (square cross-section)", "mm", 1e3},
+    {"specimen.height_m", Kind::number, kSpecimenSide, "m", "Height", "height over diameter in [0.5, 4]", "mm", 1e3},
+    {"specimen.particles", Kind::integer, closed(kParticlesMin, kParticlesMax), "", "Grains",
+     "number of grains; more is slower and closer to the continuum", {}, 1, nullptr, false, "quality"},
+    {"specimen.radius_min_m", Kind::number, kRadius, "m", "Smallest radius", "give with the largest radius", "mm",
+     1e3, nullptr, false, "the grain count"},
+    {"specimen.radius_max_m", Kind::number, kRadius, "m", "Largest radius", "at least the smallest radius", "mm", 1e3,
+     nullptr, false, "the grain count"},
+    {"specimen.gradation", Kind::gradation, kRadius, "m", "Gradation",
+     "[diameter_m, percent passing] points, increasing, ending at 100; instead of the radius range"},
+    {"specimen.gradation_scale", Kind::number, above(0, 1e4), "", "Gradation scale",
+     "multiplies the gradation's sizes"},
+    {"specimen.porosity", Kind::number, closed(0.2, 0.7), "", "Porosity", "target after preparation", "%", 100},
+    {"specimen.preparation_friction", Kind::number, closed(0, 10), "", "Preparation friction",
+     "grain friction while packing: low gives dense, high gives loose"},
+    {"specimen.seed", Kind::seed, closed(0, 0x1p64), "", "Seed", "the random packing; same seed, same specimen"},
+    {"material", Kind::object, kAny, "", "Material", "the grains and their contacts"},
+    {"material.density_kg_m3", Kind::number, closed(100, 25000), "kg/m^3", "Grain density", "solid density"},
+    {"material.contact_modulus_pa", Kind::number, closed(1e3, 1e12), "Pa", "Contact modulus", "E_c", "MPa", 1e-6},
+    {"material.stiffness_ratio", Kind::number, above(0, 2), "", "Stiffness ratio", "k_s / k_n"},
+    {"material.kn_n_per_m", Kind::number, kStiffness, "N/m", "Normal stiffness k_n",
+     "per-particle stiffness instead of the contact modulus"},
+    {"material.ks_n_per_m", Kind::number, kStiffness, "N/m", "Shear stiffness k_s", "only with k_n", {}, 1, nullptr,
+     false, "stiffness_ratio x k_n"},
+    {"material.friction", Kind::number, closed(0, 10), "", "Friction coefficient", "Coulomb mu between grains"},
+    {"material.rolling_friction", Kind::number, closed(0, 1), "", "Rolling friction", "resists grain rolling"},
+    {"material.local_damping", Kind::number, below(0, 1), "", "Local damping", "Cundall's non-viscous damping"},
+    {"material.viscous_damping", Kind::number, closed(0, 1), "", "Viscous damping", "fraction of critical, normal"},
+    {"material.bond_normal_strength_n", Kind::number, kBondStrength, "N", "Bond normal strength",
+     "0 with a zero shear strength: no bonds"},
+    {"material.bond_shear_strength_n", Kind::number, kBondStrength, "N", "Bond shear strength", "cemented contacts"},
+    {"fluid", Kind::object, kAny, "", "Pore fluid", "needed by undrained tests", {}, 1, nullptr, true},
+    {"fluid.bulk_modulus_pa", Kind::number, closed(1e3, 1e10), "Pa", "Fluid bulk modulus", "K_f; water 2.2 GPa",
+     "MPa", 1e-6},
+    {"fluid.viscosity_pa_s", Kind::number, closed(1e-6, 1e4), "Pa s", "Viscosity", "water 1e-3 Pa s"},
+    {"fluid.kozeny_carman_factor", Kind::number, above(0, 1e6), "", "Kozeny-Carman factor",
+     "multiplies the Kozeny-Carman permeability"},
+    {"fluid.permeability_m2", Kind::number, closed(1e-20, 1e-6), "m^2", "Permeability",
+     "constant intrinsic permeability instead of Kozeny-Carman", {}, 1, nullptr, true},
+    {"fluid.cell_size_m", Kind::number, above(0, 1), "m", "Fluid cell size",
+     "from the largest grain to half the smallest side", "mm", 1e3, nullptr, true, "about 4 grain diameters"},
+    {"fluid.solver", Kind::choice, kAny, "", "Fluid solver", "implicit is stable for any step", {}, 1,
+     choice_names<kSolverNames>},
+    {"fluid.max_bulk_modulus_ratio", Kind::number, closed(0, 1e6), "", "Largest K_f / K_skeleton",
+     "0 never reduces K_f; otherwise in [1, 1e6]"},
+    {"test", Kind::object, kAny, "", "Test", "drainage, pressures and loading"},
+    {"test.drainage", Kind::choice, kAny, "", "Drainage",
+     "drained, undrained (coupled pore fluid) or constant volume", {}, 1, choice_names<kDrainageNames>},
+    {"test.drainage_boundary", Kind::choice, kAny, "", "Drainage boundary", "where the fluid meets the back pressure",
+     {}, 1, choice_names<kBoundaryNames>},
+    {"test.confining_pressure_pa", Kind::pressures, kStress, "Pa", "Confining pressure",
+     "one value, or several distinct values for a series", "kPa", 1e-3},
+    {"test.back_pressure_pa", Kind::number, closed(0, 1e8), "Pa", "Back pressure",
+     "pore pressures are excesses over it", "kPa", 1e-3},
+    {"test.b_check", Kind::object, kAny, "", "B check", "undrained isotropic increment before shearing", {}, 1,
+     nullptr, true},
+    {"test.b_check.increment_pa", Kind::number, above(0, 1e7), "Pa", "B-check increment", "cell pressure step",
+     "kPa", 1e-3},
+    {"test.consolidation", Kind::object, kAny, "", "Consolidation", "when isotropic consolidation is done"},
+    {"test.consolidation.stress_tolerance", Kind::number, kSmallFraction, "", "Stress tolerance",
+     "every wall within this fraction of its target", "%", 100},
+    {"test.consolidation.unbalanced_force_max", Kind::number, kSmallFraction, "", "Unbalanced force ratio",
+     "largest unbalanced force ratio"},
+    {"test.loading", Kind::object, kAny, "", "Loading", "the shearing"},
+    {"test.loading.type", Kind::choice, kAny, "", "Loading", "monotonic or cyclic", {}, 1,
+     choice_names<kLoadingNames>},
+    {"test.loading.axial_strain_rate_per_s", Kind::number, above(0, 100), "1/s", "Axial strain rate",
+     "platen speed over height", "%/s", 100, nullptr, false, "quality"},
+    {"test.loading.max_axial_strain", Kind::number, kStrain, "", "Largest axial strain", "the test stops here", "%",
+     100},
+    {"test.loading.deviator_amplitude_pa", Kind::number, above(0, 1e8), "Pa", "Deviator amplitude",
+     "cyclic, stress control; below the confining pressure", "kPa", 1e-3, nullptr, true},
+    {"test.loading.axial_strain_amplitude", Kind::number, kSmallFraction, "", "Axial strain amplitude",
+     "cyclic, strain control", "%", 100, nullptr, true},
+    {"test.loading.cycles", Kind::integer, closed(1, 100000), "", "Cycles", "cyclic: the most cycles"},
+    {"test.loading.frequency_hz", Kind::number, above(0, 1000), "Hz", "Frequency", "cyclic loading frequency"},
+    {"test.loading.stop_double_amplitude_strain", Kind::number, kStrain, "", "Stop at double-amplitude strain",
+     "cyclic stop criterion", "%", 100},
+    {"test.loading.stop_pore_pressure_ratio", Kind::number, above(0, 1), "", "Stop at r_u",
+     "cyclic stop criterion, u / sigma'_3c"},
+    {"numerics", Kind::object, kAny, "", "Numerics", "time step and neighbour search"},
+    {"numerics.time_step_safety", Kind::number, above(0, 1), "", "Time-step safety",
+     "fraction of the critical time step", {}, 1, nullptr, false, "quality"},
+    {"numerics.density_scaling", Kind::number, closed(1, 1e10), "", "Density scaling",
+     "mass multiplier for quasi-static runs"},
+    {"numerics.skin_fraction", Kind::number, above(0, 2), "", "Verlet skin", "fraction of the mean radius"},
+    {"numerics.fluid_coupling_interval", Kind::integer, closed(1, 1000), "", "Fluid coupling interval",
+     "DEM steps per fluid step"},
+    {"output", Kind::object, kAny, "", "Output", "what the test records"},
+    {"output.record_every_axial_strain", Kind::number, kSmallFraction, "", "Record every",
+     "axial strain between curve points", "%", 100},
+    {"output.snapshot_axial_strains", Kind::strains, closed(0, kStrain.hi), "", "Snapshots at",
+     "increasing axial strains", "%", 100, nullptr, false, "every 5% up to the largest strain"},
+};
+
+const Field& field(std::string_view path) {
+  for (const auto& f : kFields)
+    if (f.path == path) return f;
+  throw std::logic_error("request.cpp: no row for " + std::string(path) + " in the field table");
+}
+
+// ---------------------------------------------------------------------------------------------
 // Reading.
 
 std::string join(std::string_view base, std::string_view key) {
@@ -203,23 +339,25 @@ class Fields {
   }
 
   // Each reader returns whether the key was given (null counts only where the field is optional).
-  bool number(std::string_view key, double& out, Range range) {
+  bool number(std::string_view key, double& out) {
     const json* v = get(key);
     if (!v) return false;
-    if (auto x = read_number(issues_, *v, path(key), range)) out = *x;
+    if (auto x = read_number(issues_, *v, path(key), field(path(key)).range)) out = *x;
     return true;
   }
 
-  bool number(std::string_view key, std::optional<double>& out, Range range) {
+  bool number(std::string_view key, std::optional<double>& out) {
     const json* v = get(key);
     if (!v || v->is_null()) return false;
-    if (auto x = read_number(issues_, *v, path(key), range)) out = *x;
+    if (auto x = read_number(issues_, *v, path(key), field(path(key)).range)) out = *x;
     return true;
   }
 
-  bool integer(std::string_view key, int& out, int lo, int hi) {
+  bool integer(std::string_view key, int& out) {
     const json* v = get(key);
     if (!v) return false;
+    const Range range = field(path(key)).range;
+    const int lo = static_cast<int>(range.lo), hi = static_cast<int>(range.hi);
     const std::string where = "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
     if (!v->is_number() || std::floor(v->get<double>()) != v->get<double>()) {
       issues_.error(path(key), "must be " + where + ", got " + shown(*v));
@@ -260,9 +398,10 @@ class Fields {
     return true;
   }
 
-  bool text(std::string_view key, std::string& out, std::size_t max_size) {
+  bool text(std::string_view key, std::string& out) {
     const json* v = get(key);
     if (!v) return false;
+    const auto max_size = static_cast<std::size_t>(field(path(key)).range.hi);
     if (!v->is_string() || v->get_ref<const std::string&>().empty() ||
         v->get_ref<const std::string&>().size() > max_size)
       issues_.error(path(key), "must be a non-empty string of at most " + std::to_string(max_size) +
@@ -336,7 +475,7 @@ void read_gradation(Issues& issues, Fields& f, std::vector<std::pair<double, dou
       ok = false;
       continue;
     }
-    const auto size = read_number(issues, p[0], at + "[0]", kRadius);  // a diameter, before scaling
+    const auto size = read_number(issues, p[0], at + "[0]", field(path).range);  // a diameter, before scaling
     const auto percent = read_number(issues, p[1], at + "[1]", closed(0, 100));
     if (!size || !percent) {
       ok = false;
@@ -368,45 +507,45 @@ void read_gradation(Issues& issues, Fields& f, std::vector<std::pair<double, dou
 void read_specimen(Issues& issues, const json* object, SpecimenSpec& s, Given& g) {
   Fields f(issues, object, "specimen");
   f.choice("shape", s.shape);
-  g.diameter = f.number("diameter_m", s.diameter_m, kSpecimenSide);
-  g.width = f.number("width_m", s.width_m, kSpecimenSide);
-  f.number("height_m", s.height_m, kSpecimenSide);
-  g.particles = f.integer("particles", s.particles, kParticlesMin, kParticlesMax);
-  g.radius_min = f.number("radius_min_m", s.radius_min_m, kRadius);
-  g.radius_max = f.number("radius_max_m", s.radius_max_m, kRadius);
+  g.diameter = f.number("diameter_m", s.diameter_m);
+  g.width = f.number("width_m", s.width_m);
+  f.number("height_m", s.height_m);
+  g.particles = f.integer("particles", s.particles);
+  g.radius_min = f.number("radius_min_m", s.radius_min_m);
+  g.radius_max = f.number("radius_max_m", s.radius_max_m);
   read_gradation(issues, f, s.gradation, g.gradation);
-  g.gradation_scale = f.number("gradation_scale", s.gradation_scale, above(0, 1e4));
-  f.number("porosity", s.porosity, closed(0.2, 0.7));
-  f.number("preparation_friction", s.preparation_friction, closed(0, 10));
+  g.gradation_scale = f.number("gradation_scale", s.gradation_scale);
+  f.number("porosity", s.porosity);
+  f.number("preparation_friction", s.preparation_friction);
   f.seed("seed", s.seed);
   f.finish();
 }
 
 void read_material(Issues& issues, const json* object, MaterialSpec& m, Given& g) {
   Fields f(issues, object, "material");
-  f.number("density_kg_m3", m.density_kg_m3, closed(100, 25000));
-  g.contact_modulus = f.number("contact_modulus_pa", m.contact_modulus_pa, closed(1e3, 1e12));
-  g.stiffness_ratio = f.number("stiffness_ratio", m.stiffness_ratio, above(0, 2));
-  g.kn = f.number("kn_n_per_m", m.kn_n_per_m, kStiffness);
-  g.ks = f.number("ks_n_per_m", m.ks_n_per_m, kStiffness);
-  f.number("friction", m.friction, closed(0, 10));
-  f.number("rolling_friction", m.rolling_friction, closed(0, 1));
-  f.number("local_damping", m.local_damping, below(0, 1));
-  f.number("viscous_damping", m.viscous_damping, closed(0, 1));
-  f.number("bond_normal_strength_n", m.bond_normal_strength_n, kBondStrength);
-  f.number("bond_shear_strength_n", m.bond_shear_strength_n, kBondStrength);
+  f.number("density_kg_m3", m.density_kg_m3);
+  g.contact_modulus = f.number("contact_modulus_pa", m.contact_modulus_pa);
+  g.stiffness_ratio = f.number("stiffness_ratio", m.stiffness_ratio);
+  g.kn = f.number("kn_n_per_m", m.kn_n_per_m);
+  g.ks = f.number("ks_n_per_m", m.ks_n_per_m);
+  f.number("friction", m.friction);
+  f.number("rolling_friction", m.rolling_friction);
+  f.number("local_damping", m.local_damping);
+  f.number("viscous_damping", m.viscous_damping);
+  f.number("bond_normal_strength_n", m.bond_normal_strength_n);
+  f.number("bond_shear_strength_n", m.bond_shear_strength_n);
   f.finish();
 }
 
 void read_fluid(Issues& issues, const json* object, FluidSpec& fl, Given& g) {
   Fields f(issues, object, "fluid");
-  f.number("bulk_modulus_pa", fl.bulk_modulus_pa, closed(1e3, 1e10));
-  f.number("viscosity_pa_s", fl.viscosity_pa_s, closed(1e-6, 1e4));
-  g.kozeny = f.number("kozeny_carman_factor", fl.kozeny_carman_factor, above(0, 1e6));
-  g.permeability = f.number("permeability_m2", fl.permeability_m2, closed(1e-20, 1e-6));
-  f.number("cell_size_m", fl.cell_size_m, above(0, 1));
+  f.number("bulk_modulus_pa", fl.bulk_modulus_pa);
+  f.number("viscosity_pa_s", fl.viscosity_pa_s);
+  g.kozeny = f.number("kozeny_carman_factor", fl.kozeny_carman_factor);
+  g.permeability = f.number("permeability_m2", fl.permeability_m2);
+  f.number("cell_size_m", fl.cell_size_m);
   f.choice("solver", fl.solver);
-  if (f.number("max_bulk_modulus_ratio", fl.max_bulk_modulus_ratio, closed(0, 1e6)) && fl.max_bulk_modulus_ratio > 0 &&
+  if (f.number("max_bulk_modulus_ratio", fl.max_bulk_modulus_ratio) && fl.max_bulk_modulus_ratio > 0 &&
       fl.max_bulk_modulus_ratio < 1)
     issues.error(f.path("max_bulk_modulus_ratio"),
                  "must be 0 (never reduce K_f) or in [1, 1e6], got " + num(fl.max_bulk_modulus_ratio));
@@ -418,8 +557,9 @@ void read_confining(Issues& issues, Fields& f, std::vector<double>& pressures, b
   const json* v = f.get("confining_pressure_pa");
   if (!v) return;
   const std::string path = f.path("confining_pressure_pa");
+  const Range range = field(path).range;
   if (!v->is_array()) {
-    if (auto x = read_number(issues, *v, path, kStress))
+    if (auto x = read_number(issues, *v, path, range))
       pressures = {*x};
     else
       pressures.clear();
@@ -428,11 +568,11 @@ void read_confining(Issues& issues, Fields& f, std::vector<double>& pressures, b
   series = true;
   pressures.clear();
   if (v->empty()) {
-    issues.error(path, "must be a number " + kStress.text() + " or a non-empty list of them, got an empty list");
+    issues.error(path, "must be a number " + range.text() + " or a non-empty list of them, got an empty list");
     return;
   }
   for (std::size_t i = 0; i < v->size(); ++i) {
-    const auto x = read_number(issues, (*v)[i], item(path, i), kStress);
+    const auto x = read_number(issues, (*v)[i], item(path, i), range);
     if (!x) continue;
     const auto twin = std::find(pressures.begin(), pressures.end(), *x);
     if (twin != pressures.end())
@@ -445,14 +585,14 @@ void read_confining(Issues& issues, Fields& f, std::vector<double>& pressures, b
 void read_loading(Issues& issues, const json* object, LoadingSpec& l, Given& g) {
   Fields f(issues, object, "test.loading");
   f.choice("type", l.type);
-  g.rate = f.number("axial_strain_rate_per_s", l.axial_strain_rate_per_s, above(0, 100));
-  f.number("max_axial_strain", l.max_axial_strain, kStrain);
-  g.deviator_amplitude = f.number("deviator_amplitude_pa", l.deviator_amplitude_pa, above(0, 1e8));
-  g.strain_amplitude = f.number("axial_strain_amplitude", l.axial_strain_amplitude, kSmallFraction);
-  f.integer("cycles", l.cycles, 1, 100000);
-  f.number("frequency_hz", l.frequency_hz, above(0, 1000));
-  f.number("stop_double_amplitude_strain", l.stop_double_amplitude_strain, kStrain);
-  f.number("stop_pore_pressure_ratio", l.stop_pore_pressure_ratio, above(0, 1));
+  g.rate = f.number("axial_strain_rate_per_s", l.axial_strain_rate_per_s);
+  f.number("max_axial_strain", l.max_axial_strain);
+  g.deviator_amplitude = f.number("deviator_amplitude_pa", l.deviator_amplitude_pa);
+  g.strain_amplitude = f.number("axial_strain_amplitude", l.axial_strain_amplitude);
+  f.integer("cycles", l.cycles);
+  f.number("frequency_hz", l.frequency_hz);
+  f.number("stop_double_amplitude_strain", l.stop_double_amplitude_strain);
+  f.number("stop_pore_pressure_ratio", l.stop_pore_pressure_ratio);
   f.finish();
 }
 
@@ -462,17 +602,17 @@ void read_test(Issues& issues, const json* object, TestSpec& t, Given& g, std::v
   f.choice("drainage", t.drainage);
   f.choice("drainage_boundary", t.drainage_boundary);
   read_confining(issues, f, pressures, series);
-  f.number("back_pressure_pa", t.back_pressure_pa, closed(0, 1e8));
+  f.number("back_pressure_pa", t.back_pressure_pa);
   if (const json* b = f.object("b_check", true)) {
     Fields bf(issues, b, f.path("b_check"));
     t.b_check.emplace();
-    bf.number("increment_pa", t.b_check->increment_pa, above(0, 1e7));
+    bf.number("increment_pa", t.b_check->increment_pa);
     bf.finish();
   }
   {
     Fields cf(issues, f.object("consolidation"), f.path("consolidation"));
-    cf.number("stress_tolerance", t.consolidation.stress_tolerance, kSmallFraction);
-    cf.number("unbalanced_force_max", t.consolidation.unbalanced_force_max, kSmallFraction);
+    cf.number("stress_tolerance", t.consolidation.stress_tolerance);
+    cf.number("unbalanced_force_max", t.consolidation.unbalanced_force_max);
     cf.finish();
   }
   read_loading(issues, f.object("loading"), t.loading, g);
@@ -481,16 +621,16 @@ void read_test(Issues& issues, const json* object, TestSpec& t, Given& g, std::v
 
 void read_numerics(Issues& issues, const json* object, NumericsSpec& n, Given& g) {
   Fields f(issues, object, "numerics");
-  g.safety = f.number("time_step_safety", n.time_step_safety, above(0, 1));
-  f.number("density_scaling", n.density_scaling, closed(1, 1e10));
-  f.number("skin_fraction", n.skin_fraction, above(0, 2));
-  f.integer("fluid_coupling_interval", n.fluid_coupling_interval, 1, 1000);
+  g.safety = f.number("time_step_safety", n.time_step_safety);
+  f.number("density_scaling", n.density_scaling);
+  f.number("skin_fraction", n.skin_fraction);
+  f.integer("fluid_coupling_interval", n.fluid_coupling_interval);
   f.finish();
 }
 
 void read_output(Issues& issues, const json* object, OutputSpec& o, Given& g) {
   Fields f(issues, object, "output");
-  f.number("record_every_axial_strain", o.record_every_axial_strain, kSmallFraction);
+  f.number("record_every_axial_strain", o.record_every_axial_strain);
   if (const json* v = f.get("snapshot_axial_strains")) {
     g.snapshots = true;
     const std::string path = f.path("snapshot_axial_strains");
@@ -499,7 +639,7 @@ void read_output(Issues& issues, const json* object, OutputSpec& o, Given& g) {
     } else {
       o.snapshot_axial_strains.clear();
       for (std::size_t i = 0; i < v->size(); ++i) {
-        const auto x = read_number(issues, (*v)[i], item(path, i), closed(0, kStrain.hi));
+        const auto x = read_number(issues, (*v)[i], item(path, i), field(path).range);
         if (!x) continue;
         if (!o.snapshot_axial_strains.empty() && *x <= o.snapshot_axial_strains.back())
           issues.error(item(path, i),
@@ -751,7 +891,7 @@ ParsedRequest parse_request(const json& body) {
   Given g;
   std::vector<double> pressures{r.test.confining_pressure_pa};
   Fields top(issues, &body, "");
-  top.text("name", r.name, 200);
+  top.text("name", r.name);
   top.choice("quality", r.quality);
   read_specimen(issues, top.object("specimen"), r.specimen, g);
   read_material(issues, top.object("material"), r.material, g);
@@ -876,6 +1016,107 @@ json to_json(const TestRequest& r) {
           {"output",
            {{"record_every_axial_strain", r.output.record_every_axial_strain},
             {"snapshot_axial_strains", r.output.snapshot_axial_strains}}}};
+}
+
+namespace {
+// A number's bounds in JSON Schema words.
+void bounds(json& node, const Range& r) {
+  node[r.lo_open ? "exclusiveMinimum" : "minimum"] = r.lo;
+  node[r.hi_open ? "exclusiveMaximum" : "maximum"] = r.hi;
+}
+
+json leaf_schema(const Field& f) {
+  json node;
+  switch (f.kind) {
+    case Kind::number:
+      node = {{"type", f.nullable ? json{"number", "null"} : json("number")}};
+      bounds(node, f.range);
+      break;
+    case Kind::integer:
+      node = {{"type", "integer"}, {"minimum", f.range.lo}, {"maximum", f.range.hi}};
+      break;
+    case Kind::seed:
+      node = {{"type", "integer"}, {"minimum", 0}, {"maximum", std::numeric_limits<std::uint64_t>::max()}};
+      break;
+    case Kind::choice:
+      node = {{"type", "string"}, {"enum", f.choices()}};
+      break;
+    case Kind::text:
+      node = {{"type", "string"}, {"minLength", f.range.lo}, {"maxLength", f.range.hi}};
+      break;
+    case Kind::gradation: {
+      json size = {{"type", "number"}}, percent = {{"type", "number"}};
+      bounds(size, f.range);
+      bounds(percent, closed(0, 100));
+      node = {{"type", "array"},
+              {"minItems", 2},
+              {"items", {{"type", "array"}, {"prefixItems", {size, percent}}, {"minItems", 2}, {"maxItems", 2}}}};
+      break;
+    }
+    case Kind::pressures: {
+      json one = {{"type", "number"}};
+      bounds(one, f.range);
+      node = {{"oneOf", {one, {{"type", "array"}, {"minItems", 1}, {"uniqueItems", true}, {"items", one}}}}};
+      break;
+    }
+    case Kind::strains: {
+      json one = {{"type", "number"}};
+      bounds(one, f.range);
+      node = {{"type", "array"}, {"items", one}};
+      break;
+    }
+    case Kind::object:
+      node = {{"type", f.nullable ? json{"object", "null"} : json("object")},
+              {"additionalProperties", false},
+              {"properties", json::object()},
+              {"x-order", json::array()}};
+      break;
+  }
+  node["title"] = f.label;
+  node["description"] = f.help;
+  if (!f.unit.empty()) node["x-unit"] = f.unit;
+  if (!f.shown_unit.empty()) node["x-shown"] = {{"unit", f.shown_unit}, {"scale", f.shown_scale}};
+  if (!f.derived.empty()) node["x-default-from"] = f.derived;
+  return node;
+}
+}  // namespace
+
+json request_schema() {
+  json root = {{"$schema", "https://json-schema.org/draft/2020-12/schema"},
+               {"$id", "/api/schema"},
+               {"title", "TestRequest"},
+               {"description", "A triaxial test request (docs/request.md). Units are SI; x-shown gives the unit "
+                               "people write (value x scale); x-order the fields' order on a lab sheet."},
+               {"type", "object"},
+               {"additionalProperties", false},
+               {"properties", json::object()},
+               {"x-order", json::array()}};
+  // Defaults: the request {} resolved, except where they follow from other fields.
+  json defaults = to_json(parse_request(json::object()).tests.at(0));
+  const json with_fluid = to_json(
+      parse_request({{"fluid", json::object()}, {"test", {{"drainage", "undrained"}, {"b_check", json::object()}}}})
+          .tests.at(0));
+  defaults["fluid"] = with_fluid["fluid"];
+  defaults["test"]["b_check"] = with_fluid["test"]["b_check"];
+  for (const Field& f : kFields) {
+    json* parent = &root;
+    const json* fallback = &defaults;
+    std::string_view rest = f.path;
+    for (auto dot = rest.find('.'); dot != std::string_view::npos; dot = rest.find('.')) {
+      const std::string key(rest.substr(0, dot));
+      parent = &(*parent)["properties"][key];
+      fallback = fallback && fallback->is_object() && fallback->contains(key) ? &(*fallback)[key] : nullptr;
+      rest.remove_prefix(dot + 1);
+    }
+    const std::string key(rest);
+    json node = leaf_schema(f);
+    if (f.derived.empty() && f.kind != Kind::object && fallback && fallback->is_object() && fallback->contains(key) &&
+        !(*fallback)[key].is_null())
+      node["default"] = (*fallback)[key];
+    (*parent)["properties"][key] = std::move(node);
+    (*parent)["x-order"].push_back(key);
+  }
+  return root;
 }
 
 json to_json(const std::vector<ValidationError>& errors) {

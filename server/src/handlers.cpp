@@ -84,6 +84,28 @@ bool is_json_content_type(std::string_view ct) {
 
 // ---- tests ---------------------------------------------------------------------------
 
+// POST /api/tests?dry_run=true: what would be queued, with the estimates; nothing is stored.
+Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, const std::vector<NewTest>& tests,
+                        const EstimateCalibration& calibration) {
+  auto list = nlohmann::json::array();
+  double total_s = 0;
+  for (const auto& t : tests) {
+    list.push_back({{"name", t.name},
+                    {"request", t.request},
+                    {"estimate", {{"seconds", t.estimated_s}, {"particle_steps", t.particle_steps}}}});
+    total_s += t.estimated_s;
+  }
+  return json_response(req, status::ok,
+                       {{"dry_run", true},
+                        {"series", parsed.is_series},
+                        {"tests", list},
+                        {"notes", lab::to_json(parsed.notes)},
+                        {"estimate",
+                         {{"seconds", total_s},
+                          {"calibration", calibration.factor},
+                          {"calibration_samples", calibration.samples}}}});
+}
+
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto ct = req[http::field::content_type];
   if (!is_json_content_type(std::string_view(ct.data(), ct.size()))) {
@@ -120,6 +142,12 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
         req, status::bad_request,
         {{"error", "the request has " + std::to_string(parsed.errors.size()) + " error(s)"}, {"errors", errors}});
   }
+  bool dry_run = false;
+  if (auto it = m.query.find("dry_run"); it != m.query.end()) {
+    if (it->second != "true" && it->second != "false")
+      return error_response(req, status::bad_request, "dry_run must be true or false", "dry_run");
+    dry_run = it->second == "true";
+  }
   std::vector<NewTest> tests;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   for (const auto& t : parsed.tests) {
@@ -140,11 +168,12 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     tests.push_back(
         {t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
   }
+  if (dry_run) return dry_run_answer(req, parsed, tests, calibration);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   for (auto id : ids) {
     const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
-    ctx.store.add_event(id, "status", event);
-    ctx.hub.publish("status", event);
+    const auto event_id = ctx.store.add_event(id, "status", event);
+    ctx.hub.publish("status", event, event_id);
     ctx.queue.enqueue(id, priority);
   }
   double total_estimate_s = 0;  // all tests of a series, one after the other on one worker
@@ -224,8 +253,8 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
   ctx.store.insert_sweep(ids.front(), axes_json, labels);
   for (auto id : ids) {
     const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
-    ctx.store.add_event(id, "status", event);
-    ctx.hub.publish("status", event);
+    const auto event_id = ctx.store.add_event(id, "status", event);
+    ctx.hub.publish("status", event, event_id);
     ctx.queue.enqueue(id, 0);
   }
   auto res = json_response(req, status::created,
@@ -351,8 +380,14 @@ Response get_curve(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   if (auto it = m.query.find("format"); it != m.query.end()) format = it->second;
   if (format != "json" && format != "csv")
     return error_response(req, status::bad_request, "format must be json or csv", "format");
+  std::int64_t since = 0;
+  if (auto it = m.query.find("since"); it != m.query.end()) {
+    const auto s = parse_integer<std::int64_t>(it->second);
+    if (!s) return error_response(req, status::bad_request, "since must be a non-negative row number", "since");
+    since = *s;
+  }
   if (!ctx.store.status(*id)) return no_test(req, *id);
-  const auto records = ctx.store.records(*id);
+  const auto records = ctx.store.records(*id, since);
   if (format == "csv") {
     std::string csv = lab::curve_csv_header();
     for (const auto& r : records) csv += lab::curve_csv_row(r);
@@ -368,7 +403,13 @@ Response get_curve(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     for (const auto& r : records) values.push_back(lab::column_value(r, k));
     data[name] = std::move(values);
   }
-  return json_response(req, status::ok, {{"id", *id}, {"columns", columns}, {"data", data}, {"rows", records.size()}});
+  return json_response(req, status::ok,
+                       {{"id", *id},
+                        {"columns", columns},
+                        {"data", data},
+                        {"rows", records.size()},
+                        {"since", since},
+                        {"next", since + static_cast<std::int64_t>(records.size())}});
 }
 
 nlohmann::json snapshot_fields_and_views() {
@@ -581,6 +622,12 @@ void install_routes(Router& router, ApiContext& ctx) {
   };
   router.add(verb::get, "/api/health", [](const Request& req, const RouteMatch&) {
     return json_response(req, status::ok, {{"status", "ok"}, {"version", kVersion}});
+  });
+  router.add(verb::get, "/api/schema", [](const Request& req, const RouteMatch&) {
+    static const nlohmann::json schema = lab::request_schema();
+    auto res = json_response(req, status::ok, schema);
+    res.set(http::field::content_type, "application/schema+json");
+    return res;
   });
   router.add(verb::get, "/api/openapi.yaml", [](const Request& req, const RouteMatch&) {
     return text_response(req, status::ok, std::string(openapi_yaml()), "application/yaml");

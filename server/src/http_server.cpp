@@ -35,21 +35,33 @@ class EventStream : public EventSubscriber, public std::enable_shared_from_this<
   EventStream(beast::tcp_stream stream, std::optional<std::int64_t> only_test)
       : stream_(std::move(stream)), timer_(stream_.get_executor()), only_test_(only_test) {}
 
-  void start(EventHub& hub) {
+  // last_event_id: the client's Last-Event-ID (a reconnect): the stored events after it and the
+  // running tests' progress go first. Subscribing before reading the store loses nothing; live
+  // frames run after start() on this executor, and those already replayed are dropped.
+  void start(EventHub& hub, Store& store, std::optional<std::int64_t> last_event_id) {
     stream_.expires_never();
     hub.subscribe(weak_from_this());
     queue_.push_back(std::make_shared<const std::string>(
         "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
         "Connection: close\r\nX-Accel-Buffering: no\r\n\r\n: vgl events\n\n"));
+    if (last_event_id) {
+      for (const auto& e : store.events_after(*last_event_id, only_test_)) {
+        queue_.push_back(std::make_shared<const std::string>(sse_frame(static_cast<std::uint64_t>(e.row), e.kind, e.data)));
+        replayed_through_ = e.row;
+      }
+      for (const auto& p : store.running_progress())
+        if (!only_test_ || p["id"] == *only_test_)
+          queue_.push_back(std::make_shared<const std::string>(sse_frame(0, "progress", p)));
+    }
     write_next();
     watch_close();
     heartbeat();
   }
 
-  void deliver(std::int64_t test_id, std::shared_ptr<const std::string> frame) override {
+  void deliver(std::int64_t test_id, std::int64_t event_id, std::shared_ptr<const std::string> frame) override {
     if (only_test_ && *only_test_ != test_id) return;
-    asio::post(stream_.get_executor(), [self = shared_from_this(), frame = std::move(frame)] {
-      if (self->closed_) return;
+    asio::post(stream_.get_executor(), [self = shared_from_this(), event_id, frame = std::move(frame)] {
+      if (self->closed_ || (event_id > 0 && event_id <= self->replayed_through_)) return;
       if (self->queue_.size() >= kMaxPendingFrames) return self->close();
       self->queue_.push_back(frame);
       if (self->queue_.size() == 1) self->write_next();
@@ -95,6 +107,7 @@ class EventStream : public EventSubscriber, public std::enable_shared_from_this<
   beast::tcp_stream stream_;
   asio::steady_timer timer_;
   std::optional<std::int64_t> only_test_;
+  std::int64_t replayed_through_ = 0;
   std::deque<std::shared_ptr<const std::string>> queue_;
   std::array<char, 256> scratch_{};
   bool closed_ = false;
@@ -105,6 +118,7 @@ struct Shared {
   Router& router;
   EventHub& hub;
   asio::thread_pool& handlers;
+  Store& store;
 };
 
 // One connection: read a request (bounded header and body), hand it to the handler pool,
@@ -190,7 +204,14 @@ class Session : public std::enable_shared_from_this<Session> {
       }
       only = id;
     }
-    std::make_shared<EventStream>(std::move(stream_), only)->start(shared_.hub);
+    std::optional<std::int64_t> last_event_id;
+    if (const auto h = req.find("Last-Event-ID"); h != req.end()) {
+      const std::string_view text(h->value().data(), h->value().size());
+      std::int64_t n = 0;
+      const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), n);
+      if (ec == std::errc() && end == text.data() + text.size() && n >= 0) last_event_id = n;
+    }
+    std::make_shared<EventStream>(std::move(stream_), only)->start(shared_.hub, shared_.store, last_event_id);
   }
 
   void write(std::shared_ptr<Response> res) {
@@ -268,7 +289,7 @@ struct HttpServer::Impl {
   void accept() {
     acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
       if (ec == asio::error::operation_aborted || !acceptor.is_open()) return;
-      if (!ec) std::make_shared<Session>(std::move(socket), Shared{options, router, hub, handlers})->start();
+      if (!ec) std::make_shared<Session>(std::move(socket), Shared{options, router, hub, handlers, store})->start();
       accept();
     });
   }

@@ -89,8 +89,8 @@ CancelOutcome JobQueue::cancel(std::int64_t id) {
     if (std::get<2>(*it) != id) continue;
     queue_.erase(it);
     store_.mark_cancelled(id);
-    store_.add_event(id, "status", status_event(id, TestStatus::cancelled));
-    hub_.publish("status", status_event(id, TestStatus::cancelled));
+    const auto event_id = store_.add_event(id, "status", status_event(id, TestStatus::cancelled));
+    hub_.publish("status", status_event(id, TestStatus::cancelled), event_id);
     return CancelOutcome::removed_from_queue;
   }
   return CancelOutcome::not_active;
@@ -142,8 +142,8 @@ void JobQueue::run_one(std::int64_t id, const std::shared_ptr<std::atomic<bool>>
   auto publish = [&](TestStatus status, nlohmann::json extra = nlohmann::json::object()) {
     auto data = status_event(id, status);
     data.update(extra);
-    store_.add_event(id, "status", data);
-    hub_.publish("status", data);
+    const auto event_id = store_.add_event(id, "status", data);
+    hub_.publish("status", data, event_id);
   };
   const auto parsed = lab::parse_request(row->request);
   if (!parsed.ok() || parsed.tests.size() != 1) {

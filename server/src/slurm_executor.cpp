@@ -202,8 +202,8 @@ QueueStats SlurmExecutor::stats() {
 void SlurmExecutor::publish(std::int64_t id, TestStatus status, nlohmann::json extra) {
   nlohmann::json data = {{"id", id}, {"status", name_of(status)}};
   data.update(extra);
-  store_.add_event(id, "status", data);
-  hub_.publish("status", data);
+  const auto event_id = store_.add_event(id, "status", data);
+  hub_.publish("status", data, event_id);
 }
 
 void SlurmExecutor::follow() {

@@ -6,7 +6,7 @@ namespace vgl::server {
 
 std::string sse_frame(std::uint64_t id, std::string_view event, const nlohmann::json& data) {
   // dump() escapes newlines, so the data is always a single line.
-  std::string frame = "id: " + std::to_string(id) + "\nevent: ";
+  std::string frame = id > 0 ? "id: " + std::to_string(id) + "\nevent: " : std::string("event: ");
   frame += event;
   frame += "\ndata: " + data.dump() + "\n\n";
   return frame;
@@ -17,19 +17,19 @@ void EventHub::subscribe(std::weak_ptr<EventSubscriber> subscriber) {
   subscribers_.push_back(std::move(subscriber));
 }
 
-void EventHub::publish(std::string_view event, const nlohmann::json& data) {
+void EventHub::publish(std::string_view event, const nlohmann::json& data, std::int64_t event_id) {
   std::vector<std::shared_ptr<EventSubscriber>> live;
   std::shared_ptr<const std::string> frame;
   {
     std::lock_guard lock(mutex_);
-    frame = std::make_shared<const std::string>(sse_frame(next_id_++, event, data));
+    frame = std::make_shared<const std::string>(sse_frame(static_cast<std::uint64_t>(event_id), event, data));
     std::erase_if(subscribers_, [](const auto& w) { return w.expired(); });
     for (const auto& w : subscribers_)
       if (auto s = w.lock()) live.push_back(std::move(s));
   }
   const std::int64_t test_id =
       data.is_object() && data.contains("id") && data["id"].is_number_integer() ? data["id"].get<std::int64_t>() : 0;
-  for (const auto& s : live) s->deliver(test_id, frame);
+  for (const auto& s : live) s->deliver(test_id, event_id, frame);
 }
 
 std::size_t EventHub::subscribers() {

@@ -421,10 +421,10 @@ void Store::append_records(std::int64_t id, std::int64_t first_seq, const std::v
   tx.commit();
 }
 
-std::vector<lab::TriaxialRecord> Store::records(std::int64_t id) {
+std::vector<lab::TriaxialRecord> Store::records(std::int64_t id, std::int64_t since) {
   std::lock_guard lock(mutex_);
-  Stmt s(db_, "SELECT data FROM records WHERE test_id = ?1 ORDER BY seq");
-  s.bind(1, id);
+  Stmt s(db_, "SELECT data FROM records WHERE test_id = ?1 AND seq >= ?2 ORDER BY seq");
+  s.bind(1, id).bind(2, since);
   std::vector<lab::TriaxialRecord> out;
   while (s.step()) {
     const std::string blob = s.blob(0);
@@ -538,7 +538,7 @@ void Store::add_snapshot_image(std::int64_t id, int index, const std::string& op
         .run();
 }
 
-void Store::add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data) {
+std::int64_t Store::add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data) {
   std::lock_guard lock(mutex_);
   Stmt(db_, "INSERT INTO events (test_id, at, kind, data) VALUES (?1, ?2, ?3, ?4)")
       .bind(1, id)
@@ -546,6 +546,30 @@ void Store::add_event(std::int64_t id, std::string_view kind, const nlohmann::js
       .bind(3, kind)
       .bind(4, data.dump())
       .run();
+  return sqlite3_last_insert_rowid(db_);
+}
+
+std::vector<StoredEvent> Store::events_after(std::int64_t after, std::optional<std::int64_t> test, int limit) {
+  std::lock_guard lock(mutex_);
+  Stmt s(db_,
+         "SELECT rowid, kind, data FROM events WHERE rowid > ?1 AND (?2 = 0 OR test_id = ?2) ORDER BY rowid LIMIT ?3");
+  s.bind(1, after).bind(2, test.value_or(0)).bind(3, static_cast<std::int64_t>(limit));
+  std::vector<StoredEvent> out;
+  while (s.step()) out.push_back({s.int64(0), s.text(1), s.json(2)});
+  return out;
+}
+
+std::vector<nlohmann::json> Store::running_progress() {
+  std::lock_guard lock(mutex_);
+  Stmt s(db_, "SELECT id, progress, phase, eta_s FROM tests WHERE status = 'running' ORDER BY id");
+  std::vector<nlohmann::json> out;
+  while (s.step())
+    out.push_back({{"id", s.int64(0)},
+                   {"status", "running"},
+                   {"progress", s.real(1)},
+                   {"phase", s.text(2)},
+                   {"eta_s", s.real(3)}});
+  return out;
 }
 
 std::int64_t Store::count_with_status(TestStatus status) {

@@ -109,16 +109,20 @@ inline std::string raw_exchange(std::uint16_t port, const std::string& bytes) {
 // An /api/events stream read with a deadline.
 class EventReader {
  public:
-  explicit EventReader(std::uint16_t port, const std::string& target = "/api/events") : socket_(io_) {
+  // extra_headers: whole header lines, each ending in \r\n (a reconnect's Last-Event-ID).
+  explicit EventReader(std::uint16_t port, const std::string& target = "/api/events",
+                       const std::string& extra_headers = "")
+      : socket_(io_) {
     socket_.connect({boost::asio::ip::make_address("127.0.0.1"), port});
     timeval tv{0, 200000};
     setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-    const std::string req = "GET " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nAccept: text/event-stream\r\n\r\n";
+    const std::string req = "GET " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nAccept: text/event-stream\r\n" + extra_headers + "\r\n";
     boost::asio::write(socket_, boost::asio::buffer(req));
   }
   struct Event {
     std::string name;
     nlohmann::json data;
+    std::string id;  // the SSE id line; empty where the frame has none
   };
   // The next event, or nothing by the deadline.
   std::optional<Event> next(Clock::time_point deadline) {
@@ -154,6 +158,7 @@ class EventReader {
         const auto eol = std::min(frame.find('\n', pos), frame.size());
         const std::string line = frame.substr(pos, eol - pos);
         if (line.rfind("event: ", 0) == 0) e.name = line.substr(7);
+        if (line.rfind("id: ", 0) == 0) e.id = line.substr(4);
         if (line.rfind("data: ", 0) == 0) e.data = nlohmann::json::parse(line.substr(6), nullptr, false);
         pos = eol + 1;
       }

@@ -185,6 +185,8 @@ ParsedRequest parse_request(const nlohmann::json& body);
 // The resolved request (every default filled in), as written to result.json.
 nlohmann::json to_json(const TestRequest& request);
 nlohmann::json to_json(const std::vector<ValidationError>& errors);
+// JSON Schema of the request, from the parser's own field table (ranges, units, defaults).
+nlohmann::json request_schema();
 
 std::string_view name_of(Quality);
 std::string_view name_of(SpecimenShape);

@@ -64,6 +64,12 @@ struct SweepRow {
   double created_at = 0;
 };
 
+struct StoredEvent {
+  std::int64_t row = 0;
+  std::string kind;
+  nlohmann::json data;
+};
+
 struct TestFilter {
   std::optional<TestStatus> status;
   std::optional<std::int64_t> series_id;
@@ -106,7 +112,8 @@ class Store {
   std::vector<QueuedTest> recover_queue();
 
   void append_records(std::int64_t id, std::int64_t first_seq, const std::vector<lab::TriaxialRecord>& records);
-  std::vector<lab::TriaxialRecord> records(std::int64_t id);
+  // Records from row `since` on (rows count from 0 in the order they were recorded).
+  std::vector<lab::TriaxialRecord> records(std::int64_t id, std::int64_t since = 0);
   // state: lab::encode_snapshot(snapshot), the form PNG and VTK files are made from.
   void add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& state);
   std::vector<SnapshotRow> snapshots(std::int64_t id);
@@ -119,11 +126,18 @@ class Store {
   void add_snapshot_image(std::int64_t id, int index, const std::string& options, const std::string& png,
                           std::size_t keep_bytes);
 
-  void add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data);
+  // Returns the event's row id: the SSE id of its frame, what a reconnecting client sends back
+  // as Last-Event-ID.
+  std::int64_t add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data);
+  // Events after row `after` (of one test, where given), oldest first.
+  std::vector<StoredEvent> events_after(std::int64_t after, std::optional<std::int64_t> test, int limit = 10000);
+  // Progress of the tests now running, as progress events carry it.
+  std::vector<nlohmann::json> running_progress();
 
   // A sweep's axes and per-test labels, keyed by its tests' series_id.
   void insert_sweep(std::int64_t id, const nlohmann::json& axes, const nlohmann::json& labels);
   std::optional<SweepRow> sweep(std::int64_t id);
+
   std::int64_t count_with_status(TestStatus status);
   // Mean particle-steps per second of the last finished tests (from their cost), 0 if none.
   double recent_particle_steps_per_s();

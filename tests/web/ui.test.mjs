@@ -1,0 +1,232 @@
+// The browser laboratory in a real browser: Debian's chromium driven by playwright-core, against
+// `vgl serve` on a free loopback port with a temp database. Every wait is on the page's state.
+// Run by ctest (tests/CMakeLists.txt) as: node --test tests/web/ui.test.mjs
+// Env: VGL_BINARY (the vgl program), VGL_SOURCE_DIR, VGL_ARTIFACTS (screenshots go there).
+import { test as nodeTest, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { mkdtempSync, mkdirSync, readFileSync, readdirSync, writeFileSync, rmSync, existsSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import path from 'node:path';
+import { createRequire } from 'node:module';
+
+const source = process.env.VGL_SOURCE_DIR || path.resolve(import.meta.dirname, '../..');
+const binary = process.env.VGL_BINARY || path.join(source, 'build/bin/vgl');
+const artifacts = process.env.VGL_ARTIFACTS || path.join(source, 'build/web-artifacts');
+const chromiumPath = process.env.VGL_CHROMIUM || '/usr/bin/chromium';
+const require = createRequire(path.join(source, 'web/package.json'));
+for (const [what, where] of [['chromium (Debian package chromium; scripts/install-deps)', chromiumPath],
+  ['web/node_modules (npm ci in web/; scripts/install-deps)', path.join(source, 'web/node_modules/playwright-core')],
+  ['web/vendor/uplot (scripts/install-deps copies it)', path.join(source, 'web/vendor/uplot/uPlot.esm.js')]])
+  if (!existsSync(where)) throw new Error(`the browser tests need ${what}: ${where} is missing`);
+const { chromium } = require('playwright-core');
+const axeSource = readFileSync(require.resolve('axe-core/axe.min.js'), 'utf8');
+
+const WAIT = { timeout: 60_000 };
+// Each step builds on the one before: after a failure the rest stop at once.
+let failed = null;
+const test = (name, fn) => nodeTest(name, async () => {
+  if (failed) throw new Error(`not run: "${failed}" failed`);
+  try { await fn(); } catch (e) { failed = name; await shot(`failed-${name.slice(0, 30).replace(/\W+/g, '-')}`).catch(() => {}); throw e; }
+});
+let server, base, context, page, work;
+const posts = [];  // every non-dry POST /api/tests the page sent
+
+before(async () => {
+  work = mkdtempSync(path.join(tmpdir(), 'vgl-web-'));
+  mkdirSync(artifacts, { recursive: true });
+  // The shipped presets, the lesson's ones smaller (1000 grains to 6%), so that the suite stays
+  // near a minute on 2 shared cores whatever their size; the UI sees the same names.
+  const presets = path.join(work, 'presets');
+  mkdirSync(presets);
+  for (const f of readdirSync(path.join(source, 'presets')).filter((f) => f.endsWith('.json'))) {
+    const p = JSON.parse(readFileSync(path.join(source, 'presets', f), 'utf8'));
+    if (['loose-static-liquefaction', 'dense-dilation', 'cyclic-liquefaction'].includes(p.name)) {
+      p.request.specimen.particles = 1000;
+      if (p.request.test.loading.type !== 'cyclic') p.request.test.loading.max_axial_strain = 0.06;
+      delete p.request.specimen.radius_min_m;
+      delete p.request.specimen.radius_max_m;
+    }
+    writeFileSync(path.join(presets, f), JSON.stringify(p));
+  }
+  server = spawn(binary, ['serve', '--port', '0', '--db', path.join(work, 'vgl.sqlite'), '--workers', '2',
+    '--web-root', path.join(source, 'web'), '--presets-dir', presets],
+  { stdio: ['ignore', 'ignore', 'pipe'], env: { ...process.env, OMP_NUM_THREADS: '1' } });
+  base = await new Promise((resolve, reject) => {
+    let err = '';
+    server.stderr.on('data', (d) => {
+      err += d;
+      const m = err.match(/listening on (http:\/\/[\d.]+:\d+)/);
+      if (m) resolve(m[1]);
+    });
+    server.on('exit', (code) => reject(new Error(`vgl serve exited (${code}): ${err}`)));
+  });
+  context = await chromium.launchPersistentContext(path.join(work, 'profile'), {
+    executablePath: chromiumPath,
+    headless: true,
+    acceptDownloads: true,
+    viewport: { width: 1440, height: 1000 },
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+      '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+  });
+  page = context.pages()[0] || await context.newPage();
+  page.on('pageerror', (e) => { throw new Error(`page error: ${e.message}`); });
+  page.on('request', (r) => { if (r.method() === 'POST' && /\/api\/tests$/.test(r.url())) posts.push(r.postDataJSON()); });
+});
+
+after(async () => {
+  if (context) await context.close();
+  if (server) server.kill('SIGTERM');
+  if (work) rmSync(work, { recursive: true, force: true });
+});
+
+async function open(hash) {
+  await page.goto(`${base}/${hash}`);
+  await page.waitForFunction((h) => {
+    const app = document.querySelector('#app');
+    return app.dataset.ready === 'true' && app.dataset.route === (h || '#/');
+  }, hash, WAIT);
+}
+
+// axe-core on the page as it is: no serious or critical violation.
+async function accessible(name) {
+  await page.evaluate(axeSource);
+  const result = await page.evaluate(() => window.axe.run(document, { resultTypes: ['violations'] }));
+  const bad = result.violations.filter((v) => v.impact === 'serious' || v.impact === 'critical');
+  assert.deepEqual(bad.map((v) => `${name}: ${v.id} (${v.impact}) ${v.nodes.slice(0, 3).map((n) => n.target.join(' ')).join(', ')}`), []);
+}
+const shot = (name) => page.screenshot({ path: path.join(artifacts, `${name}.png`), fullPage: true });
+const api = async (p) => (await fetch(base + p)).json();
+
+test('the lab page builds its form from /api/schema and passes axe', async () => {
+  await open('#/');
+  const schema = await api('/api/schema');
+  // One input per schema leaf that the form shows (every field of the request).
+  for (const p of ['specimen.porosity', 'material.friction', 'test.confining_pressure_pa', 'test.loading.max_axial_strain', 'fluid.bulk_modulus_pa', 'output.record_every_axial_strain', 'quality'])
+    assert.equal(await page.locator(`[name="${p}"]`).count(), 1, p);
+  assert.equal(schema.properties.specimen.properties.porosity.maximum, 0.7);
+  assert.match(await page.textContent('label[for="f-test-confining_pressure_pa"]'), /kPa/);
+  await page.waitForSelector('#estimate[data-state="ok"]', WAIT);
+  assert.match(await page.textContent('#estimate'), /Estimate: \d+/);
+  await accessible('lab');
+  await shot('lab');
+});
+
+test('a bad field is refused at the form, and nothing is sent', async () => {
+  const before = posts.length;
+  await page.fill('#f-specimen-porosity', '90');
+  await page.locator('#f-specimen-porosity').blur();
+  await page.waitForSelector('#f-specimen-porosity[aria-invalid="true"]');
+  assert.match(await page.textContent('#f-specimen-porosity-error'), /Porosity must be in \[20, 70\] %/);
+  await page.click('#submit');
+  await page.waitForSelector('#problems p');
+  assert.match(await page.textContent('#problems'), /Not sent: 1 field/);
+  assert.equal(posts.length, before);
+  await shot('lab-refused');
+  await page.fill('#f-specimen-porosity', '40');
+  await page.waitForSelector('#f-specimen-porosity[aria-invalid="false"]');
+});
+
+let first;
+test('the quick preset from the form: the bar moves and the plot fills while it runs', async () => {
+  assert.equal(await page.inputValue('#preset'), 'quick');
+  // The quick preset runs in about a second; more grains and strain give the page time to
+  // show it running (about 5 s on 2 shared cores).
+  await page.fill('#f-specimen-particles', '1200');
+  await page.fill('#f-test-loading-max_axial_strain', '12');
+  await page.waitForSelector('#estimate[data-state="ok"]', WAIT);
+  await page.click('#submit');
+  await page.waitForSelector('#problems p.ok', WAIT);
+  first = +(await page.textContent('#problems p.ok')).match(/test (\d+)/)[1];
+  assert.equal(posts.at(-1).name, 'Quick drained demo');
+  assert.equal(posts.at(-1).specimen.particles, 1200);
+  assert.equal(posts.at(-1).test.loading.max_axial_strain, 0.12);
+  // The progress bar moves: the row is running with 0 < progress < 1.
+  await page.waitForFunction((id) => {
+    const row = document.querySelector(`tr[data-test="${id}"]`);
+    return row && row.dataset.status === 'running' && +row.dataset.progress > 0 && +row.dataset.progress < 1;
+  }, first, WAIT);
+  await shot('queue-running');
+  // The test's page: the q plot has points while the test still runs, more once it is done.
+  await open(`#/tests/${first}`);
+  const running = await page.waitForFunction(() => {
+    const n = +(document.querySelector('figure[data-plot="q"]')?.dataset.points || 0);
+    const s = document.querySelector('.status-line .status')?.textContent;
+    return n > 0 && (s === 'running' || s === 'done') ? { n, s } : null;
+  }, null, WAIT).then((h) => h.jsonValue());
+  await page.waitForSelector('.status-line .status[data-status="done"]', WAIT);
+  await page.waitForFunction((n) => +document.querySelector('figure[data-plot="q"]').dataset.points > n, running.s === 'running' ? running.n : 0, WAIT);
+  const rows = (await api(`/api/tests/${first}/curve`)).rows;
+  await page.waitForFunction((rows) => +document.querySelector('figure[data-plot="q"]').dataset.points === rows, rows, WAIT);
+  assert.ok(running.s === 'running', `the plot should fill while the test runs; it first had points when the test was ${running.s}`);
+});
+
+test('the test page: request, summary, hover readout, downloads; axe', async () => {
+  await page.waitForSelector('.summary table.kv tr', WAIT);
+  assert.match(await page.textContent('.request pre'), /Quick drained demo/);
+  const over = page.locator('figure[data-plot="q"] .u-over');
+  const box = await over.boundingBox();
+  await over.hover({ position: { x: box.width * 0.6, y: box.height * 0.4 } });
+  await page.waitForFunction(() => /q \(kPa\) [\d.]+/.test(document.querySelector('figure[data-plot="q"] .readout').textContent));
+  const [download] = await Promise.all([page.waitForEvent('download'), page.click('figure[data-plot="q"] button:has-text("CSV")')]);
+  assert.equal(download.suggestedFilename(), 'q.csv');
+  const csv = readFileSync(await download.path(), 'utf8').split('\n');
+  assert.equal(csv[0], 'line,x,y');
+  assert.equal(csv.filter((l) => l.startsWith('"#')).length, (await api(`/api/tests/${first}/curve`)).rows);
+  const [png] = await Promise.all([page.waitForEvent('download'), page.click('figure[data-plot="path"] button:has-text("PNG")')]);
+  assert.equal(readFileSync(await png.path()).subarray(1, 4).toString(), 'PNG');
+  await page.waitForSelector('.snapshots li, .snapshots img, .snapshots p', WAIT);
+  await accessible('test');
+  await shot('test');
+});
+
+test('a series from the form, and two tests overlaid', async () => {
+  await open('#/');
+  await page.fill('#f-test-confining_pressure_pa', '50, 150');
+  await page.waitForFunction(() => /for 2 tests \(a series\)/.test(document.querySelector('#estimate').textContent), null, WAIT);
+  await page.click('#submit');
+  await page.waitForSelector('#problems p.ok', WAIT);
+  const ids = (await page.textContent('#problems p.ok')).match(/test ([\d, ]+)/)[1].split(',').map((s) => +s.trim());
+  assert.equal(ids.length, 2);
+  assert.deepEqual(posts.at(-1).test.confining_pressure_pa, [50e3, 150e3]);
+  for (const id of ids) await page.waitForSelector(`tr[data-test="${id}"][data-status="done"]`, WAIT);
+  // Overlay: the first test and one of the series, chosen in the queue.
+  await page.check(`tr[data-test="${first}"] input[type="checkbox"]`);
+  await page.check(`tr[data-test="${ids[1]}"] input[type="checkbox"]`);
+  await page.click('#compare');
+  await page.waitForSelector('#app[data-view="compare"][data-ready="true"]', WAIT);
+  await page.waitForFunction(() => document.querySelectorAll('figure[data-plot="q"] .legend li').length === 2, null, WAIT);
+  await page.waitForFunction(() => [...document.querySelectorAll('figure[data-plot="q"]')].every((f) => +f.dataset.points > 20), null, WAIT);
+  await shot('compare');
+  // The series page: both members and the critical state line fitted over them.
+  await page.click(`a[href="#/tests/${ids[0]}"]`).catch(() => {});
+  await open(`#/series/${ids[0]}`);
+  await page.waitForFunction(() => /critical state line, M = [\d.]+/.test(document.querySelector('figure[data-plot="path"] .legend')?.textContent || ''), null, WAIT);
+  await accessible('series');
+  await shot('series');
+});
+
+test('the first teaching step runs loose and dense side by side; high contrast', async () => {
+  await open('#/teach');
+  await accessible('teach');
+  await page.click('#run-static');
+  await page.waitForFunction(() => document.querySelectorAll('#step-static figure[data-plot="u"] .legend li').length === 2, null, WAIT);
+  await page.waitForSelector('#step-static[data-state="done"]', { timeout: 120_000 });
+  await page.waitForFunction(() => [...document.querySelectorAll('#step-static figure')].every((f) => +f.dataset.points > 10), null, WAIT);
+  // Contractive against dilative, as the lesson says: at the end the loose specimen's excess
+  // pore pressure is up, the dense one's down (the presets' names are in the tests' requests).
+  const list = (await api('/api/tests?limit=10')).tests;
+  const last = {};
+  for (const name of ['loose', 'dense']) {
+    const t = list.find((x) => x.name.toLowerCase().includes(name));
+    assert.ok(t, `a ${name} test in ${list.map((x) => x.name).join(', ')}`);
+    last[name] = (await api(`/api/tests/${t.id}/curve`)).data.pore_pressure_pa.at(-1);
+  }
+  assert.ok(last.loose > 0 && last.dense < last.loose, `loose ends at ${last.loose} Pa, dense at ${last.dense} Pa`);
+  await shot('teach');
+  await page.click('#contrast');
+  await page.waitForSelector('html.contrast #step-static[data-state="done"]', WAIT);
+  await accessible('teach, high contrast');
+  await shot('teach-contrast');
+  await page.click('#contrast');
+});
