@@ -34,6 +34,7 @@ const posts = [];  // every non-dry POST /api/tests the page sent
 
 before(async () => {
   work = mkdtempSync(path.join(tmpdir(), 'vgl-web-'));
+  rmSync(artifacts, { recursive: true, force: true });
   mkdirSync(artifacts, { recursive: true });
   // The shipped presets, the lesson's ones smaller (1000 grains to 6%), so that the suite stays
   // near a minute on 2 shared cores whatever their size; the UI sees the same names.
@@ -81,7 +82,8 @@ after(async () => {
 });
 
 async function open(hash) {
-  await page.goto(`${base}/${hash}`);
+  if (page.url() === `${base}/${hash}`) await page.reload();  // the same hash: no hashchange
+  else await page.goto(`${base}/${hash}`);
   await page.waitForFunction((h) => {
     const app = document.querySelector('#app');
     return app.dataset.ready === 'true' && app.dataset.route === (h || '#/');
@@ -180,6 +182,36 @@ test('the test page: request, summary, hover readout, downloads; axe', async () 
   await shot('test');
 });
 
+test('snapshots as the renderer will serve them: field and view pickers, a strain slider tied to the curves', async () => {
+  // The renderer's list and images (notes/contracts.md), stood in for by the browser's router,
+  // so that the viewer is checked before the renderer lands.
+  const png = Buffer.from('iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNkYPhfDwAChwGA60e6kgAAAABJRU5ErkJggg==', 'base64');
+  const list = {
+    id: first,
+    fields: [{ name: 'pore_pressure', label: 'Pore pressure', units: 'kPa' }, { name: 'displacement', label: 'Displacement', units: 'mm' }],
+    views: [{ name: 'perspective', label: 'Perspective, near half cut away' }, { name: 'section', label: 'Section' }],
+    snapshots: [0, 0.05, 0.1].map((e, n) => ({ index: n, axial_strain: e, stage: 'shearing', png: `/api/tests/${first}/snapshots/${n}.png`, vtk: `/api/tests/${first}/snapshots/${n}.vtu` })),
+  };
+  const asked = [];
+  await page.route(`**/api/tests/${first}/snapshots`, (r) => r.fulfill({ json: list }));
+  await page.route(/\/snapshots\/\d+\.png/, (r) => { asked.push(r.request().url()); return r.fulfill({ body: png, contentType: 'image/png' }); });
+  await open(`#/tests/${first}`);
+  await page.waitForFunction(() => document.querySelector('img.snapshot')?.complete && document.querySelector('img.snapshot').naturalWidth > 0, null, WAIT);
+  assert.match(asked.at(-1), /0\.png\?field=pore_pressure&view=perspective&width=640&height=480$/);
+  await page.selectOption('#snap-field', 'displacement');
+  await page.selectOption('#snap-view', 'section');
+  await page.locator('#snap-strain').focus();
+  await page.keyboard.press('ArrowRight');
+  await page.keyboard.press('ArrowRight');
+  await page.waitForFunction(() => /10\.0%/.test(document.querySelector('output[for="snap-strain"]').textContent));
+  await page.waitForFunction(() => document.querySelector('figure[data-plot="q"]').dataset.marker === '10', null, WAIT);
+  assert.match(asked.at(-1), /2\.png\?field=displacement&view=section/);
+  assert.match(await page.getAttribute('img.snapshot', 'alt'), /10\.0%.*Displacement.*Section/);
+  await accessible('test with snapshots');
+  await shot('test-snapshots');
+  await page.unrouteAll();
+});
+
 test('a series from the form, and two tests overlaid', async () => {
   await open('#/');
   await page.fill('#f-test-confining_pressure_pa', '50, 150');
@@ -199,7 +231,6 @@ test('a series from the form, and two tests overlaid', async () => {
   await page.waitForFunction(() => [...document.querySelectorAll('figure[data-plot="q"]')].every((f) => +f.dataset.points > 20), null, WAIT);
   await shot('compare');
   // The series page: both members and the critical state line fitted over them.
-  await page.click(`a[href="#/tests/${ids[0]}"]`).catch(() => {});
   await open(`#/series/${ids[0]}`);
   await page.waitForFunction(() => /critical state line, M = [\d.]+/.test(document.querySelector('figure[data-plot="path"] .legend')?.textContent || ''), null, WAIT);
   await accessible('series');

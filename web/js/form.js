@@ -15,6 +15,8 @@ const ADVANCED = new Set(['test.consolidation', 'numerics', 'specimen.gradation'
   'material.kn_n_per_m', 'material.ks_n_per_m', 'material.rolling_friction', 'material.viscous_damping',
   'fluid.max_bulk_modulus_ratio', 'fluid.solver', 'fluid.cell_size_m', 'specimen.seed']);
 
+const CYCLIC = ['test.loading.deviator_amplitude_pa', 'test.loading.axial_strain_amplitude', 'test.loading.cycles',
+  'test.loading.frequency_hz', 'test.loading.stop_double_amplitude_strain', 'test.loading.stop_pore_pressure_ratio'];
 const isType = (node, t) => node.type === t || (Array.isArray(node.type) && node.type.includes(t));
 const scaleOf = (node) => (node['x-shown'] ? node['x-shown'].scale : 1);
 const unitOf = (node) => (node['x-shown'] ? node['x-shown'].unit : node['x-unit'] || '');
@@ -192,16 +194,19 @@ export class RequestForm {
     input.addEventListener('blur', () => this.check(path));
   }
 
-  // A cylinder shows its diameter, a cuboid its width.
+  // A cylinder shows its diameter, a cuboid its width; the cyclic fields show for cyclic loading.
   showShape() {
     const shape = this.fields.get('specimen.shape');
-    if (!shape) return;
-    this.fields.get('specimen.diameter_m').wrap.hidden = shape.input.value !== 'cylinder';
-    this.fields.get('specimen.width_m').wrap.hidden = shape.input.value !== 'cuboid';
+    if (shape) {
+      this.fields.get('specimen.diameter_m').wrap.hidden = shape.input.value !== 'cylinder';
+      this.fields.get('specimen.width_m').wrap.hidden = shape.input.value !== 'cuboid';
+    }
+    const type = this.fields.get('test.loading.type');
+    if (type) for (const p of CYCLIC) this.fields.get(p).wrap.hidden = type.input.value !== 'cyclic';
   }
 
   edited(path) {
-    if (path === 'specimen.shape') this.showShape();
+    if (path === 'specimen.shape' || path === 'test.loading.type') this.showShape();
     const f = this.fields.get(path);
     f.given = true;
     this.check(path, true);
@@ -303,7 +308,7 @@ export class RequestForm {
     for (const [path, f] of this.fields) {
       const objectPath = [...this.optionalObjects.keys()].find((o) => path.startsWith(o + '.'));
       if (objectPath && !this.optionalObjects.get(objectPath).box.checked) continue;
-      if (!f.given) continue;
+      if (!f.given || f.wrap.hidden) continue;  // hidden: not this shape's or this loading's field
       if (!this.check(path)) { invalid.push(path); continue; }
       const v = this.read(path);
       if (v !== undefined) put(out, path, v);

@@ -145,6 +145,7 @@ export class XYPlot {
 
   setMarker(x) {
     this.marker = x;
+    this.figure.dataset.marker = x ?? '';
     if (this.u) this.u.redraw(false);
   }
 
