@@ -170,6 +170,12 @@ test('the test page: request, summary, hover readout, downloads; axe', async () 
   const box = await over.boundingBox();
   await over.hover({ position: { x: box.width * 0.6, y: box.height * 0.4 } });
   await page.waitForFunction(() => /q \(kPa\) [\d.]+/.test(document.querySelector('figure[data-plot="q"] .readout').textContent));
+  // And by keyboard: End reads the last point, the curve's last row.
+  const lastStrain = (await api(`/api/tests/${first}/curve`)).data.axial_strain.at(-1) * 100;
+  await page.focus('figure[data-plot="q"] .plot-canvas');
+  await page.keyboard.press('End');
+  const read = await page.textContent('figure[data-plot="q"] .readout');
+  assert.ok(Math.abs(parseFloat(read.match(/\(%\) ([\d.e+-]+)/)[1]) - lastStrain) < 1e-3 * Math.max(1, lastStrain), read);
   const [download] = await Promise.all([page.waitForEvent('download'), page.click('figure[data-plot="q"] button:has-text("CSV")')]);
   assert.equal(download.suggestedFilename(), 'q.csv');
   const csv = readFileSync(await download.path(), 'utf8').split('\n');

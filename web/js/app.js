@@ -186,7 +186,9 @@ class CurveBoard {
   }
   draw() {
     const cyclic = this.entries.some((e) => e.view.request?.test?.loading?.type === 'cyclic');
-    const kinds = curveKinds(cyclic).filter((k) => !this.kinds || this.kinds.includes(k.id));
+    // Pore pressure only where a test has it (undrained, constant volume, or a pore fluid).
+    const water = this.entries.some((e) => e.view.request?.fluid || e.view.request?.test?.drainage !== 'drained');
+    const kinds = curveKinds(cyclic).filter((k) => (!this.kinds || this.kinds.includes(k.id)) && (water || !['u', 'ru'].includes(k.id)));
     const meta = this.entries.map((e) => {
       const t = e.view.request?.test || {};
       return { curve: e.curve.data, effectiveConfining: (t.confining_pressure_pa || 1) - (t.back_pressure_pa || 0), frequency: t.loading?.frequency_hz || 1 };
@@ -257,9 +259,13 @@ function drawSummary(box, v) {
   const add = (k, val) => { if (val !== undefined && val !== null && val !== '') rows.push([k, val]); };
   const kPa = (x) => (Number.isFinite(x) ? `${(x / 1e3).toFixed(1)} kPa` : undefined);
   const deg = (x) => (Number.isFinite(x) ? `${x.toFixed(1)}°` : undefined);
-  for (const [key, val] of Object.entries(s)) {
+  // The figures a lab report leads with first, then the rest as the run wrote them.
+  const first = ['peak_q_pa', 'friction_angle_peak_deg', 'friction_angle_end_deg', 'skempton_b', 'cycles_to_liquefaction', 'cycles_done'];
+  const keys = [...first.filter((k) => k in s), ...Object.keys(s).filter((k) => !first.includes(k))];
+  for (const key of keys) {
+    const val = s[key];
     if (val === null || typeof val === 'object') continue;
-    const label = key.replace(/_/g, ' ');
+    const label = key.replace(/_(pa|deg)$/, '').replace(/_/g, ' ');
     add(label, key.endsWith('_pa') ? kPa(val) : key.includes('angle') || key.includes('phi') ? deg(val) : typeof val === 'number' ? (+val.toPrecision(4)).toString() : String(val));
   }
   for (const group of ['error_indicators', 'fluid']) if (s[group] && typeof s[group] === 'object')

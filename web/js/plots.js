@@ -48,11 +48,18 @@ export class XYPlot {
     this.canvasBox.className = 'plot-canvas';
     this.canvasBox.setAttribute('role', 'img');
     this.canvasBox.setAttribute('aria-labelledby', title.id);
+    // Keyboard: arrows step along a line (Shift: ten points), up and down change line.
+    this.canvasBox.tabIndex = 0;
+    this.canvasBox.setAttribute('aria-describedby', `${title.id}-keys`);
+    this.at = { i: 0, k: -1 };
+    this.canvasBox.addEventListener('keydown', (e) => this.key(e));
     this.legend = document.createElement('ul');
     this.legend.className = 'legend';
     this.readout = document.createElement('div');
     this.readout.className = 'readout';
-    this.readout.textContent = 'Hover the plot to read values.';
+    this.readout.textContent = 'Hover the plot, or focus it and use the arrow keys, to read values.';
+    this.readout.id = `${title.id}-keys`;
+    this.readout.setAttribute('aria-live', 'polite');
     figure.append(caption, this.canvasBox, this.legend, this.readout);
     parent.append(figure);
     this.figure = figure;
@@ -139,8 +146,28 @@ export class XYPlot {
       }
     });
     if (!best) return;
-    const l = this.lines[best.i];
-    this.readout.textContent = `${l.label}: ${this.spec.x.label} ${fmt(l.x[best.k])}, ${this.spec.y.label} ${fmt(l.y[best.k])}`;
+    this.at = { i: best.i, k: best.k };
+    this.read();
+  }
+
+  read() {
+    const l = this.lines[this.at.i];
+    if (!l || !l.x.length) return;
+    this.readout.textContent = `${l.label}: ${this.spec.x.label} ${fmt(l.x[this.at.k])}, ${this.spec.y.label} ${fmt(l.y[this.at.k])}`;
+  }
+
+  key(e) {
+    const step = { ArrowRight: 1, ArrowLeft: -1, Home: -Infinity, End: Infinity }[e.key];
+    const line = { ArrowUp: -1, ArrowDown: 1 }[e.key];
+    if (step === undefined && line === undefined) return;
+    e.preventDefault();
+    const n = this.lines.length;
+    if (!n) return;
+    if (line) this.at.i = (this.at.i + line + n) % n;
+    const len = this.lines[this.at.i].x.length;
+    if (step) this.at.k = Math.max(0, Math.min(len - 1, (this.at.k < 0 ? 0 : this.at.k) + step * (e.shiftKey ? 10 : 1)));
+    this.at.k = Math.max(0, Math.min(len - 1, this.at.k));
+    this.read();
   }
 
   setMarker(x) {
