@@ -45,7 +45,8 @@ components:
         confining pressures in test.confining_pressure_pa makes a series of tests. Its JSON
         Schema (every field with its range, SI unit, the unit people write, default and order)
         is served by GET /api/schema, generated from the parser's own field table.
-      allOf: [{$ref: '/api/schema'}]
+      type: object
+      externalDocs: {description: 'the JSON Schema of TestRequest, from the parser', url: /api/schema}
     Status:
       type: string
       enum: [queued, running, done, failed, cancelled]

@@ -27,10 +27,14 @@ const WAIT = { timeout: 60_000 };
 let failed = null;
 const test = (name, fn) => nodeTest(name, async () => {
   if (failed) throw new Error(`not run: "${failed}" failed`);
-  try { await fn(); } catch (e) { failed = name; await shot(`failed-${name.slice(0, 30).replace(/\W+/g, '-')}`).catch(() => {}); throw e; }
+  try {
+    await fn();
+    assert.deepEqual(pageErrors.splice(0), [], 'errors in the page');
+  } catch (e) { failed = name; await shot(`failed-${name.slice(0, 30).replace(/\W+/g, '-')}`).catch(() => {}); throw e; }
 });
 let server, base, context, page, work;
 const posts = [];  // every non-dry POST /api/tests the page sent
+const pageErrors = [];  // uncaught errors in the page's scripts
 
 before(async () => {
   work = mkdtempSync(path.join(tmpdir(), 'vgl-web-'));
@@ -71,7 +75,7 @@ before(async () => {
       '--disable-background-networking', '--disable-component-update', '--disable-sync'],
   });
   page = context.pages()[0] || await context.newPage();
-  page.on('pageerror', (e) => { throw new Error(`page error: ${e.message}`); });
+  page.on('pageerror', (e) => pageErrors.push(e.message));
   page.on('request', (r) => { if (r.method() === 'POST' && /\/api\/tests$/.test(r.url())) posts.push(r.postDataJSON()); });
 });
 
@@ -235,6 +239,7 @@ test('a series from the form, and two tests overlaid', async () => {
   await page.waitForSelector('#app[data-view="compare"][data-ready="true"]', WAIT);
   await page.waitForFunction(() => document.querySelectorAll('figure[data-plot="q"] .legend li').length === 2, null, WAIT);
   await page.waitForFunction(() => [...document.querySelectorAll('figure[data-plot="q"]')].every((f) => +f.dataset.points > 20), null, WAIT);
+  await accessible('compare');
   await shot('compare');
   // The series page: both members and the critical state line fitted over them.
   await open(`#/series/${ids[0]}`);

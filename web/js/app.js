@@ -463,11 +463,13 @@ const setContrast = (on) => {
 };
 contrast.addEventListener('click', () => { setContrast(!document.documentElement.classList.contains('contrast')); dispatchEvent(new Event('vgl-theme')); });
 setContrast(localStorage.getItem('vgl-contrast') === '1');
-$('#larger').addEventListener('click', () => {
-  const on = !document.documentElement.classList.contains('large');
+const setLarger = (on) => {
   document.documentElement.classList.toggle('large', on);
   $('#larger').setAttribute('aria-pressed', String(on));
-});
+  localStorage.setItem('vgl-large', on ? '1' : '0');
+};
+$('#larger').addEventListener('click', () => { setLarger(!document.documentElement.classList.contains('large')); dispatchEvent(new Event('vgl-theme')); });
+setLarger(localStorage.getItem('vgl-large') === '1');
 addEventListener('hashchange', () => { app.dataset.ready = 'false'; route(); });
 route();
 void connection;

@@ -138,6 +138,9 @@ export class RequestForm {
         o.textContent = v.replace(/_/g, ' ');
         input.append(o);
       }
+    } else if (node.items && node.items.prefixItems) {
+      input = document.createElement('textarea');
+      input.rows = 3;
     } else if (node.oneOf || isType(node, 'array')) {
       input = document.createElement('input');
       input.type = 'text';
@@ -154,7 +157,7 @@ export class RequestForm {
     const range = boundsText(node);
     const list = node.oneOf ? '; several, comma-separated, make a series' : isType(node, 'array') && !node.items?.prefixItems ? '; comma-separated' : '';
     help.textContent = [node.description, range && range + list].filter(Boolean).join('; ');
-    if (node.items && node.items.prefixItems) help.textContent = `${node.description}; one "diameter mm, percent" point per line`;
+    if (node.items && node.items.prefixItems) help.textContent = `${node.description}; one "diameter mm, percent passing" point per line (or ; between points)`;
     const error = document.createElement('span');
     error.className = 'error';
     error.id = `${id}-error`;
@@ -249,7 +252,7 @@ export class RequestForm {
     if (node.enum || isType(node, 'string')) return text;
     const s = scaleOf(node);
     const num = (t) => (/^[-+]?(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$/i.test(t.trim()) ? parseFloat(t) / s : NaN);
-    if (node.items && node.items.prefixItems) return text.split('\n').filter((l) => l.trim()).map((l) => l.split(/[ ,;]+/).filter(Boolean).map(parseFloat)).map(([d, p]) => [d / 1e3, p]);
+    if (node.items && node.items.prefixItems) return text.split(/[\n;]+/).filter((l) => l.trim()).map((l) => l.split(/[ ,;]+/).filter(Boolean).map(parseFloat)).map(([d, p]) => [d / 1e3, p]);
     if (node.oneOf || isType(node, 'array')) {
       const values = text.split(/[,;\s]+/).filter(Boolean).map(num);
       return node.oneOf && values.length === 1 ? values[0] : values;

@@ -93,7 +93,10 @@ export class XYPlot {
     const dark = document.documentElement.classList.contains('contrast');
     const ink = dark ? '#ffffff' : '#222222';
     const grid = dark ? '#555555' : '#e3e3e3';
-    const axis = (label) => ({ label, stroke: ink, grid: { stroke: grid, width: 1 }, ticks: { stroke: grid }, labelSize: 24, size: 56, font: '14px system-ui', labelFont: '15px system-ui' });
+    // Axis type follows the page's (the lesson's projector size, the larger-text switch).
+    const fs = parseFloat(getComputedStyle(this.figure).fontSize) || 16;
+    const axis = (label) => ({ label, stroke: ink, grid: { stroke: grid, width: 1 }, ticks: { stroke: grid },
+      labelSize: Math.round(fs * 1.5), size: Math.round(fs * 3.5), font: `${Math.round(fs * 0.85)}px system-ui`, labelFont: `${Math.round(fs * 0.95)}px system-ui` });
     const self = this;
     this.u = new uPlot({
       mode: 2,
