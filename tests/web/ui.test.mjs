@@ -239,6 +239,7 @@ test('a series from the form, and two tests overlaid', async () => {
   await page.waitForSelector('#app[data-view="compare"][data-ready="true"]', WAIT);
   await page.waitForFunction(() => document.querySelectorAll('figure[data-plot="q"] .legend li').length === 2, null, WAIT);
   await page.waitForFunction(() => [...document.querySelectorAll('figure[data-plot="q"]')].every((f) => +f.dataset.points > 20), null, WAIT);
+  assert.doesNotMatch(await page.textContent('figure[data-plot="path"] .legend'), /critical state/);  // only over a series
   await accessible('compare');
   await shot('compare');
   // The series page: both members and the critical state line fitted over them.

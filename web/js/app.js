@@ -167,7 +167,9 @@ function queueRow(t, selected, onSelect) {
 // ---- curves of several tests -------------------------------------------------------------------
 // Loads each test's curve (only the new rows each time) and draws every kind of plot overlaid.
 class CurveBoard {
-  constructor(parent, { kinds, marker } = {}) {
+  // csl: fit the critical state line over the tests' last points (a series, the lesson).
+  constructor(parent, { kinds, csl = false } = {}) {
+    this.csl = csl;
     this.grid = el('div', { class: 'plots' });
     parent.append(this.grid);
     this.entries = [];  // {id, view, curve}
@@ -199,7 +201,7 @@ class CurveBoard {
         const [x, y] = e.curve.data ? k.f(e.curve.data, meta[i]) : [[], []];
         return { label: this.label(e), x, y, color: COLORS[i % COLORS.length] };
       });
-      if (k.csl) {
+      if (k.csl && this.csl) {
         const csl = criticalStateLine(meta.filter((m) => m.curve));
         if (csl) lines.push({ label: `critical state line, M = ${csl.M.toFixed(2)} (\u03c6\u2032cs = ${csl.phi.toFixed(1)}\u00b0)`, x: csl.x, y: csl.y, dash: true, color: '#555555' });
       }
@@ -316,12 +318,12 @@ async function snapshotViewer(box, id, board) {
 }
 
 // ---- overlays: chosen tests, or a series --------------------------------------------------------
-async function compareView(ids, title) {
+async function compareView(ids, title, { csl = false } = {}) {
   document.title = `vgl — ${title}`;
   const plots = el('section', { class: 'curves', 'aria-labelledby': 'cmp-title' });
   const list = el('ul', { class: 'members' });
   app.replaceChildren(el('p', { class: 'crumbs' }, el('a', { href: '#/', text: '← laboratory' })), el('h1', { id: 'cmp-title', text: title }), list, plots);
-  const board = new CurveBoard(plots);
+  const board = new CurveBoard(plots, { csl });
   for (const id of ids) {
     const v = await api(`/api/tests/${id}`);
     board.add(v);
@@ -333,7 +335,7 @@ async function compareView(ids, title) {
 
 async function seriesView(sid) {
   const list = await api(`/api/tests?series=${sid}&limit=100`);
-  await compareView(list.tests.map((t) => t.id).sort((a, b) => a - b), `Series ${sid}: ${list.tests.length} tests`);
+  await compareView(list.tests.map((t) => t.id).sort((a, b) => a - b), `Series ${sid}: ${list.tests.length} tests`, { csl: true });
 }
 
 // ---- the lesson --------------------------------------------------------------------------------
@@ -402,7 +404,7 @@ function lessonStep(step, known) {
       }
       await refreshTests();
       plots.textContent = '';
-      const board = new CurveBoard(plots, { kinds: step.kinds });
+      const board = new CurveBoard(plots, { kinds: step.kinds, csl: true });
       board.label = (e) => (e.view.name || '').replace(/^.*?:\s*/, '') || `#${e.id}`;
       for (const id of ids) board.add(await api(`/api/tests/${id}`));
       const show = () => {

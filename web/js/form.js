@@ -210,6 +210,12 @@ export class RequestForm {
 
   edited(path) {
     if (path === 'specimen.shape' || path === 'test.loading.type') this.showShape();
+    // An undrained test needs the coupled pore fluid: switch it on with the drainage.
+    const fluid = this.optionalObjects.get('fluid');
+    if (path === 'test.drainage' && this.fields.get(path).input.value === 'undrained' && fluid && !fluid.box.checked) {
+      fluid.box.checked = true;
+      fluid.inner.hidden = false;
+    }
     const f = this.fields.get(path);
     f.given = true;
     this.check(path, true);
