@@ -169,4 +169,29 @@ TEST_CASE("estimate calibration: the median of measured over estimated, from fin
 TEST_CASE("SSE frames are single-line JSON events", "[sse]") {
   const auto f = vgl::server::sse_frame(7, "status", {{"id", 3}, {"status", "done"}, {"note", "a\nb"}});
   CHECK(f == "id: 7\nevent: status\ndata: {\"id\":3,\"note\":\"a\\nb\",\"status\":\"done\"}\n\n");
+  // Progress is not stored, so its frames carry no id: a client's Last-Event-ID stays the last
+  // stored event's.
+  CHECK(vgl::server::sse_frame(0, "progress", {{"id", 3}}) == "event: progress\ndata: {\"id\":3}\n\n");
+}
+
+TEST_CASE("the store's events: row ids in order, replayed after a row, per test", "[sse][store]") {
+  vgl::test::TempDir dir;
+  vgl::server::Store store(dir.file("vgl.sqlite"));
+  const auto ids = store.insert_tests({{"a", {{"name", "a"}}, 0, 1, 10}, {"b", {{"name", "b"}}, 0, 1, 10}}, false);
+  const auto e1 = store.add_event(ids[0], "status", {{"id", ids[0]}, {"status", "queued"}});
+  const auto e2 = store.add_event(ids[1], "status", {{"id", ids[1]}, {"status", "queued"}});
+  const auto e3 = store.add_event(ids[0], "status", {{"id", ids[0]}, {"status", "running"}});
+  CHECK(e1 < e2);
+  CHECK(e2 < e3);
+  const auto after = store.events_after(e1, std::nullopt);
+  REQUIRE(after.size() == 2);
+  CHECK(after[0].row == e2);
+  CHECK(after[1].data.at("status") == "running");
+  const auto mine = store.events_after(0, ids[0]);
+  REQUIRE(mine.size() == 2);
+  CHECK(mine[1].row == e3);
+  store.mark_running(ids[0]);
+  const auto running = store.running_progress();
+  REQUIRE(running.size() == 1);
+  CHECK(running[0].at("id") == ids[0]);
 }

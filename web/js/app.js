@@ -389,7 +389,7 @@ function lessonStep(step, known) {
   const snaps = el('div', { class: 'lesson-snaps' });
   const section = el('section', { class: 'step', id: `step-${step.id}`, 'aria-labelledby': `step-${step.id}-title` },
     el('div', { class: 'explain' }, el('h2', { id: `step-${step.id}-title`, text: step.title }), ...step.text.map((t) => el('p', { text: t })),
-      el('p', { class: 'hint', text: `Preset${step.presets.length > 1 ? 's' : ''}: ${step.presets.join(', ')}` }), run, status,
+      el('p', { class: 'hint', text: `Preset${step.presets.length > 1 ? 's' : ''}: ${step.presets.join(', ')}${step.overrides ? ' (each sheared at constant volume here)' : ''}` }), run, status,
       missing.length ? el('p', { class: 'error', text: `This server lacks the preset ${missing.join(', ')}.` }) : null),
     el('div', { class: 'live' }, plots, snaps));
   run.addEventListener('click', async () => {
