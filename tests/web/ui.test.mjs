@@ -36,6 +36,27 @@ let server, base, context, page, work;
 const posts = [];  // every non-dry POST /api/tests the page sent
 const pageErrors = [];  // uncaught errors in the page's scripts
 
+// `vgl serve` on a loopback port (0: a free one) with the suite's database; answers its URL.
+async function startServer(port) {
+  server = spawn(binary, ['serve', '--port', String(port), '--db', path.join(work, 'vgl.sqlite'), '--workers', '2',
+    '--web-root', path.join(source, 'web'), '--presets-dir', path.join(work, 'presets')],
+  { stdio: ['ignore', 'ignore', 'pipe'], env: { ...process.env, OMP_NUM_THREADS: '1' } });
+  return new Promise((resolve, reject) => {
+    let err = '';
+    server.stderr.on('data', (d) => {
+      err += d;
+      const m = err.match(/listening on (http:\/\/[\d.]+:\d+)/);
+      if (m) resolve(m[1]);
+    });
+    server.on('exit', (code) => reject(new Error(`vgl serve exited (${code}): ${err}`)));
+  });
+}
+async function stopServer() {
+  const exited = new Promise((resolve) => server.once('exit', resolve));
+  server.kill('SIGTERM');
+  await exited;
+}
+
 before(async () => {
   work = mkdtempSync(path.join(tmpdir(), 'vgl-web-'));
   rmSync(artifacts, { recursive: true, force: true });
@@ -54,18 +75,7 @@ before(async () => {
     }
     writeFileSync(path.join(presets, f), JSON.stringify(p));
   }
-  server = spawn(binary, ['serve', '--port', '0', '--db', path.join(work, 'vgl.sqlite'), '--workers', '2',
-    '--web-root', path.join(source, 'web'), '--presets-dir', presets],
-  { stdio: ['ignore', 'ignore', 'pipe'], env: { ...process.env, OMP_NUM_THREADS: '1' } });
-  base = await new Promise((resolve, reject) => {
-    let err = '';
-    server.stderr.on('data', (d) => {
-      err += d;
-      const m = err.match(/listening on (http:\/\/[\d.]+:\d+)/);
-      if (m) resolve(m[1]);
-    });
-    server.on('exit', (code) => reject(new Error(`vgl serve exited (${code}): ${err}`)));
-  });
+  base = await startServer(0);
   context = await chromium.launchPersistentContext(path.join(work, 'profile'), {
     executablePath: chromiumPath,
     headless: true,
@@ -220,6 +230,30 @@ test('snapshots as the renderer will serve them: field and view pickers, a strai
   await accessible('test with snapshots');
   await shot('test-snapshots');
   await page.unrouteAll();
+});
+
+test('the queue reconnects after the server restarts, sending Last-Event-ID, and loses no state', async () => {
+  await open('#/');
+  await page.waitForSelector('#connection[data-state="open"]', WAIT);
+  // A test run while the page listens: its status frames carry ids.
+  const quick = async () => (await (await fetch(`${base}/api/tests`, { method: 'POST', headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify((await api('/api/presets/quick')).request) })).json()).id;
+  const before = await quick();
+  await page.waitForSelector(`tr[data-test="${before}"][data-status="done"]`, WAIT);
+  const reconnect = page.waitForRequest((r) => r.url().endsWith('/api/events'), WAIT);
+  const port = new URL(base).port;
+  await stopServer();
+  await page.waitForSelector('#connection[data-state="closed"]', WAIT);
+  await startServer(port);
+  await page.waitForSelector('#connection[data-state="open"]', WAIT);
+  // The browser sent the id of the last status event it had (a stored event's row).
+  const lastEventId = (await (await reconnect).allHeaders())['last-event-id'];
+  assert.match(lastEventId || '', /^\d+$/, `Last-Event-ID: ${lastEventId}`);
+  // A test submitted after the restart shows up and finishes in the queue, through the new stream.
+  const id = await quick();
+  await page.waitForSelector(`tr[data-test="${id}"][data-status="done"]`, WAIT);
+  for (const t of (await api('/api/tests')).tests)
+    assert.equal(await page.getAttribute(`tr[data-test="${t.id}"]`, 'data-status'), t.status, `test ${t.id}`);
 });
 
 test('a series from the form, and two tests overlaid', async () => {
