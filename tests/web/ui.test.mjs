@@ -9,8 +9,9 @@ import { mkdtempSync, mkdirSync, readFileSync, readdirSync, writeFileSync, rmSyn
 import { tmpdir } from 'node:os';
 import path from 'node:path';
 import { createRequire } from 'node:module';
+import { fileURLToPath } from 'node:url';
 
-const source = process.env.VGL_SOURCE_DIR || path.resolve(import.meta.dirname, '../..');
+const source = process.env.VGL_SOURCE_DIR || path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../..');
 const binary = process.env.VGL_BINARY || path.join(source, 'build/bin/vgl');
 const artifacts = process.env.VGL_ARTIFACTS || path.join(source, 'build/web-artifacts');
 const chromiumPath = process.env.VGL_CHROMIUM || '/usr/bin/chromium';
