@@ -27,3 +27,7 @@ target_link_libraries(reference PRIVATE vgl_lab vgl_server vgl_warnings nlohmann
 # Milliseconds per frame of the off-screen renderer (docs/benchmarks.md, "How fast is a picture").
 add_executable(render_cost render_cost.cpp)
 target_link_libraries(render_cost PRIVATE vgl_render vgl_warnings)
+
+# The coupled test at real soils' permeability: cost against k and the coupling interval.
+add_executable(fluid_permeability fluid_permeability.cpp)
+target_link_libraries(fluid_permeability PRIVATE vgl_lab vgl_warnings nlohmann_json::nlohmann_json)

@@ -73,6 +73,7 @@ PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domai
   void_volume_.assign(n, 0);
   solid_volume_.assign(n, 0);
   boundary_t_.assign(n, 0);
+  vapour_.assign(n, 0);
   // Face list (fixed topology): +1 neighbours in each direction; sectors wrap around.
   for (int k = 0; k < s_.n3; ++k)
     for (int j = 0; j < s_.n2; ++j)
@@ -96,6 +97,7 @@ PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domai
       }
   face_t_.assign(face_a_.size(), 0);
   spread_solid(grains);
+  assemble_transmissibility();
   initial_mass_ = fluid_mass();
   grain_force_.assign(grains.size(), {});
 }
@@ -234,7 +236,12 @@ void PoreFluid::assemble_transmissibility() {
 }
 
 void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double dt) {
-  const std::vector<double> old_void = void_volume_, old_p = pressure_;
+  const std::vector<double> old_void = void_volume_;
+  // The liquid in each cell at the start of the step (vapour, where a cell cavitated, holds none).
+  std::vector<double> old_mass(cells());
+  for (std::size_t c = 0; c < cells(); ++c)
+    old_mass[c] = (void_volume_[c] - vapour_[c]) * (1 + pressure_[c] / s_.bulk_modulus_pa);
+  const double drained_before = drained_volume_;
   domain_ = domain;
   spread_solid(grains);
   assemble_transmissibility();
@@ -262,7 +269,7 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
     if (solver_.info() != Eigen::Success)
       throw SimulationFailure("pore fluid: the pressure system could not be factorised (a cell lost its void volume?)");
     Eigen::VectorXd rhs(static_cast<Eigen::Index>(n));
-    for (std::size_t c = 0; c < n; ++c) rhs[c] = old_void[c] * (1 + old_p[c] / kf) - void_volume_[c];
+    for (std::size_t c = 0; c < n; ++c) rhs[c] = old_mass[c] - void_volume_[c];
     const Eigen::VectorXd p = solver_.solve(rhs);
     for (std::size_t c = 0; c < n; ++c) pressure_[c] = p[c];
     last_substeps_ = 1;
@@ -286,7 +293,7 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
     const int steps = std::max(1, static_cast<int>(m));
     const double h = dt / steps;
     std::vector<double> mass(n), flux(n);
-    for (std::size_t c = 0; c < n; ++c) mass[c] = old_void[c] * (1 + old_p[c] / kf);
+    for (std::size_t c = 0; c < n; ++c) mass[c] = old_mass[c];
     for (int s = 0; s < steps; ++s) {
       const double frac = static_cast<double>(s + 1) / steps;
       std::fill(flux.begin(), flux.end(), 0.0);
@@ -306,6 +313,17 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   }
   if (s_.implicit)
     for (std::size_t c = 0; c < n; ++c) drained_volume_ += dt * boundary_t_[c] * pressure_[c];
+  outflow_rate_ = dt > 0 ? (drained_volume_ - drained_before) / dt : 0;
+  // Cavitation: where the liquid no longer fills the pores at the vapour pressure, the rest is
+  // vapour and the pressure stays at the limit; the liquid mass is kept (first order: this
+  // step's flow used the unclamped pressure).
+  for (std::size_t c = 0; c < n; ++c) {
+    vapour_[c] = 0;
+    if (pressure_[c] >= s_.min_pressure_pa) continue;
+    const double liquid = void_volume_[c] * (1 + pressure_[c] / kf);
+    pressure_[c] = s_.min_pressure_pa;
+    vapour_[c] = std::max(0.0, void_volume_[c] - liquid / (1 + pressure_[c] / kf));
+  }
   // Forces: F_i = -V_i / (1 - n) grad P, grad P from the same weights as the spreading.
   grain_force_.resize(grains.size());
   for (std::size_t k = 0; k < grains.size(); ++k) {
@@ -405,27 +423,74 @@ std::vector<double> PoreFluid::grain_pressures(const Grains& g) const {
 
 double PoreFluid::fluid_mass() const {
   double m = 0;
-  for (std::size_t c = 0; c < cells(); ++c) m += void_volume_[c] * (1 + pressure_[c] / s_.bulk_modulus_pa);
+  for (std::size_t c = 0; c < cells(); ++c)
+    m += (void_volume_[c] - vapour_[c]) * (1 + pressure_[c] / s_.bulk_modulus_pa);
   return m;
+}
+
+double PoreFluid::vapour_volume() const {
+  double v = 0;
+  for (double x : vapour_) v += x;
+  return v;
+}
+
+int PoreFluid::cavitated_cells() const {
+  return static_cast<int>(std::count_if(vapour_.begin(), vapour_.end(), [](double v) { return v > 0; }));
 }
 
 double PoreFluid::mass_error() const {
   return initial_mass_ > 0 ? std::abs(fluid_mass() + drained_volume_ - initial_mass_) / initial_mass_ : 0;
 }
 
-double PoreFluid::grain_stiffness_estimate(double vi) const {
+double PoreFluid::undrained_stiffness_per_volume() const {
   const std::size_t n = cells();
-  const double vc = domain_.volume() / static_cast<double>(n);
-  double h = std::cbrt(vc);
-  if (domain_.cylinder) h = std::min(h, domain_.radius * (1 - std::sqrt((s_.n1 - 0.5) / s_.n1)) * 2);
-  double vv_min = 1e300, n_min = 1;
-  for (std::size_t c = 0; c < n; ++c) {
-    vv_min = std::min(vv_min, void_volume_[c]);
-    n_min = std::min(n_min, porosity_[c]);
+  double h;
+  if (domain_.cylinder) {
+    const double R = domain_.radius, H = domain_.z1 - domain_.z0;
+    const double ring = R * (1 - std::sqrt((s_.n1 - 0.5) / s_.n1)) * 2;  // the outer ring's width
+    // The angular gradient is faded out within the inner half-ring: the narrowest arc is at its edge.
+    h = std::min({ring, H / s_.n3, 2 * kPi * R * std::sqrt(0.5 / s_.n1) / s_.n2});
+  } else {
+    h = std::min({(domain_.x1 - domain_.x0) / s_.n1, (domain_.y1 - domain_.y0) / s_.n2, (domain_.z1 - domain_.z0) / s_.n3});
   }
-  // A grain moving by x changes its cells' void by ~ V_i x / h; the pressure answers with
-  // K_f / V_v times that, and pushes back with V_i / (1 - n) / h per unit pressure.
-  return 2.0 * s_.bulk_modulus_pa * vi * vi / ((1 - n_min) * vv_min * h * h);
+  double n_min = 1;
+  for (std::size_t c = 0; c < n; ++c) n_min = std::min(n_min, porosity_[c]);
+  // The cell's grains moving by x together shift V_s x / h of solid into the next cell; the
+  // pressure answers with K_f / V_v times that, and its gradient pushes back on V_s / (1 - n):
+  // a grid wave of speed sqrt(K_f / (n rho)); the shortest wavelength (2 h) gives 4 K_f / (n h^2).
+  return 4 * s_.bulk_modulus_pa / (n_min * h * h);
+}
+
+double PoreFluid::drainage_time_s() const {
+  std::vector<double> tsum(boundary_t_);
+  for (std::size_t f = 0; f < face_a_.size(); ++f) {
+    tsum[face_a_[f]] += face_t_[f];
+    tsum[face_b_[f]] += face_t_[f];
+  }
+  double t = 0;
+  for (std::size_t c = 0; c < cells(); ++c)
+    t = std::max(t, tsum[c] > 0 ? void_volume_[c] / (s_.bulk_modulus_pa * tsum[c]) : 1e300);
+  return t;
+}
+
+double PoreFluid::stiffness_per_volume(double dt) const {
+  return undrained_stiffness_per_volume() / (1 + dt / drainage_time_s());
+}
+
+double PoreFluid::max_held_time_s(double grain_density) const {
+  // t^2 kappa / (1 + t / t_d) = c^2 rho: kappa t^2 - (c^2 rho / t_d) t - c^2 rho = 0.
+  const double kappa = undrained_stiffness_per_volume(), td = drainage_time_s();
+  const double a = kHeldForceLimit * kHeldForceLimit * grain_density, b = a / td;
+  return (b + std::sqrt(b * b + 4 * kappa * a)) / (2 * kappa);
+}
+
+double PoreFluid::mean_permeability() const {
+  double s = 0, v = 0;
+  for (std::size_t c = 0; c < cells(); ++c) {
+    s += permeability(porosity_[c]) * void_volume_[c];
+    v += void_volume_[c];
+  }
+  return v > 0 ? s / v : 0;
 }
 
 double PoreFluid::sealed_volume_stiffness() const {
@@ -436,6 +501,7 @@ double PoreFluid::sealed_volume_stiffness() const {
 
 void PoreFluid::set_pressure(double p) {
   std::fill(pressure_.begin(), pressure_.end(), p);
+  std::fill(vapour_.begin(), vapour_.end(), 0.0);
   initial_mass_ = fluid_mass();
   drained_volume_ = 0;
 }

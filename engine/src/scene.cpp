@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numbers>
 #include <sstream>
 
 #include "kernels.hpp"
@@ -429,7 +430,7 @@ void Scene::initialise() {
   } else {
     double rsum = 0;
     for (double r : grains.radius) rsum += r;
-    skin_ = grains.size() ? 0.3 * rsum / static_cast<double>(grains.size()) : 0;
+    skin_ = grains.size() ? settings.skin_fraction * rsum / static_cast<double>(grains.size()) : 0;
   }
   force_rebuild_ = true;
   energy_reference_ = -1;
@@ -486,7 +487,8 @@ void Scene::update_time_step() {
     for (std::uint32_t k : cands) kt[k] += wall_stiffness(grains, law, k);
   double dt_min = 1e300;
   for (std::size_t a = 0; a < n; ++a) {
-    const double k_extra = extra_stiffness_per_grain;
+    const double r = grains.radius[a];
+    const double k_extra = extra_stiffness_per_grain + extra_stiffness_per_volume * (4.0 / 3.0) * std::numbers::pi * r * r * r;
     const double m = grains.mass[a];
     if (kt[a] + k_extra > 0) dt_min = std::min(dt_min, std::sqrt(m / (kt[a] + k_extra)));
     if (kr[a] > 0) {

@@ -58,10 +58,21 @@ class Run {
   void step();
   engine::PoreFluidSettings fluid_settings(bool sealed) const;
   void attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed) const;
+  int coupling_interval(const engine::PoreFluid& fluid, double dt) const;
+  struct FluidClock {  // when the next fluid step is due
+    std::uint64_t steps_since = 0;
+    int interval = 1;
+    double time = 0;
+  };
+  void couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock) const;
   double measure_skeleton_bulk_modulus(double increment_pa);
+  double measure_constrained_modulus(double increment_pa);
   double run_b_check(double increment_pa, double bulk_modulus_pa);
   void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
-                        const std::string& what);
+                        const std::string& what, bool axial_only = false);
+  double grain_density() const { return req_.material.density_kg_m3 * req_.numerics.density_scaling; }
+  std::string fluid_description() const;
+  nlohmann::json fluid_stage_summary();
 
   const TestRequest& req_;
   TestSink& sink_;
@@ -95,9 +106,16 @@ class Run {
   double bulk_modulus_used_ = 0;
   nlohmann::json fluid_summary_ = nullptr;
   std::optional<double> skempton_b_;
-  std::uint64_t steps_since_fluid_ = 0;
-  double fluid_time_ = 0;
+  FluidClock fluid_clock_;
+  int interval_min_ = 1 << 30, interval_max_ = 0;  // coupling intervals used in shearing
+  double cavitation_strain_ = -1;                  // axial strain where a cell first cavitated
+  double min_absolute_pressure_ = 1e300;
 };
+
+// Absolute pressures for cavitation (model.md section 7): water at 20 C, the sea-level atmosphere.
+constexpr double kVapourPressurePa = 2.3e3, kAtmosphericPa = 101.325e3;
+// The default coupling interval's cap: beyond it the held drainage lags the grains visibly.
+constexpr int kDefaultMaxCouplingInterval = 10;
 
 void Run::report(const std::string& phase, double phase_start, double phase_share, double phase_fraction) {
   Progress p;
@@ -115,13 +133,48 @@ void Run::count_phase(const std::string& name, Clock::time_point t0, std::uint64
   cost_phases_[name] = {{"wall_s", wall}, {"steps", steps}, {"particle_steps_per_s", wall > 0 ? ps / wall : 0}};
 }
 
+// DEM steps per fluid step: the request's, or the longest within the held-force limit (at most
+// kDefaultMaxCouplingInterval). A request beyond the limit is refused when the fluid is attached;
+// later, as the time step or the drainage changes, the interval is kept within it.
+int Run::coupling_interval(const engine::PoreFluid& fluid, double dt) const {
+  const int limit = std::max(1, static_cast<int>(fluid.max_held_time_s(grain_density()) / dt));
+  const int requested = req_.numerics.fluid_coupling_interval;
+  return std::min(requested > 0 ? requested : kDefaultMaxCouplingInterval, limit);
+}
+
+// The fluid step where one is due, before a DEM step; the fluid's stiffness follows into the time step.
+void Run::couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock) const {
+  auto& scene = cell.scene;
+  if (clock.steps_since > 0 && clock.steps_since < static_cast<std::uint64_t>(clock.interval)) {
+    ++clock.steps_since;
+    return;
+  }
+  fluid.update(scene.grains, cell.fluid_domain(), scene.time - clock.time);
+  clock.time = scene.time;
+  clock.steps_since = 1;
+  clock.interval = coupling_interval(fluid, scene.dt);
+  scene.extra_stiffness_per_volume = fluid.stiffness_per_volume(scene.dt);
+}
+
 // One DEM step, with the fluid step before it where the test has a pore fluid.
 void Run::step() {
-  if (fluid_ && steps_since_fluid_++ % req_.numerics.fluid_coupling_interval == 0) {
-    fluid_->update(cell_.scene.grains, cell_.fluid_domain(), cell_.scene.time - fluid_time_);
-    fluid_time_ = cell_.scene.time;
+  if (fluid_) {
+    couple_fluid(cell_, *fluid_, fluid_clock_);
+    if (fluid_clock_.steps_since == 1) {  // a fluid step: the interval to the next
+      interval_min_ = std::min(interval_min_, fluid_clock_.interval);
+      interval_max_ = std::max(interval_max_, fluid_clock_.interval);
+    }
+    if (cavitation_strain_ < 0 && fluid_->cavitated_cells() > 0 && h0_ > 0)
+      cavitation_strain_ = (h0_ - cell_.height_m()) / h0_;
   }
   cell_.scene.step();
+}
+
+std::string Run::fluid_description() const {
+  const FluidSpec& f = *req_.fluid;
+  return "K_f " + fmt(bulk_modulus_used_) + " Pa, permeability " +
+         (f.permeability_m2 ? fmt(*f.permeability_m2) + " m^2" : std::string("Kozeny-Carman")) +
+         ", coupling interval " + std::to_string(interval_min_ <= interval_max_ ? interval_max_ : 0);
 }
 
 engine::PoreFluidSettings Run::fluid_settings(bool sealed) const {
@@ -133,6 +186,7 @@ engine::PoreFluidSettings Run::fluid_settings(bool sealed) const {
   s.permeability_m2 = f.permeability_m2.value_or(0);
   s.grain_diameter_m = cell_.mean_diameter_m();
   s.implicit = f.solver == FluidSolver::implicit;
+  s.min_pressure_pa = kVapourPressurePa - kAtmosphericPa - back_pressure_;
   // Cells of about 4 mean diameters (model.md: 3 to 6), at least one per direction.
   const double size = f.cell_size_m.value_or(4 * cell_.mean_diameter_m());
   const auto count = [&](double length) { return std::max(1, static_cast<int>(std::lround(length / size))); };
@@ -162,36 +216,75 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
     if (w == cell.top()) return u0 + fluid.top_pressure();
     return u0 + fluid.lateral_pressure();
   };
-  // The pressure answers a wall's motion only at the next fluid step: the servo sees the fluid
-  // as stiffer by the coupling interval, or it would overshoot by that factor.
-  cell.fluid_volume_stiffness = sealed ? fluid.sealed_volume_stiffness() * req_.numerics.fluid_coupling_interval : 0.0;
   cell.scene.extra_forces = [&fluid](engine::Scene& s) { return fluid.add_forces(s.grains); };
-  double vmax = 0;
-  for (double r : cell.scene.grains.radius) vmax = std::max(vmax, 4.0 / 3.0 * std::numbers::pi * r * r * r);
-  cell.scene.extra_stiffness_per_grain = fluid.grain_stiffness_estimate(vmax);
-  cell.scene.request_rebuild();  // the time step now accounts for the fluid
-  cell.scene.reset_energy_reference();
+  // The time step: the stiffness the fluid presents to a cell's grains moving together, over one step.
+  auto& scene = cell.scene;
+  const double rho = grain_density();
+  const double dt_contacts = scene.dt;
+  double dt = dt_contacts;
+  for (int k = 0; k < 3; ++k) {  // dt and the drained stiffness over dt settle in a few rounds
+    const double kappa = fluid.stiffness_per_volume(dt);
+    const double safety = scene.settings.time_step_safety;  // dt_contacts is safety sqrt(m / k)
+    dt = 1 / std::sqrt(1 / (dt_contacts * dt_contacts) + kappa / (rho * safety * safety));
+  }
+  scene.extra_stiffness_per_volume = fluid.stiffness_per_volume(dt);
+  const int requested = req_.numerics.fluid_coupling_interval;
+  const int limit = std::max(1, static_cast<int>(fluid.max_held_time_s(rho) / dt));
+  if (requested > limit)
+    throw SimulationError("numerics.fluid_coupling_interval " + std::to_string(requested) +
+                          " is unstable for this pore fluid: the fluid forces held over " + std::to_string(requested) +
+                          " steps of " + fmt(dt) + " s outrun the fluid's stiffness on a cell's grains (K_f " +
+                          fmt(fluid_settings(sealed).bulk_modulus_pa) + " Pa, drainage time " +
+                          fmt(fluid.drainage_time_s()) + " s); the stable limit is " + std::to_string(limit) +
+                          " (leave it out to have it chosen)");
+  // The servo's fluid term: the pressure behind the lateral wall answers the volume it sweeps,
+  // measured by one fluid step of a coupling interval on a fresh copy of the fluid (sealed: all
+  // of K_f / V_v; drained: what the drainage leaves of it). The pressure answers only at the next
+  // fluid step, so the servo sees it as stiffer by the interval, or it would overshoot by that.
+  const int m = std::min(requested > 0 ? requested : kDefaultMaxCouplingInterval, limit);
+  engine::PoreFluid probe(fluid_settings(sealed), cell.fluid_domain(), scene.grains);
+  engine::FluidDomain squeezed = cell.fluid_domain();
+  constexpr double kSqueeze = 1e-6;
+  if (squeezed.cylinder) {
+    squeezed.radius *= 1 - kSqueeze;
+  } else {
+    squeezed.x0 *= 1 - kSqueeze;
+    squeezed.x1 *= 1 - kSqueeze;
+    squeezed.y0 *= 1 - kSqueeze;
+    squeezed.y1 *= 1 - kSqueeze;
+  }
+  const double dv = cell.fluid_domain().volume() - squeezed.volume();
+  probe.update(scene.grains, squeezed, m * dt);
+  cell.fluid_volume_stiffness = std::max(probe.lateral_pressure(), 0.0) / dv * m;
+  if (sealed) cell.fluid_volume_stiffness = std::max(cell.fluid_volume_stiffness, fluid.sealed_volume_stiffness() * m);
+  scene.request_rebuild();  // the time step now accounts for the fluid
+  scene.reset_energy_reference();
 }
 
 // Brings every wall of a cell to the same total stress and waits for equilibrium.
+// axial_only: the platens servoed, the lateral walls held (a constrained, oedometric increment).
 void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target, double tolerance_pa,
-                           const std::string& what) {
+                           const std::string& what, bool axial_only) {
   const double max_speed = 1.0 * cell.height_m();
   const double unbalanced_max = req_.test.consolidation.unbalanced_force_max;
   int converged = 0;
-  double fluid_time = cell.scene.time;
+  FluidClock clock;
+  clock.time = cell.scene.time;
   for (std::uint64_t k = 0; k < 1'000'000; ++k) {
-    if (fluid && k % static_cast<std::uint64_t>(req_.numerics.fluid_coupling_interval) == 0) {
-      fluid->update(cell.scene.grains, cell.fluid_domain(), cell.scene.time - fluid_time);
-      fluid_time = cell.scene.time;
+    if (fluid) couple_fluid(cell, *fluid, clock);
+    if (axial_only) {
+      cell.stop_walls();
+      cell.servo_axial(target, max_speed);
+    } else {
+      cell.servo_isotropic(target, max_speed);
     }
-    cell.servo_isotropic(target, max_speed);
     cell.scene.step();
     if (k % 100 != 0) continue;
     poll_cancel();
     double worst = 0;
     for (std::size_t w = 0; w < cell.scene.walls.size(); ++w)
-      worst = std::max(worst, std::abs(cell.total_stress_pa(w) - target));
+      if (!axial_only || w == cell.bottom() || w == cell.top())
+        worst = std::max(worst, std::abs(cell.total_stress_pa(w) - target));
     converged = worst < tolerance_pa && cell.scene.unbalanced_force_ratio() < unbalanced_max ? converged + 1 : 0;
     if (converged >= 3) {
       cell.stop_walls();
@@ -201,14 +294,20 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
   throw SimulationError(what + " did not reach equilibrium in 1,000,000 steps");
 }
 
-// K_skel from a drained isotropic increment on a copy of the specimen (the specimen itself is untouched).
+// K_skel from a drained isotropic increment on a copy of the specimen (the specimen itself is
+// untouched), with the material's friction: the copy first settles at the consolidation stress
+// with it (a lower friction than the preparation's lets some contacts slip).
 double Run::measure_skeleton_bulk_modulus(double increment_pa) {
   TriaxialCell probe = cell_;
   probe.pore_pressure = {};
   probe.fluid_volume_stiffness = 0;
   probe.scene.extra_forces = {};
   probe.scene.extra_stiffness_per_grain = 0;
+  probe.scene.extra_stiffness_per_volume = 0;
+  probe.scene.law.friction = req_.material.friction;
+  probe.scene.reset_energy_reference();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
+  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the drained increment for K_skel");
   const double v0 = probe.volume_m3();
   settle_isotropic(probe, nullptr, target + increment_pa, 0.02 * increment_pa, "the drained increment for K_skel");
   const double ev = (v0 - probe.volume_m3()) / v0;
@@ -216,9 +315,29 @@ double Run::measure_skeleton_bulk_modulus(double increment_pa) {
   return increment_pa / ev;
 }
 
+// The drained constrained modulus M (for c_v): the platens take an increment, the lateral walls held.
+double Run::measure_constrained_modulus(double increment_pa) {
+  TriaxialCell probe = cell_;
+  probe.pore_pressure = {};
+  probe.fluid_volume_stiffness = 0;
+  probe.scene.extra_forces = {};
+  probe.scene.extra_stiffness_per_grain = 0;
+  probe.scene.extra_stiffness_per_volume = 0;
+  probe.scene.law.friction = req_.material.friction;
+  probe.scene.reset_energy_reference();
+  const double target = req_.test.confining_pressure_pa - back_pressure_;
+  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the increment for M");
+  const double h0 = probe.height_m();
+  settle_isotropic(probe, nullptr, target + increment_pa, 0.02 * increment_pa, "the constrained increment for M", true);
+  const double ea = (h0 - probe.height_m()) / h0;
+  if (ea <= 0) throw SimulationError("the constrained increment for M did not compress the specimen");
+  return increment_pa / ea;
+}
+
 // Skempton's B: an undrained isotropic increment on a copy of the specimen, B = du / dsigma.
 double Run::run_b_check(double increment_pa, double bulk_modulus_pa) {
   TriaxialCell probe = cell_;
+  probe.scene.law.friction = req_.material.friction;  // the B of the soil tested, not of its preparation
   engine::PoreFluidSettings settings = fluid_settings(true);
   settings.bulk_modulus_pa = bulk_modulus_pa;
   engine::PoreFluid fluid(settings, probe.fluid_domain(), probe.scene.grains);
@@ -447,10 +566,11 @@ void Run::lateral_control() {
   const double max_speed = 1.0 * cell_.height_m();
   if (req_.test.drainage == Drainage::constant_volume) {
     cell_.hold_volume(v0_);
-  } else if (fluid_ && cell_.fluid_volume_stiffness > 0) {
-    // Sealed pore fluid: the specimen is nearly incompressible, so a proportional servo alone
-    // lags far behind. Feed forward the lateral motion that keeps the volume, servo the rest.
-    cell_.hold_volume(cell_.volume_m3());
+  } else if (fluid_) {
+    // With a pore fluid the specimen changes volume only as fast as the fluid drains (grains and
+    // water are nearly incompressible), so a proportional servo alone lags far behind. Feed
+    // forward the lateral motion that changes the volume by what drained, servo the rest.
+    cell_.hold_volume(cell_.volume_m3() - fluid_->outflow_rate() * cell_.scene.dt);
     std::vector<double> feed_forward;
     for (std::size_t w : cell_.lateral()) feed_forward.push_back(cell_.scene.walls[w].velocity);
     cell_.servo_lateral(confining_, max_speed);
@@ -572,6 +692,36 @@ void Run::shear_cyclic() {
   cell_.stop_walls();
 }
 
+// What the fluid did in shearing: the coupling intervals, the drainage time factor, cavitation.
+nlohmann::json Run::fluid_stage_summary() {
+  nlohmann::json s = nlohmann::json::object();
+  s["coupling_interval"] = {{"min", interval_min_ <= interval_max_ ? interval_min_ : 0}, {"max", interval_max_}};
+  // T = c_v t / H_dr^2, c_v = k / (mu (1/M + n / K_f)), drainage through both platens (H_dr = H/2).
+  const double t = records_.empty() ? 0 : records_.back().time_s;
+  const bool sealed = fluid_summary_.value("sealed", true);
+  s["drainage_path_m"] = sealed ? nlohmann::json(nullptr) : nlohmann::json(0.5 * h0_);
+  if (sealed) {
+    s["drainage_time_factor"] = 0.0;
+    s["drainage_regime"] = "undrained (sealed)";
+  } else {
+    const double m = fluid_summary_["constrained_modulus_pa"].get<double>();
+    const double k = fluid_->mean_permeability(), mu = req_.fluid->viscosity_pa_s;
+    const double cv = k / (mu * (1 / m + porosity_consolidated_ / bulk_modulus_used_));
+    const double tv = cv * t / (0.25 * h0_ * h0_);
+    s["consolidation_coefficient_m2_s"] = cv;
+    s["drainage_time_factor"] = tv;
+    s["drainage_regime"] = tv < 0.01 ? "undrained" : (tv > 10 ? "drained" : "partially drained");
+  }
+  double u_min = 1e300;
+  for (const auto& r : records_) u_min = std::min(u_min, r.pore_pressure_pa);
+  s["cavitation"] = {{"reached", cavitation_strain_ >= 0},
+                     {"axial_strain", cavitation_strain_ >= 0 ? nlohmann::json(cavitation_strain_) : nullptr},
+                     {"min_absolute_pore_pressure_pa", records_.empty() ? nlohmann::json(nullptr)
+                                                                         : nlohmann::json(u_min + kAtmosphericPa)},
+                     {"vapour_volume_m3", fluid_->vapour_volume()}};
+  return s;
+}
+
 nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_like) {
   nlohmann::json s = nlohmann::json::object();
   if (rec.empty()) return s;
@@ -656,8 +806,9 @@ TestResult Run::execute() {
       const bool sealed = req_.test.drainage == Drainage::undrained;
       const double increment =
           req_.test.b_check ? req_.test.b_check->increment_pa : 0.05 * req_.test.confining_pressure_pa;
-      std::optional<double> k_skel;
+      std::optional<double> k_skel, m_drained;
       if (req_.test.b_check || f.max_bulk_modulus_ratio > 0) k_skel = measure_skeleton_bulk_modulus(increment);
+      if (!sealed) m_drained = measure_constrained_modulus(increment);  // for c_v and the time factor
       bulk_modulus_used_ = f.bulk_modulus_pa;
       if (f.max_bulk_modulus_ratio > 0 && f.bulk_modulus_pa > f.max_bulk_modulus_ratio * *k_skel) {
         bulk_modulus_used_ = f.max_bulk_modulus_ratio * *k_skel;
@@ -669,6 +820,7 @@ TestResult Run::execute() {
       fluid_summary_ = {{"bulk_modulus_requested_pa", f.bulk_modulus_pa},
                         {"bulk_modulus_used_pa", bulk_modulus_used_},
                         {"sealed", sealed}};
+      if (m_drained) fluid_summary_["constrained_modulus_pa"] = *m_drained;
       if (k_skel) {
         fluid_summary_["skeleton_bulk_modulus_pa"] = *k_skel;
         fluid_summary_["skempton_b_theory"] = 1 / (1 + porosity_consolidated_ * *k_skel / bulk_modulus_used_);
@@ -679,9 +831,12 @@ TestResult Run::execute() {
       }
       count_phase("b_check", t0, s0);
       fluid_ = std::make_unique<engine::PoreFluid>(fluid_settings(sealed), cell_.fluid_domain(), scene.grains);
-      fluid_time_ = scene.time;
+      fluid_clock_ = {};
+      fluid_clock_.time = scene.time;
       attach_fluid(cell_, *fluid_, sealed);
       fluid_summary_["cells"] = fluid_->cells();
+      fluid_summary_["drainage_time_s"] = fluid_->drainage_time_s();
+      fluid_summary_["max_held_time_s"] = fluid_->max_held_time_s(grain_density());
     } catch (const engine::SimulationFailure& e) {
       throw SimulationError(std::string("the pore fluid's setup (K_skel, B check): ") + e.what());
     }
@@ -691,6 +846,9 @@ TestResult Run::execute() {
   try {
     shear();
   } catch (const engine::SimulationFailure& e) {
+    if (fluid_)  // the walls and the grains were stable before the fluid came in
+      throw SimulationError("shearing with the pore fluid (" + fluid_description() +
+                            "): the fluid coupling went unstable or drove the grains beyond the walls: " + e.what());
     throw SimulationError(std::string("shearing: ") + e.what());
   }
   count_phase("shearing", t0, s0);
@@ -709,6 +867,7 @@ TestResult Run::execute() {
   result.summary["bonds_installed"] = bonds_installed_;
   result.summary["bonds_broken"] = scene.bonds_broken();
   result.summary["skempton_b"] = skempton_b_ ? nlohmann::json(*skempton_b_) : nlohmann::json(nullptr);
+  if (fluid_) fluid_summary_.update(fluid_stage_summary());
   result.summary["fluid"] = fluid_summary_;
   if (req_.test.loading.type == LoadingType::cyclic) {
     result.summary["cycles_done"] = cycles_done_;
@@ -743,6 +902,10 @@ TestResult Run::execute() {
   if (cell_.radius_scale() < 0.98 || cell_.radius_scale() > 1.02)
     notes_.push_back("grain radii scaled by " + fmt(cell_.radius_scale()) +
                      " so that the requested particle count fills the specimen at the target porosity");
+  if (fluid_ && cavitation_strain_ >= 0)
+    notes_.push_back("the pore water cavitated (absolute pressure at the vapour pressure, " + fmt(kVapourPressurePa) +
+                     " Pa) from " + fmt(100 * cavitation_strain_) + "% axial strain: u can fall no further, so q is "
+                     "capped there; a back pressure (laboratories use 200-500 kPa) keeps the water liquid");
   result.notes = notes_;
   return result;
 }

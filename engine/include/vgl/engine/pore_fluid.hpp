@@ -33,6 +33,9 @@ struct PoreFluidSettings {
   int n1 = 2, n2 = 2, n3 = 2;   // cells: cuboid nx, ny, nz; cylinder n_rings, n_sectors, nz
   bool drained_bottom = false, drained_top = false, drained_lateral = false;
   bool implicit = true;
+  // Cavitation: the excess pressure cannot fall below this (vapour pressure less atmospheric
+  // and back pressure, Pa); below it the cell holds vapour instead. -inf: no limit.
+  double min_pressure_pa = -1e300;
 };
 
 class PoreFluid {
@@ -63,9 +66,25 @@ class PoreFluid {
   double mass_error() const;
   // Fluid let out through the drained boundaries (m^3 at reference density) since the start.
   double drained_volume() const { return drained_volume_; }
+  // Outflow over the last fluid step (m^3/s): the specimen's volume change the drainage allows.
+  double outflow_rate() const { return outflow_rate_; }
+  // Vapour in the pores (m^3) and the number of cells holding some (cavitation).
+  double vapour_volume() const;
+  int cavitated_cells() const;
 
-  // Stiffness the fluid adds to one grain's motion, for the critical time step (N/m).
-  double grain_stiffness_estimate(double grain_volume_m3) const;
+  // The fluid's stiffness against the grains of a cell moving together (its stiffest mode), per
+  // unit grain volume (N/m per m^3), undrained: 4 K_f / (n h^2), h the shortest cell dimension.
+  double undrained_stiffness_per_volume() const;
+  // The slowest cell's drainage time V_v / (K_f sum T) (s): a fluid step much longer drains.
+  double drainage_time_s() const;
+  // The stiffness the implicit fluid step of length dt presents: undrained / (1 + dt / t_drain).
+  double stiffness_per_volume(double dt) const;
+  // The longest time the fluid forces may be held between fluid steps: a force held over t
+  // against a stiffness kappa(t) on grains of density rho is stable (with the local damping)
+  // while t^2 kappa(t) / rho <= kHeldForceLimit^2.
+  double max_held_time_s(double grain_density) const;
+  static constexpr double kHeldForceLimit = 0.5;
+  double mean_permeability() const;  // m^2, void-weighted
   // Stiffness against a uniform change of the specimen's volume, dP/dV (Pa/m^3), sealed.
   double sealed_volume_stiffness() const;
 
@@ -86,6 +105,7 @@ class PoreFluid {
   PoreFluidSettings s_;
   FluidDomain domain_;
   std::vector<double> pressure_, porosity_, void_volume_, solid_volume_;
+  std::vector<double> vapour_;  // per cell, m^3 (cavitation)
   std::vector<Vec3> grain_force_;
   std::vector<Weights> grain_weights_;  // of the last spreading, reused for the forces
   // Face transmissibilities k A / (mu L): neighbours (a < b), and boundary faces to drained sides.
@@ -98,6 +118,7 @@ class PoreFluid {
   bool pattern_ready_ = false;
   double initial_mass_ = 0;
   double drained_volume_ = 0;
+  double outflow_rate_ = 0;
   int last_substeps_ = 1;
 
   std::uint32_t index(int i, int j, int k) const { return static_cast<std::uint32_t>((k * s_.n2 + j) * s_.n1 + i); }

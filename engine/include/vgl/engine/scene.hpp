@@ -24,7 +24,8 @@ struct SceneSettings {
   Vec3 gravity{0, 0, 0};
   double local_damping = 0.7;       // PFC's alpha
   double time_step_safety = 0.5;    // fraction of min sqrt(m / k_sum)
-  double skin = 0;                  // Verlet skin, m (0: 0.3 of the mean radius)
+  double skin = 0;                  // Verlet skin, m (0: skin_fraction of the mean radius)
+  double skin_fraction = 0.3;
   double max_time_step = 0;         // optional cap, s (0: none)
   int energy_check_interval = 200;  // steps between runaway-energy checks
   // Fewer grains run on one thread whatever OpenMP offers: a step's parallel regions cost more
@@ -87,6 +88,8 @@ class Scene {
   void reset_energy_reference();
   // Added to every grain's stiffness sum for the critical step (the pore fluid's stiffness).
   double extra_stiffness_per_grain = 0;
+  // The same per unit grain volume (N/m per m^3): the pore fluid's, which scales with the grain.
+  double extra_stiffness_per_volume = 0;
 
   // Diagnostics, computed on demand from the last step's forces.
   double kinetic_energy() const;

@@ -123,7 +123,9 @@ struct NumericsSpec {
   double time_step_safety = 0.5;     // fraction of the critical step sqrt(m / k_sum)
   double density_scaling = 1.0;      // mass multiplier for quasi-static runs; reported
   double skin_fraction = 0.3;        // Verlet skin as a fraction of the mean radius
-  int fluid_coupling_interval = 10;  // DEM steps per fluid step (the fluid forces are held between)
+  // DEM steps per fluid step (the fluid forces are held between); 0: chosen from the fluid's time
+  // scale (the longest stable, at most 10). A request beyond the stable limit is refused.
+  int fluid_coupling_interval = 0;
 
   bool operator==(const NumericsSpec&) const = default;
 };
