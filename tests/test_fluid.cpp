@@ -429,3 +429,185 @@ TEST_CASE("the paper's findings: undrained q rises with the confining pressure w
     CHECK(ratio[0] > ratio[1]);
   }
 }
+
+namespace {
+
+double mean_over(const std::vector<TriaxialRecord>& rec, double eps_from, double TriaxialRecord::*field) {
+  double s = 0;
+  int n = 0;
+  for (const auto& r : rec)
+    if (r.axial_strain >= eps_from - 1e-12) {
+      s += r.*field;
+      ++n;
+    }
+  return n ? s / n : 0;
+}
+
+std::pair<double, double> range_of(const std::vector<TriaxialRecord>& rec, double TriaxialRecord::*field) {
+  double lo = 1e300, hi = -1e300;
+  for (const auto& r : rec) {
+    lo = std::min(lo, r.*field);
+    hi = std::max(hi, r.*field);
+  }
+  return {lo, hi};
+}
+
+}  // namespace
+
+TEST_CASE("real water at k = 1e-14: coupled undrained matches constant volume; an unstable interval is refused",
+          "[fluid][permeability]") {
+  // The medium-dense cylinder of the main-claim test, with water of 2.2 GPa and a clayey
+  // silt's permeability: the coupling interval is chosen from the fluid's time scale.
+  auto undrained = small_test(0.40, 0.2, Drainage::undrained), constant_volume = small_test(0.40, 0.2, Drainage::constant_volume);
+  undrained.specimen.shape = constant_volume.specimen.shape = SpecimenShape::cylinder;
+  undrained.test.loading.max_axial_strain = constant_volume.test.loading.max_axial_strain = 0.05;
+  undrained.fluid->permeability_m2 = 1e-14;
+  undrained.test.b_check = BCheckSpec{10e3};
+  CollectingSink coupled, cv;
+  const auto rc = run_triaxial(undrained, coupled, 1);
+  run_triaxial(constant_volume, cv, 1);
+  double q_diff = 0, q_norm = 0, u_diff = 0;
+  int points = 0;
+  for (double eps = 0.005; eps <= 0.045 + 1e-9; eps += 0.0025, ++points) {
+    const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa), qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
+    const double uc = value_at(coupled.records, eps, &TriaxialRecord::pore_pressure_pa),
+                 uv = value_at(cv.records, eps, &TriaxialRecord::pore_pressure_pa);
+    q_diff += (qc - qv) * (qc - qv);
+    q_norm += qv * qv;
+    u_diff += (uc - uv) * (uc - uv);
+  }
+  const double q_err = std::sqrt(q_diff / q_norm), ru_err = std::sqrt(u_diff / points) / 100e3;
+  const auto& fl = rc.summary["fluid"];
+  const double k_skel = fl["skeleton_bulk_modulus_pa"].get<double>(), n = rc.summary["porosity_after_consolidation"].get<double>();
+  INFO("relative L2 error of q " << q_err << ", RMS error of u / sigma'_3c " << ru_err << "; K_skel " << k_skel << ", B "
+                                 << rc.summary["skempton_b"] << ", intervals " << fl["coupling_interval"]);
+  CHECK(q_err < 0.10);
+  CHECK(ru_err < 0.10);
+  // Constant volume stands for undrained only where the water is far stiffer than the skeleton.
+  CHECK(2.2e9 / n > 50 * k_skel);
+  CHECK(rc.summary["skempton_b"].get<double>() == Approx(1 / (1 + n * k_skel / 2.2e9)).margin(0.05));
+  CHECK(fl["coupling_interval"]["max"].get<int>() >= 1);
+  const auto [s3_lo, s3_hi] = range_of(coupled.records, &TriaxialRecord::sigma3_pa);
+  CHECK(s3_lo > 0.99 * 100e3);
+  CHECK(s3_hi < 1.01 * 100e3);
+  // Forces held over 10 steps are unstable against this fluid: refused, naming the field and the limit.
+  undrained.numerics.fluid_coupling_interval = 10;
+  undrained.test.b_check.reset();
+  CollectingSink refused;
+  CHECK_THROWS_WITH(run_triaxial(undrained, refused, 1),
+                    Catch::Contains("numerics.fluid_coupling_interval 10 is unstable") && Catch::Contains("stable limit is"));
+}
+
+TEST_CASE("partial drainage: from k = 1e-10 (drained) to sealed, u and the volume change move between the answers",
+          "[fluid][permeability][drained]") {
+  // A loose, contractive specimen with real water, drained through both platens, sheared at 1 /s
+  // to 3%: the drainage time factor T = c_v t / H_dr^2 falls with k; u rises from ~0 (drained)
+  // towards the sealed answer, and the contraction falls from the drained one towards 0.
+  struct Point {
+    double k, tv, u, ev;
+  };
+  std::vector<Point> points;
+  for (double k : {1e-10, 1e-11, 1e-12, 1e-14, 0.0}) {  // 0: sealed
+    auto req = small_test(0.44, 0.5, k > 0 ? Drainage::drained : Drainage::undrained);
+    req.specimen.shape = SpecimenShape::cylinder;
+    req.test.loading.max_axial_strain = 0.03;
+    req.fluid->permeability_m2 = k > 0 ? k : 1e-13;
+    CollectingSink sink;
+    const auto res = run_triaxial(req, sink, 1);
+    const double tv = res.summary["fluid"]["drainage_time_factor"].get<double>();
+    points.push_back({k, tv, mean_over(sink.records, 0.02, &TriaxialRecord::pore_pressure_pa),
+                      mean_over(sink.records, 0.02, &TriaxialRecord::volumetric_strain)});
+    INFO("k " << k << ": T " << tv << " (" << res.summary["fluid"]["drainage_regime"] << "), u " << points.back().u
+              << " Pa, eps_v " << points.back().ev << ", intervals " << res.summary["fluid"]["coupling_interval"]);
+    const auto [s3_lo, s3_hi] = range_of(sink.records, &TriaxialRecord::sigma3_pa);
+    CHECK(s3_lo > 0.99 * 100e3);  // the cell pressure held within 1% whatever the drainage
+    CHECK(s3_hi < 1.01 * 100e3);
+    if (k == 1e-10) {
+      CHECK(res.summary["fluid"]["drainage_regime"] == "drained");
+      const auto [u_lo, u_hi] = range_of(sink.records, &TriaxialRecord::pore_pressure_pa);
+      CHECK(std::max(-u_lo, u_hi) < 0.05 * 100e3);  // |u| < 5% of sigma'_3
+    }
+  }
+  const auto text = [&] {
+    std::string t;
+    for (const auto& p : points)
+      t += "k " + std::to_string(p.k) + ": T " + std::to_string(p.tv) + ", u " + std::to_string(p.u) + ", eps_v " +
+           std::to_string(p.ev) + "; ";
+    return t;
+  }();
+  INFO(text);
+  for (std::size_t i = 1; i + 1 < points.size(); ++i) {  // the platen-drained tests, k falling
+    CHECK(points[i].tv < points[i - 1].tv);
+    CHECK(points[i].u > points[i - 1].u);
+    CHECK(points[i].ev < points[i - 1].ev);
+  }
+  const Point &tight = points[points.size() - 2], &sealed = points.back();
+  CHECK(tight.tv < 0.01);
+  CHECK(sealed.tv == 0);
+  CHECK(std::abs(sealed.ev) < 1e-4);
+  // At T < 0.01 the platen-drained test is nearly the sealed one: within 15% (the drained
+  // boundary's pressure drop is spread over half a fluid cell, more than the true layer).
+  CHECK(std::abs(tight.u - sealed.u) < 0.15 * sealed.u);
+}
+
+TEST_CASE("cavitation: a dense specimen without back pressure stops at the vapour pressure; 300 kPa of it does not",
+          "[fluid][cavitation]") {
+  // Dense and dilative at an effective 50 kPa: undrained, u falls by more than the 99 kPa an
+  // unpressurised specimen's water can give (atmospheric less vapour pressure).
+  std::vector<double> q_end, u_min;
+  for (double back : {0.0, 300e3}) {
+    auto req = small_test(0.37, 0.0, Drainage::undrained);
+    req.specimen.shape = SpecimenShape::cylinder;
+    req.test.back_pressure_pa = back;
+    req.test.confining_pressure_pa = back + 50e3;
+    req.test.loading.max_axial_strain = 0.10;
+    CollectingSink sink;
+    const auto res = run_triaxial(req, sink, 1);
+    const auto& cav = res.summary["fluid"]["cavitation"];
+    const auto [lo, hi] = range_of(sink.records, &TriaxialRecord::pore_pressure_pa);
+    INFO("back pressure " << back << ": u " << lo << ".." << hi << " Pa, cavitation " << cav);
+    q_end.push_back(mean_over(sink.records, 0.09, &TriaxialRecord::q_pa));
+    u_min.push_back(lo - back);
+    if (back == 0) {
+      CHECK(cav["reached"].get<bool>());
+      CHECK(lo + 101.325e3 >= 2.3e3 - 1e-6);  // never below the vapour pressure
+      CHECK(lo + 101.325e3 < 2.3e3 + 10e3);   // and it reaches it
+      bool noted = false;
+      for (const auto& note : res.notes) noted = noted || note.get<std::string>().find("cavitated") != std::string::npos;
+      CHECK(noted);
+    } else {
+      CHECK_FALSE(cav["reached"].get<bool>());
+    }
+  }
+  INFO("excess u min " << u_min[0] << ", " << u_min[1] << "; q at the end " << q_end[0] << ", " << q_end[1]);
+  CHECK(u_min[1] < -101.325e3 + 2.3e3 - 20e3);  // with back pressure the suction goes on
+  CHECK(q_end[0] < 0.9 * q_end[1]);             // cavitation caps the strength
+}
+
+TEST_CASE("coupled cyclic undrained loading builds pore pressure cycle by cycle", "[fluid][cyclic]") {
+  auto req = small_test(0.44, 0.5, Drainage::undrained);
+  req.specimen.shape = SpecimenShape::cylinder;
+  req.fluid->permeability_m2 = 1e-12;
+  req.test.loading.type = LoadingType::cyclic;
+  req.test.loading.deviator_amplitude_pa = 15e3;
+  req.test.loading.frequency_hz = 20;
+  req.test.loading.cycles = 4;
+  req.test.loading.stop_pore_pressure_ratio = 0.9;
+  req.test.loading.stop_double_amplitude_strain = 0.05;
+  CollectingSink sink;
+  const auto res = run_triaxial(req, sink, 1);
+  std::vector<double> u_cycle;  // mean u over each cycle (50 records a cycle)
+  for (std::size_t k = 0; k + 50 <= sink.records.size(); k += 50) {
+    double s = 0;
+    for (std::size_t j = k; j < k + 50; ++j) s += sink.records[j].pore_pressure_pa;
+    u_cycle.push_back(s / 50);
+  }
+  INFO("u per cycle: " << [&] {
+    std::string s;
+    for (double u : u_cycle) s += std::to_string(static_cast<int>(u)) + " ";
+    return s;
+  }() << "; cycles to liquefaction " << res.summary["cycles_to_liquefaction"]);
+  REQUIRE(u_cycle.size() >= 2);
+  for (std::size_t k = 1; k < u_cycle.size(); ++k) CHECK(u_cycle[k] > u_cycle[k - 1]);
+  CHECK(u_cycle.back() > u_cycle.front() + 5e3);
+}

@@ -710,7 +710,8 @@ nlohmann::json Run::fluid_stage_summary() {
     const double tv = cv * t / (0.25 * h0_ * h0_);
     s["consolidation_coefficient_m2_s"] = cv;
     s["drainage_time_factor"] = tv;
-    s["drainage_regime"] = tv < 0.01 ? "undrained" : (tv > 10 ? "drained" : "partially drained");
+    // Terzaghi's consolidation is 99% done at T = 1.8: beyond T = 2 the test drained as it went.
+    s["drainage_regime"] = tv < 0.01 ? "undrained" : (tv > 2 ? "drained" : "partially drained");
   }
   double u_min = 1e300;
   for (const auto& r : records_) u_min = std::min(u_min, r.pore_pressure_pa);
