@@ -137,11 +137,18 @@ TEST_CASE("hard 1: real water (K_f 2.2e9) coupled undrained, implicit: mass kept
   check_sensible(req, o, 0.10);
   CHECK(mass_err < 1e-6);
   CHECK(b == Approx(1.0).margin(0.05));
-  // Sealed: the pore pressure stays between full suction of the confining stress and sigma_1.
+  // Sealed: the skeleton carries no tension, so u stays below the total sigma_3 (sigma'_3 >= 0,
+  // the mean cell pressure against the wall's, within 2% of the cell pressure); and the water
+  // cannot pull below its vapour pressure (no back pressure: u >= 2.3 kPa - 101.325 kPa).
+  const double vapour_limit = 2.3e3 - 101.325e3 - req.test.back_pressure_pa;
+  double s3_margin = 1e300, u_lowest = 1e300;
   for (const auto& r : o.sink.records) {
-    CHECK(r.pore_pressure_pa < r.sigma1_pa + 0.05 * req.test.confining_pressure_pa);
-    CHECK(r.pore_pressure_pa > -2 * req.test.confining_pressure_pa);
+    s3_margin = std::min(s3_margin, r.sigma3_pa - r.pore_pressure_pa);
+    u_lowest = std::min(u_lowest, r.pore_pressure_pa);
   }
+  INFO("min sigma_3 - u " << s3_margin << " Pa, lowest u " << u_lowest << " Pa");
+  CHECK(s3_margin > -0.02 * req.test.confining_pressure_pa);
+  CHECK(u_lowest >= vapour_limit - 1e-6);
 }
 
 TEST_CASE("hard 2: loosest packing at constant volume liquefies statically and stays finite as contacts vanish",

@@ -188,3 +188,22 @@ TEST_CASE("an undrained request without a pore fluid is refused with a clear err
   CollectingSink sink;
   CHECK_THROWS_WITH(run_triaxial(req, sink, 1), Catch::Contains("fluid"));
 }
+
+TEST_CASE("numerics.skin_fraction sets the Verlet skin: a thinner skin rebuilds the neighbours more often",
+          "[triaxial][numerics]") {
+  std::vector<double> builds, q;
+  for (double skin : {0.1, 0.6}) {
+    auto req = small_test(0.40, 0.2, Drainage::drained);
+    req.test.loading.max_axial_strain = 0.01;
+    req.numerics.skin_fraction = skin;
+    CollectingSink sink;
+    const auto res = run_triaxial(req, sink, 1);
+    builds.push_back(res.cost["neighbour_builds"].get<double>());
+    q.push_back(sink.records.back().q_pa);
+  }
+  INFO("neighbour builds " << builds[0] << ", " << builds[1] << "; q at 1% " << q[0] << ", " << q[1]);
+  // The skin bounds the motion between builds: a sixth of the skin, several times the builds.
+  CHECK(builds[0] > 2 * builds[1]);
+  // It changes when pairs are found, not the contacts: the same curve within the stick-slip noise.
+  CHECK(std::abs(q[0] - q[1]) < 0.1 * q[1]);
+}
