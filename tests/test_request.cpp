@@ -515,6 +515,15 @@ TEST_CASE("every preset loads and validates", "[presets]") {
   CHECK(bonded.material.bonded());
   CHECK(bonded.test.drainage == Drainage::undrained);
   CHECK(bonded.models_pore_fluid());
+  // The seed's soil: a clayey silt's permeability (1e-16..1e-14 m^2) with real water, a B check,
+  // and back pressure enough that the water does not cavitate.
+  REQUIRE(bonded.fluid->permeability_m2.has_value());
+  CHECK(*bonded.fluid->permeability_m2 >= 1e-16);
+  CHECK(*bonded.fluid->permeability_m2 <= 1e-14);
+  CHECK(bonded.fluid->bulk_modulus_pa == 2.2e9);
+  CHECK(bonded.fluid->max_bulk_modulus_ratio == 0);
+  CHECK(bonded.test.b_check.has_value());
+  CHECK(bonded.test.back_pressure_pa >= 200e3);
 
   const auto coupled = tests("coupled-undrained-200kpa").at(0);
   CHECK(coupled.models_pore_fluid());

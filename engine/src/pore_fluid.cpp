@@ -242,8 +242,29 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   for (std::size_t c = 0; c < cells(); ++c)
     old_mass[c] = (void_volume_[c] - vapour_[c]) * (1 + pressure_[c] / s_.bulk_modulus_pa);
   const double drained_before = drained_volume_;
+  // The water each grain carries, n / (1 - n) of its volume, at the porosity it left.
+  std::vector<Weights> old_weights;
+  std::vector<double> carried;
+  if (s_.advect_with_grains && grain_weights_.size() == grains.size()) {
+    old_weights = grain_weights_;
+    carried.resize(grains.size());
+    for (std::size_t k = 0; k < grains.size(); ++k) {
+      double nloc = 0;
+      for (int m = 0; m < 8; ++m) nloc += old_weights[k].w[m] * porosity_[old_weights[k].cell[m]];
+      const double r = grains.radius[k];
+      carried[k] = nloc / (1 - nloc) * 4.0 / 3.0 * kPi * r * r * r;
+    }
+  }
   domain_ = domain;
   spread_solid(grains);
+  // Grid-relative motion: a grain that crossed a face (in the grid's scaled coordinates) took its
+  // pore water along; without this a skeleton sliding past the grid would compress the water in
+  // the cells it enters by its porosity contrast (K_f / n times it), although it did not deform.
+  if (!carried.empty())
+    for (std::size_t k = 0; k < grains.size(); ++k) {
+      for (int m = 0; m < 8; ++m) old_mass[old_weights[k].cell[m]] -= carried[k] * old_weights[k].w[m];
+      for (int m = 0; m < 8; ++m) old_mass[grain_weights_[k].cell[m]] += carried[k] * grain_weights_[k].w[m];
+    }
   assemble_transmissibility();
   const double kf = s_.bulk_modulus_pa;
   const std::size_t n = cells();

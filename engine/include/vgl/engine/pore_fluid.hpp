@@ -36,6 +36,9 @@ struct PoreFluidSettings {
   // Cavitation: the excess pressure cannot fall below this (vapour pressure less atmospheric
   // and back pressure, Pa); below it the cell holds vapour instead. -inf: no limit.
   double min_pressure_pa = -1e300;
+  // Each grain carries its pore water (n / (1 - n) of its volume) across the moving cell faces.
+  // Off only to show what leaving it out does (tests).
+  bool advect_with_grains = true;
 };
 
 class PoreFluid {
