@@ -614,27 +614,28 @@ TEST_CASE("coupled cyclic undrained loading builds pore pressure cycle by cycle"
 
 TEST_CASE("a skeleton sliding past the fluid grid carries its water: no pressure where nothing deforms",
           "[fluid][advection]") {
-  // A sealed column whose grains grow with height (porosity 0.75 at the bottom to 0.45 at the
-  // top), held still while the grid slides up by 0.4 of a cell: the skeleton does not deform, so
-  // the known answer is no pressure. Without the water carried across the faces, each cell would
-  // see its solid change by the porosity contrast and the water (2.2 GPa) answer with K_f / n x it.
-  const int nz = 10;
+  // A sealed column of grains that grow with height (porosity 0.60 at the bottom to 0.50 at
+  // the top), held still while the grid slides up by 0.4 of a cell: the skeleton does not
+  // deform, so the known answer is no pressure. Without the water carried across the faces,
+  // each cell would see its solid change by the porosity contrast and the water (2.2 GPa)
+  // answer with K_f / n times it. The grains reach two cells beyond each end (the end cells
+  // count those beyond as theirs), and the check is on the cells between.
+  const int nz = 12, layers = 2 * (nz + 4);
   const double h = 0.01;
   vgl::engine::Grains g;
-  for (int k = 0; k < 2 * nz; ++k)
+  for (int k = 0; k < layers; ++k)
     for (int j = 0; j < 2; ++j)
       for (int i = 0; i < 2; ++i)
-        g.add({(i + 0.5) * h / 2, (j + 0.5) * h / 2, (k + 0.5) * h / 2}, 0.0016 + 0.0006 * k / (2.0 * nz), 2650);
+        g.add({(i + 0.5) * h / 2, (j + 0.5) * h / 2, (k + 0.5) * h / 2 - 2 * h}, 0.00228 + 0.00018 * k / layers, 2650);
   double p_max[2] = {0, 0};
   for (bool carry : {true, false}) {
     FluidDomain d;
     d.x1 = d.y1 = h;
-    d.z0 = -h;  // a cell of margin at each end, so the sliding grid keeps every grain inside
-    d.z1 = (nz + 1) * h;
+    d.z1 = nz * h;
     PoreFluidSettings s;
     s.permeability_m2 = 1e-18;  // the water cannot flow away in the time the grid slides
     s.n1 = s.n2 = 1;
-    s.n3 = nz + 2;
+    s.n3 = nz;
     s.advect_with_grains = carry;
     PoreFluid fluid(s, d, g);
     for (int step = 0; step < 40; ++step) {
@@ -642,10 +643,13 @@ TEST_CASE("a skeleton sliding past the fluid grid carries its water: no pressure
       d.z1 += 0.01 * h;
       fluid.update(g, d, 1e-6);
     }
-    for (double p : fluid.pressure()) p_max[carry ? 0 : 1] = std::max(p_max[carry ? 0 : 1], std::abs(p));
+    for (int k = 2; k < nz - 2; ++k)
+      p_max[carry ? 0 : 1] = std::max(p_max[carry ? 0 : 1], std::abs(fluid.pressure()[static_cast<std::size_t>(k)]));
     CHECK(fluid.mass_error() < 1e-12);
   }
   INFO("max |P| carried " << p_max[0] << " Pa, left out " << p_max[1] << " Pa");
-  CHECK(p_max[1] > 1e6);               // leaving it out: MPa where nothing deforms
-  CHECK(p_max[0] < 0.02 * p_max[1]);   // carried: the residual is second order in the slide
+  CHECK(p_max[1] > 1e6);              // leaving it out: MPa where nothing deforms
+  // Carried: the residual is second order (e = n / (1 - n) taken at the porosity each grain
+  // left); measured 2026-12-16: 814 Pa against 1.09e7 Pa.
+  CHECK(p_max[0] < 1e-3 * p_max[1]);
 }
