@@ -241,7 +241,6 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   std::vector<double> old_mass(cells());
   for (std::size_t c = 0; c < cells(); ++c)
     old_mass[c] = (void_volume_[c] - vapour_[c]) * (1 + pressure_[c] / s_.bulk_modulus_pa);
-  const double drained_before = drained_volume_;
   // The water each grain carries, n / (1 - n) of its volume, at the porosity it left.
   std::vector<Weights> old_weights;
   std::vector<double> carried;
@@ -334,7 +333,6 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   }
   if (s_.implicit)
     for (std::size_t c = 0; c < n; ++c) drained_volume_ += dt * boundary_t_[c] * pressure_[c];
-  outflow_rate_ = dt > 0 ? (drained_volume_ - drained_before) / dt : 0;
   // Cavitation: where the liquid no longer fills the pores at the vapour pressure, the rest is
   // vapour and the pressure stays at the limit; the liquid mass is kept (first order: this
   // step's flow used the unclamped pressure).

@@ -569,8 +569,11 @@ void Run::lateral_control() {
   } else if (fluid_) {
     // With a pore fluid the specimen changes volume only as fast as the fluid drains (grains and
     // water are nearly incompressible), so a proportional servo alone lags far behind. Feed
-    // forward the lateral motion that changes the volume by what drained, servo the rest.
-    cell_.hold_volume(cell_.volume_m3() - fluid_->outflow_rate() * cell_.scene.dt);
+    // forward the lateral motion that keeps the volume; the servo, with the fluid's stiffness
+    // in its gain and its integral term, adds what drains. (Feeding forward the last fluid
+    // step's outflow as well fed the wall's own motion back at k = 1e-8 and interval 1:
+    // sigma_3 swung from 88 to 122 kPa.)
+    cell_.hold_volume(cell_.volume_m3());
     std::vector<double> feed_forward;
     for (std::size_t w : cell_.lateral()) feed_forward.push_back(cell_.scene.walls[w].velocity);
     cell_.servo_lateral(confining_, max_speed);

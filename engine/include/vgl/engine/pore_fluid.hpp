@@ -69,8 +69,6 @@ class PoreFluid {
   double mass_error() const;
   // Fluid let out through the drained boundaries (m^3 at reference density) since the start.
   double drained_volume() const { return drained_volume_; }
-  // Outflow over the last fluid step (m^3/s): the specimen's volume change the drainage allows.
-  double outflow_rate() const { return outflow_rate_; }
   // Vapour in the pores (m^3) and the number of cells holding some (cavitation).
   double vapour_volume() const;
   int cavitated_cells() const;
@@ -121,7 +119,6 @@ class PoreFluid {
   bool pattern_ready_ = false;
   double initial_mass_ = 0;
   double drained_volume_ = 0;
-  double outflow_rate_ = 0;
   int last_substeps_ = 1;
 
   std::uint32_t index(int i, int j, int k) const { return static_cast<std::uint32_t>((k * s_.n2 + j) * s_.n1 + i); }
