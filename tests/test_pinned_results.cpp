@@ -88,5 +88,8 @@ TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
   auto r = short_test("undrained");
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
-  check_pinned(r, "0x19ffde0577e3076b", "0x2106d03adc651cd5");
+  // Re-pinned 2026-12-16 (issue 15): the fluid's cell stiffness in the time step, the coupling
+  // interval chosen within the held-force limit, the servo's measured fluid term, the B check
+  // and K_skel with the material's friction.
+  check_pinned(r, "0xcc7088af35f05cac", "0xed9e6b2964b0e4ed");
 }
