@@ -37,6 +37,9 @@ log "what each optional stage costs (#6)"
 
 log "what the pore fluid costs (#4)"
 "$build/bin/fluid_cost" $([[ $quick == 1 ]] && echo "600 0.02" || echo "2000 0.05") > "bench/results/fluid-cost-$day$tag.jsonl"
+for drainage in undrained drained; do
+  "$build/bin/fluid_permeability" 600 $([[ $quick == 1 ]] && echo 0.0025 || echo 0.005) $drainage > "bench/results/fluid-permeability-$drainage-$day$tag.jsonl"
+done
 
 log "reference solutions: drained and undrained, 100 and 400 kPa, seeds and halving (#6)"
 if [[ $quick == 1 ]]; then
