@@ -109,7 +109,6 @@ class Run {
   FluidClock fluid_clock_;
   int interval_min_ = 1 << 30, interval_max_ = 0;  // coupling intervals used in shearing
   double cavitation_strain_ = -1;                  // axial strain where a cell first cavitated
-  double min_absolute_pressure_ = 1e300;
 };
 
 // Absolute pressures for cavitation (model.md section 7): water at 20 C, the sea-level atmosphere.
