@@ -31,3 +31,7 @@ target_link_libraries(render_cost PRIVATE vgl_render vgl_warnings)
 # The coupled test at real soils' permeability: cost against k and the coupling interval.
 add_executable(fluid_permeability fluid_permeability.cpp)
 target_link_libraries(fluid_permeability PRIVATE vgl_lab vgl_warnings nlohmann_json::nlohmann_json)
+
+# Preparation and consolidation to a state: steps, seconds and the landing error per size.
+add_executable(preparation_cost preparation_cost.cpp)
+target_link_libraries(preparation_cost PRIVATE vgl_lab vgl_warnings)

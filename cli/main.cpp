@@ -80,7 +80,11 @@ int main(int argc, char** argv) {
   run->add_option("--threads", threads, "Engine threads")->check(CLI::Range(1, 256))->capture_default_str();
   run->add_flag("--quiet", quiet, "No progress bar");
   run->add_option("--progress-file", progress_file, "Keep the latest progress in this file as JSON (for a follower)");
-  run->callback([&] { exit_code = vgl::cli::run_tests(spec, out_dir, threads, quiet, progress_file); });
+  std::string specimen_cache;
+  run->add_option("--specimen-cache", specimen_cache,
+                  "Folder that keeps prepared specimens (and e_min/e_max) for reuse by later runs");
+  run->callback(
+      [&] { exit_code = vgl::cli::run_tests(spec, out_dir, threads, quiet, progress_file, specimen_cache); });
 
   vgl::cli::add_render_command(app, exit_code);
 

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <optional>
 #include <sstream>
 
@@ -17,6 +18,7 @@
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/run.hpp"
 #include "vgl/lab/snapshot.hpp"
+#include "vgl/lab/specimen.hpp"
 #include "vgl/version.hpp"
 
 namespace vgl::cli {
@@ -116,7 +118,7 @@ void write_json(const fs::path& file, const nlohmann::json& j) { std::ofstream(f
 }  // namespace
 
 int run_tests(const std::string& spec_path, const std::string& out_dir, int threads, bool quiet,
-              const std::string& progress_file) {
+              const std::string& progress_file, const std::string& specimen_cache) {
   std::ifstream in(spec_path);
   if (!in) {
     std::cerr << "vgl run: cannot read " << spec_path << '\n';
@@ -129,11 +131,11 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
     std::cerr << "vgl run: " << spec_path << " is not JSON: " << e.what() << '\n';
     return kExitBadRequest;
   }
-  return run_body(body, out_dir, threads, quiet, progress_file);
+  return run_body(body, out_dir, threads, quiet, progress_file, specimen_cache);
 }
 
 int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
-             const std::string& progress_file) {
+             const std::string& progress_file, const std::string& specimen_cache) {
   const lab::ParsedRequest parsed = lab::parse_request(lab::request_in(body));
   if (!parsed.ok()) {
     for (const auto& e : parsed.errors) std::cerr << e.path << ": " << e.message << '\n';
@@ -143,6 +145,13 @@ int run_body(const nlohmann::json& body, const std::string& out_dir, int threads
   std::error_code ec;
   if (fs::exists(out_dir, ec) && !fs::is_directory(out_dir, ec)) {
     std::cerr << "vgl run: --out " << out_dir << " exists and is not a folder; name a folder (it is created)\n";
+    return kExitBadRequest;
+  }
+  std::unique_ptr<lab::SpecimenCache> cache;
+  try {
+    cache = std::make_unique<lab::SpecimenCache>(specimen_cache);
+  } catch (const std::exception& e) {
+    std::cerr << "vgl run: --specimen-cache " << specimen_cache << ": " << e.what() << '\n';
     return kExitBadRequest;
   }
   // A progress bar only where someone watches it: a log file gets none.
@@ -170,7 +179,7 @@ int run_body(const nlohmann::json& body, const std::string& out_dir, int threads
     }
     nlohmann::json result = {{"vgl_version", kVersion}, {"request", lab::to_json(req)}};
     try {
-      const lab::TestResult r = lab::run_triaxial(req, *sink, threads);
+      const lab::TestResult r = lab::run_triaxial_reusing(req, *sink, threads, cache.get());
       result["status"] = "done";
       result["summary"] = r.summary;
       result["cost"] = r.cost;

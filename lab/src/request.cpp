@@ -55,6 +55,9 @@ constexpr Named<DrainageBoundary> kBoundaryNames[] = {{DrainageBoundary::platens
 constexpr Named<LoadingType> kLoadingNames[] = {{LoadingType::monotonic, "monotonic"}, {LoadingType::cyclic, "cyclic"}};
 constexpr Named<FluidSolver> kSolverNames[] = {{FluidSolver::implicit, "implicit"},
                                                {FluidSolver::explicit_, "explicit"}};
+constexpr Named<StateMeasure> kStateNames[] = {{StateMeasure::porosity, "porosity"},
+                                               {StateMeasure::void_ratio, "void_ratio"},
+                                               {StateMeasure::relative_density, "relative_density"}};
 
 std::span<const Named<Quality>> names(Quality) { return kQualityNames; }
 std::span<const Named<SpecimenShape>> names(SpecimenShape) { return kShapeNames; }
@@ -62,6 +65,7 @@ std::span<const Named<Drainage>> names(Drainage) { return kDrainageNames; }
 std::span<const Named<DrainageBoundary>> names(DrainageBoundary) { return kBoundaryNames; }
 std::span<const Named<LoadingType>> names(LoadingType) { return kLoadingNames; }
 std::span<const Named<FluidSolver>> names(FluidSolver) { return kSolverNames; }
+std::span<const Named<StateMeasure>> names(StateMeasure) { return kStateNames; }
 
 template <class E>
 std::string_view name_in(E value) {
@@ -195,9 +199,15 @@ constexpr Field kFields[] = {
      "[diameter_m, percent passing] points, increasing, ending at 100; instead of the radius range"},
     {"specimen.gradation_scale", Kind::number, above(0, 1e4), "", "Gradation scale",
      "multiplies the gradation's sizes"},
-    {"specimen.porosity", Kind::number, closed(0.2, 0.7), "", "Porosity", "target after preparation", "%", 100},
+    {"specimen.porosity", Kind::number, closed(0.2, 0.7), "", "Porosity",
+     "when shearing starts (after consolidation); or give void_ratio or relative_density", "%", 100},
+    {"specimen.void_ratio", Kind::number, closed(0.25, 7.0 / 3.0), "", "Void ratio",
+     "when shearing starts; instead of porosity"},
+    {"specimen.relative_density", Kind::number, closed(0, 1), "", "Relative density",
+     "when shearing starts, between the measured e_max (0) and e_min (1); instead of porosity", "%", 100},
     {"specimen.preparation_friction", Kind::number, closed(0, 10), "", "Preparation friction",
-     "grain friction while packing: low gives dense, high gives loose"},
+     "expert override: grain friction while packing (left out, the lab finds it for the state asked)", {}, 1,
+     nullptr, true},
     {"specimen.seed", Kind::seed, closed(0, 0x1p64), "", "Seed", "the random packing; same seed, same specimen"},
     {"material", Kind::object, kAny, "", "Material", "the grains and their contacts"},
     {"material.density_kg_m3", Kind::number, closed(100, 25000), "kg/m^3", "Grain density", "solid density"},
@@ -453,6 +463,7 @@ struct Given {
   bool kozeny = false, permeability = false;
   bool rate = false, deviator_amplitude = false, strain_amplitude = false;
   bool safety = false, snapshots = false;
+  bool porosity = false, void_ratio = false, relative_density = false;
   bool sizes() const { return radius_min || radius_max || gradation; }
 };
 
@@ -515,7 +526,9 @@ void read_specimen(Issues& issues, const json* object, SpecimenSpec& s, Given& g
   g.radius_max = f.number("radius_max_m", s.radius_max_m);
   read_gradation(issues, f, s.gradation, g.gradation);
   g.gradation_scale = f.number("gradation_scale", s.gradation_scale);
-  f.number("porosity", s.porosity);
+  g.porosity = f.number("porosity", s.porosity);
+  g.void_ratio = f.number("void_ratio", s.void_ratio);
+  g.relative_density = f.number("relative_density", s.relative_density);
   f.number("preparation_friction", s.preparation_friction);
   f.seed("seed", s.seed);
   f.finish();
@@ -698,7 +711,19 @@ void resolve_specimen(Issues& issues, SpecimenSpec& s, const Given& g) {
     issues.error("specimen.height_m", "height_m / " + std::string(side_field(s)) + " must be in [" + num(kAspectMin) +
                                           ", " + num(kAspectMax) + "], got " + num(s.height_m) + " / " + num(side(s)) +
                                           " = " + num(aspect));
+  if (g.porosity + g.void_ratio + g.relative_density > 1)
+    issues.error(g.relative_density ? "specimen.relative_density" : "specimen.void_ratio",
+                 "give one of porosity, void_ratio and relative_density (the state when shearing starts)");
   if (issues.failed("specimen")) return;  // the sizes below need every specimen field
+  if (g.void_ratio) {
+    s.state = StateMeasure::void_ratio;
+    s.porosity = s.void_ratio / (1 + s.void_ratio);
+  } else if (g.relative_density) {
+    s.state = StateMeasure::relative_density;
+    s.porosity = kSizingPorosity;
+  } else {
+    s.void_ratio = s.porosity / (1 - s.porosity);
+  }
   if (g.gradation) radii_from_gradation(s);
 
   // Preparation grows every grain by one factor until the porosity is reached; given sizes are
@@ -879,6 +904,7 @@ std::string_view name_of(Drainage v) { return name_in(v); }
 std::string_view name_of(DrainageBoundary v) { return name_in(v); }
 std::string_view name_of(LoadingType v) { return name_in(v); }
 std::string_view name_of(FluidSolver v) { return name_in(v); }
+std::string_view name_of(StateMeasure v) { return name_in(v); }
 
 ParsedRequest parse_request(const json& body) {
   ParsedRequest out;
@@ -939,9 +965,13 @@ json to_json(const TestRequest& r) {
   json specimen = {{"shape", name_json(s.shape)},
                    {"height_m", s.height_m},
                    {"particles", s.particles},
-                   {"porosity", s.porosity},
-                   {"preparation_friction", s.preparation_friction},
+                   {"preparation_friction", optional_number(s.preparation_friction)},
                    {"seed", s.seed}};
+  switch (s.state) {
+    case StateMeasure::porosity: specimen["porosity"] = s.porosity; break;
+    case StateMeasure::void_ratio: specimen["void_ratio"] = s.void_ratio; break;
+    case StateMeasure::relative_density: specimen["relative_density"] = s.relative_density; break;
+  }
   specimen[side_field(s)] = side(s);
   if (s.gradation.empty()) {
     specimen["radius_min_m"] = s.radius_min_m;

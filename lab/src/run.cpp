@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "vgl/engine/pore_fluid.hpp"
+#include "vgl/lab/specimen.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
 namespace vgl::lab {
@@ -35,7 +36,7 @@ struct PhasePlan {
 
 class Run {
  public:
-  Run(const TestRequest& r, TestSink& sink) : req_(r), sink_(sink), cell_(r) {}
+  Run(const TestRequest& r, TestSink& sink, SpecimenCache* cache) : req_(r), sink_(sink), cell_(r), cache_(cache) {}
 
   TestResult execute();
 
@@ -44,7 +45,7 @@ class Run {
   void poll_cancel() const {
     if (sink_.cancelled()) throw TestCancelled();
   }
-  void consolidate();
+  void obtain_specimen();
   void check_overlap();
   void shear();
   void shear_monotonic();
@@ -77,6 +78,7 @@ class Run {
   const TestRequest& req_;
   TestSink& sink_;
   TriaxialCell cell_;
+  SpecimenCache* cache_;
   PhasePlan plan_;
   Clock::time_point start_ = Clock::now();
   nlohmann::json cost_phases_ = nlohmann::json::object();
@@ -89,7 +91,9 @@ class Run {
   double h0_ = 0, r0_ = 0, wx0_ = 0, wy0_ = 0, v0_ = 0;
   double confining_ = 0;
   double time0_ = 0;
-  double porosity_prepared_ = 0, porosity_consolidated_ = 0;
+  double porosity_consolidated_ = 0;
+  nlohmann::json state_ = nullptr;                            // how the specimen was obtained
+  nlohmann::json packing_start_ = nullptr, packing_end_ = nullptr;  // coordination and fabric
   double overlap_consolidated_ = 0;  // mean overlap / (r_i + r_j) at the end of consolidation
   std::size_t bonds_installed_ = 0;
   int cycles_done_ = 0;
@@ -391,37 +395,25 @@ void Run::check_overlap() {
   notes_.push_back(what + ": above 1%, strains include grain interpenetration; a " + advice + " would bring it to 1%");
 }
 
-void Run::consolidate() {
-  auto& scene = cell_.scene;
-  const auto& c = req_.test.consolidation;
-  const double target = req_.test.confining_pressure_pa - back_pressure_;  // drained: u = back pressure
-  // The servo may move a wall at most at a strain rate of 1 /s: fast, yet quasi-static.
-  const double max_speed = 1.0 * cell_.height_m();
-  const std::uint64_t max_steps = 2'000'000;
-  int converged_checks = 0;
-  double worst = 1;
-  for (std::uint64_t k = 0;; ++k) {
-    cell_.servo_isotropic(target, max_speed);
-    scene.step();
-    if (k % 100 != 0) continue;
-    poll_cancel();
-    worst = 0;
-    for (std::size_t w = 0; w < scene.walls.size(); ++w)
-      worst = std::max(worst, std::abs(cell_.wall_stress_pa(w) - target) / target);
-    const double unbalanced = scene.unbalanced_force_ratio();
-    converged_checks = (worst < c.stress_tolerance && unbalanced < c.unbalanced_force_max) ? converged_checks + 1 : 0;
-    if (k % 1000 == 0)
-      report("consolidation", plan_.preparation, plan_.consolidation,
-             std::min(1.0, 0.1 / std::max(worst, 0.1 * c.stress_tolerance)));
-    if (converged_checks >= 3) break;
-    if (k >= max_steps)
-      throw SimulationError(
-          "consolidation did not converge in " + std::to_string(max_steps) + " steps: worst wall stress error " +
-          fmt(100 * worst) + "% (tolerance " + fmt(100 * c.stress_tolerance) + "%), unbalanced force " +
-          fmt(unbalanced) + " (limit " + fmt(c.unbalanced_force_max) +
-          "); likely cause: a specimen too loose to carry the confining pressure, or too low a damping");
-  }
-  cell_.stop_walls();
+// The specimen at its state (docs/request.md): from the cache or prepared, then restored into
+// the cell. Shearing always starts from the value, so a reused specimen gives a fresh one's bits.
+void Run::obtain_specimen() {
+  const auto t0 = Clock::now();
+  PreparationHooks hooks;
+  hooks.progress = [&](double f) { report("preparation", 0, plan_.preparation + plan_.consolidation, f); };
+  hooks.poll = [&] { poll_cancel(); };
+  SpecimenReport how;
+  const auto specimen = lab::obtain_specimen(req_, cache_, hooks, how);
+  cell_.restore(*specimen);
+  state_ = state_summary(req_, *specimen, how.reused);
+  const double wall = seconds_since(t0);
+  const std::uint64_t steps = how.reused ? 0 : specimen->steps;
+  const double ps = static_cast<double>(steps) * static_cast<double>(specimen->radius.size());
+  cost_phases_["preparation"] = {{"wall_s", wall},
+                                 {"steps", steps},
+                                 {"specimens_made", how.reused ? 0 : specimen->preparations},
+                                 {"reused", how.reused},
+                                 {"particle_steps_per_s", wall > 0 ? ps / wall : 0}};
 }
 
 TriaxialRecord Run::measure() const {
@@ -458,6 +450,7 @@ TriaxialRecord Run::measure() const {
   r.porosity = cell_.porosity();
   r.void_ratio = r.porosity / (1 - r.porosity);
   r.coordination = scene.coordination_number();
+  r.fabric_anisotropy = packing_state(scene.grains, scene.pairs).fabric_anisotropy;
   r.bonds_broken = static_cast<double>(scene.bonds_broken());
   r.unbalanced_force = scene.unbalanced_force_ratio();
   const double rate = req_.test.loading.type == LoadingType::monotonic ? req_.test.loading.axial_strain_rate_per_s : 0;
@@ -598,6 +591,7 @@ void Run::shear() {
   confining_ = req_.test.confining_pressure_pa;
   time0_ = scene.time;
   mark_shearing_start();
+  packing_start_ = to_json(packing_state(scene.grains, scene.pairs));
   if (req_.test.loading.type == LoadingType::monotonic)
     shear_monotonic();
   else
@@ -773,28 +767,11 @@ TestResult Run::execute() {
                           ": the time step must be a fraction in (0, 1] of the critical time step sqrt(m / k)");
   back_pressure_ = req_.test.back_pressure_pa;
   auto& scene = cell_.scene;
-  // Preparation.
-  auto t0 = Clock::now();
+  // Preparation and consolidation: the specimen at its state.
   report("preparation", 0, plan_.preparation, 0);
-  try {
-    porosity_prepared_ = cell_.prepare([&](double f) { report("preparation", 0, plan_.preparation, f); },
-                                       [&] { return sink_.cancelled(); });
-  } catch (const engine::SimulationFailure& e) {
-    throw SimulationError(std::string("preparation: ") + e.what());
-  } catch (const std::runtime_error& e) {
-    if (dynamic_cast<const TestCancelled*>(&e)) throw;
-    throw SimulationError(std::string("preparation: ") + e.what());
-  }
-  count_phase("preparation", t0, 0);
-  // Consolidation.
-  t0 = Clock::now();
+  obtain_specimen();
+  auto t0 = Clock::now();
   std::uint64_t s0 = scene.stats.steps;
-  try {
-    consolidate();
-  } catch (const engine::SimulationFailure& e) {
-    throw SimulationError(std::string("consolidation: ") + e.what());
-  }
-  count_phase("consolidation", t0, s0);
   porosity_consolidated_ = cell_.porosity();
   overlap_consolidated_ = scene.mean_overlap_ratio();
   check_overlap();
@@ -855,14 +832,17 @@ TestResult Run::execute() {
     throw SimulationError(std::string("shearing: ") + e.what());
   }
   count_phase("shearing", t0, s0);
+  packing_end_ = to_json(packing_state(scene.grains, scene.pairs));
   report("done", 1, 0, 1);
 
   TestResult result;
   const bool undrained_like = req_.test.drainage != Drainage::drained;
   result.summary = summarise(records_, undrained_like);
-  result.summary["porosity_after_preparation"] = porosity_prepared_;
-  result.summary["porosity_target"] = req_.specimen.porosity;
+  result.summary["state"] = state_;
+  result.summary["porosity_target"] = state_["porosity_target"];
   result.summary["porosity_after_consolidation"] = porosity_consolidated_;
+  result.summary["packing_start_of_shearing"] = packing_start_;
+  result.summary["packing_end_of_shearing"] = packing_end_;
   result.summary["void_ratio_after_consolidation"] = porosity_consolidated_ / (1 - porosity_consolidated_);
   result.summary["grains"] = scene.grains.size();
   result.summary["radius_scale"] = cell_.radius_scale();
@@ -916,8 +896,12 @@ TestResult Run::execute() {
 }  // namespace
 
 TestResult run_triaxial(const TestRequest& request, TestSink& sink, int threads) {
+  return run_triaxial_reusing(request, sink, threads, nullptr);
+}
+
+TestResult run_triaxial_reusing(const TestRequest& request, TestSink& sink, int threads, SpecimenCache* cache) {
   if (threads > 0) omp_set_num_threads(threads);
-  Run run(request, sink);
+  Run run(request, sink, cache);
   return run.execute();
 }
 

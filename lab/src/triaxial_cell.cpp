@@ -68,7 +68,7 @@ TriaxialCell::TriaxialCell(const TestRequest& request)
       mat.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus;
   law.contact_modulus_pa = mat.contact_modulus_pa;
   law.stiffness_ratio = mat.stiffness_ratio;
-  law.friction = sp.preparation_friction;
+  law.friction = mat.friction;  // preparation sets its own
   law.rolling_friction = mat.rolling_friction;
   law.viscous_damping = mat.viscous_damping;
   law.bond_normal_strength_n = mat.bond_normal_strength_n;
@@ -204,7 +204,9 @@ void TriaxialCell::stop_walls() {
   for (auto& w : scene.walls) w.velocity = 0;
 }
 
-double TriaxialCell::prepare(const std::function<void(double)>& progress, const std::function<bool()>& cancelled) {
+// Grains drawn and placed without overlap at a low solid fraction in the cell; returns the
+// factor from the placed radii to the grains' own (those that fill the cell at the porosity).
+double TriaxialCell::place_grains() {
   const auto& sp = request_.specimen;
   const double density = request_.material.density_kg_m3;
   std::mt19937_64 rng(sp.seed);
@@ -213,7 +215,7 @@ double TriaxialCell::prepare(const std::function<void(double)>& progress, const 
   for (double r : radii) vs += sphere_volume(r);
   const double V = volume_m3();
   // The radii keep their distribution's shape and are scaled so that the grains fill the cell
-  // to the target porosity: first placed at a small solid fraction, then expanded.
+  // to the sizing porosity: first placed at a small solid fraction, then expanded.
   radius_scale_ = std::cbrt((1 - sp.porosity) * V / vs);
   const double place_scale = std::cbrt(kPlacementSolidFraction * V / vs);
   for (auto& r : radii) r *= place_scale;
@@ -251,11 +253,29 @@ double TriaxialCell::prepare(const std::function<void(double)>& progress, const 
     g.kn.assign(g.size(), request_.material.kn_n_per_m);
     g.ks.assign(g.size(), request_.material.ks_n_per_m);
   }
+  placed_radius_ = radii;
   scene.initialise();
+  return radius_scale_ / place_scale;
+}
 
+// The grains' own radii (the placed ones times the growth), masses to match.
+void TriaxialCell::set_own_radii(double growth) {
+  auto& g = scene.grains;
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    g.radius[k] = placed_radius_[k] * growth;
+    g.update_mass(k, request_.material.density_kg_m3, mass_scaling_);
+  }
+  solid_volume_ = g.volume();
+}
+
+double TriaxialCell::prepare_to_porosity(double friction, const std::function<void(double)>& progress,
+                                         const std::function<bool()>& cancelled) {
+  scene.law.friction = friction;
+  const double density = request_.material.density_kg_m3;
+  const double full = place_grains();
   // Expansion: a geometric growth over a fixed number of steps, then relaxation.
   constexpr int kExpansionSteps = 4000;
-  const double growth = std::pow(radius_scale_ / place_scale, 1.0 / kExpansionSteps);
+  const double growth = std::pow(full, 1.0 / kExpansionSteps);
   for (int k = 0; k < kExpansionSteps; ++k) {
     scene.scale_radii(growth, density, mass_scaling_);
     scene.step();
@@ -264,12 +284,7 @@ double TriaxialCell::prepare(const std::function<void(double)>& progress, const 
       if (cancelled()) throw TestCancelled();
     }
   }
-  // Exact final radii (the product of the growth factors drifts by rounding).
-  for (std::size_t k = 0; k < g.size(); ++k) {
-    g.radius[k] = radii[k] * radius_scale_ / place_scale;
-    g.update_mass(k, density, mass_scaling_);
-  }
-  solid_volume_ = g.volume();
+  set_own_radii(full);  // exact (the product of the growth factors drifts by rounding)
   scene.initialise();
   constexpr int kRelaxSteps = 20000;
   for (int k = 0; k < kRelaxSteps; ++k) {
@@ -281,6 +296,117 @@ double TriaxialCell::prepare(const std::function<void(double)>& progress, const 
     }
   }
   return porosity();
+}
+
+double TriaxialCell::prepare_jammed(double friction, double jam_stress_pa, const std::function<void(double)>& progress,
+                                    const std::function<bool()>& cancelled) {
+  scene.law.friction = friction;
+  const double density = request_.material.density_kg_m3;
+  const double full = place_grains();
+  const double solid0 = scene.grains.volume(), volume = volume_m3();
+  // Growth: fast while the grains are far apart (no packing of spheres jams below a solid
+  // fraction of about 0.5), then slow enough to be quasi-static until the grains press on the
+  // walls with the jamming stress; a packing that never jams below kMaxSolidFraction has gone wrong.
+  constexpr double kFastGrowth = 3e-4, kSlowGrowth = 4e-5;  // radius strain per step
+  constexpr double kFreeSolidFraction = 0.45, kMaxSolidFraction = 0.74;
+  const double free_growth = std::cbrt(kFreeSolidFraction * volume / solid0);
+  const double max_growth = std::cbrt(kMaxSolidFraction * volume / solid0);
+  const double typical_growth = std::cbrt(0.62 * volume / solid0);  // for progress only
+  double growth = 1;
+  for (std::uint64_t k = 0;; ++k) {
+    const double mean_stress = (axial_stress_pa() + 2 * lateral_stress_pa()) / 3;
+    if (mean_stress >= jam_stress_pa && growth > free_growth) break;
+    if (growth > max_growth)
+      throw engine::SimulationFailure("the grains did not jam below a solid fraction of " +
+                                      std::to_string(kMaxSolidFraction) + " (mean wall stress " +
+                                      std::to_string(mean_stress) + " Pa)");
+    const double factor = 1 + (growth < free_growth ? kFastGrowth : kSlowGrowth);
+    scene.scale_radii(factor, density, mass_scaling_);
+    growth *= factor;
+    scene.step();
+    if (k % 200 == 0) {
+      progress(std::min(1.0, std::log(growth) / std::log(typical_growth)));
+      if (cancelled()) throw TestCancelled();
+    }
+  }
+  // The jammed assembly, scaled as a whole to the grains' own sizes: with the contact modulus
+  // the stresses and overlap ratios do not change (per-particle stiffness: the stresses scale
+  // by 1 / f, and consolidation follows anyway).
+  const double f = full / growth;
+  auto& g = scene.grains;
+  for (auto& p : g.position) p = p * f;
+  for (auto& w : scene.walls) {
+    w.point = w.point * f;
+    w.radius *= f;
+    w.axis_x *= f;
+    w.axis_y *= f;
+  }
+  const double force_scale = request_.material.per_particle_stiffness ? f : f * f;
+  for (auto& fs : scene.pairs.shear_force) fs = fs * force_scale;
+  for (auto& m : scene.pairs.rolling_moment) m = m * (force_scale * f);
+  set_own_radii(full);
+  scene.initialise();
+  return porosity();
+}
+
+SpecimenState TriaxialCell::capture() const {
+  SpecimenState s;
+  const auto& g = scene.grains;
+  s.position = g.position;
+  s.velocity = g.velocity;
+  s.angular_velocity = g.angular_velocity;
+  s.radius = g.radius;
+  s.kn = g.kn;
+  s.ks = g.ks;
+  s.walls = scene.walls;
+  const auto& p = scene.pairs;
+  s.pair_i = p.i;
+  s.pair_j = p.j;
+  s.shear_force = p.shear_force;
+  s.rolling_moment = p.rolling_moment;
+  s.active = p.active;
+  s.time_s = scene.time;
+  s.solid_volume_m3 = solid_volume_;
+  s.mean_diameter_m = mean_diameter_;
+  s.radius_scale = radius_scale_;
+  s.preparation_friction = scene.law.friction;
+  s.porosity = porosity();
+  return s;
+}
+
+void TriaxialCell::restore(const SpecimenState& s) {
+  auto& g = scene.grains;
+  g = {};
+  g.reserve(s.radius.size());
+  const double density = request_.material.density_kg_m3;
+  for (std::size_t k = 0; k < s.radius.size(); ++k) {
+    g.add(s.position[k], s.radius[k], density);
+    g.update_mass(k, density, mass_scaling_);
+    g.velocity[k] = s.velocity[k];
+    g.angular_velocity[k] = s.angular_velocity[k];
+  }
+  g.kn = s.kn;
+  g.ks = s.ks;
+  scene.walls = s.walls;
+  // The contact history, as the last list held it; the first build carries it over by pair key.
+  engine::PairList p;
+  p.i = s.pair_i;
+  p.j = s.pair_j;
+  p.row_start.assign(g.size() + 1, 0);
+  for (std::uint32_t i : p.i) ++p.row_start[i + 1];
+  for (std::size_t k = 0; k < g.size(); ++k) p.row_start[k + 1] += p.row_start[k];
+  p.shear_force = s.shear_force;
+  p.rolling_moment = s.rolling_moment;
+  p.active = s.active;
+  scene.pairs = std::move(p);
+  scene.time = s.time_s;
+  solid_volume_ = s.solid_volume_m3;
+  mean_diameter_ = s.mean_diameter_m;
+  radius_scale_ = s.radius_scale;
+  integral_.clear();
+  scene.initialise();
+  stop_walls();
+  scene.step();  // one step at rest: the forces of its own contacts, which the first record reads
 }
 
 }  // namespace vgl::lab

@@ -11,6 +11,8 @@
 #include <optional>
 
 #include "vgl/lab/presets.hpp"
+#include "vgl/lab/run.hpp"
+#include "vgl/lab/specimen.hpp"
 #include "vgl/server/handlers.hpp"
 #include "vgl/server/router.hpp"
 #include "vgl/server/slurm_executor.hpp"
@@ -247,7 +249,9 @@ std::string read_token(const std::string& file) {
 
 }  // namespace
 
-std::unique_ptr<Executor> make_executor(const ServerOptions& options, Store& store, EventHub& hub) {
+// specimens: the prepared-specimen cache the local workers share (a Slurm job prepares its own).
+std::unique_ptr<Executor> make_executor(const ServerOptions& options, Store& store, EventHub& hub,
+                                        lab::SpecimenCache& specimens) {
   if (options.executor == "slurm") {
     SlurmOptions slurm = options.slurm;
     slurm.engine_threads = options.engine_threads;
@@ -255,14 +259,19 @@ std::unique_ptr<Executor> make_executor(const ServerOptions& options, Store& sto
   }
   if (options.executor != "local")
     throw std::invalid_argument("--executor must be local or slurm, got '" + options.executor + "'");
-  return std::make_unique<JobQueue>(store, hub, options.workers,
-                                    options.run ? options.run : RunFunction(lab::run_triaxial), options.engine_threads);
+  RunFunction run = options.run;
+  if (!run)
+    run = [&specimens](const lab::TestRequest& r, lab::TestSink& s, int threads) {
+      return lab::run_triaxial_reusing(r, s, threads, &specimens);
+    };
+  return std::make_unique<JobQueue>(store, hub, options.workers, std::move(run), options.engine_threads);
 }
 
 struct HttpServer::Impl {
   ServerOptions options;
   Store store;
   EventHub hub;
+  lab::SpecimenCache specimens;  // prepared specimens, beside the store (memory only for ":memory:")
   std::unique_ptr<Executor> queue;
   ApiContext context;
   Router router;
@@ -274,7 +283,9 @@ struct HttpServer::Impl {
   explicit Impl(ServerOptions opts)
       : options(std::move(opts)),
         store(options.db_path),
-        queue(make_executor(options, store, hub)),
+        specimens(options.db_path == ":memory:" ? std::filesystem::path()
+                                                : std::filesystem::path(options.db_path + ".specimens")),
+        queue(make_executor(options, store, hub, specimens)),
         context{store,
                 *queue,
                 hub,

@@ -23,6 +23,7 @@ namespace vgl::lab {
   X(porosity)                 \
   X(void_ratio)               \
   X(coordination)             \
+  X(fabric_anisotropy)        \
   X(bonds_broken)             \
   X(unbalanced_force)         \
   X(inertial_number)          \

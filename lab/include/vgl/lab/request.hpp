@@ -20,6 +20,8 @@ enum class Drainage { drained, undrained, constant_volume };
 enum class DrainageBoundary { platens, all_sides };
 enum class LoadingType { monotonic, cyclic };
 enum class FluidSolver { implicit, explicit_ };
+// How the request gives the specimen's state when shearing starts (one of three).
+enum class StateMeasure { porosity, void_ratio, relative_density };
 
 struct SpecimenSpec {
   SpecimenShape shape = SpecimenShape::cylinder;
@@ -38,8 +40,15 @@ struct SpecimenSpec {
   // given, radius_min_m/radius_max_m are half its smallest/largest scaled size.
   std::vector<std::pair<double, double>> gradation;
   double gradation_scale = 1.0;
-  double porosity = 0.42;             // target after preparation, before consolidation
-  double preparation_friction = 0.1;  // low: dense, high: loose
+  // The state when shearing starts (after consolidation): porosity, void ratio or relative
+  // density. `porosity` also sizes the grains (for a relative density: kSizingPorosity).
+  StateMeasure state = StateMeasure::porosity;
+  double porosity = 0.42;
+  double void_ratio = 0.42 / 0.58;
+  double relative_density = 0.5;  // (e_max - e) / (e_max - e_min) of this grain set at this stress
+  // Expert override: the friction while the grains grow and consolidate (low: dense, high:
+  // loose). Not given: the lab finds the one that reaches the state.
+  std::optional<double> preparation_friction;
   std::uint64_t seed = 1;
 
   bool operator==(const SpecimenSpec&) const = default;
@@ -178,6 +187,10 @@ struct QualitySettings {
 };
 QualitySettings settings_of(Quality quality);
 
+// The porosity that sizes the grains of a specimen given by its relative density (its porosity
+// is known only once e_min and e_max are measured).
+inline constexpr double kSizingPorosity = 0.40;
+
 // The specimen's volume (m^3), and the mean volume of one grain by number as the preparation
 // draws them (m^3, before the radii are scaled to fill the specimen at its porosity).
 double specimen_volume(const SpecimenSpec& specimen);
@@ -196,5 +209,6 @@ std::string_view name_of(Drainage);
 std::string_view name_of(DrainageBoundary);
 std::string_view name_of(LoadingType);
 std::string_view name_of(FluidSolver);
+std::string_view name_of(StateMeasure);
 
 }  // namespace vgl::lab

@@ -47,5 +47,9 @@ struct TestResult {
 // Runs the whole test (preparation, consolidation, optional b_check, shearing). Throws
 // SimulationError or TestCancelled. threads <= 0 uses the OpenMP default.
 TestResult run_triaxial(const TestRequest& request, TestSink& sink, int threads = 1);
+// The same, taking the prepared specimen from the cache where it holds one (and keeping the one
+// it makes): bitwise the result of a fresh preparation.
+class SpecimenCache;
+TestResult run_triaxial_reusing(const TestRequest& request, TestSink& sink, int threads, SpecimenCache* cache);
 
 }  // namespace vgl::lab

@@ -7,6 +7,7 @@
 #include "vgl/engine/pore_fluid.hpp"
 #include "vgl/engine/scene.hpp"
 #include "vgl/lab/request.hpp"
+#include "vgl/lab/specimen.hpp"
 
 namespace vgl::lab {
 
@@ -58,10 +59,26 @@ class TriaxialCell {
   double radius_scale() const { return radius_scale_; }
   double mass_scaling() const { return mass_scaling_; }
 
-  // Preparation by radius expansion to the request's porosity; returns the porosity reached.
-  double prepare(const std::function<void(double)>& progress, const std::function<bool()>& cancelled);
+  // Preparation by radius expansion with a preparation friction; each returns the porosity.
+  // To the sizing porosity in the request's cell (then relaxed): the expert's fixed friction.
+  double prepare_to_porosity(double friction, const std::function<void(double)>& progress,
+                             const std::function<bool()>& cancelled);
+  // The same with the request's preparation friction (0.1 where it gives none).
+  double prepare(const std::function<void(double)>& progress, const std::function<bool()>& cancelled) {
+    return prepare_to_porosity(request_.specimen.preparation_friction.value_or(0.1), progress, cancelled);
+  }
+  // Until the grains jam (the mean wall stress reaches jam_stress_pa), then the whole assembly
+  // scaled to the grains' own sizes: the packing's density is set by the friction alone.
+  double prepare_jammed(double friction, double jam_stress_pa, const std::function<void(double)>& progress,
+                        const std::function<bool()>& cancelled);
+
+  // The specimen as a value, and back (the first neighbour build carries the contact history).
+  SpecimenState capture() const;
+  void restore(const SpecimenState& state);
 
  private:
+  double place_grains();
+  void set_own_radii(double growth);
   double servo_speed(std::size_t wall, double target_pa, double moving_area, double max_speed);
   std::vector<double> integral_;  // per wall, the servo's integral term (pore fluid only)
   const TestRequest& request_;
@@ -71,6 +88,7 @@ class TriaxialCell {
   double mean_diameter_ = 0;
   double radius_scale_ = 1;
   double mass_scaling_ = 1;
+  std::vector<double> placed_radius_;  // as placed, before growth
 };
 
 }  // namespace vgl::lab

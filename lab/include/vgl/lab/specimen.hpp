@@ -1,0 +1,131 @@
+#pragma once
+// The specimen at the state the request asks for. The state is the porosity when shearing
+// starts (after consolidation to the effective confining stress); the lab reaches it by the
+// friction used while the grains grow and are consolidated (a monotone control: no friction
+// gives the densest packing, a high one the loosest), found by a bracketed search on the real
+// procedure. The prepared specimen is a plain value, kept in a bounded cache keyed by what
+// determines it, and shearing always starts from that value, so a reused specimen gives
+// bitwise the result of a fresh one.
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "vgl/engine/grains.hpp"
+#include "vgl/engine/pair_list.hpp"
+#include "vgl/engine/vec3.hpp"
+#include "vgl/engine/walls.hpp"
+#include "vgl/lab/request.hpp"
+
+namespace vgl::lab {
+
+// Everything shearing starts from: grains, walls and the contact history after consolidation.
+struct SpecimenState {
+  std::vector<engine::Vec3> position, velocity, angular_velocity;
+  std::vector<double> radius, kn, ks;
+  std::vector<engine::Wall> walls;
+  std::vector<std::uint32_t> pair_i, pair_j;  // sorted by (i, j)
+  std::vector<engine::Vec3> shear_force, rolling_moment;
+  std::vector<std::uint8_t> active;
+  double time_s = 0;
+  double solid_volume_m3 = 0, mean_diameter_m = 0, radius_scale = 1;
+  // How it was made.
+  double preparation_friction = 0;
+  double porosity = 0;          // when shearing starts
+  double densest = 0, loosest = 0;  // the grain set's measured range (0: not measured)
+  int preparations = 0;         // specimens made to find this one (the range's included)
+  std::uint64_t steps = 0;      // preparation and consolidation, all of them
+
+  bool operator==(const SpecimenState&) const = default;
+};
+
+// The densest and loosest packings this grain set reaches at this stress (porosity).
+struct PorosityRange {
+  double densest = 0, loosest = 0;
+  double e_min() const { return densest / (1 - densest); }
+  double e_max() const { return loosest / (1 - loosest); }
+};
+
+// The porosity (when shearing starts) that preparation frictions gave on one grain set at one
+// stress, sorted by friction: the search starts from it, and its ends are e_min and e_max.
+struct FrictionCurve {
+  std::vector<std::pair<double, double>> points;  // (preparation friction, porosity)
+  void add(double friction, double porosity);
+  std::optional<double> at(double friction) const;
+};
+
+// The preparation frictions that make the densest and the loosest stable packings.
+inline constexpr double kDensestFriction = 0.0;
+inline constexpr double kLoosestFriction = 1.0;
+// The search stops within this of the target porosity.
+inline constexpr double kPorosityTolerance = 0.003;
+
+// What the cache keys on: the grain set (for e_min / e_max) and the specimen (with its state).
+std::string grain_set_key(const TestRequest& request);
+std::string specimen_key(const TestRequest& request);
+
+// Prepared specimens and measured porosity ranges, in memory (bounded) and, given a folder, on
+// disk beside it (bounded in bytes, least recently used removed first). Thread-safe.
+class SpecimenCache {
+ public:
+  explicit SpecimenCache(std::filesystem::path dir = {}, std::uintmax_t max_bytes = 2ull << 30,
+                         std::size_t max_in_memory = 8);
+  std::shared_ptr<const SpecimenState> find(const std::string& key);
+  void keep(const std::string& key, std::shared_ptr<const SpecimenState> state);
+  FrictionCurve find_curve(const std::string& key);
+  void keep_curve(const std::string& key, const FrictionCurve& curve);
+  const std::filesystem::path& dir() const { return dir_; }
+
+ private:
+  void trim_disk();
+  std::filesystem::path dir_;
+  std::uintmax_t max_bytes_;
+  std::size_t max_in_memory_;
+  std::mutex mutex_;
+  std::map<std::string, std::pair<std::uint64_t, std::shared_ptr<const SpecimenState>>> memory_;  // use tick
+  std::map<std::string, FrictionCurve> curves_;
+  std::uint64_t tick_ = 0;
+};
+
+// Byte images of a specimen (exact doubles), for the disk cache.
+std::string serialise(const SpecimenState& state, const std::string& key);
+std::optional<SpecimenState> deserialise(const std::string& bytes, const std::string& key);
+
+// The packing's state from its contacts: coordination 2C/N (rattlers included), the mechanical
+// coordination (2C - N1) / (N - N0 - N1) without grains of zero or one contact, the fabric
+// tensor phi = <n n> over grain contacts, and its deviator's size sqrt(3/2 phi':phi'), signed
+// by phi'_zz (positive: contacts lean towards the axis; 0: isotropic).
+struct PackingState {
+  double coordination = 0, mechanical_coordination = 0;
+  double fabric[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
+  double fabric_anisotropy = 0;
+};
+PackingState packing_state(const engine::Grains& grains, const engine::PairList& pairs);
+nlohmann::json to_json(const PackingState& state);
+
+// How the specimen was obtained, for result.json.
+struct SpecimenReport {
+  bool reused = false;
+};
+// The state's part of result.json: the target, the porosity and void ratio reached and the
+// error, e_min / e_max and the relative density where measured, the preparation friction.
+nlohmann::json state_summary(const TestRequest& request, const SpecimenState& state, bool reused);
+
+struct PreparationHooks {
+  std::function<void(double)> progress;  // fraction of the preparation
+  std::function<void()> poll;            // throws TestCancelled
+};
+
+// The specimen for a request: from the cache, or prepared (searching the preparation friction
+// unless the request fixes it). Unreachable states are a SimulationError naming the range.
+std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request, SpecimenCache* cache,
+                                                     const PreparationHooks& hooks, SpecimenReport& report);
+
+}  // namespace vgl::lab

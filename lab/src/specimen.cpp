@@ -1,0 +1,581 @@
+// The specimen at its state: preparation and consolidation, the search over the preparation
+// friction, the measured porosity range of a grain set, and the cache of prepared specimens.
+#include "vgl/lab/specimen.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <type_traits>
+
+#include "vgl/engine/scene.hpp"
+#include "vgl/lab/run.hpp"
+#include "vgl/lab/triaxial_cell.hpp"
+
+namespace vgl::lab {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Bumped whenever the procedure changes what a key's specimen is (a cached one is then stale).
+constexpr int kProcedureVersion = 1;
+// Growth stops when the grains press on the walls with the consolidation stress (times this).
+constexpr double kJamStressFraction = 1.0;
+// Specimens the search may make beyond the two of the range.
+constexpr int kMaxSearchPreparations = 8;
+
+std::string fmt(double v, int digits = 4) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
+  return buf;
+}
+
+double effective_stress(const TestRequest& r) { return r.test.confining_pressure_pa - r.test.back_pressure_pa; }
+
+// Every wall servo-controlled to the effective confining stress; done when every wall is within
+// the tolerance and the unbalanced force below its limit for three checks in a row.
+std::uint64_t consolidate(TriaxialCell& cell, double target, const ConsolidationSpec& c, const PreparationHooks& hooks) {
+  auto& scene = cell.scene;
+  // The servo may move a wall at most at a strain rate of 1 /s: fast, yet quasi-static.
+  const double max_speed = 1.0 * cell.height_m();
+  constexpr std::uint64_t kMaxSteps = 2'000'000;
+  int converged_checks = 0;
+  for (std::uint64_t k = 0;; ++k) {
+    cell.servo_isotropic(target, max_speed);
+    scene.step();
+    if (k % 100 != 0) continue;
+    hooks.poll();
+    double worst = 0;
+    for (std::size_t w = 0; w < scene.walls.size(); ++w)
+      worst = std::max(worst, std::abs(cell.wall_stress_pa(w) - target) / target);
+    const double unbalanced = scene.unbalanced_force_ratio();
+    converged_checks = (worst < c.stress_tolerance && unbalanced < c.unbalanced_force_max) ? converged_checks + 1 : 0;
+    if (converged_checks >= 3) {
+      cell.stop_walls();
+      return k + 1;
+    }
+    if (k >= kMaxSteps)
+      throw SimulationError(
+          "consolidation did not converge in " + std::to_string(kMaxSteps) + " steps: worst wall stress error " +
+          fmt(100 * worst) + "% (tolerance " + fmt(100 * c.stress_tolerance) + "%), unbalanced force " +
+          fmt(unbalanced) + " (limit " + fmt(c.unbalanced_force_max) +
+          "); likely cause: a specimen too loose to carry the confining pressure, or too low a damping");
+  }
+}
+
+// One specimen with a given preparation friction: grown until it jams, consolidated with that
+// friction, then with the material's (the specimen must stand with its own friction).
+SpecimenState make_jammed(const TestRequest& request, double friction, const PreparationHooks& hooks) {
+  const double target = effective_stress(request);
+  TriaxialCell cell(request);
+  const auto cancelled = [&] {
+    hooks.poll();
+    return false;
+  };
+  try {
+    cell.prepare_jammed(friction, kJamStressFraction * target, hooks.progress, cancelled);
+    consolidate(cell, target, request.test.consolidation, hooks);
+    if (friction != request.material.friction) {
+      cell.scene.law.friction = request.material.friction;
+      cell.scene.reset_energy_reference();
+      consolidate(cell, target, request.test.consolidation, hooks);
+    }
+  } catch (const engine::SimulationFailure& e) {
+    throw SimulationError("preparation (friction " + fmt(friction) + "): " + e.what());
+  }
+  SpecimenState s = cell.capture();
+  s.preparation_friction = friction;
+  s.steps = cell.scene.stats.steps;
+  s.preparations = 1;
+  return s;
+}
+
+// The expert's way: grains grown to the sizing porosity with a fixed friction, consolidated with
+// it; the material's friction takes over when shearing starts.
+SpecimenState make_fixed(const TestRequest& request, double friction, const PreparationHooks& hooks) {
+  TriaxialCell cell(request);
+  const auto cancelled = [&] {
+    hooks.poll();
+    return false;
+  };
+  try {
+    cell.prepare_to_porosity(friction, hooks.progress, cancelled);
+    consolidate(cell, effective_stress(request), request.test.consolidation, hooks);
+  } catch (const engine::SimulationFailure& e) {
+    throw SimulationError(std::string("preparation: ") + e.what());
+  }
+  SpecimenState s = cell.capture();
+  s.preparation_friction = friction;
+  s.steps = cell.scene.stats.steps;
+  s.preparations = 1;
+  return s;
+}
+
+// The friction axis the search interpolates on: the porosity changes fast at low friction and
+// little at high, x = mu / (mu + 0.1) spreads it more evenly.
+double axis_of(double mu) { return mu / (mu + 0.1); }
+double friction_of(double x) { return 0.1 * x / (1 - x); }
+
+std::string state_name(const SpecimenSpec& s) {
+  switch (s.state) {
+    case StateMeasure::void_ratio: return "void ratio " + fmt(s.void_ratio);
+    case StateMeasure::relative_density: return "relative density " + fmt(s.relative_density);
+    default: return "porosity " + fmt(s.porosity);
+  }
+}
+
+std::string state_field(const SpecimenSpec& s) { return "specimen." + std::string(name_of(s.state)); }
+
+std::uint64_t fnv1a(const std::string& text) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : text) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+std::string file_stem(const std::string& key) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(fnv1a(key)));
+  return buf;
+}
+
+// ---- Byte images ----
+
+template <class T>
+void put(std::string& out, const T& v) {
+  static_assert(std::is_trivially_copyable_v<T>);
+  out.append(reinterpret_cast<const char*>(&v), sizeof v);
+}
+template <class T>
+void put(std::string& out, const std::vector<T>& v) {
+  put(out, static_cast<std::uint64_t>(v.size()));
+  if (!v.empty()) out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+}
+
+struct Reader {
+  const std::string& in;
+  std::size_t at = 0;
+  bool ok = true;
+  template <class T>
+  void get(T& v) {
+    if (at + sizeof v > in.size()) {
+      ok = false;
+      return;
+    }
+    std::memcpy(&v, in.data() + at, sizeof v);
+    at += sizeof v;
+  }
+  template <class T>
+  void get(std::vector<T>& v) {
+    std::uint64_t n = 0;
+    get(n);
+    if (!ok || n > (in.size() - at) / sizeof(T)) {
+      ok = false;
+      return;
+    }
+    v.resize(n);
+    if (n) std::memcpy(v.data(), in.data() + at, n * sizeof(T));
+    at += n * sizeof(T);
+  }
+};
+
+// The fields of a state, in one order for writing and reading.
+template <class F>
+void each_field(SpecimenState& s, F&& f) {
+  f(s.position), f(s.velocity), f(s.angular_velocity), f(s.radius), f(s.kn), f(s.ks), f(s.walls);
+  f(s.pair_i), f(s.pair_j), f(s.shear_force), f(s.rolling_moment), f(s.active);
+  f(s.time_s), f(s.solid_volume_m3), f(s.mean_diameter_m), f(s.radius_scale);
+  f(s.preparation_friction), f(s.porosity), f(s.densest), f(s.loosest), f(s.preparations), f(s.steps);
+}
+
+constexpr char kMagic[] = "vgl specimen\n";
+
+}  // namespace
+
+// ---- Keys ----
+
+namespace {
+json grain_set_json(const TestRequest& r) {
+  json full = to_json(r);
+  json specimen = full["specimen"];
+  for (const char* k : {"porosity", "void_ratio", "relative_density", "preparation_friction"}) specimen.erase(k);
+  specimen["sizing_porosity"] = r.specimen.porosity;
+  json material = full["material"];
+  material.erase("bond_normal_strength_n");  // bonds come after consolidation
+  material.erase("bond_shear_strength_n");
+  return {{"procedure", kProcedureVersion},
+          {"specimen", specimen},
+          {"material", material},
+          {"effective_stress_pa", effective_stress(r)},
+          {"consolidation", full["test"]["consolidation"]},
+          {"time_step_safety", r.numerics.time_step_safety},
+          {"density_scaling", r.numerics.density_scaling},
+          {"wall_layout", sizeof(engine::Wall)}};
+}
+}  // namespace
+
+std::string grain_set_key(const TestRequest& r) { return grain_set_json(r).dump(); }
+
+std::string specimen_key(const TestRequest& r) {
+  json key = grain_set_json(r);
+  const json specimen = to_json(r)["specimen"];
+  for (const char* k : {"porosity", "void_ratio", "relative_density", "preparation_friction"})
+    if (specimen.contains(k)) key["state"][k] = specimen[k];
+  key["tolerance"] = kPorosityTolerance;
+  return key.dump();
+}
+
+// ---- Byte images ----
+
+std::string serialise(const SpecimenState& state, const std::string& key) {
+  std::string out(kMagic);
+  put(out, static_cast<std::uint64_t>(key.size()));
+  out += key;
+  SpecimenState copy = state;
+  each_field(copy, [&](const auto& v) { put(out, v); });
+  return out;
+}
+
+std::optional<SpecimenState> deserialise(const std::string& bytes, const std::string& key) {
+  const std::size_t m = std::strlen(kMagic);
+  if (bytes.compare(0, m, kMagic) != 0) return std::nullopt;
+  Reader r{bytes, m};
+  std::uint64_t n = 0;
+  r.get(n);
+  if (!r.ok || n > bytes.size() - r.at || bytes.compare(r.at, n, key) != 0) return std::nullopt;
+  r.at += n;
+  SpecimenState s;
+  each_field(s, [&](auto& v) { r.get(v); });
+  if (!r.ok || r.at != bytes.size()) return std::nullopt;
+  return s;
+}
+
+// ---- The cache ----
+
+SpecimenCache::SpecimenCache(fs::path dir, std::uintmax_t max_bytes, std::size_t max_in_memory)
+    : dir_(std::move(dir)), max_bytes_(max_bytes), max_in_memory_(std::max<std::size_t>(1, max_in_memory)) {
+  if (!dir_.empty()) fs::create_directories(dir_);
+}
+
+std::shared_ptr<const SpecimenState> SpecimenCache::find(const std::string& key) {
+  std::lock_guard lock(mutex_);
+  if (auto it = memory_.find(key); it != memory_.end()) {
+    it->second.first = ++tick_;
+    return it->second.second;
+  }
+  if (dir_.empty()) return nullptr;
+  const fs::path file = dir_ / (file_stem(key) + ".specimen");
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return nullptr;
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  auto state = deserialise(bytes.str(), key);
+  if (!state) return nullptr;  // another key with the same hash, or a stale layout
+  std::error_code ec;
+  fs::last_write_time(file, fs::file_time_type::clock::now(), ec);  // recently used
+  auto shared = std::make_shared<const SpecimenState>(std::move(*state));
+  memory_[key] = {++tick_, shared};
+  return shared;
+}
+
+void SpecimenCache::keep(const std::string& key, std::shared_ptr<const SpecimenState> state) {
+  std::lock_guard lock(mutex_);
+  memory_[key] = {++tick_, state};
+  while (memory_.size() > max_in_memory_) {
+    auto oldest = std::min_element(memory_.begin(), memory_.end(),
+                                   [](const auto& a, const auto& b) { return a.second.first < b.second.first; });
+    memory_.erase(oldest);
+  }
+  if (dir_.empty()) return;
+  const fs::path file = dir_ / (file_stem(key) + ".specimen"), part = file.string() + ".part";
+  {
+    std::ofstream out(part, std::ios::binary | std::ios::trunc);
+    const std::string bytes = serialise(*state, key);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    if (!out) return;  // a full disk costs only the reuse
+  }
+  std::error_code ec;
+  fs::rename(part, file, ec);
+  trim_disk();
+}
+
+void SpecimenCache::trim_disk() {
+  std::vector<std::pair<fs::file_time_type, fs::path>> files;
+  std::uintmax_t total = 0;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir_, ec)) {
+    if (e.path().extension() != ".specimen") continue;
+    total += e.file_size(ec);
+    files.emplace_back(e.last_write_time(ec), e.path());
+  }
+  std::sort(files.begin(), files.end());
+  for (const auto& [time, path] : files) {
+    if (total <= max_bytes_) break;
+    const auto size = fs::file_size(path, ec);
+    if (fs::remove(path, ec)) total -= size;
+  }
+}
+
+void FrictionCurve::add(double friction, double porosity) {
+  auto it = std::lower_bound(points.begin(), points.end(), std::make_pair(friction, -1.0));
+  if (it != points.end() && it->first == friction)
+    it->second = porosity;
+  else
+    points.insert(it, {friction, porosity});
+}
+
+std::optional<double> FrictionCurve::at(double friction) const {
+  for (const auto& [mu, n] : points)
+    if (mu == friction) return n;
+  return std::nullopt;
+}
+
+FrictionCurve SpecimenCache::find_curve(const std::string& key) {
+  std::lock_guard lock(mutex_);
+  if (auto it = curves_.find(key); it != curves_.end()) return it->second;
+  FrictionCurve curve;
+  if (dir_.empty()) return curve;
+  std::ifstream in(dir_ / (file_stem(key) + ".curve.json"));
+  if (!in) return curve;
+  try {
+    const json j = json::parse(in);
+    if (j.at("key").get<std::string>() != key) return curve;
+    for (const auto& p : j.at("points")) curve.add(p.at(0).get<double>(), p.at(1).get<double>());
+  } catch (const json::exception&) {
+    return {};
+  }
+  curves_[key] = curve;
+  return curve;
+}
+
+void SpecimenCache::keep_curve(const std::string& key, const FrictionCurve& curve) {
+  std::lock_guard lock(mutex_);
+  curves_[key] = curve;
+  if (dir_.empty()) return;
+  json points = json::array();
+  for (const auto& [mu, n] : curve.points) points.push_back({mu, n});
+  std::ofstream(dir_ / (file_stem(key) + ".curve.json")) << json{{"key", key}, {"points", points}}.dump() << '\n';
+}
+
+// ---- Obtaining a specimen ----
+
+namespace {
+
+std::string range_text(const PorosityRange& r, double stress) {
+  return "this grain set's densest and loosest packings at " + fmt(stress / 1e3) + " kPa have porosity " +
+         fmt(r.densest) + " and " + fmt(r.loosest) + " (void ratio e_min " + fmt(r.e_min()) + ", e_max " +
+         fmt(r.e_max()) + ")";
+}
+
+// The porosity the request's state means, once the range is known.
+double target_porosity(const SpecimenSpec& s, const PorosityRange& range) {
+  if (s.state != StateMeasure::relative_density) return s.porosity;
+  const double e = range.e_max() - s.relative_density * (range.e_max() - range.e_min());
+  return e / (1 + e);
+}
+
+}  // namespace
+
+// The preparation friction that reaches the target: regula falsi (Illinois) on the friction
+// axis, starting from what earlier requests measured on this grain set at this stress, and from
+// a typical curve before anything is known. The ends (no friction, the loosest) are made only
+// where the target needs them: a relative density, a target beyond a bracket, a refusal.
+SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, const PreparationHooks& hooks) {
+  const auto& sp = request.specimen;
+  const double stress = effective_stress(request);
+  const std::string set_key = grain_set_key(request);
+  FrictionCurve curve = cache ? cache->find_curve(set_key) : FrictionCurve{};
+  int made_count = 0;
+  std::uint64_t steps = 0;
+  std::optional<SpecimenState> best;
+  double target = sp.porosity;
+  const auto closer = [&](double n) { return !best || std::abs(n - target) < std::abs(best->porosity - target); };
+  const auto make = [&](double mu) {
+    const int slot = made_count++;
+    PreparationHooks h = hooks;
+    h.progress = [&, slot](double f) { hooks.progress(std::min(0.95, (slot + f) / 4.0)); };
+    SpecimenState s = make_jammed(request, mu, h);
+    steps += s.steps;
+    curve.add(mu, s.porosity);
+    if (cache) cache->keep_curve(set_key, curve);
+    const double n = s.porosity;
+    if (closer(n)) best = std::move(s);
+    return n;
+  };
+  const auto range = [&]() -> PorosityRange {
+    auto densest = curve.at(kDensestFriction), loosest = curve.at(kLoosestFriction);
+    if (!densest) densest = make(kDensestFriction);
+    if (!loosest) loosest = make(kLoosestFriction);
+    return {*densest, *loosest};
+  };
+  const auto refuse = [&](const std::string& why) {
+    const PorosityRange r = range();
+    return SimulationError(state_field(sp) + ": " + state_name(sp) + why + range_text(r, stress) +
+                           "; ask for a porosity in [" + fmt(r.densest) + ", " + fmt(r.loosest) + "]");
+  };
+  if (sp.state == StateMeasure::relative_density) target = target_porosity(sp, range());
+  const std::string as_porosity = sp.state == StateMeasure::porosity ? "" : " (porosity " + fmt(target) + ")";
+  // A typical curve (porosity 0.385 to 0.455 over the axis) for the first guess and the steps
+  // towards a bracket.
+  constexpr double kTypicalDensest = 0.385, kTypicalLoosest = 0.455;
+  const double x_lo = axis_of(kDensestFriction), x_hi = axis_of(kLoosestFriction);
+  const double slope = (kTypicalLoosest - kTypicalDensest) / (x_hi - x_lo);
+  double weight_lo = 1, weight_hi = 1;
+  int last_side = 0;
+  for (int k = 0; k < kMaxSearchPreparations; ++k) {
+    if (best && std::abs(best->porosity - target) <= kPorosityTolerance) break;
+    // The bracket from every point known: the closest below and above the target.
+    std::optional<std::pair<double, double>> lo, hi;  // (x, porosity)
+    std::optional<double> known_hit;
+    for (const auto& [mu, n] : curve.points) {
+      const double x = axis_of(mu);
+      if (std::abs(n - target) <= kPorosityTolerance && !known_hit) known_hit = mu;
+      if (n < target && (!lo || n > lo->second)) lo = {x, n};
+      if (n >= target && (!hi || n < hi->second)) hi = {x, n};
+    }
+    double x;
+    if (known_hit) {
+      x = axis_of(*known_hit);  // measured before: the same friction makes the same specimen
+    } else if (lo && hi) {
+      const double flo = (lo->second - target) * weight_lo, fhi = (hi->second - target) * weight_hi;
+      x = lo->first - flo * (hi->first - lo->first) / (fhi - flo);
+      const double margin = 0.02 * std::abs(hi->first - lo->first);
+      x = std::clamp(x, std::min(lo->first, hi->first) + margin, std::max(lo->first, hi->first) - margin);
+    } else if (lo) {  // everything is too dense: a higher friction
+      if (lo->first >= x_hi) throw refuse(as_porosity + " is looser than the loosest packing: ");
+      x = std::min(x_hi, lo->first + 1.5 * (target - lo->second) / slope);
+    } else if (hi) {  // everything is too loose: a lower friction
+      if (hi->first <= x_lo) throw refuse(as_porosity + " is denser than the densest packing: ");
+      x = std::max(x_lo, hi->first - 1.5 * (hi->second - target) / slope);
+    } else {
+      x = std::clamp(x_lo + (target - kTypicalDensest) / slope, x_lo + 0.05, x_hi - 0.05);
+    }
+    const double n = make(friction_of(x));
+    const int side = n < target ? -1 : 1;
+    if (side == last_side) (side < 0 ? weight_hi : weight_lo) *= 0.5;
+    else weight_lo = weight_hi = 1;
+    last_side = side;
+  }
+  if (!best || std::abs(best->porosity - target) > kPorosityTolerance)
+    throw SimulationError(state_field(sp) + ": " + state_name(sp) + as_porosity + " was not reached within " +
+                          fmt(kPorosityTolerance) + " in " + std::to_string(made_count) +
+                          " preparations (closest: porosity " + (best ? fmt(best->porosity) : std::string("none")) +
+                          "); the porosity scatters with the preparation friction on so few grains: use more "
+                          "particles or another target");
+  if (const auto d = curve.at(kDensestFriction), l = curve.at(kLoosestFriction); d && l) {
+    best->densest = *d;
+    best->loosest = *l;
+  }
+  best->preparations = made_count;
+  best->steps = steps;
+  return std::move(*best);
+}
+
+std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request, SpecimenCache* cache,
+                                                     const PreparationHooks& hooks, SpecimenReport& report) {
+  const std::string key = specimen_key(request);
+  const auto& sp = request.specimen;
+  if (cache) {
+    if (auto found = cache->find(key)) {
+      report.reused = true;
+      return found;
+    }
+  }
+  std::shared_ptr<const SpecimenState> made;
+  if (sp.preparation_friction) {
+    made = std::make_shared<const SpecimenState>(make_fixed(request, *sp.preparation_friction, hooks));
+  } else {
+    made = std::make_shared<const SpecimenState>(search_friction(request, cache, hooks));
+  }
+  if (cache) cache->keep(key, made);
+  return made;
+}
+
+}  // namespace vgl::lab
+
+namespace vgl::lab {
+
+json state_summary(const TestRequest& request, const SpecimenState& s, bool reused) {
+  const auto& sp = request.specimen;
+  const auto e = [](double n) { return n / (1 - n); };
+  json j = {{"measure", name_of(sp.state)},
+            {"porosity", s.porosity},
+            {"void_ratio", e(s.porosity)},
+            {"preparation_friction", s.preparation_friction},
+            {"preparation_friction_given", sp.preparation_friction.has_value()},
+            {"preparations", s.preparations},
+            {"reused", reused}};
+  if (s.loosest > s.densest) {
+    const PorosityRange r{s.densest, s.loosest};
+    j["porosity_densest"] = r.densest;
+    j["porosity_loosest"] = r.loosest;
+    j["e_min"] = r.e_min();
+    j["e_max"] = r.e_max();
+    j["relative_density"] = (r.e_max() - e(s.porosity)) / (r.e_max() - r.e_min());
+    j["porosity_target"] = target_porosity(sp, r);
+  } else {
+    j["relative_density"] = nullptr;
+    j["porosity_target"] = sp.porosity;
+  }
+  switch (sp.state) {
+    case StateMeasure::porosity: j["target"] = sp.porosity; break;
+    case StateMeasure::void_ratio: j["target"] = sp.void_ratio; break;
+    case StateMeasure::relative_density: j["target"] = sp.relative_density; break;
+  }
+  j["porosity_error"] = s.porosity - j["porosity_target"].get<double>();
+  j["tolerance"] = sp.preparation_friction ? json(nullptr) : json(kPorosityTolerance);
+  return j;
+}
+
+PackingState packing_state(const engine::Grains& g, const engine::PairList& p) {
+  PackingState s;
+  const std::size_t n = g.size();
+  std::vector<int> contacts(n, 0);
+  std::size_t c = 0;
+  double phi[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
+  for (std::size_t k = 0; k < p.size(); ++k) {
+    if (!p.active[k]) continue;
+    const std::uint32_t i = p.i[k], j = p.j[k];
+    const engine::Vec3 d = g.position[j] - g.position[i];
+    const double len = engine::norm(d);
+    if (len <= 0) continue;
+    const double v[3] = {d.x / len, d.y / len, d.z / len};
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) phi[a][b] += v[a] * v[b];
+    ++contacts[i];
+    ++contacts[j];
+    ++c;
+  }
+  if (n == 0) return s;
+  std::size_t n0 = 0, n1 = 0;
+  for (int k : contacts) n0 += k == 0, n1 += k == 1;
+  s.coordination = 2.0 * static_cast<double>(c) / static_cast<double>(n);
+  const double stable = static_cast<double>(n - n0 - n1);
+  s.mechanical_coordination = stable > 0 ? (2.0 * static_cast<double>(c) - static_cast<double>(n1)) / stable : 0;
+  if (c == 0) return s;
+  double dev2 = 0;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) s.fabric[a][b] = phi[a][b] / static_cast<double>(c);
+  const double third = (s.fabric[0][0] + s.fabric[1][1] + s.fabric[2][2]) / 3;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) {
+      const double d = s.fabric[a][b] - (a == b ? third : 0);
+      dev2 += d * d;
+    }
+  s.fabric_anisotropy = std::copysign(std::sqrt(1.5 * dev2), s.fabric[2][2] - third);
+  return s;
+}
+
+json to_json(const PackingState& s) {
+  json f = json::array();
+  for (const auto& row : s.fabric) f.push_back({row[0], row[1], row[2]});
+  return {{"coordination", s.coordination},
+          {"mechanical_coordination", s.mechanical_coordination},
+          {"fabric_tensor", f},
+          {"fabric_anisotropy", s.fabric_anisotropy}};
+}
+
+}  // namespace vgl::lab
