@@ -102,3 +102,11 @@ if(VGL_NODE)
 else()
   message(WARNING "node not found: the browser tests (tests/web) are not registered; run scripts/install-deps")
 endif()
+
+# The specimen's state: targets, refusals, reuse bit for bit, the teaching presets; the sweep
+# over grain sets, seeds and stresses is a test of its own (the slowest of these).
+add_executable(test_specimen test_specimen.cpp $<TARGET_OBJECTS:vgl_test_main>)
+target_link_libraries(test_specimen PRIVATE vgl_lab vgl_warnings Catch2::Catch2 nlohmann_json::nlohmann_json)
+add_test(NAME specimen COMMAND test_specimen)
+add_test(NAME specimen_sweep COMMAND test_specimen "[.sweep]")
+set_tests_properties(specimen specimen_sweep PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;VGL_PRESETS_DIR=${PROJECT_SOURCE_DIR}/presets")

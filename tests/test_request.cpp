@@ -497,14 +497,18 @@ TEST_CASE("every preset loads and validates", "[presets]") {
   CHECK(cv[3].test.drainage == Drainage::constant_volume);
   CHECK(cv[3].test.confining_pressure_pa == 400e3);
 
+  // The teaching pair: the same grains at two states, the lab finding the preparation.
   const auto loose = tests("loose-static-liquefaction").at(0);
   CHECK(loose.test.drainage == Drainage::constant_volume);
-  CHECK(loose.specimen.porosity >= 0.45);
+  CHECK(loose.specimen.state == StateMeasure::relative_density);
+  CHECK(loose.specimen.relative_density <= 0.1);
   const auto dense = tests("dense-dilation").at(0);
-  CHECK(dense.test.drainage == Drainage::drained);
-  CHECK(dense.specimen.porosity <= 0.37);
-  CHECK(dense.specimen.preparation_friction == 0);
-  CHECK(loose.specimen.preparation_friction > dense.specimen.preparation_friction);
+  CHECK(dense.test.drainage == Drainage::constant_volume);
+  CHECK(dense.specimen.state == StateMeasure::relative_density);
+  CHECK(dense.specimen.relative_density >= 0.8);
+  CHECK_FALSE(loose.specimen.preparation_friction.has_value());
+  CHECK_FALSE(dense.specimen.preparation_friction.has_value());
+  CHECK(loose.specimen.seed == dense.specimen.seed);
 
   const auto cyclic = tests("cyclic-liquefaction").at(0);
   CHECK(cyclic.test.loading.type == LoadingType::cyclic);

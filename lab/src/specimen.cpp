@@ -445,15 +445,17 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
       const double margin = 0.02 * std::abs(hi->first - lo->first);
       x = std::clamp(x, std::min(lo->first, hi->first) + margin, std::max(lo->first, hi->first) - margin);
     } else if (lo) {  // everything is too dense: a higher friction
-      if (lo->first >= x_hi) throw refuse(as_porosity + " is looser than the loosest packing: ");
+      if (curve.at(kLoosestFriction)) throw refuse(as_porosity + " is looser than the loosest packing: ");
       x = std::min(x_hi, lo->first + 1.5 * (target - lo->second) / slope);
     } else if (hi) {  // everything is too loose: a lower friction
-      if (hi->first <= x_lo) throw refuse(as_porosity + " is denser than the densest packing: ");
+      if (curve.at(kDensestFriction)) throw refuse(as_porosity + " is denser than the densest packing: ");
       x = std::max(x_lo, hi->first - 1.5 * (hi->second - target) / slope);
     } else {
       x = std::clamp(x_lo + (target - kTypicalDensest) / slope, x_lo + 0.05, x_hi - 0.05);
     }
-    const double n = make(friction_of(x));
+    // The ends are the frictions themselves, not their round trip through the axis.
+    const double mu = x >= x_hi - 1e-9 ? kLoosestFriction : x <= x_lo + 1e-9 ? kDensestFriction : friction_of(x);
+    const double n = make(mu);
     const int side = n < target ? -1 : 1;
     if (side == last_side) (side < 0 ? weight_hi : weight_lo) *= 0.5;
     else weight_lo = weight_hi = 1;

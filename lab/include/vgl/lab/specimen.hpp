@@ -42,8 +42,6 @@ struct SpecimenState {
   double densest = 0, loosest = 0;  // the grain set's measured range (0: not measured)
   int preparations = 0;         // specimens made to find this one (the range's included)
   std::uint64_t steps = 0;      // preparation and consolidation, all of them
-
-  bool operator==(const SpecimenState&) const = default;
 };
 
 // The densest and loosest packings this grain set reaches at this stress (porosity).

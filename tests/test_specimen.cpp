@@ -1,0 +1,300 @@
+// The specimen at the state the request asks for: targets reached within the tolerance, the
+// relative density through the measured e_min / e_max, refusals with the reachable range, reuse
+// bit for bit, and the teaching presets doing what they say.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <random>
+#include <string>
+
+#include "support/small_specimen.hpp"
+#include "vgl/lab/presets.hpp"
+#include "vgl/lab/request.hpp"
+#include "vgl/lab/run.hpp"
+#include "vgl/lab/specimen.hpp"
+
+using namespace vgl::lab;
+using vgl::test::CollectingSink;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A small specimen whose state the lab controls: a cuboid of 500 grains, constant volume.
+TestRequest state_test(std::uint64_t seed, double confining_pa) {
+  TestRequest r = vgl::test::small_test(0.42, 0.0, Drainage::constant_volume, confining_pa);
+  r.specimen.particles = 500;
+  r.specimen.preparation_friction.reset();
+  r.specimen.seed = seed;
+  r.test.loading.max_axial_strain = 0.03;
+  return r;
+}
+
+void with_relative_density(TestRequest& r, double dr) {
+  r.specimen.state = StateMeasure::relative_density;
+  r.specimen.relative_density = dr;
+  r.specimen.porosity = kSizingPorosity;
+}
+
+PreparationHooks quiet_hooks() { return {[](double) {}, [] {}}; }
+
+struct TempDir {
+  fs::path path;
+  explicit TempDir(const std::string& name) {
+    path = fs::temp_directory_path() / (name + "-" + std::to_string(std::random_device{}()));
+    fs::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+
+bool same_bits(const std::vector<TriaxialRecord>& a, const std::vector<TriaxialRecord>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t k = 0; k < a.size(); ++k)
+    if (std::memcmp(&a[k], &b[k], sizeof(TriaxialRecord)) != 0) return false;
+  return true;
+}
+
+double porosity_of_e(double e) { return e / (1 + e); }
+
+}  // namespace
+
+TEST_CASE("request: the state as porosity, void ratio or relative density; the preparation friction optional",
+          "[specimen]") {
+  const auto parse = [](const char* text) { return parse_request(nlohmann::json::parse(text)); };
+  const auto e = parse(R"({"specimen": {"void_ratio": 0.7}})");
+  REQUIRE(e.ok());
+  CHECK(e.tests[0].specimen.state == StateMeasure::void_ratio);
+  CHECK(e.tests[0].specimen.porosity == Approx(0.7 / 1.7));
+  const auto dr = parse(R"({"specimen": {"relative_density": 0.4}})");
+  REQUIRE(dr.ok());
+  CHECK(dr.tests[0].specimen.state == StateMeasure::relative_density);
+  CHECK(dr.tests[0].specimen.porosity == kSizingPorosity);  // sizes the grains
+  CHECK_FALSE(dr.tests[0].specimen.preparation_friction.has_value());
+  // The resolved request gives the state as it was asked, and parses to itself.
+  const auto resolved = to_json(dr.tests[0]);
+  CHECK(resolved["specimen"]["relative_density"] == 0.4);
+  CHECK_FALSE(resolved["specimen"].contains("porosity"));
+  CHECK(resolved["specimen"]["preparation_friction"].is_null());
+  CHECK(parse_request(resolved).tests.at(0) == dr.tests[0]);
+  const auto fixed = parse(R"({"specimen": {"porosity": 0.4, "preparation_friction": 0.3}})");
+  REQUIRE(fixed.ok());
+  CHECK(fixed.tests[0].specimen.preparation_friction == 0.3);
+  CHECK(parse_request(to_json(fixed.tests[0])).tests.at(0) == fixed.tests[0]);
+
+  const auto two = parse(R"({"specimen": {"porosity": 0.4, "relative_density": 0.5}})");
+  REQUIRE_FALSE(two.ok());
+  CHECK(two.errors[0].path == "specimen.relative_density");
+  CHECK_THAT(two.errors[0].message, Catch::Contains("one of porosity, void_ratio and relative_density"));
+  const auto out = parse(R"({"specimen": {"relative_density": 1.5}})");
+  REQUIRE_FALSE(out.ok());
+  CHECK(out.errors[0].path == "specimen.relative_density");
+  CHECK_THAT(out.errors[0].message, Catch::Contains("[0, 1]"));
+}
+
+TEST_CASE("state: a porosity target is reached within 0.003 when shearing starts, and reported", "[specimen]") {
+  TestRequest r = state_test(7, 100e3);
+  r.specimen.porosity = 0.43;
+  SpecimenCache cache;
+  SpecimenReport how;
+  const auto s = obtain_specimen(r, &cache, quiet_hooks(), how);
+  INFO("porosity " << s->porosity << " with preparation friction " << s->preparation_friction << " after "
+                   << s->preparations << " specimens");
+  CHECK(std::abs(s->porosity - 0.43) <= kPorosityTolerance);
+  CHECK(s->preparation_friction > kDensestFriction);
+  CHECK(s->preparation_friction < kLoosestFriction);
+  // The test itself starts shearing at that porosity, and says so.
+  CollectingSink sink;
+  const auto res = run_triaxial_reusing(r, sink, 1, &cache);
+  REQUIRE_FALSE(sink.records.empty());
+  CHECK(sink.records.front().porosity == Approx(s->porosity).margin(1e-4));
+  const auto& st = res.summary["state"];
+  CHECK(st["reused"] == true);
+  CHECK(st["porosity"].get<double>() == s->porosity);
+  CHECK(std::abs(st["porosity_error"].get<double>()) <= kPorosityTolerance);
+  CHECK(st["preparation_friction"].get<double>() == s->preparation_friction);
+  CHECK(st["void_ratio"].get<double>() == Approx(s->porosity / (1 - s->porosity)));
+  for (const char* when : {"packing_start_of_shearing", "packing_end_of_shearing"}) {
+    INFO(when);
+    const auto& p = res.summary[when];
+    CHECK(p["coordination"].get<double>() > 2);
+    CHECK(p["mechanical_coordination"].get<double>() >= p["coordination"].get<double>());
+    const auto& f = p["fabric_tensor"];
+    CHECK(f[0][0].get<double>() + f[1][1].get<double>() + f[2][2].get<double>() == Approx(1));
+  }
+  // Axial compression turns contacts towards the axis.
+  CHECK(res.summary["packing_end_of_shearing"]["fabric_anisotropy"].get<double>() >
+        res.summary["packing_start_of_shearing"]["fabric_anisotropy"].get<double>());
+}
+
+TEST_CASE("state: a porosity beyond this grain set's range is refused with the range", "[specimen]") {
+  TestRequest r = state_test(7, 100e3);
+  r.specimen.porosity = 0.30;
+  SpecimenCache cache;
+  SpecimenReport how;
+  try {
+    obtain_specimen(r, &cache, quiet_hooks(), how);
+    FAIL("a porosity of 0.30 was not refused");
+  } catch (const SimulationError& e) {
+    const std::string m = e.what();
+    INFO(m);
+    CHECK_THAT(m, Catch::StartsWith("specimen.porosity: porosity 0.3 is denser than the densest packing"));
+    CHECK_THAT(m, Catch::Contains("e_min") && Catch::Contains("e_max") && Catch::Contains("ask for a porosity in ["));
+  }
+  // The range measured, the loose side is refused without another specimen.
+  r.specimen.state = StateMeasure::void_ratio;
+  r.specimen.void_ratio = 1.2;
+  r.specimen.porosity = porosity_of_e(1.2);
+  CHECK_THROWS_WITH(obtain_specimen(r, &cache, quiet_hooks(), how),
+                    Catch::StartsWith("specimen.void_ratio: void ratio 1.2 (porosity 0.5455) is looser than the "
+                                      "loosest packing"));
+}
+
+TEST_CASE("reuse: a cached specimen, in memory or from disk, gives the fresh one's curve bit for bit", "[specimen]") {
+  TestRequest r = state_test(11, 100e3);
+  r.specimen.porosity = 0.44;
+  CollectingSink fresh, first, from_disk;
+  const auto rf = run_triaxial(r, fresh, 1);
+  TempDir dir("vgl-specimens");
+  {
+    SpecimenCache cache(dir.path);
+    const auto r1 = run_triaxial_reusing(r, first, 1, &cache);
+    CHECK(r1.summary["state"]["reused"] == false);
+  }
+  SpecimenCache reopened(dir.path);  // a later process: only the folder is shared
+  const auto r2 = run_triaxial_reusing(r, from_disk, 1, &reopened);
+  CHECK(r2.summary["state"]["reused"] == true);
+  CHECK(r2.cost["phases"]["preparation"]["steps"] == 0);
+  REQUIRE(fresh.records.size() > 10);
+  CHECK(same_bits(fresh.records, first.records));
+  CHECK(same_bits(fresh.records, from_disk.records));
+  CHECK(rf.summary["state"]["porosity"] == r2.summary["state"]["porosity"]);
+  // The disk cache is bounded: a cap below one specimen keeps none of them.
+  TempDir small("vgl-specimens-small");
+  SpecimenCache tiny(small.path, 1);
+  SpecimenReport how;
+  obtain_specimen(r, &tiny, quiet_hooks(), how);
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(small.path)) files += e.path().extension() == ".specimen";
+  CHECK(files == 0);
+  // A damaged file is not a specimen.
+  const auto s = obtain_specimen(r, &reopened, quiet_hooks(), how);
+  std::string bytes = serialise(*s, specimen_key(r));
+  const auto back = deserialise(bytes, specimen_key(r));
+  REQUIRE(back.has_value());
+  CHECK(serialise(*back, specimen_key(r)) == bytes);
+  CHECK_FALSE(deserialise(bytes.substr(0, bytes.size() - 3), specimen_key(r)).has_value());
+  CHECK_FALSE(deserialise(bytes, specimen_key(r) + "x").has_value());
+}
+
+TEST_CASE("series: every pressure starts shearing at the same requested state", "[specimen]") {
+  TestRequest r = state_test(5, 50e3);
+  with_relative_density(r, 0.5);
+  SpecimenCache cache;
+  for (double p : {50e3, 400e3}) {
+    r.test.confining_pressure_pa = p;
+    SpecimenReport how;
+    const auto s = obtain_specimen(r, &cache, quiet_hooks(), how);
+    const PorosityRange range{s->densest, s->loosest};
+    INFO(p << " Pa: porosity " << s->porosity << ", range " << s->densest << " to " << s->loosest);
+    REQUIRE(s->loosest > s->densest);
+    const double e = s->porosity / (1 - s->porosity);
+    CHECK(std::abs(porosity_of_e(range.e_max() - 0.5 * (range.e_max() - range.e_min())) - s->porosity) <=
+          kPorosityTolerance);
+    CHECK((range.e_max() - e) / (range.e_max() - range.e_min()) == Approx(0.5).margin(0.06));
+  }
+}
+
+// The presets the teaching page uses, as they are shipped.
+TEST_CASE("presets: loose static liquefaction, dense dilation and cyclic liquefaction show what they say",
+          "[specimen][presets]") {
+  const auto presets = load_presets(default_presets_dir());
+  const auto request = [&](const char* name) {
+    const Preset* p = find_preset(presets, name);
+    REQUIRE(p != nullptr);
+    return parse_request(p->request).tests.at(0);
+  };
+  SpecimenCache cache;  // loose and dense share their grains, so their e_min / e_max
+  SECTION("static liquefaction and dilation") {
+    CollectingSink loose, dense;
+    const auto rl = run_triaxial_reusing(request("loose-static-liquefaction"), loose, 1, &cache);
+    const auto rd = run_triaxial_reusing(request("dense-dilation"), dense, 1, &cache);
+    REQUIRE(loose.records.size() > 30);
+    REQUIRE(dense.records.size() > 30);
+    const double s3 = 100e3;
+    // Loose: contractive, u up to about sigma'_3, q down to a small fraction of its peak.
+    std::size_t ipeak = 0;
+    for (std::size_t k = 0; k < loose.records.size(); ++k)
+      if (loose.records[k].q_pa > loose.records[ipeak].q_pa) ipeak = k;
+    double q_after = loose.records[ipeak].q_pa, u_max = 0;
+    for (std::size_t k = ipeak; k < loose.records.size(); ++k) q_after = std::min(q_after, loose.records[k].q_pa);
+    for (const auto& x : loose.records) u_max = std::max(u_max, x.pore_pressure_pa);
+    INFO("loose: " << rl.summary["state"].dump() << "; peak q " << loose.records[ipeak].q_pa << ", lowest after "
+                   << q_after << ", u max " << u_max);
+    CHECK(u_max > 0.9 * s3);
+    CHECK(q_after < 0.3 * loose.records[ipeak].q_pa);
+    CHECK(loose.records.back().pore_pressure_pa > 0.8 * s3);
+    // Dense: u rises a little, then after phase transformation (the most u, the lowest sigma'_3)
+    // it falls below zero; q keeps rising.
+    std::size_t iu = 0;
+    for (std::size_t k = 0; k < dense.records.size(); ++k)
+      if (dense.records[k].pore_pressure_pa > dense.records[iu].pore_pressure_pa) iu = k;
+    INFO("dense: " << rd.summary["state"].dump() << "; u max " << dense.records[iu].pore_pressure_pa << " at "
+                   << dense.records[iu].axial_strain << ", end u " << dense.records.back().pore_pressure_pa);
+    CHECK(dense.records[iu].pore_pressure_pa > 0);
+    CHECK(dense.records[iu].axial_strain < 0.05);
+    CHECK(dense.records.back().pore_pressure_pa < 0);
+    CHECK(dense.records.back().q_pa > 2 * loose.records[ipeak].q_pa);
+    // The state the presets name, reached.
+    CHECK(rl.summary["state"]["relative_density"].get<double>() < 0.15);
+    CHECK(rd.summary["state"]["relative_density"].get<double>() > 0.8);
+    CHECK(rl.summary["state"]["e_max"] == rd.summary["state"]["e_max"]);
+  }
+  SECTION("cyclic liquefaction builds up over several cycles") {
+    CollectingSink cyc;
+    const auto rc = run_triaxial_reusing(request("cyclic-liquefaction"), cyc, 1, &cache);
+    INFO(rc.summary.dump());
+    REQUIRE(rc.summary["cycles_to_liquefaction"].is_number());
+    CHECK(rc.summary["cycles_to_liquefaction"].get<double>() >= 5);
+    // Build-up, not a collapse: after one cycle u is still below half of sigma'_3c.
+    const double period = 1 / request("cyclic-liquefaction").test.loading.frequency_hz;
+    for (const auto& x : cyc.records)
+      if (x.time_s <= period) CHECK(x.pore_pressure_pa < 0.5 * 100e3);
+    CHECK(cyc.records.back().pore_pressure_pa > 0.9 * 100e3);
+  }
+}
+
+// The sweep: two grain sets and two seeds each, loose and dense targets at 50, 200 and 800 kPa.
+TEST_CASE("sweep: loose and dense relative densities reached within 0.003 on two grain sets, two seeds, "
+          "three stresses",
+          "[.sweep]") {
+  for (int set = 0; set < 2; ++set)
+    for (std::uint64_t seed : {21, 22})
+      for (double p : {50e3, 200e3, 800e3}) {
+        TestRequest r = state_test(seed, p);
+        if (set == 1) {  // a wider grading: diameters 5 to 10 mm, by mass
+          r.specimen.gradation = {{0.005, 0}, {0.0075, 50}, {0.010, 100}};
+          r.specimen.particles = 600;
+        }
+        r.test.consolidation.unbalanced_force_max = 1e-3;
+        SpecimenCache cache;
+        for (double dr : {0.1, 0.85}) {
+          with_relative_density(r, dr);
+          const auto parsed = parse_request(to_json(r));
+          REQUIRE(parsed.ok());
+          SpecimenReport how;
+          const auto s = obtain_specimen(parsed.tests[0], &cache, quiet_hooks(), how);
+          const PorosityRange range{s->densest, s->loosest};
+          const double target = porosity_of_e(range.e_max() - dr * (range.e_max() - range.e_min()));
+          INFO("set " << set << ", seed " << seed << ", " << p / 1e3 << " kPa, Dr " << dr << ": range "
+                      << s->densest << " to " << s->loosest << ", target " << target << ", reached " << s->porosity
+                      << " (friction " << s->preparation_friction << ", " << s->preparations << " specimens)");
+          CHECK(s->loosest - s->densest > 0.02);
+          CHECK(std::abs(s->porosity - target) <= kPorosityTolerance);
+        }
+      }
+}
