@@ -18,7 +18,10 @@ namespace {
 //  - the critical step: vgl sums k^n + k^s (1.5 k^n) over every candidate pair within the skin,
 //    and the step is the least over the grains: an effective 15 k^n on the smallest grain,
 //    radii scaled as the lab scales them;
-//  - preparation and consolidation: about 10,000 steps.
+//  - preparation and consolidation: about 10,000 steps with a fixed preparation friction; a
+//    state the lab searches for makes about three specimens of 11,000 steps, a relative density
+//    two more for e_min / e_max (bench/preparation_cost, docs/benchmarks.md). A reused specimen
+//    costs none: the estimate stays an upper bound for it.
 // What the machine does at the moment (load, threads) is left to the calibration.
 struct Throughput {
   double particle_steps_per_s;  // N <= kCacheGrains
@@ -29,7 +32,11 @@ constexpr Throughput kVectorKernels{1.5e7, 0.26, 1.31};
 constexpr Throughput kScalarKernels{7e6, 0.35, 1.12};
 constexpr double kCacheGrains = 5000;
 constexpr double kFluidStepFactor = 1.02;  // more steps with the pore fluid
-constexpr double kSetupSteps = 10000;      // preparation + consolidation (+ B check), typical
+// Preparation + consolidation (+ B check), typical.
+double setup_steps(const lab::SpecimenSpec& s) {
+  if (s.preparation_friction) return 10000;
+  return s.state == lab::StateMeasure::relative_density ? 70000 : 35000;
+}
 constexpr double kStiffnessPerGrain = 15;  // k^n multiples in the critical-step estimate
 
 // The engine runs the AVX-512 kernels for the common law only (engine/src/scene.cpp).
@@ -70,7 +77,7 @@ RunEstimate estimate_run(const lab::TestRequest& r) {
                                   : ld.max_axial_strain / std::max(ld.axial_strain_rate_per_s, 1e-12);
   RunEstimate e;
   e.particles = sp.particles;
-  e.steps = static_cast<std::int64_t>(std::min(kSetupSteps + shear_time_s / std::max(dt, 1e-15), 1e15));
+  e.steps = static_cast<std::int64_t>(std::min(setup_steps(sp) + shear_time_s / std::max(dt, 1e-15), 1e15));
   e.particle_steps = static_cast<double>(e.particles) * static_cast<double>(e.steps);
   e.seconds = e.particle_steps / throughput(r);
   return e;

@@ -1,6 +1,7 @@
 #pragma once
 // One row of a test's curve. The column list is defined once here (VGL_RECORD_COLUMNS) and
-// used for the struct, the CSV header, the JSON curve, the store and the docs.
+// used for the struct, the CSV header, the JSON curve, the store and the docs. New columns go
+// last: the store reads an older, shorter record with the missing columns as 0.
 #include <array>
 #include <string_view>
 
@@ -23,11 +24,11 @@ namespace vgl::lab {
   X(porosity)                 \
   X(void_ratio)               \
   X(coordination)             \
-  X(fabric_anisotropy)        \
   X(bonds_broken)             \
   X(unbalanced_force)         \
   X(inertial_number)          \
-  X(fluid_mass_error)
+  X(fluid_mass_error)         \
+  X(fabric_anisotropy)
 
 struct TriaxialRecord {
 #define VGL_FIELD(name) double name = 0;
