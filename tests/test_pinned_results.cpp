@@ -3,6 +3,9 @@
 // A commit that changes results on purpose updates the hash in the same commit and says why;
 // one that changes them by accident fails here. The run is deterministic on one engine thread
 // (and bitwise the same on two, and with or without the AVX-512 kernels: tests/test_engine).
+// Changed on purpose (issue 14): records gained the fabric_anisotropy column, and shearing now
+// starts from the prepared specimen restored as a value (a fresh neighbour build and one step
+// at rest), the same path a reused specimen takes.
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
@@ -82,14 +85,11 @@ nlohmann::json short_test(const char* drainage) {
 }  // namespace
 
 TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
-  check_pinned(short_test("drained"), "0xd14764474c68522f", "0xdafc168ca10d75a7");
+  check_pinned(short_test("drained"), "0xfc6790a80ba179f8", "0x38a67bade1e03f47");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
   auto r = short_test("undrained");
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
-  // Re-pinned 2026-12-16 (issue 15): the fluid's cell stiffness in the time step, the coupling
-  // interval chosen within the held-force limit, the servo's measured fluid term, the B check
-  // and K_skel with the material's friction.
-  check_pinned(r, "0xcc7088af35f05cac", "0xed9e6b2964b0e4ed");
+  check_pinned(r, "0xbc40208a62e5e9de", "0x7320bac9e232c7e7");
 }
