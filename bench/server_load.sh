@@ -35,7 +35,7 @@ for _ in 1 2; do
 done
 busy=0
 for _ in $(seq 1 300); do
-  busy="$(curl -sf "$base/api/metrics" | python3 -c 'import json,sys; print(json.load(sys.stdin)["busy_workers"])')"
+  busy="$(curl -sf -H "Accept: application/json" "$base/api/metrics" | python3 -c 'import json,sys; print(json.load(sys.stdin)["busy_workers"])')"
   [ "$busy" = 2 ] && break
   sleep 0.1
 done
@@ -43,7 +43,7 @@ done
 
 out="$(wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/api/tests/1")"
 echo "$out"
-busy_after="$(curl -sf "$base/api/metrics" | python3 -c 'import json,sys; print(json.load(sys.stdin)["busy_workers"])')"
+busy_after="$(curl -sf -H "Accept: application/json" "$base/api/metrics" | python3 -c 'import json,sys; print(json.load(sys.stdin)["busy_workers"])')"
 rps="$(echo "$out" | awk '/Requests\/sec/ {print $2}')"
 p99="$(echo "$out" | awk '$1 == "99%" {print $2}')"
 errors="$(echo "$out" | awk '/Non-2xx|Socket errors/ {print}')"

@@ -10,6 +10,7 @@
 #include "run_command.hpp"
 #include "sweep_command.hpp"
 #include "vgl/server/http_server.hpp"
+#include "vgl/server/log.hpp"
 #include "vgl/version.hpp"
 
 int main(int argc, char** argv) {
@@ -53,15 +54,45 @@ int main(int argc, char** argv) {
                     "Folder shared with the cluster's nodes: a folder per test (request, job script, results)");
   serve->add_option("--slurm-vgl", serve_opts.slurm.vgl_binary,
                     "The vgl program the jobs run on the nodes (default: this one)");
+  serve
+      ->add_option("--max-request-seconds", serve_opts.limits.max_request_estimated_s,
+                   "Refuse requests whose tests together are estimated to run longer (422)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  serve->add_option("--max-series", serve_opts.limits.max_series_tests, "Refuse requests of more tests (413)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  serve->add_option("--max-queued", serve_opts.limits.max_queued, "Refuse new tests while this many wait (503)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  serve->add_flag("--insecure", serve_opts.insecure,
+                  "Allow listening beyond loopback without --token-file (anyone who reaches it can delete tests)");
+  serve->add_option("--public-url", serve_opts.public_url,
+                    "The URL clients use (e.g. https://lab.example.org): its host is accepted in Host and Origin");
+  serve->add_option("--drain-seconds", serve_opts.drain_s, "On SIGTERM, how long answers in progress may take")
+      ->check(CLI::Range(0.0, 300.0))
+      ->capture_default_str();
+  std::string log_level = "info";
+  serve->add_option("--log-level", log_level, "JSON log lines on stderr from this level up")
+      ->check(CLI::IsMember({"debug", "info", "warn", "error", "off"}))
+      ->capture_default_str();
   serve->callback([&] {
+    using vgl::server::LogLevel;
+    vgl::server::set_log_level(*vgl::server::parse_log_level(log_level));
     try {
       vgl::server::HttpServer server(serve_opts);
       server.run([&](std::uint16_t port) {
-        std::cerr << "vgl serve: listening on http://" << serve_opts.host << ':' << port << std::endl;
+        // The line scripts and tests wait for, at every level but off.
+        const auto url = "http://" + serve_opts.host + ':' + std::to_string(port);
+        if (vgl::server::log_enabled(LogLevel::info))
+          vgl::server::log(LogLevel::info, "vgl serve: listening on " + url, {{"url", url}});
+        else
+          std::cerr << "vgl serve: listening on " << url << std::endl;
       });
-      std::cerr << "vgl serve: stopped" << std::endl;
+      vgl::server::log(LogLevel::info, "vgl serve: stopped");
     } catch (const std::exception& e) {
-      std::cerr << "vgl serve: " << e.what() << std::endl;
+      vgl::server::log(LogLevel::error, std::string("vgl serve: ") + e.what());
+      if (!vgl::server::log_enabled(LogLevel::error)) std::cerr << "vgl serve: " << e.what() << std::endl;
       std::exit(1);
     }
   });

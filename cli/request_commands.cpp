@@ -8,6 +8,7 @@
 #include <iterator>
 #include <memory>
 
+#include "vgl/lab/json_text.hpp"
 #include "vgl/lab/presets.hpp"
 #include "exit_codes.hpp"
 #include "vgl/lab/request.hpp"
@@ -28,16 +29,13 @@ int validate(const std::string& file) {
     }
     text.assign(std::istreambuf_iterator<char>(in), {});
   }
-  nlohmann::json body;
-  try {
-    body = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
-    std::cerr << file << ": not valid JSON (byte " << e.byte << "): " << e.what() << '\n';
-    return kExitBadRequest;
-  } catch (const nlohmann::json::exception& e) {  // e.g. a number too large for a double
-    std::cerr << file << ": not valid JSON: " << e.what() << '\n';
+  const lab::JsonText read = lab::parse_json_text(text);
+  if (!read.ok()) {
+    std::cerr << file << ": not valid JSON (byte " << read.byte << "): " << (read.path.empty() ? "" : read.path + ": ")
+              << read.message << '\n';
     return kExitBadRequest;
   }
+  const nlohmann::json& body = read.value;
   const auto parsed = lab::parse_request(lab::request_in(body));
   const auto where = [](const lab::ValidationError& e) { return e.path.empty() ? std::string("request") : e.path; };
   for (const auto& e : parsed.errors) std::cerr << where(e) << ": " << e.message << '\n';

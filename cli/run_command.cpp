@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -13,6 +14,7 @@
 
 #include <unistd.h>
 
+#include "vgl/lab/json_text.hpp"
 #include "vgl/lab/output.hpp"
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
@@ -124,14 +126,14 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
     std::cerr << "vgl run: cannot read " << spec_path << '\n';
     return kExitBadRequest;
   }
-  nlohmann::json body;
-  try {
-    body = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    std::cerr << "vgl run: " << spec_path << " is not JSON: " << e.what() << '\n';
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const lab::JsonText read = lab::parse_json_text(text);
+  if (!read.ok()) {
+    std::cerr << "vgl run: " << spec_path << " is not usable JSON: " << (read.path.empty() ? "" : read.path + ": ")
+              << read.message << '\n';
     return kExitBadRequest;
   }
-  return run_body(body, out_dir, threads, quiet, progress_file, specimen_cache);
+  return run_body(read.value, out_dir, threads, quiet, progress_file, specimen_cache);
 }
 
 int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,

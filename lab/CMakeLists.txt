@@ -7,6 +7,7 @@ function(vgl_add_lab_library name engine)
     ${PROJECT_SOURCE_DIR}/lab/src/run.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/specimen.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/request.cpp
+    ${PROJECT_SOURCE_DIR}/lab/src/json_text.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/presets.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/output.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/sweep.cpp

@@ -13,6 +13,7 @@ add_library(vgl_server
   src/store.cpp
   src/sse.cpp
   src/estimate.cpp
+  src/log.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/openapi.cpp)
 target_include_directories(vgl_server PUBLIC include PRIVATE src)
 target_link_libraries(vgl_server

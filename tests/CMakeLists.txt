@@ -35,7 +35,7 @@ add_test(NAME fluid COMMAND test_fluid)
 set_tests_properties(fluid PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 
 # The lab service: units, the REST API in-process, restarts as a child process.
-foreach(suite units api restart)
+foreach(suite units api restart hostile)
   add_executable(test_server_${suite} test_server_${suite}.cpp $<TARGET_OBJECTS:vgl_test_main>)
   target_link_libraries(test_server_${suite} PRIVATE vgl_server vgl_lab vgl_render vgl_version vgl_warnings Catch2::Catch2
                         Boost::headers Threads::Threads nlohmann_json::nlohmann_json SQLite::SQLite3)

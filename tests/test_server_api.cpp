@@ -190,7 +190,7 @@ TEST_CASE("round trip with the quick preset: submit, events, done, curve as JSON
   const auto list = get(server.port, "/api/tests?status=done&limit=10&offset=0").json();
   CHECK(list.at("total") == 1);
   CHECK(list.at("tests")[0].at("id") == id);
-  const auto metrics = get(server.port, "/api/metrics").json();
+  const auto metrics = vgl::test::metrics(server.port);
   CHECK(metrics.at("tests_done") == 1);
   CHECK(metrics.at("queue_length") == 0);
   CHECK(metrics.contains("busy_workers"));
@@ -380,9 +380,9 @@ TEST_CASE("cancel stops a running test within a second", "[server]") {
   CHECK(has_status(view, "cancelled"));
   CHECK(elapsed < 1.0);
   const auto metrics = vgl::test::wait_for_test(
-      server.port, id, [&](const auto&) { return get(server.port, "/api/metrics").json().at("busy_workers") == 0; },
+      server.port, id, [&](const auto&) { return vgl::test::metrics(server.port).at("busy_workers") == 0; },
       2s);
-  CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 0);
+  CHECK(vgl::test::metrics(server.port).at("busy_workers") == 0);
 
   // A queued test is cancelled at once (one worker busy with a slow test, the next waits).
   vgl::test::TempDir dir1;
@@ -427,7 +427,7 @@ TEST_CASE("200 concurrent clients read status while both workers run", "[server]
     REQUIRE(has_status(vgl::test::wait_for_test(
                            server.port, id, [](const auto& v) { return has_status(v, "running"); }, 30s),
                        "running"));
-  CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 2);
+  CHECK(vgl::test::metrics(server.port).at("busy_workers") == 2);
 
   constexpr int kClients = 200, kRequestsEach = 5;
   std::atomic<int> ok{0}, failed{0};
@@ -451,7 +451,7 @@ TEST_CASE("200 concurrent clients read status while both workers run", "[server]
   for (auto& t : clients) t.join();
   CHECK(failed == 0);
   CHECK(ok == kClients * kRequestsEach);
-  CHECK(get(server.port, "/api/metrics").json().at("busy_workers") == 2);
+  CHECK(vgl::test::metrics(server.port).at("busy_workers") == 2);
   for (auto id : {a, b}) request(server.port, http::verb::delete_, "/api/tests/" + std::to_string(id));
 }
 

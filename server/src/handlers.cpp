@@ -6,6 +6,7 @@
 #include <set>
 #include <sstream>
 
+#include "vgl/lab/json_text.hpp"
 #include "vgl/lab/output.hpp"
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
@@ -106,6 +107,73 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
                           {"calibration_samples", calibration.samples}}}});
 }
 
+// The body as JSON, its depth and numbers checked before anything walks it; a refusal otherwise.
+std::optional<Response> read_json_body(const Request& req, nlohmann::json& body) {
+  auto text = lab::parse_json_text(req.body());
+  if (text.ok()) {
+    body = std::move(text.value);
+    return std::nullopt;
+  }
+  if (text.fault == lab::JsonText::Fault::syntax)
+    return json_response(req, status::unsupported_media_type,
+                         {{"error", "the body must be JSON"},
+                          {"reason", "parse"},
+                          {"errors", {{{"path", text.path}, {"message", "the body is not valid JSON: " + text.message}}}}});
+  const std::string reason = text.fault == lab::JsonText::Fault::depth ? "depth" : "number";
+  return json_response(req, status::bad_request,
+                       {{"error", text.message + (text.path.empty() ? "" : " (at " + text.path + ")")},
+                        {"reason", reason},
+                        {"errors", {{{"path", text.path}, {"message", text.message}}}}});
+}
+
+// A series is refused by its length before it is expanded (each member is a whole request).
+std::optional<Response> check_series_size(const Request& req, const nlohmann::json& body, const RunLimits& limits) {
+  if (!body.is_object() || !body.contains("test") || !body["test"].is_object()) return std::nullopt;
+  const auto& test = body["test"];
+  if (!test.contains("confining_pressure_pa") || !test["confining_pressure_pa"].is_array()) return std::nullopt;
+  const auto n = test["confining_pressure_pa"].size();
+  if (n <= limits.max_series_tests) return std::nullopt;
+  return error_response(req, status::payload_too_large,
+                        "a series of " + std::to_string(n) + " tests exceeds this server's limit of " +
+                            std::to_string(limits.max_series_tests) + " tests per request (--max-series)",
+                        "test.confining_pressure_pa");
+}
+
+// The run-time limit holds for the whole request as well as for each of its tests.
+std::optional<Response> check_request_total(const Request& req, const std::vector<NewTest>& tests,
+                                            const RunLimits& limits, bool series) {
+  double total = 0;
+  for (const auto& t : tests) total += t.estimated_s;
+  if (total <= limits.max_request_estimated_s) return std::nullopt;
+  const std::string message = "the estimated run time of the request's " + std::to_string(tests.size()) +
+                              " tests together, " + std::to_string(static_cast<long long>(total)) +
+                              " s, exceeds this server's limit of " +
+                              std::to_string(static_cast<long long>(limits.max_request_estimated_s)) +
+                              " s per request (--max-request-seconds)";
+  auto res = error_response(req, status::unprocessable_entity, message, series ? "test.confining_pressure_pa" : "");
+  return res;
+}
+
+Response unavailable(const Request& req, const std::string& message, const std::string& reason, int retry_after_s) {
+  auto res = json_response(req, status::service_unavailable,
+                           {{"error", message}, {"reason", reason}, {"errors", {{{"path", ""}, {"message", message}}}}});
+  res.set(http::field::retry_after, std::to_string(retry_after_s));
+  return res;
+}
+
+// New tests need a store that can write and room in the queue.
+std::optional<Response> check_capacity(ApiContext& ctx, const Request& req, std::size_t adding) {
+  if (!ctx.store.probe())
+    return unavailable(req, "the lab cannot store new tests now: " + ctx.store.fault(), "storage", 10);
+  const auto queued = ctx.queue.stats().queued;
+  if (queued + adding > ctx.limits.max_queued)
+    return unavailable(req,
+                       "the queue holds " + std::to_string(queued) + " tests and takes at most " +
+                           std::to_string(ctx.limits.max_queued) + " (--max-queued); try again later",
+                       "queue_full", 60);
+  return std::nullopt;
+}
+
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto ct = req[http::field::content_type];
   if (!is_json_content_type(std::string_view(ct.data(), ct.size()))) {
@@ -119,15 +187,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     return res;
   }
   nlohmann::json body;
-  try {
-    body = nlohmann::json::parse(req.body());
-  } catch (const nlohmann::json::parse_error& e) {
-    return json_response(
-        req, status::unsupported_media_type,
-        {{"error", "the body must be JSON"},
-         {"reason", "parse"},
-         {"errors", {{{"path", ""}, {"message", std::string("the body is not valid JSON: ") + e.what()}}}}});
-  }
+  if (auto refused = read_json_body(req, body)) return std::move(*refused);
   int priority = 0;
   if (auto it = m.query.find("priority"); it != m.query.end()) {
     const auto p = parse_integer<int>(it->second, true);
@@ -135,6 +195,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
       return error_response(req, status::bad_request, "priority must be an integer in [-1000, 1000]", "priority");
     priority = *p;
   }
+  if (auto refused = check_series_size(req, body, ctx.limits)) return std::move(*refused);
   const auto parsed = lab::parse_request(body);
   if (!parsed.ok()) {
     auto errors = lab::to_json(parsed.errors);
@@ -168,7 +229,9 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     tests.push_back(
         {t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
   }
+  if (auto refused = check_request_total(req, tests, ctx.limits, parsed.is_series)) return std::move(*refused);
   if (dry_run) return dry_run_answer(req, parsed, tests, calibration);
+  if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   for (auto id : ids) {
     const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
@@ -199,8 +262,9 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
   if (!is_json_content_type(std::string_view(ct.data(), ct.size())))
     return error_response(req, status::unsupported_media_type, "the body must be JSON (Content-Type application/json)",
                           "");
-  const auto body = nlohmann::json::parse(req.body(), nullptr, false);
-  if (body.is_discarded() || !body.is_object())
+  nlohmann::json body;
+  if (auto refused = read_json_body(req, body)) return std::move(*refused);
+  if (!body.is_object())
     return error_response(req, status::bad_request, "the body must be a JSON object {\"request\", \"vary\"}", "");
   if (!body.contains("request") || !body["request"].is_object())
     return error_response(req, status::bad_request, "request must be a test request object", "request");
@@ -247,6 +311,8 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
   if (!errors.empty())
     return json_response(req, status::bad_request,
                          {{"error", "the sweep has " + std::to_string(errors.size()) + " error(s)"}, {"errors", errors}});
+  if (auto refused = check_request_total(req, tests, ctx.limits, false)) return std::move(*refused);
+  if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, true);
   nlohmann::json axes_json = nlohmann::json::array();
   for (const auto& a : axes) axes_json.push_back(lab::to_json(a));
@@ -369,8 +435,17 @@ Response delete_test(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     case CancelOutcome::not_active:
       break;
   }
-  // Between states (a worker just finished it or has just picked it up): ask again.
-  return error_response(req, status::conflict, "test " + std::to_string(*id) + " is changing state; try again", "id");
+  // Neither queued nor running in this server, yet not finished in the store: a worker has
+  // just finished it (its final state is written), or its state was left behind (a store
+  // fault). Either way no worker will touch it again; what the store says now is the answer.
+  const auto now = ctx.store.status(*id);
+  if (!now) return no_test(req, *id);
+  if (is_finished(*now)) return json_response(req, status::ok, {{"id", *id}, {"status", name_of(*now)}});
+  ctx.store.mark_cancelled(*id);
+  const nlohmann::json event = {{"id", *id}, {"status", "cancelled"}, {"reason", "no worker held it"}};
+  ctx.store.add_event(*id, "status", event);
+  ctx.hub.publish("status", event);
+  return json_response(req, status::ok, {{"id", *id}, {"status", "cancelled"}});
 }
 
 Response get_curve(ApiContext& ctx, const Request& req, const RouteMatch& m) {
@@ -599,29 +674,97 @@ Response get_preset(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   return error_response(req, status::not_found, "no preset named '" + name + "'", "name");
 }
 
+bool wants_json(const Request& req) {
+  const auto accept = req[http::field::accept];
+  return std::string_view(accept.data(), accept.size()).find("application/json") != std::string_view::npos;
+}
+
+// Prometheus text exposition (version 0.0.4); the JSON view under Accept: application/json.
 Response metrics(ApiContext& ctx, const Request& req, const RouteMatch&) {
   const auto q = ctx.queue.stats();
-  return json_response(
-      req, status::ok,
-      {{"queue_length", q.queued},
-       {"busy_workers", q.busy},
-       {"workers", q.workers},
-       {"tests_done", ctx.store.count_with_status(TestStatus::done)},
-       {"tests_failed", ctx.store.count_with_status(TestStatus::failed)},
-       {"particle_steps_per_s", ctx.store.recent_particle_steps_per_s()},
-       {"event_streams", ctx.hub.subscribers()},
-       {"uptime_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - ctx.started).count()}});
+  const double uptime = std::chrono::duration<double>(std::chrono::steady_clock::now() - ctx.started).count();
+  const std::string fault = ctx.store.fault();
+  std::map<TestStatus, std::int64_t> counts;
+  for (auto st : {TestStatus::queued, TestStatus::running, TestStatus::done, TestStatus::failed, TestStatus::cancelled})
+    counts[st] = ctx.store.count_with_status(st);
+  const double pss = ctx.store.recent_particle_steps_per_s();
+  if (wants_json(req))
+    return json_response(req, status::ok,
+                         {{"queue_length", q.queued},
+                          {"busy_workers", q.busy},
+                          {"workers", q.workers},
+                          {"tests_done", counts[TestStatus::done]},
+                          {"tests_failed", counts[TestStatus::failed]},
+                          {"particle_steps_per_s", pss},
+                          {"event_streams", ctx.hub.subscribers()},
+                          {"store_writable", fault.empty()},
+                          {"uptime_s", uptime}});
+  std::ostringstream out;
+  out.precision(10);
+  auto family = [&](const char* name, const char* type, const char* help) {
+    out << "# HELP " << name << ' ' << help << "\n# TYPE " << name << ' ' << type << '\n';
+  };
+  family("vgl_queue_length", "gauge", "Tests waiting for a worker.");
+  out << "vgl_queue_length " << q.queued << '\n';
+  family("vgl_workers", "gauge", "Worker threads that run tests.");
+  out << "vgl_workers " << q.workers << '\n';
+  family("vgl_workers_busy", "gauge", "Workers running a test now.");
+  out << "vgl_workers_busy " << q.busy << '\n';
+  family("vgl_tests", "gauge", "Tests in the store, by status.");
+  for (const auto& [st, n] : counts) out << "vgl_tests{status=\"" << name_of(st) << "\"} " << n << '\n';
+  family("vgl_particle_steps_per_second", "gauge", "Mean engine throughput of the last ten finished tests.");
+  out << "vgl_particle_steps_per_second " << pss << '\n';
+  family("vgl_event_streams", "gauge", "Open /api/events streams.");
+  out << "vgl_event_streams " << ctx.hub.subscribers() << '\n';
+  family("vgl_store_writable", "gauge", "1 while the store can write, 0 while a storage fault holds.");
+  out << "vgl_store_writable " << (fault.empty() ? 1 : 0) << '\n';
+  family("vgl_uptime_seconds", "gauge", "Seconds since the server started.");
+  out << "vgl_uptime_seconds " << uptime << '\n';
+  if (ctx.http) {
+    const HttpStats& h = *ctx.http;
+    family("vgl_http_requests_total", "counter", "HTTP requests answered, by status class.");
+    for (int c = 1; c <= 5; ++c) out << "vgl_http_requests_total{code=\"" << c << "xx\"} " << h.by_class[c] << '\n';
+    family("vgl_http_request_duration_seconds", "histogram", "Time from a whole request read to its answer written.");
+    std::uint64_t cumulative = 0;
+    for (std::size_t b = 0; b < std::size(HttpStats::kBuckets); ++b) {
+      cumulative += h.bucket[b];
+      out << "vgl_http_request_duration_seconds_bucket{le=\"" << HttpStats::kBuckets[b] << "\"} " << cumulative
+          << '\n';
+    }
+    cumulative += h.bucket[std::size(HttpStats::kBuckets)];
+    out << "vgl_http_request_duration_seconds_bucket{le=\"+Inf\"} " << cumulative << '\n';
+    out << "vgl_http_request_duration_seconds_sum " << static_cast<double>(h.micros_total) * 1e-6 << '\n';
+    out << "vgl_http_request_duration_seconds_count " << cumulative << '\n';
+    family("vgl_http_response_bytes_total", "counter", "Bytes of response bodies written.");
+    out << "vgl_http_response_bytes_total " << h.bytes_out << '\n';
+    family("vgl_http_requests_in_flight", "gauge", "Requests read and not yet answered.");
+    out << "vgl_http_requests_in_flight " << h.in_flight << '\n';
+  }
+  return text_response(req, status::ok, out.str(), "text/plain; version=0.0.4; charset=utf-8");
 }
 
 }  // namespace
 
 void install_routes(Router& router, ApiContext& ctx) {
   using http::verb;
+  // A store that cannot write answers 503 with its reason, from any route.
   auto bind = [&ctx](Response (*fn)(ApiContext&, const Request&, const RouteMatch&)) {
-    return [&ctx, fn](const Request& req, const RouteMatch& m) { return fn(ctx, req, m); };
+    return [&ctx, fn](const Request& req, const RouteMatch& m) {
+      try {
+        return fn(ctx, req, m);
+      } catch (const StoreError& e) {
+        if (!e.fault()) throw;
+        return unavailable(req, "the lab's store cannot write now: " + e.reason(), "storage", 10);
+      }
+    };
   };
-  router.add(verb::get, "/api/health", [](const Request& req, const RouteMatch&) {
-    return json_response(req, status::ok, {{"status", "ok"}, {"version", kVersion}});
+  // Health answers on the I/O thread (http_server.cpp): no store call, nothing that waits.
+  router.add(verb::get, "/api/health", [&ctx](const Request& req, const RouteMatch&) {
+    const std::string fault = ctx.store.fault();
+    return json_response(req, status::ok,
+                         {{"status", fault.empty() ? "ok" : "degraded"},
+                          {"version", kVersion},
+                          {"store", fault.empty() ? nlohmann::json("writable") : nlohmann::json(fault)}});
   });
   router.add(verb::get, "/api/schema", [](const Request& req, const RouteMatch&) {
     static const nlohmann::json schema = lab::request_schema();
@@ -633,9 +776,11 @@ void install_routes(Router& router, ApiContext& ctx) {
     return text_response(req, status::ok, std::string(openapi_yaml()), "application/yaml");
   });
   // GET /api/events never reaches the router (the session turns the connection into an event
-  // stream); the route is here so that other methods get 405.
+  // stream); the route is here so that other methods get 405 and HEAD gets the header.
   router.add(verb::get, "/api/events", [](const Request& req, const RouteMatch&) {
-    return error_response(req, status::internal_server_error, "event streams are served by the session");
+    auto res = text_response(req, status::ok, "", "text/event-stream");
+    res.set(http::field::cache_control, "no-cache");
+    return res;
   });
   router.add(verb::post, "/api/tests", bind(post_tests), true);
   router.add(verb::get, "/api/tests", bind(list_tests));

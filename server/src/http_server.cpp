@@ -7,13 +7,14 @@
 #include <charconv>
 #include <deque>
 #include <fstream>
-#include <iostream>
+#include <cmath>
 #include <optional>
 
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/run.hpp"
 #include "vgl/lab/specimen.hpp"
 #include "vgl/server/handlers.hpp"
+#include "vgl/server/log.hpp"
 #include "vgl/server/router.hpp"
 #include "vgl/server/slurm_executor.hpp"
 
@@ -121,10 +122,37 @@ struct Shared {
   EventHub& hub;
   asio::thread_pool& handlers;
   Store& store;
+  asio::thread_pool& submissions;
+  const std::atomic<bool>& draining;
 };
 
-// One connection: read a request (bounded header and body), hand it to the handler pool,
-// write the answer on the I/O thread, repeat while keep-alive.
+std::string_view view(beast::string_view s) { return {s.data(), s.size()}; }
+
+bool iequals(std::string_view a, std::string_view b) {
+  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
+           return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
+         });
+}
+
+// The test a request is about, for the request log: /api/tests/{id}..., or the one it created.
+std::optional<std::int64_t> test_id_of(std::string_view path, const Response& res) {
+  constexpr std::string_view prefix = "/api/tests/";
+  std::string_view from;
+  if (path.starts_with(prefix)) {
+    from = path.substr(prefix.size());
+  } else if (const auto loc = view(res[http::field::location]); loc.starts_with(prefix)) {
+    from = loc.substr(prefix.size());
+  }
+  std::int64_t id = 0;
+  const auto [end, ec] = std::from_chars(from.data(), from.data() + from.size(), id);
+  if (ec != std::errc() || id < 1 || (end != from.data() + from.size() && *end != '/')) return std::nullopt;
+  return id;
+}
+
+// One connection: read a request (bounded header and body; "100 Continue" when the client
+// waits for it), hand it to a handler pool, write the answer on the I/O thread, repeat while
+// keep-alive. Health is answered on the I/O thread itself, so that it stays fast however busy
+// the pools are.
 class Session : public std::enable_shared_from_this<Session> {
  public:
   Session(tcp::socket socket, Shared shared) : stream_(std::move(socket)), shared_(shared) {}
@@ -132,10 +160,27 @@ class Session : public std::enable_shared_from_this<Session> {
 
  private:
   void read() {
+    if (shared_.draining.load()) return close();
     parser_.emplace();
     parser_->header_limit(static_cast<std::uint32_t>(shared_.options.max_header_bytes));
     parser_->body_limit(shared_.options.max_body_bytes);
     stream_.expires_after(kIdleTimeout);
+    http::async_read_header(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return self->on_read_error(ec);
+      if (self->parser_->is_done()) return self->dispatch();
+      const auto& header = self->parser_->get();
+      if (header.version() >= 11 && iequals(view(header[http::field::expect]), "100-continue")) {
+        static const std::string kContinue = "HTTP/1.1 100 Continue\r\n\r\n";
+        return asio::async_write(self->stream_, asio::buffer(kContinue), [self](beast::error_code wec, std::size_t) {
+          if (wec) return self->close();
+          self->read_body();
+        });
+      }
+      self->read_body();
+    });
+  }
+
+  void read_body() {
     http::async_read(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return self->on_read_error(ec);
       self->dispatch();
@@ -161,6 +206,7 @@ class Session : public std::enable_shared_from_this<Session> {
     auto res = error_response(dummy, st, message, st == http::status::payload_too_large ? "body" : "");
     res.keep_alive(false);
     lingering_ = true;
+    begin("-", "-");
     write(std::make_shared<Response>(std::move(res)));
   }
 
@@ -180,32 +226,55 @@ class Session : public std::enable_shared_from_this<Session> {
                             });
   }
 
+  void begin(std::string method, std::string path) {
+    method_ = std::move(method);
+    path_ = std::move(path);
+    started_ = std::chrono::steady_clock::now();
+    ++shared_.router.stats().in_flight;
+  }
+
   void dispatch() {
     auto request = std::make_shared<Request>(parser_->release());
-    const std::string_view target(request->target().data(), request->target().size());
-    const auto path = target.substr(0, target.find('?'));
-    if (request->method() == http::verb::get && path == "/api/events") return start_events(*request);
-    // Handlers may touch the store; keep them off the I/O thread.
-    asio::post(shared_.handlers, [self = shared_from_this(), request] {
+    auto target = parse_target(view(request->target()));
+    const std::string path = target ? target->match.path : std::string(view(request->target()).substr(0, 200));
+    begin(std::string(request->method_string()), path.substr(0, 200));
+    if (shared_.draining.load()) {
+      auto res = error_response(*request, http::status::service_unavailable, "the server is shutting down");
+      res.set(http::field::retry_after, "5");
+      res.keep_alive(false);
+      return write(std::make_shared<Response>(std::move(res)));
+    }
+    const auto method = request->method();
+    if (target && method == http::verb::get && target->match.path == "/api/events")
+      return start_events(*request, target->match);
+    if (target && (method == http::verb::get || method == http::verb::head) && target->match.path == "/api/health")
+      return write(std::make_shared<Response>(shared_.router.handle(*request)));
+    // Handlers may touch the store; keep them off the I/O thread, and state changes (which
+    // validate and expand whole requests) off the pool that answers reads.
+    const bool changes = method == http::verb::post || method == http::verb::put || method == http::verb::patch ||
+                         method == http::verb::delete_;
+    asio::post(changes ? shared_.submissions : shared_.handlers, [self = shared_from_this(), request] {
       auto res = std::make_shared<Response>(self->shared_.router.handle(*request));
       asio::post(self->stream_.get_executor(), [self, res] { self->write(res); });
     });
   }
 
-  void start_events(const Request& req) {
+  void start_events(const Request& req, const RouteMatch& match) {
+    auto refuse = [&](Response res) {
+      res.keep_alive(false);
+      write(std::make_shared<Response>(std::move(res)));
+    };
+    if (auto refusal = shared_.router.screen(req)) return refuse(std::move(*refusal));
     std::optional<std::int64_t> only;
-    const std::string_view target(req.target().data(), req.target().size());
-    if (const auto q = target.find("?test="); q != std::string_view::npos) {
-      const auto text = target.substr(q + 6);
+    if (const auto it = match.query.find("test"); it != match.query.end()) {
+      const std::string& text = it->second;
       std::int64_t id = 0;
       const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), id);
-      if (ec != std::errc() || end != text.data() + text.size() || id < 1) {
-        auto res = error_response(req, http::status::bad_request, "test must be a positive test id", "test");
-        res.keep_alive(false);
-        return write(std::make_shared<Response>(std::move(res)));
-      }
+      if (text.empty() || ec != std::errc() || end != text.data() + text.size() || id < 1)
+        return refuse(error_response(req, http::status::bad_request, "test must be a positive test id", "test"));
       only = id;
     }
+    finish(200, 0, only);
     std::optional<std::int64_t> last_event_id;
     if (const auto h = req.find("Last-Event-ID"); h != req.end()) {
       const std::string_view text(h->value().data(), h->value().size());
@@ -216,8 +285,30 @@ class Session : public std::enable_shared_from_this<Session> {
     std::make_shared<EventStream>(std::move(stream_), only)->start(shared_.hub, shared_.store, last_event_id);
   }
 
+  // The request log line and the counters, once per answered request.
+  void finish(int status, std::size_t bytes, std::optional<std::int64_t> test_id) {
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+    auto& stats = shared_.router.stats();
+    stats.record(status, seconds, bytes);
+    --stats.in_flight;
+    const LogLevel level = status == 503 ? LogLevel::warn : status >= 500 ? LogLevel::error : LogLevel::info;
+    if (!log_enabled(level)) return;
+    nlohmann::json fields = {{"method", method_},
+                             {"path", path_},
+                             {"status", status},
+                             {"bytes", bytes},
+                             {"duration_ms", std::round(seconds * 1e5) / 100}};
+    if (test_id) fields["test_id"] = *test_id;
+    beast::error_code ec;
+    const auto remote = stream_.socket().remote_endpoint(ec);
+    if (!ec) fields["remote"] = remote.address().to_string();
+    log(level, "request", std::move(fields));
+  }
+
   void write(std::shared_ptr<Response> res) {
+    if (shared_.draining.load()) res->keep_alive(false);
     http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      self->finish(static_cast<int>(res->result_int()), res->body().size(), test_id_of(self->path_, *res));
       if (!ec && self->lingering_) return self->linger();
       if (ec || !res->keep_alive()) return self->close();
       self->read();
@@ -235,7 +326,74 @@ class Session : public std::enable_shared_from_this<Session> {
   std::optional<http::request_parser<http::string_body>> parser_;
   bool lingering_ = false;
   std::array<char, 16 << 10> discard_{};
+  std::string method_, path_;
+  std::chrono::steady_clock::time_point started_;
 };
+
+bool is_loopback(const std::string& host) {
+  beast::error_code ec;
+  const auto address = asio::ip::make_address(host, ec);
+  return !ec && address.is_loopback();
+}
+
+// Listening beyond loopback without a token lets anyone who reaches the port cancel and
+// delete every test: refused unless the operator says so (--insecure), and then said loudly.
+void check_exposure(const ServerOptions& o) {
+  if (is_loopback(o.host) || !o.token_file.empty()) return;
+  if (!o.insecure)
+    throw std::runtime_error("listening on " + o.host +
+                             " (beyond loopback) needs --token-file, so that only holders of the token can submit, "
+                             "cancel and delete tests; --insecure starts it open to anyone who reaches the port");
+  log(LogLevel::warn, "insecure: listening beyond loopback without a token",
+      {{"host", o.host}, {"detail", "anyone who reaches this port can submit, cancel and delete tests"}});
+}
+
+tcp::acceptor listen_on(asio::io_context& io, const ServerOptions& o) {
+  check_exposure(o);
+  beast::error_code ec;
+  const auto address = asio::ip::make_address(o.host, ec);
+  if (ec) throw std::runtime_error("--host " + o.host + " is not an IP address");
+  const tcp::endpoint endpoint{address, o.port};
+  tcp::acceptor acceptor(io);
+  auto check = [&](const char* what) {
+    if (ec)
+      throw std::runtime_error(std::string("cannot ") + what + " " + o.host + ":" + std::to_string(o.port) + ": " +
+                               ec.message());
+  };
+  acceptor.open(endpoint.protocol(), ec);
+  check("open a socket for");
+  acceptor.set_option(asio::socket_base::reuse_address(true), ec);
+  check("set options on");
+  acceptor.bind(endpoint, ec);
+  check("listen on");
+  acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  check("listen on");
+  return acceptor;
+}
+
+// The names a Host header may carry: localhost, --host when it is a name, --public-url's host.
+HostPolicy host_policy(const ServerOptions& o) {
+  HostPolicy p;
+  auto lower = [](std::string s) {
+    for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+  };
+  if (!o.public_url.empty()) {
+    const auto sep = o.public_url.find("://");
+    if (sep == std::string::npos) throw std::runtime_error("--public-url must be scheme://host[:port], got " + o.public_url);
+    const auto end = o.public_url.find('/', sep + 3);
+    const std::string authority = o.public_url.substr(sep + 3, end == std::string::npos ? end : end - sep - 3);
+    if (authority.empty()) throw std::runtime_error("--public-url has no host: " + o.public_url);
+    p.public_origin = lower(o.public_url.substr(0, sep + 3) + authority);
+    std::string host = authority;
+    if (host.front() == '[')
+      host = host.substr(1, host.find(']') - 1);
+    else if (const auto colon = host.rfind(':'); colon != std::string::npos)
+      host = host.substr(0, colon);
+    p.names.push_back(lower(host));
+  }
+  return p;
+}
 
 std::string read_token(const std::string& file) {
   std::ifstream in(file);
@@ -269,19 +427,28 @@ std::unique_ptr<Executor> make_executor(const ServerOptions& options, Store& sto
 
 struct HttpServer::Impl {
   ServerOptions options;
+  // Checked and bound first: a start that fails here opens (and creates) no database.
+  asio::io_context io{1};
+  tcp::acceptor acceptor;
+  std::string token;
+  HostPolicy hosts;
   Store store;
   EventHub hub;
   lab::SpecimenCache specimens;  // prepared specimens, beside the store (memory only for ":memory:")
   std::unique_ptr<Executor> queue;
   ApiContext context;
   Router router;
-  asio::io_context io{1};
   asio::thread_pool handlers;
-  tcp::acceptor acceptor{io};
+  asio::thread_pool submissions;
   asio::signal_set signals{io, SIGINT, SIGTERM};
+  std::atomic<bool> draining{false};
+  asio::steady_timer drain_timer{io};
 
   explicit Impl(ServerOptions opts)
       : options(std::move(opts)),
+        acceptor(listen_on(io, options)),
+        token(options.token_file.empty() ? std::string() : read_token(options.token_file)),
+        hosts(host_policy(options)),
         store(options.db_path),
         specimens(options.db_path == ":memory:" ? std::filesystem::path()
                                                 : std::filesystem::path(options.db_path + ".specimens")),
@@ -292,17 +459,35 @@ struct HttpServer::Impl {
                 options.limits,
                 options.web_root.empty() ? lab::shipped_data_dir("web", "VGL_WEB_ROOT").string() : options.web_root,
                 options.presets_dir.empty() ? lab::default_presets_dir().string() : options.presets_dir},
-        handlers(static_cast<std::size_t>(std::max(1, options.handler_threads))) {
-    if (!options.token_file.empty()) router.set_token(read_token(options.token_file));
+        handlers(static_cast<std::size_t>(std::max(1, options.handler_threads))),
+        submissions(static_cast<std::size_t>(std::max(1, options.submit_threads))) {
+    if (!token.empty()) router.set_token(token);
+    router.set_host_policy(hosts);
+    context.http = &router.stats();
     install_routes(router, context);
   }
 
   void accept() {
     acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
       if (ec == asio::error::operation_aborted || !acceptor.is_open()) return;
-      if (!ec) std::make_shared<Session>(std::move(socket), Shared{options, router, hub, handlers, store})->start();
+      if (!ec)
+        std::make_shared<Session>(std::move(socket),
+                                  Shared{options, router, hub, handlers, store, submissions, draining})
+            ->start();
       accept();
     });
+  }
+
+  // Stops when every answer in progress is written, or at the deadline.
+  void drain(std::chrono::steady_clock::time_point deadline) {
+    if (router.stats().in_flight.load() <= 0 || std::chrono::steady_clock::now() >= deadline) {
+      if (router.stats().in_flight.load() > 0)
+        log(LogLevel::warn, "drain timed out", {{"in_flight", router.stats().in_flight.load()}});
+      io.stop();
+      return;
+    }
+    drain_timer.expires_after(std::chrono::milliseconds(10));
+    drain_timer.async_wait([this, deadline](beast::error_code) { drain(deadline); });
   }
 };
 
@@ -311,11 +496,6 @@ HttpServer::~HttpServer() = default;
 
 void HttpServer::run(const std::function<void(std::uint16_t)>& on_listening) {
   auto& s = *impl_;
-  tcp::endpoint endpoint{asio::ip::make_address(s.options.host), s.options.port};
-  s.acceptor.open(endpoint.protocol());
-  s.acceptor.set_option(asio::socket_base::reuse_address(true));
-  s.acceptor.bind(endpoint);
-  s.acceptor.listen(asio::socket_base::max_listen_connections);
   s.signals.async_wait([this](beast::error_code ec, int) {
     if (!ec) stop();
   });
@@ -326,15 +506,20 @@ void HttpServer::run(const std::function<void(std::uint16_t)>& on_listening) {
   if (on_listening) on_listening(s.acceptor.local_endpoint().port());
   s.io.run();
   s.handlers.join();
+  s.submissions.join();
   s.queue->shutdown();  // local tests are stopped and re-queued; cluster jobs go on
 }
 
 void HttpServer::stop() {
   asio::post(impl_->io, [this] {
+    auto& s = *impl_;
+    if (s.draining.exchange(true)) return;
     beast::error_code ec;
-    impl_->acceptor.close(ec);
-    impl_->signals.cancel();
-    impl_->io.stop();
+    s.acceptor.close(ec);
+    s.signals.cancel();
+    log(LogLevel::info, "stopping", {{"in_flight", s.router.stats().in_flight.load()}, {"drain_s", s.options.drain_s}});
+    s.drain(std::chrono::steady_clock::now() +
+            std::chrono::milliseconds(static_cast<std::int64_t>(std::max(0.0, s.options.drain_s) * 1000)));
   });
 }
 

@@ -1,9 +1,9 @@
 #include "vgl/server/job_queue.hpp"
 
 #include <chrono>
-#include <iostream>
 
 #include "vgl/lab/output.hpp"
+#include "vgl/server/log.hpp"
 
 namespace vgl::server {
 
@@ -118,41 +118,76 @@ void JobQueue::work() {
     std::shared_ptr<std::atomic<bool>> flag;
     {
       std::unique_lock lock(mutex_);
-      wake_.wait(lock, [this] { return stopping_.load() || !queue_.empty(); });
-      if (stopping_.load()) return;
+      // While the store cannot write no test starts; an idle worker probes it once a second,
+      // so the lab recovers by itself when space is freed.
+      for (;;) {
+        if (stopping_.load()) return;
+        if (!store_.fault().empty()) {
+          lock.unlock();
+          const bool writable = store_.probe();
+          if (writable) log(LogLevel::info, "store writable again");
+          lock.lock();
+          if (!writable) {
+            wake_.wait_for(lock, std::chrono::milliseconds(250));
+            continue;
+          }
+        }
+        if (!queue_.empty()) break;
+        wake_.wait_for(lock, std::chrono::seconds(1));
+      }
       id = std::get<2>(*queue_.begin());
       queue_.erase(queue_.begin());
       flag = std::make_shared<std::atomic<bool>>(false);
       running_.emplace(id, flag);
     }
+    int priority = 0;
+    bool requeue = false;
     try {
-      run_one(id, flag);
+      run_one(id, flag, priority, requeue);
     } catch (const std::exception& e) {
-      // Store failures must not kill the worker; the test keeps whatever status it had.
-      std::cerr << "vgl serve: test " << id << ": " << e.what() << std::endl;
+      // Only the store can throw here, and only where not even the failure could be written.
+      log(LogLevel::error, "test state not saved", {{"test_id", id}, {"cause", e.what()}});
     }
     std::lock_guard lock(mutex_);
     running_.erase(id);
+    if (requeue && !stopping_.load()) queue_.emplace(-priority, sequence_++, id);
   }
 }
 
-void JobQueue::run_one(std::int64_t id, const std::shared_ptr<std::atomic<bool>>& cancel_flag) {
+void JobQueue::run_one(std::int64_t id, const std::shared_ptr<std::atomic<bool>>& cancel_flag, int& priority,
+                       bool& requeue) {
   const auto row = store_.test(id);
   if (!row || row->status != TestStatus::queued) return;  // deleted or cancelled meanwhile
+  priority = row->priority;
+  // The event log is a record, not the state: a state written without its event stands.
   auto publish = [&](TestStatus status, nlohmann::json extra = nlohmann::json::object()) {
     auto data = status_event(id, status);
     data.update(extra);
-    const auto event_id = store_.add_event(id, "status", data);
+    std::int64_t event_id = 0;  // 0: not stored (a storage fault); the live frame still goes out
+    try {
+      event_id = store_.add_event(id, "status", data);
+    } catch (const StoreError&) {
+    }
     hub_.publish("status", data, event_id);
+  };
+  // A failure whose cause is the store: the test fails with that reason; its partial records
+  // stay (they are true as far as they go).
+  auto fail = [&](const std::string& error) {
+    store_.mark_failed(id, error);
+    publish(TestStatus::failed, {{"error", error}});
   };
   const auto parsed = lab::parse_request(row->request);
   if (!parsed.ok() || parsed.tests.size() != 1) {
-    const std::string error = "the stored request is no longer valid: " + lab::to_json(parsed.errors).dump();
-    store_.mark_failed(id, error);
-    publish(TestStatus::failed, {{"error", error}});
+    fail("the stored request is no longer valid: " + lab::to_json(parsed.errors).dump());
     return;
   }
-  store_.mark_running(id);
+  try {
+    store_.mark_running(id);
+  } catch (const StoreError& e) {
+    if (!e.fault()) throw;
+    requeue = true;  // nothing of it ran; it starts when the store can write again
+    return;
+  }
   publish(TestStatus::running, {{"progress", 0.0}, {"phase", ""}});
   StoreSink sink(store_, hub_, id, cancel_flag, stopping_);
   try {
@@ -162,17 +197,26 @@ void JobQueue::run_one(std::int64_t id, const std::shared_ptr<std::atomic<bool>>
     publish(TestStatus::done, {{"progress", 1.0}});
   } catch (const lab::TestCancelled&) {
     if (cancel_flag->load()) {
-      sink.flush();
+      try {
+        sink.flush();
+      } catch (const StoreError& f) {
+        if (!f.fault()) throw;
+      }
       store_.mark_cancelled(id);
       publish(TestStatus::cancelled);
     } else {  // server shutting down: the test runs again from the start next time
       store_.requeue(id);
       publish(TestStatus::queued, {{"reason", "server shutting down; re-queued"}});
     }
+  } catch (const StoreError& e) {
+    fail(e.fault() ? "the store could not save this test's results: " + e.reason() : std::string(e.what()));
   } catch (const std::exception& e) {
-    sink.flush();
-    store_.mark_failed(id, e.what());
-    publish(TestStatus::failed, {{"error", e.what()}});
+    try {
+      sink.flush();
+    } catch (const StoreError& f) {
+      if (!f.fault()) throw;
+    }
+    fail(e.what());
   }
 }
 

@@ -1,6 +1,8 @@
 #include "vgl/server/router.hpp"
 
-#include <iostream>
+#include <boost/asio/ip/address.hpp>
+
+#include "vgl/server/log.hpp"
 
 namespace vgl::server {
 
@@ -91,39 +93,137 @@ bool Router::authorized(const Request& req) const {
   return constant_time_equal(std::string_view(header.data() + prefix.size(), header.size() - prefix.size()), token_);
 }
 
+namespace {
+
+std::string lower(std::string_view s) {
+  std::string out(s);
+  for (auto& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+// "host:port", "[v6]:port" or "host" -> the host part, lower case, without a trailing dot.
+std::string host_part(std::string_view authority) {
+  std::string_view host = authority;
+  if (!host.empty() && host.front() == '[') {
+    const auto close = host.find(']');
+    host = close == std::string_view::npos ? host : host.substr(1, close - 1);
+  } else if (const auto colon = host.rfind(':'); colon != std::string_view::npos) {
+    host = host.substr(0, colon);
+  }
+  if (!host.empty() && host.back() == '.') host.remove_suffix(1);
+  return lower(host);
+}
+
+bool is_ip_literal(const std::string& host) {
+  boost::system::error_code ec;
+  boost::asio::ip::make_address(host, ec);
+  return !ec;
+}
+
+bool changes_state(http::verb v) {
+  return v == http::verb::post || v == http::verb::put || v == http::verb::patch || v == http::verb::delete_;
+}
+
+std::string_view view(boost::beast::string_view s) { return {s.data(), s.size()}; }
+
+}  // namespace
+
+std::optional<Target> parse_target(std::string_view target, std::string* error) {
+  auto refuse = [&](const char* why) -> std::optional<Target> {
+    if (error) *error = why;
+    return std::nullopt;
+  };
+  // Absolute form: drop "scheme://authority"; what is left is the origin form.
+  for (std::string_view scheme : {"http://", "https://"}) {
+    if (target.size() >= scheme.size() && lower(target.substr(0, scheme.size())) == scheme) {
+      const auto slash = target.find_first_of("/?", scheme.size());
+      target = slash == std::string_view::npos ? std::string_view("/") : target.substr(slash);
+      break;
+    }
+  }
+  if (target.empty() || target.front() != '/') return refuse("the request target must be an absolute path");
+  Target out;
+  const auto qmark = target.find('?');
+  out.raw_path = std::string(target.substr(0, qmark));
+  if (qmark != std::string_view::npos) {
+    std::string_view query = target.substr(qmark + 1);
+    while (!query.empty()) {
+      const auto amp = query.find('&');
+      const auto pair = query.substr(0, amp);
+      const auto eq = pair.find('=');
+      const auto key = percent_decode(pair.substr(0, eq), true);
+      const auto value = percent_decode(eq == std::string_view::npos ? "" : pair.substr(eq + 1), true);
+      if (!key || !value) return refuse("malformed query string");
+      if (!key->empty()) out.match.query[*key] = *value;
+      query = amp == std::string_view::npos ? std::string_view() : query.substr(amp + 1);
+    }
+  }
+  const auto path = percent_decode(out.raw_path);
+  if (!path) return refuse("malformed percent-encoding in the path");
+  out.match.path = *path;
+  return out;
+}
+
+void HttpStats::record(int status, double seconds, std::size_t bytes) {
+  const int cls = status / 100;
+  if (cls >= 1 && cls <= 5) ++by_class[cls];
+  std::size_t b = 0;
+  while (b < std::size(kBuckets) && seconds > kBuckets[b]) ++b;
+  ++bucket[b];
+  micros_total += static_cast<std::uint64_t>(std::max(0.0, seconds) * 1e6);
+  bytes_out += bytes;
+}
+
+std::optional<Response> Router::screen(const Request& req) const {
+  const auto host_header = view(req[http::field::host]);
+  if (host_header.empty()) {
+    if (req.version() >= 11)
+      return error_response(req, http::status::bad_request, "an HTTP/1.1 request needs a Host header", "Host");
+  } else {
+    const std::string host = host_part(host_header);
+    bool known = is_ip_literal(host);
+    for (const auto& name : hosts_.names) known = known || host == name;
+    if (!known)
+      return error_response(req, http::status::forbidden,
+                            "Host '" + std::string(host_header.substr(0, 100)) +
+                                "' does not name this server (start it with --public-url to serve that name)",
+                            "Host");
+  }
+  // A browser sends Origin with cross-site requests; a state change must come from this
+  // server's own pages (or from a client that is not a browser, which sends no Origin).
+  const auto origin = view(req[http::field::origin]);
+  if (changes_state(req.method()) && !origin.empty()) {
+    const auto sep = origin.find("://");
+    const std::string authority = sep == std::string_view::npos ? "" : lower(origin.substr(sep + 3));
+    const bool same = !authority.empty() && authority == lower(host_header);
+    const bool public_origin = !hosts_.public_origin.empty() && lower(origin) == hosts_.public_origin;
+    if (!same && !public_origin)
+      return error_response(req, http::status::forbidden,
+                            "Origin '" + std::string(origin.substr(0, 100)) +
+                                "' is not this server's; state changes are accepted from its own pages only",
+                            "Origin");
+  }
+  return std::nullopt;
+}
+
 Response Router::handle(const Request& req) const {
   ++handled_;
   try {
-    const std::string_view target(req.target().data(), req.target().size());
-    if (target.empty() || target.front() != '/')
-      return error_response(req, http::status::bad_request, "the request target must be an absolute path");
-    const auto qmark = target.find('?');
-    const auto raw_path = target.substr(0, qmark);
-    RouteMatch match;
-    if (qmark != std::string_view::npos) {
-      std::string_view query = target.substr(qmark + 1);
-      while (!query.empty()) {
-        const auto amp = query.find('&');
-        const auto pair = query.substr(0, amp);
-        const auto eq = pair.find('=');
-        const auto key = percent_decode(pair.substr(0, eq), true);
-        const auto value = percent_decode(eq == std::string_view::npos ? "" : pair.substr(eq + 1), true);
-        if (!key || !value) return error_response(req, http::status::bad_request, "malformed query string", "query");
-        if (!key->empty()) match.query[*key] = *value;
-        query = amp == std::string_view::npos ? std::string_view() : query.substr(amp + 1);
-      }
-    }
-    const auto raw_segments = split_path(raw_path);
+    if (auto refusal = screen(req)) return std::move(*refusal);
+    std::string why;
+    auto target = parse_target(view(req.target()), &why);
+    if (!target) return error_response(req, http::status::bad_request, why, why == "malformed query string" ? "query" : "");
+    RouteMatch& match = target->match;
+    const auto raw_segments = split_path(target->raw_path);
     std::vector<std::string> segments;
     for (const auto& s : raw_segments) {
       auto decoded = percent_decode(s);
       if (!decoded) return error_response(req, http::status::bad_request, "malformed percent-encoding in the path");
       segments.push_back(std::move(*decoded));
     }
-    if (auto p = percent_decode(raw_path))
-      match.path = *p;
-    else
-      return error_response(req, http::status::bad_request, "malformed percent-encoding in the path");
+    // HEAD is GET without the body (RFC 9110 9.3.2).
+    const bool head = req.method() == http::verb::head;
+    const http::verb method = head ? http::verb::get : req.method();
 
     std::string allowed;
     for (const auto& route : routes_) {
@@ -138,9 +238,10 @@ Response Router::handle(const Request& req) const {
           ok = pat == segments[i];
       }
       if (!ok) continue;
-      if (route.method != req.method()) {
+      if (route.method != method) {
         if (!allowed.empty()) allowed += ", ";
         allowed += std::string(http::to_string(route.method));
+        if (route.method == http::verb::get) allowed += ", HEAD";
         continue;
       }
       if (route.mutating && !authorized(req)) {
@@ -150,7 +251,13 @@ Response Router::handle(const Request& req) const {
         return res;
       }
       match.params = std::move(params);
-      return route.handler(req, match);
+      auto res = route.handler(req, match);
+      if (head) {
+        const auto size = res.body().size();
+        res.body().clear();
+        res.content_length(size);
+      }
+      return res;
     }
     if (!allowed.empty()) {
       auto res = error_response(req, http::status::method_not_allowed,
@@ -158,14 +265,19 @@ Response Router::handle(const Request& req) const {
       res.set(http::field::allow, allowed);
       return res;
     }
+    const std::string_view raw_path = target->raw_path;
     const bool api = raw_path == "/api" || raw_path.starts_with("/api/");
-    if (!api && fallback_ && (req.method() == http::verb::get || req.method() == http::verb::head))
-      return fallback_(req, match);
+    if (!api && fallback_ && (req.method() == http::verb::get || head)) return fallback_(req, match);
     return error_response(req, http::status::not_found,
-                          "no route for " + std::string(req.method_string()) + " " + std::string(raw_path));
+                          "no route for " + std::string(req.method_string()) + " " + std::string(raw_path.substr(0, 200)));
   } catch (const std::exception& e) {
-    std::cerr << "vgl serve: handler failed: " << e.what() << std::endl;
-    return error_response(req, http::status::internal_server_error, std::string("internal error: ") + e.what());
+    // The cause goes to the log, not to the client (it may name files, SQL or internals).
+    const auto ref = handled_.load();
+    log(LogLevel::error, "handler failed",
+        {{"method", std::string(req.method_string())}, {"target", std::string(view(req.target()).substr(0, 200))},
+         {"cause", e.what()}, {"ref", ref}});
+    return error_response(req, http::status::internal_server_error,
+                          "internal error (reference " + std::to_string(ref) + " in the server log)");
   }
 }
 

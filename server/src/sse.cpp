@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "vgl/server/log.hpp"
+
 namespace vgl::server {
 
 std::string sse_frame(std::uint64_t id, std::string_view event, const nlohmann::json& data) {
@@ -29,6 +31,13 @@ void EventHub::publish(std::string_view event, const nlohmann::json& data, std::
   }
   const std::int64_t test_id =
       data.is_object() && data.contains("id") && data["id"].is_number_integer() ? data["id"].get<std::int64_t>() : 0;
+  // Every state change of a test passes here: the one place to log it.
+  if (event == "status" && data.is_object()) {
+    nlohmann::json fields = {{"test_id", test_id}, {"status", data.value("status", "")}};
+    for (const char* why : {"reason", "error"})
+      if (data.contains(why)) fields[why] = data[why];
+    log(data.value("status", "") == "failed" ? LogLevel::warn : LogLevel::info, "test state", fields);
+  }
   for (const auto& s : live) s->deliver(test_id, event_id, frame);
 }
 

@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 #include <tuple>
@@ -82,8 +83,10 @@ constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 double now_s() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
 
 [[noreturn]] void fail(sqlite3* db, const char* what) {
-  throw std::runtime_error(std::string("store: ") + what + ": " + sqlite3_errmsg(db));
+  throw StoreError(std::string("store: ") + what + ": " + sqlite3_errmsg(db), sqlite3_extended_errcode(db));
 }
+
+constexpr std::size_t kReserveBytes = 256 << 10;
 
 // A prepared statement with positional binding; finalized on scope exit.
 class Stmt {
@@ -194,6 +197,39 @@ TestRow read_test(const Stmt& s) {
 
 }  // namespace
 
+bool StoreError::fault() const {
+  switch (code_ & 0xff) {
+    case SQLITE_FULL:
+    case SQLITE_IOERR:
+    case SQLITE_READONLY:
+    case SQLITE_CANTOPEN:
+    case SQLITE_NOLFS:
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB:
+      return true;
+    default:
+      return false;
+  }
+}
+
+std::string StoreError::reason() const {
+  switch (code_ & 0xff) {
+    case SQLITE_FULL:
+      return "the disk holding the lab's database is full";
+    case SQLITE_READONLY:
+      return "the lab's database is read-only";
+    case SQLITE_IOERR:
+      return "the disk holding the lab's database reports an I/O error";
+    case SQLITE_CANTOPEN:
+      return "the lab's database file cannot be opened";
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB:
+      return "the lab's database file is damaged";
+    default:
+      return "the lab's database refused a write";
+  }
+}
+
 std::string_view name_of(TestStatus status) {
   switch (status) {
     case TestStatus::queued:
@@ -228,6 +264,70 @@ Store::Store(const std::string& path) {
   exec("PRAGMA synchronous=NORMAL");
   exec("PRAGMA foreign_keys=ON");
   migrate();
+  if (path != ":memory:" && !path.empty()) {
+    reserve_path_ = path + ".reserve";
+    restore_reserve();
+  }
+}
+
+template <class F>
+auto Store::writing(F&& write) -> decltype(write()) {
+  try {
+    return write();
+  } catch (const StoreError& e) {
+    if (e.fault()) note_fault(e);
+    throw;
+  }
+}
+
+void Store::note_fault(const StoreError& e) {
+  {
+    std::lock_guard lock(fault_mutex_);
+    fault_ = e.reason();
+  }
+  // Room for the writes that record the failure (the reserve is as large as many of them).
+  if (!reserve_path_.empty()) std::remove(reserve_path_.c_str());
+}
+
+bool Store::restore_reserve() {
+  if (reserve_path_.empty()) return true;
+  std::FILE* f = std::fopen(reserve_path_.c_str(), "wb");
+  if (!f) return false;
+  static const std::vector<char> zeros(kReserveBytes, 0);
+  const bool ok = std::fwrite(zeros.data(), 1, zeros.size(), f) == zeros.size() && std::fflush(f) == 0;
+  if (std::fclose(f) != 0 || !ok) {
+    std::remove(reserve_path_.c_str());
+    return false;
+  }
+  return true;
+}
+
+std::string Store::fault() {
+  std::lock_guard lock(fault_mutex_);
+  return fault_;
+}
+
+bool Store::probe() {
+  {
+    std::lock_guard lock(fault_mutex_);
+    if (fault_.empty()) return true;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_probe_ < std::chrono::seconds(1)) return false;
+    last_probe_ = now;
+  }
+  if (!restore_reserve()) return false;
+  try {
+    std::lock_guard lock(mutex_);
+    // A write transaction that changes nothing but must take the write lock and the journal.
+    Transaction tx(db_);
+    Stmt(db_, "UPDATE tests SET id = id WHERE id = (SELECT MAX(id) FROM tests)").run();
+    tx.commit();
+  } catch (const StoreError&) {
+    return false;
+  }
+  std::lock_guard lock(fault_mutex_);
+  fault_.clear();
+  return true;
 }
 
 Store::~Store() { sqlite3_close(db_); }
@@ -260,27 +360,29 @@ void Store::migrate() {
 }
 
 std::vector<std::int64_t> Store::insert_tests(const std::vector<NewTest>& tests, bool series) {
-  std::lock_guard lock(mutex_);
-  Transaction tx(db_);
-  Stmt insert(db_,
-              "INSERT INTO tests (name, status, priority, series_id, request, estimated_s, particle_steps, created_at) "
-              "VALUES (?1, 'queued', ?2, ?3, ?4, ?5, ?6, ?7)");
-  std::vector<std::int64_t> ids;
-  const double now = now_s();
-  for (const auto& t : tests) {
-    insert.reset();
-    insert.bind(1, t.name).bind(2, t.priority);
-    if (series && !ids.empty())
-      insert.bind(3, ids.front());
-    else
-      insert.bind_null(3);
-    insert.bind(4, t.request.dump()).bind(5, t.estimated_s).bind(6, t.particle_steps).bind(7, now);
-    insert.run();
-    ids.push_back(sqlite3_last_insert_rowid(db_));
-  }
-  if (series && !ids.empty()) Stmt(db_, "UPDATE tests SET series_id = ?1 WHERE id = ?1").bind(1, ids.front()).run();
-  tx.commit();
-  return ids;
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Transaction tx(db_);
+    Stmt insert(db_,
+                "INSERT INTO tests (name, status, priority, series_id, request, estimated_s, particle_steps, created_at) "
+                "VALUES (?1, 'queued', ?2, ?3, ?4, ?5, ?6, ?7)");
+    std::vector<std::int64_t> ids;
+    const double now = now_s();
+    for (const auto& t : tests) {
+      insert.reset();
+      insert.bind(1, t.name).bind(2, t.priority);
+      if (series && !ids.empty())
+        insert.bind(3, ids.front());
+      else
+        insert.bind_null(3);
+      insert.bind(4, t.request.dump()).bind(5, t.estimated_s).bind(6, t.particle_steps).bind(7, now);
+      insert.run();
+      ids.push_back(sqlite3_last_insert_rowid(db_));
+    }
+    if (series && !ids.empty()) Stmt(db_, "UPDATE tests SET series_id = ?1 WHERE id = ?1").bind(1, ids.front()).run();
+    tx.commit();
+    return ids;
+  });
 }
 
 std::optional<TestRow> Store::test(std::int64_t id) {
@@ -324,66 +426,80 @@ std::optional<TestStatus> Store::status(std::int64_t id) {
 }
 
 void Store::mark_running(std::int64_t id) {
-  std::lock_guard lock(mutex_);
-  Stmt(db_, "UPDATE tests SET status = 'running', started_at = ?2, progress = 0, phase = '', eta_s = 0 WHERE id = ?1")
-      .bind(1, id)
-      .bind(2, now_s())
-      .run();
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Stmt(db_, "UPDATE tests SET status = 'running', started_at = ?2, progress = 0, phase = '', eta_s = 0 WHERE id = ?1")
+        .bind(1, id)
+        .bind(2, now_s())
+        .run();
+  });
 }
 
 void Store::mark_done(std::int64_t id, const lab::TestResult& result) {
-  std::lock_guard lock(mutex_);
-  Stmt(db_,
-       "UPDATE tests SET status = 'done', progress = 1, eta_s = 0, summary = ?2, cost = ?3, notes = ?4, "
-       "finished_at = ?5 WHERE id = ?1")
-      .bind(1, id)
-      .bind(2, result.summary.dump())
-      .bind(3, result.cost.dump())
-      .bind(4, result.notes.dump())
-      .bind(5, now_s())
-      .run();
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Stmt(db_,
+         "UPDATE tests SET status = 'done', progress = 1, eta_s = 0, summary = ?2, cost = ?3, notes = ?4, "
+         "finished_at = ?5 WHERE id = ?1")
+        .bind(1, id)
+        .bind(2, result.summary.dump())
+        .bind(3, result.cost.dump())
+        .bind(4, result.notes.dump())
+        .bind(5, now_s())
+        .run();
+  });
 }
 
 void Store::mark_failed(std::int64_t id, const std::string& error) {
-  std::lock_guard lock(mutex_);
-  Stmt(db_, "UPDATE tests SET status = 'failed', error = ?2, finished_at = ?3 WHERE id = ?1")
-      .bind(1, id)
-      .bind(2, error)
-      .bind(3, now_s())
-      .run();
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Stmt(db_, "UPDATE tests SET status = 'failed', error = ?2, finished_at = ?3 WHERE id = ?1")
+        .bind(1, id)
+        .bind(2, error)
+        .bind(3, now_s())
+        .run();
+  });
 }
 
 void Store::mark_cancelled(std::int64_t id) {
-  std::lock_guard lock(mutex_);
-  Stmt(db_, "UPDATE tests SET status = 'cancelled', finished_at = ?2 WHERE id = ?1").bind(1, id).bind(2, now_s()).run();
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Stmt(db_, "UPDATE tests SET status = 'cancelled', finished_at = ?2 WHERE id = ?1").bind(1, id).bind(2, now_s()).run();
+  });
 }
 
 void Store::requeue(std::int64_t id) {
-  std::lock_guard lock(mutex_);
-  Transaction tx(db_);
-  Stmt(db_, "DELETE FROM records WHERE test_id = ?1").bind(1, id).run();
-  Stmt(db_, "DELETE FROM snapshot_images WHERE test_id = ?1").bind(1, id).run();
-  Stmt(db_, "DELETE FROM snapshots WHERE test_id = ?1").bind(1, id).run();
-  Stmt(db_, "UPDATE tests SET status = 'queued', progress = 0, phase = '', eta_s = 0, started_at = NULL WHERE id = ?1")
-      .bind(1, id)
-      .run();
-  tx.commit();
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Transaction tx(db_);
+    Stmt(db_, "DELETE FROM records WHERE test_id = ?1").bind(1, id).run();
+    Stmt(db_, "DELETE FROM snapshot_images WHERE test_id = ?1").bind(1, id).run();
+    Stmt(db_, "DELETE FROM snapshots WHERE test_id = ?1").bind(1, id).run();
+    Stmt(db_, "UPDATE tests SET status = 'queued', progress = 0, phase = '', eta_s = 0, started_at = NULL WHERE id = ?1")
+        .bind(1, id)
+        .run();
+    tx.commit();
+  });
 }
 
 void Store::set_progress(std::int64_t id, const lab::Progress& p) {
-  std::lock_guard lock(mutex_);
-  Stmt(db_, "UPDATE tests SET progress = ?2, phase = ?3, eta_s = ?4 WHERE id = ?1 AND status = 'running'")
-      .bind(1, id)
-      .bind(2, p.fraction)
-      .bind(3, p.phase)
-      .bind(4, p.eta_s)
-      .run();
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Stmt(db_, "UPDATE tests SET progress = ?2, phase = ?3, eta_s = ?4 WHERE id = ?1 AND status = 'running'")
+        .bind(1, id)
+        .bind(2, p.fraction)
+        .bind(3, p.phase)
+        .bind(4, p.eta_s)
+        .run();
+  });
 }
 
 bool Store::delete_test(std::int64_t id) {
-  std::lock_guard lock(mutex_);
-  Stmt(db_, "DELETE FROM tests WHERE id = ?1").bind(1, id).run();
-  return sqlite3_changes(db_) > 0;
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Stmt(db_, "DELETE FROM tests WHERE id = ?1").bind(1, id).run();
+    return sqlite3_changes(db_) > 0;
+  });
 }
 
 std::vector<QueuedTest> Store::recover_queue() {
@@ -405,20 +521,22 @@ std::vector<QueuedTest> Store::recover_queue() {
 }
 
 void Store::append_records(std::int64_t id, std::int64_t first_seq, const std::vector<lab::TriaxialRecord>& records) {
-  if (records.empty()) return;
-  std::lock_guard lock(mutex_);
-  Transaction tx(db_);
-  Stmt insert(db_, "INSERT OR REPLACE INTO records (test_id, seq, data) VALUES (?1, ?2, ?3)");
-  std::vector<double> values(lab::kRecordColumns.size());
-  for (std::size_t i = 0; i < records.size(); ++i) {
-    for (std::size_t k = 0; k < values.size(); ++k) values[k] = lab::column_value(records[i], k);
-    insert.reset();
-    insert.bind(1, id)
-        .bind(2, first_seq + static_cast<std::int64_t>(i))
-        .bind_blob(3, values.data(), values.size() * sizeof(double));
-    insert.run();
-  }
-  tx.commit();
+  return writing([&] {
+    if (records.empty()) return;
+    std::lock_guard lock(mutex_);
+    Transaction tx(db_);
+    Stmt insert(db_, "INSERT OR REPLACE INTO records (test_id, seq, data) VALUES (?1, ?2, ?3)");
+    std::vector<double> values(lab::kRecordColumns.size());
+    for (std::size_t i = 0; i < records.size(); ++i) {
+      for (std::size_t k = 0; k < values.size(); ++k) values[k] = lab::column_value(records[i], k);
+      insert.reset();
+      insert.bind(1, id)
+          .bind(2, first_seq + static_cast<std::int64_t>(i))
+          .bind_blob(3, values.data(), values.size() * sizeof(double));
+      insert.run();
+    }
+    tx.commit();
+  });
 }
 
 std::vector<lab::TriaxialRecord> Store::records(std::int64_t id, std::int64_t since) {
@@ -441,22 +559,24 @@ std::vector<lab::TriaxialRecord> Store::records(std::int64_t id, std::int64_t si
 }
 
 void Store::add_snapshot(std::int64_t id, const lab::Snapshot& snapshot, const std::string& state) {
-  nlohmann::json fields = {"radius", "speed"};
-  if (!snapshot.pore_pressure_pa.empty()) fields.push_back("pore_pressure");
-  std::lock_guard lock(mutex_);
-  // A snapshot taken again (a rerun) replaces the old one; its cached pictures go with it.
-  Stmt(db_, "DELETE FROM snapshot_images WHERE test_id = ?1 AND idx = ?2").bind(1, id).bind(2, snapshot.index).run();
-  Stmt(db_,
-       "INSERT OR REPLACE INTO snapshots (test_id, idx, axial_strain, fields, vtk, stage, state) "
-       "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
-      .bind(1, id)
-      .bind(2, snapshot.index)
-      .bind(3, snapshot.axial_strain)
-      .bind(4, fields.dump())
-      .bind_blob(5, "", 0)
-      .bind(6, snapshot.stage)
-      .bind_blob(7, state.data(), state.size())
-      .run();
+  return writing([&] {
+    nlohmann::json fields = {"radius", "speed"};
+    if (!snapshot.pore_pressure_pa.empty()) fields.push_back("pore_pressure");
+    std::lock_guard lock(mutex_);
+    // A snapshot taken again (a rerun) replaces the old one; its cached pictures go with it.
+    Stmt(db_, "DELETE FROM snapshot_images WHERE test_id = ?1 AND idx = ?2").bind(1, id).bind(2, snapshot.index).run();
+    Stmt(db_,
+         "INSERT OR REPLACE INTO snapshots (test_id, idx, axial_strain, fields, vtk, stage, state) "
+         "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
+        .bind(1, id)
+        .bind(2, snapshot.index)
+        .bind(3, snapshot.axial_strain)
+        .bind(4, fields.dump())
+        .bind_blob(5, "", 0)
+        .bind(6, snapshot.stage)
+        .bind_blob(7, state.data(), state.size())
+        .run();
+  });
 }
 
 std::vector<SnapshotRow> Store::snapshots(std::int64_t id) {
@@ -539,14 +659,16 @@ void Store::add_snapshot_image(std::int64_t id, int index, const std::string& op
 }
 
 std::int64_t Store::add_event(std::int64_t id, std::string_view kind, const nlohmann::json& data) {
-  std::lock_guard lock(mutex_);
-  Stmt(db_, "INSERT INTO events (test_id, at, kind, data) VALUES (?1, ?2, ?3, ?4)")
-      .bind(1, id)
-      .bind(2, now_s())
-      .bind(3, kind)
-      .bind(4, data.dump())
-      .run();
-  return sqlite3_last_insert_rowid(db_);
+  return writing([&] {
+    std::lock_guard lock(mutex_);
+    Stmt(db_, "INSERT INTO events (test_id, at, kind, data) VALUES (?1, ?2, ?3, ?4)")
+        .bind(1, id)
+        .bind(2, now_s())
+        .bind(3, kind)
+        .bind(4, data.dump())
+        .run();
+    return static_cast<std::int64_t>(sqlite3_last_insert_rowid(db_));
+  });
 }
 
 std::vector<StoredEvent> Store::events_after(std::int64_t after, std::optional<std::int64_t> test, int limit) {

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "vgl/server/http_server.hpp"
+#include "vgl/server/log.hpp"
 
 namespace vgl::test {
 
@@ -74,6 +75,7 @@ inline Reply request(std::uint16_t port, http::verb verb, const std::string& tar
   beast::flat_buffer buffer;
   http::response_parser<http::string_body> parser;
   parser.body_limit(64 << 20);
+  parser.skip(verb == http::verb::head);  // a HEAD answer has Content-Length but no body
   http::read(stream, buffer, parser);
   auto res = parser.release();
   Reply reply{static_cast<int>(res.result_int()), res.body(), {}};
@@ -84,6 +86,11 @@ inline Reply request(std::uint16_t port, http::verb verb, const std::string& tar
 }
 
 inline Reply get(std::uint16_t port, const std::string& target) { return request(port, http::verb::get, target); }
+
+// GET /api/metrics, the JSON view (the default is Prometheus text).
+inline nlohmann::json metrics(std::uint16_t port) {
+  return request(port, http::verb::get, "/api/metrics", "", "", {{"Accept", "application/json"}}).json();
+}
 
 // Sends bytes as they are and returns whatever comes back until the server closes (or 5 s).
 inline std::string raw_exchange(std::uint16_t port, const std::string& bytes) {
@@ -128,7 +135,11 @@ class EventReader {
   std::optional<Event> next(Clock::time_point deadline) {
     for (;;) {
       if (auto e = pop()) return e;
-      if (Clock::now() >= deadline) return std::nullopt;
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
+      if (left <= 0) return std::nullopt;
+      // asio's blocking read ignores SO_RCVTIMEO (it polls without a timeout): wait here.
+      pollfd p{socket_.native_handle(), POLLIN, 0};
+      if (poll(&p, 1, static_cast<int>(std::min<long long>(left, 200))) <= 0) continue;
       std::array<char, 4096> buf{};
       boost::system::error_code ec;
       const auto n = socket_.read_some(boost::asio::buffer(buf), ec);
@@ -193,6 +204,13 @@ class InProcessServer {
     o.host = "127.0.0.1";
     return o;
   }
+  // Request log lines only when a suite asks (VGL_TEST_LOG=info); warnings and errors always.
+  static bool quiet() {
+    const char* level = std::getenv("VGL_TEST_LOG");
+    server::set_log_level(server::parse_log_level(level ? level : "warn").value_or(server::LogLevel::warn));
+    return true;
+  }
+  bool quiet_ = quiet();
   server::HttpServer server_;
   std::thread thread_;
 };

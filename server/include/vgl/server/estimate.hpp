@@ -17,10 +17,13 @@ struct RunEstimate {
   double seconds = 0;  // on one engine thread
 };
 
+// What one server accepts (vgl serve's --max-* flags).
 struct RunLimits {
   std::int64_t max_particles = 100000;
-  double max_estimated_s = 2 * 3600.0;
-  std::size_t max_series_tests = 1000;  // tests in one request (a series or a sweep)
+  double max_estimated_s = 2 * 3600.0;          // one test
+  double max_request_estimated_s = 8 * 3600.0;  // all tests of one request together
+  std::size_t max_series_tests = 1000;          // tests in one request, a series or a sweep (413 above)
+  std::size_t max_queued = 1000;                // tests waiting (503 with Retry-After above)
 };
 
 RunEstimate estimate_run(const lab::TestRequest& request);

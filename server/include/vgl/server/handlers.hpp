@@ -21,6 +21,7 @@ struct ApiContext {
   std::string web_root;
   std::string presets_dir;
   std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
+  const HttpStats* http = nullptr;  // request counters for /api/metrics (the server's router)
 };
 
 void install_routes(Router& router, ApiContext& context);

@@ -17,10 +17,14 @@ struct ServerOptions {
   std::string web_root;     // empty: vgl::lab::shipped_data_dir("web", "VGL_WEB_ROOT")
   std::string presets_dir;  // empty: vgl::lab::default_presets_dir()
   int workers = 2;
-  std::string token_file;  // empty: no token needed
+  std::string token_file;  // empty: no token needed (allowed on loopback only, unless insecure)
+  bool insecure = false;   // listen beyond loopback without a token (a warning on every start)
+  std::string public_url;  // "https://lab.example.org": its host is accepted in Host, its origin in Origin
   std::size_t max_body_bytes = 1 << 20;
   std::size_t max_header_bytes = 16 << 10;
-  int handler_threads = 2;  // run the handlers, off the I/O thread
+  int handler_threads = 2;  // run the read handlers, off the I/O thread
+  int submit_threads = 1;   // run the state-changing handlers (validation, series expansion)
+  double drain_s = 5;       // on stop: how long answers in progress may take to finish
   int engine_threads = 1;   // per test (1: deterministic)
   RunLimits limits;
   RunFunction run;                 // empty: vgl::lab::run_triaxial (local executor)
@@ -29,8 +33,11 @@ struct ServerOptions {
 };
 
 // Runs the lab service until stop() or SIGINT/SIGTERM: one I/O thread (listener, sessions,
-// event streams), a handler pool, the job queue's workers. On the way out running tests are
-// stopped and re-queued. on_listening gets the bound port.
+// event streams, health), a pool for reads, one for state changes, the job queue's workers.
+// The constructor checks the options and binds the port before it opens the store, so that a
+// start that fails leaves no database behind. On the way out no new request is read, answers
+// in progress get drain_s to finish, running tests are stopped and re-queued. on_listening
+// gets the bound port.
 class HttpServer {
  public:
   explicit HttpServer(ServerOptions options);

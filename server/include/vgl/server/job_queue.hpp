@@ -39,7 +39,8 @@ class JobQueue final : public Executor {
 
  private:
   void work();
-  void run_one(std::int64_t id, const std::shared_ptr<std::atomic<bool>>& cancel_flag);
+  // requeue: the store could not even mark the test running; it goes back to the queue.
+  void run_one(std::int64_t id, const std::shared_ptr<std::atomic<bool>>& cancel_flag, int& priority, bool& requeue);
 
   Store& store_;
   EventHub& hub_;

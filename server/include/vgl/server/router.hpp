@@ -1,7 +1,10 @@
 #pragma once
 // From method and path to a handler. Patterns are paths with {name} segments; a path that
-// matches with another method gets 405 and an Allow header. Mutating routes need the bearer
-// token when one is configured. Anything else under GET goes to the fallback (static files).
+// matches with another method gets 405 and an Allow header; HEAD runs the GET route and drops
+// the body. Mutating routes need the bearer token when one is configured. Every request is
+// first screened: its Host must name this server and a state-changing request from a browser
+// page must come from this server's own origin (DNS rebinding, cross-site forms). Anything
+// else under GET goes to the fallback (static files).
 #include <boost/beast/http.hpp>
 #include <nlohmann/json.hpp>
 #include <utility>  // Boost 1.74 asio uses std::exchange without including it
@@ -27,14 +30,46 @@ struct RouteMatch {
 
 using Handler = std::function<Response(const Request&, const RouteMatch&)>;
 
+// The request target split and percent-decoded: origin form ("/a/b?x=1") or absolute form
+// ("http://host:port/a/b?x=1", which RFC 9112 says a server must accept).
+struct Target {
+  std::string raw_path;  // as received, without the query
+  RouteMatch match;      // path and query decoded (params are the router's)
+};
+// nullopt with *error set when the target is not a path or its escapes are malformed.
+std::optional<Target> parse_target(std::string_view target, std::string* error = nullptr);
+
+// Which Host headers name this server. IP literals always do (a page reached through DNS
+// rebinding sends its own host name, never an address); names only when listed here.
+struct HostPolicy {
+  std::vector<std::string> names = {"localhost"};  // lower case, no port
+  std::string public_origin;                       // "https://lab.example.org" (--public-url), or empty
+};
+
+// Request counts and latencies for /api/metrics, filled by the sessions.
+struct HttpStats {
+  static constexpr double kBuckets[] = {0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10};
+  std::atomic<std::uint64_t> by_class[6] = {};  // [1]..[5]: 1xx..5xx
+  std::atomic<std::uint64_t> bucket[std::size(kBuckets) + 1] = {};
+  std::atomic<std::uint64_t> micros_total{0};
+  std::atomic<std::uint64_t> bytes_out{0};
+  std::atomic<std::int64_t> in_flight{0};
+  void record(int status, double seconds, std::size_t bytes);
+};
+
 class Router {
  public:
   void add(http::verb method, std::string pattern, Handler handler, bool mutating = false);
   void set_fallback(Handler handler) { fallback_ = std::move(handler); }
   void set_token(std::string token) { token_ = std::move(token); }
-  // Never throws: a handler's exception becomes a 500.
+  void set_host_policy(HostPolicy policy) { hosts_ = std::move(policy); }
+  // Never throws: a handler's exception becomes a 500 that names no internals (logged with
+  // its cause).
   Response handle(const Request& request) const;
+  // The refusal of a request whose Host or Origin is not this server's, else nothing.
+  std::optional<Response> screen(const Request& request) const;
   std::uint64_t requests_handled() const { return handled_.load(); }
+  HttpStats& stats() const { return stats_; }
 
  private:
   struct Route {
@@ -47,7 +82,9 @@ class Router {
   std::vector<Route> routes_;
   Handler fallback_;
   std::string token_;
+  HostPolicy hosts_;
   mutable std::atomic<std::uint64_t> handled_{0};
+  mutable HttpStats stats_;
 };
 
 // Helpers for handlers. Every error body is {"error": message, "errors": [{"path", "message"}]}.

@@ -4,9 +4,11 @@
 // statements only. The schema is versioned with PRAGMA user_version (store.cpp: kMigrations).
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <cstdint>
 #include <mutex>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -16,6 +18,20 @@
 struct sqlite3;
 
 namespace vgl::server {
+
+// A failed store call. fault(): the storage itself failed (disk full, read-only file, I/O
+// error), as opposed to a bug or a constraint; the server then answers 503 until it can write.
+class StoreError : public std::runtime_error {
+ public:
+  StoreError(const std::string& what, int code) : std::runtime_error(what), code_(code) {}
+  int code() const { return code_; }
+  bool fault() const;
+  // The fault in the lab's words ("the disk is full"), for clients and test errors.
+  std::string reason() const;
+
+ private:
+  int code_;
+};
 
 enum class TestStatus { queued, running, done, failed, cancelled };
 std::string_view name_of(TestStatus status);
@@ -84,7 +100,9 @@ struct QueuedTest {
 
 class Store {
  public:
-  // ":memory:" gives a private in-memory store (tests).
+  // ":memory:" gives a private in-memory store (tests). A file store keeps a reserve file
+  // beside the database (path + ".reserve"): freed when a write fails for want of space, so
+  // that the states that follow (a test failed, and why) can still be written.
   explicit Store(const std::string& path);
   ~Store();
   Store(const Store&) = delete;
@@ -144,11 +162,27 @@ class Store {
   // Measured wall time over the estimate, for the last `limit` finished tests.
   std::vector<double> recent_estimate_ratios(int limit = 20);
 
+  // Why the store cannot write now ("" when it can). Set by a write that failed for a storage
+  // fault; cleared by probe() once a write succeeds again.
+  std::string fault();
+  // When faulty (at most once a second): tries to restore the reserve and to write; true when
+  // the store can write.
+  bool probe();
+
  private:
   void exec(const char* sql);
   void migrate();
+  // Runs a write; a storage fault is noted (and the reserve freed) before the error goes on.
+  template <class F>
+  auto writing(F&& write) -> decltype(write());
+  void note_fault(const StoreError& e);
+  bool restore_reserve();
   sqlite3* db_ = nullptr;
   std::mutex mutex_;
+  std::string reserve_path_;  // empty for ":memory:"
+  std::mutex fault_mutex_;
+  std::string fault_;
+  std::chrono::steady_clock::time_point last_probe_{};
 };
 
 }  // namespace vgl::server
