@@ -13,6 +13,7 @@ option(VGL_WERROR "Treat warnings as errors" OFF)
 option(VGL_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(VGL_NATIVE "Tune for the build machine (-march=native)" OFF)
 option(VGL_BENCH "Build the benchmarks (bench/)" ON)
+option(VGL_FUZZ "Build the libFuzzer targets (clang; scripts/fuzz)" OFF)
 include(CTest)  # BUILD_TESTING (ON by default); OFF builds without Catch2 and tests/
 
 find_program(CCACHE_PROGRAM ccache)
@@ -28,6 +29,11 @@ add_library(vgl_warnings INTERFACE)
 target_compile_options(vgl_warnings INTERFACE -Wall -Wextra -Wpedantic $<$<BOOL:${VGL_WERROR}>:-Werror>)
 if(VGL_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(VGL_FUZZ)  # every library instrumented for coverage; a UBSan report is a crash
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 # No fused multiply-add: every instruction set (and the vector clones of the pair kernel) then
@@ -68,6 +74,9 @@ if(BUILD_TESTING)
 endif()
 if(VGL_BENCH)
   add_subdirectory(bench)
+endif()
+if(VGL_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 
 # Installed layout: bin/vgl, share/vgl/{presets,web}; vgl finds both relative to its own prefix.

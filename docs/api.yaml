@@ -8,10 +8,27 @@ info:
     `{"error": message, "errors": [{"path", "message"}]}`; `path` names the request field
     (dotted, e.g. `specimen.porosity`), the query parameter or the path parameter at fault,
     or is empty. With `--token-file`, requests that change state (POST, DELETE) need
-    `Authorization: Bearer <token>` (401 otherwise); reads stay open. Requests are limited
-    to 1 MiB of body (413) and 16 KiB of header (431).
+    `Authorization: Bearer <token>` (401 otherwise); reads stay open. Listening beyond
+    loopback needs a token (or `--insecure`, which logs a warning on every start).
+
+    Answers any route may give:
+    - 400: an HTTP/1.1 request without a Host header, a malformed request line, header,
+      percent-escape or query string; the connection is closed after it.
+    - 403: the Host header names neither an IP address, `localhost` nor the host of
+      `--public-url` (DNS rebinding); or a POST/DELETE carries an Origin that is not this
+      server's own (a cross-site page). CORS headers are never sent.
+    - 413: a body over 1 MiB; 431: a header over 16 KiB (the connection is closed after).
+    - 500: a fault in the server; the body names a reference to the server log, never the
+      cause.
+    - 503: the server is shutting down (Retry-After), or the store cannot write (see POST).
+
+    HEAD is answered on every GET route (the headers without the body). `Expect:
+    100-continue` is answered before the body is read. Absolute-form request targets
+    (`http://host/api/...`) are accepted. Every request and every change of a test's state is
+    logged as one JSON line on stderr (`--log-level`).
 servers:
   - url: http://127.0.0.1:8080
+security: [{}]
 components:
   securitySchemes:
     bearer: {type: http, scheme: bearer}
@@ -38,8 +55,11 @@ components:
               message: {type: string}
         reason:
           type: string
-          enum: [content_type, parse]
-          description: on 415, whether the Content-Type or the JSON parse was at fault
+          enum: [content_type, parse, depth, number, storage, queue_full]
+          description: 'on 415, whether the Content-Type or the JSON parse was at fault; on 400,
+            a JSON limit (nested deeper than 64 levels, a number beyond a double); on 503, the
+            store cannot write or the queue is full'
+
     TestRequest:
       description: The test request of docs/request.md (vgl::lab::parse_request). A list of
         confining pressures in test.confining_pressure_pa makes a series of tests. Its JSON
@@ -70,7 +90,7 @@ components:
         request: {type: object, description: 'the resolved request (every default filled in), in GET /api/tests/{id} only'}
         summary: {type: object, nullable: true, description: 'peak q, friction angles, ... (when done)'}
         cost: {type: object, nullable: true, description: 'wall time per phase, steps, particle_steps_per_s'}
-        notes: {nullable: true, description: reductions applied and warnings}
+        notes: {type: array, nullable: true, items: {type: string}, description: reductions applied and warnings}
         created_at: {type: number, description: unix seconds}
         started_at: {type: number, nullable: true}
         finished_at: {type: number, nullable: true}
@@ -99,10 +119,20 @@ components:
     Unauthorized:
       description: a token is configured and the request lacks it
       content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    Forbidden:
+      description: the Host does not name this server, or the Origin of a state change is not its own
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    Unavailable:
+      description: the store cannot write now (reason storage, e.g. a full disk) or the server is
+        shutting down; Retry-After says when to ask again
+      headers:
+        Retry-After: {schema: {type: integer}, description: seconds}
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
 paths:
   /api/health:
     get:
-      summary: liveness
+      operationId: getHealth
+      summary: liveness (answered on the I/O thread, so it stays fast under load)
       responses:
         '200':
           description: ok
@@ -111,15 +141,20 @@ paths:
               schema:
                 type: object
                 properties:
-                  status: {type: string, enum: [ok]}
+                  status: {type: string, enum: [ok, degraded], description: degraded while the store cannot write}
                   version: {type: string}
+                  store: {type: string, description: '"writable", or why it cannot write'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /api/openapi.yaml:
     get:
+      operationId: getOpenApi
       summary: this document
       responses:
         '200': {description: the OpenAPI document, content: {application/yaml: {}}}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /api/tests:
     post:
+      operationId: submitTests
       summary: submit a test (or a series)
       security: [{bearer: []}, {}]
       parameters:
@@ -161,9 +196,12 @@ paths:
                           over the last 20 finished tests on this server (1 below 3 of them)'}
                       calibration_samples: {type: integer}
         '400':
-          description: every validation error of the request (or a bad ?priority)
+          description: every validation error of the request (or a bad ?priority); or a JSON limit
+            (reason depth, nested deeper than 64 levels; reason number, a number beyond a double
+            such as 1e999), with the path of the value at fault
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '413':
           description: body over 1 MiB
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
@@ -172,10 +210,20 @@ paths:
             application/json) or the parse failed
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '422':
-          description: refused up front, too many grains or too long an estimated run
-            (particles x steps); the message gives the reason and the limit
+          description: refused up front, the message gives the reason and the limit - too many
+            grains (--max-particles), too long an estimated run of one test (--max-run-seconds) or
+            of the request's tests together (--max-request-seconds), or a series longer than
+            --max-series (path test.confining_pressure_pa)
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+        '503':
+          description: nothing queued - the store cannot write (reason storage, e.g. the disk is
+            full; the server retries by itself and accepts tests again once it can write), or the
+            queue holds --max-queued tests (reason queue_full); Retry-After says when to ask again
+          headers:
+            Retry-After: {schema: {type: integer}, description: seconds}
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
     get:
+      operationId: listTests
       summary: list tests, oldest first
       parameters:
         - {name: status, in: query, schema: {$ref: '#/components/schemas/Status'}}
@@ -195,27 +243,34 @@ paths:
                   limit: {type: integer}
                   offset: {type: integer}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /api/tests/{id}:
     parameters: [{$ref: '#/components/parameters/id'}]
     get:
+      operationId: getTest
       summary: a test, with its request, status, progress, summary, cost and error
       responses:
         '200': {description: the test, content: {application/json: {schema: {$ref: '#/components/schemas/Test'}}}}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
+      operationId: cancelOrDeleteTest
       summary: cancel a queued or running test, or delete a finished one
       security: [{bearer: []}, {}]
       responses:
-        '200': {description: 'cancelled (was queued: {"status":"cancelled"}) or deleted ({"deleted":true})'}
+        '200': {description: 'cancelled (was queued, or held by no worker: {"status":"cancelled"}), finished
+            this instant ({"status": its final status}) or deleted ({"deleted":true})'}
         '202': {description: 'running: the worker stops within a second ({"status":"cancelling"})'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
-        '409': {description: the test is changing state this instant; try again}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /api/tests/{id}/curve:
     parameters: [{$ref: '#/components/parameters/id'}]
     get:
+      operationId: getCurve
       summary: the recorded curve so far (columns of vgl::lab::kRecordColumns)
       parameters:
         - {name: format, in: query, schema: {type: string, enum: [json, csv], default: json}}
@@ -240,10 +295,12 @@ paths:
                   next: {type: integer, description: 'since + rows: the ?since= of the next call'}
             text/csv: {}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
   /api/tests/{id}/snapshots:
     parameters: [{$ref: '#/components/parameters/id'}]
     get:
+      operationId: listSnapshots
       summary: the snapshots of the grains taken so far, and the fields and views their pictures offer
       responses:
         '200':
@@ -278,12 +335,15 @@ paths:
                         url: {type: string, description: 'legacy ASCII VTK ({n}.vtk)'}
                         png: {type: string, nullable: true, description: 'the picture ({n}.png); null for snapshots stored before schema 3'}
                         vtk: {type: string, nullable: true, description: 'VTK XML ({n}.vtu); null for snapshots stored before schema 3'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
   /api/tests/{id}/snapshots/{file}:
     parameters:
       - {$ref: '#/components/parameters/id'}
       - {name: file, in: path, required: true, description: '{n}.png, {n}.vtu or {n}.vtk', schema: {type: string}}
     get:
+      operationId: getSnapshot
       summary: a snapshot as a picture (PNG, drawn off-screen once and cached), VTK XML or legacy ASCII VTK
       description: |
         All three are made from the snapshot's stored binary state. `.png` takes `field`
@@ -303,20 +363,23 @@ paths:
             image/png: {}
             application/octet-stream: {}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {description: the renderer has no OpenGL context or font (the message says which)}
   /api/events:
     get:
+      operationId: streamEvents
       summary: Server-Sent Events of progress and state changes
       description: |
         `event: status` on every state change, `event: progress` while a test runs (at most
         about five a second per test); `data` is one line of JSON (schema Event). A comment
-        line arrives every 15 s. `?test=ID` limits the stream to one test. Status frames carry
-        an `id:` (the stored event's row); a client reconnecting with `Last-Event-ID` (browsers
-        send it by themselves) first gets the status events stored after it and the current
-        progress of the running tests, so it loses no state. Progress frames carry no id.
+        line arrives every 15 s. `?test=ID` limits the stream to one test (a query parameter
+        like any other: percent-decoded, in any position). Status frames carry an `id:` (the
+        stored event's row); a client reconnecting with `Last-Event-ID` (browsers send it by
+        themselves) first gets the status events stored after it and the current progress of the
+        running tests, so it loses no state. Progress frames carry no id.
       parameters:
-        - {name: test, in: query, schema: {type: integer}}
+        - {name: test, in: query, schema: {type: integer, minimum: 1}}
         - {name: Last-Event-ID, in: header, schema: {type: integer, minimum: 0}}
       responses:
         '200':
@@ -324,8 +387,11 @@ paths:
           content:
             text/event-stream:
               schema: {$ref: '#/components/schemas/Event'}
+        '400': {description: test is not a positive test id, content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /api/schema:
     get:
+      operationId: getRequestSchema
       summary: the JSON Schema (2020-12) of TestRequest, from the request parser's field table
       description: |
         Every field with its bounds (minimum / exclusiveMinimum ...), `default` (absent where it
@@ -338,8 +404,10 @@ paths:
           content:
             application/schema+json:
               schema: {type: object}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /api/presets:
     get:
+      operationId: listPresets
       summary: the ready test requests
       responses:
         '200':
@@ -357,21 +425,31 @@ paths:
                         name: {type: string}
                         description: {type: string}
                         url: {type: string}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /api/presets/{name}:
     get:
+      operationId: getPreset
       summary: one preset's request
       parameters:
         - {name: name, in: path, required: true, schema: {type: string}}
       responses:
         '200': {description: 'the preset: name, description, request'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
   /api/metrics:
     get:
-      summary: queue and worker figures
+      operationId: getMetrics
+      summary: queue, worker, store and HTTP figures
+      description: Prometheus text format (version 0.0.4) - vgl_queue_length, vgl_workers,
+        vgl_workers_busy, vgl_tests{status}, vgl_store_writable, vgl_http_requests_total{code},
+        vgl_http_request_duration_seconds (histogram), ... - unless the request accepts
+        application/json, which gets the JSON view.
       responses:
         '200':
           description: figures
           content:
+            text/plain:
+              schema: {type: string}
             application/json:
               schema:
                 type: object
@@ -383,4 +461,6 @@ paths:
                   tests_failed: {type: integer}
                   particle_steps_per_s: {type: number, description: mean over the last ten finished tests}
                   event_streams: {type: integer}
+                  store_writable: {type: boolean}
                   uptime_s: {type: number}
+        '403': {$ref: '#/components/responses/Forbidden'}

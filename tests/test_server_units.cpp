@@ -8,6 +8,7 @@
 #include "support/server_fixture.hpp"
 #include "vgl/lab/output.hpp"
 #include "vgl/server/estimate.hpp"
+#include "vgl/server/log.hpp"
 #include "vgl/server/router.hpp"
 #include "vgl/server/sse.hpp"
 #include "vgl/server/store.hpp"
@@ -108,13 +109,14 @@ TEST_CASE("router: params, 405 with Allow, 401 without token, percent-decoding",
       true);
   router.set_token("t");
   vgl::server::Request req{http::verb::get, "/api/x/a%20b?q=1+2", 11};
+  req.set(http::field::host, "127.0.0.1:8080");
   auto res = router.handle(req);
   CHECK(res.result_int() == 200);
   CHECK(nlohmann::json::parse(res.body()) == nlohmann::json({{"id", "a b"}, {"q", "1 2"}}));
   req.method(http::verb::delete_);
   res = router.handle(req);
   CHECK(res.result_int() == 405);
-  CHECK(res[http::field::allow] == "GET, POST");
+  CHECK(res[http::field::allow] == "GET, HEAD, POST");
   req.method(http::verb::post);
   CHECK(router.handle(req).result_int() == 401);
   req.set(http::field::authorization, "Bearer t");
@@ -122,6 +124,38 @@ TEST_CASE("router: params, 405 with Allow, 401 without token, percent-decoding",
   CHECK(vgl::server::percent_decode("%41%2e") == std::optional<std::string>("A."));
   CHECK_FALSE(vgl::server::percent_decode("%4").has_value());
   CHECK_FALSE(vgl::server::percent_decode("%00").has_value());
+}
+
+TEST_CASE("router: a 500 names no internals; HEAD; absolute-form and decoded targets", "[router]") {
+  vgl::server::Router router;
+  router.add(http::verb::get, "/api/boom", [](const vgl::server::Request&, const vgl::server::RouteMatch&) -> vgl::server::Response {
+    throw std::runtime_error("store: step: disk I/O error in /secret/path.sqlite");
+  });
+  router.add(http::verb::get, "/api/x", [](const vgl::server::Request& req, const vgl::server::RouteMatch& m) {
+    return vgl::server::json_response(req, http::status::ok, {{"path", m.path}, {"test", m.query.count("test") ? m.query.at("test") : ""}});
+  });
+  vgl::server::set_log_level(vgl::server::LogLevel::off);
+  vgl::server::Request req{http::verb::get, "/api/boom", 11};
+  req.set(http::field::host, "localhost");
+  auto res = router.handle(req);
+  CHECK(res.result_int() == 500);
+  CHECK(res.body().find("secret") == std::string::npos);
+  CHECK(res.body().find("I/O") == std::string::npos);
+  CHECK(res.body().find("reference") != std::string::npos);
+  vgl::server::set_log_level(vgl::server::LogLevel::info);
+
+  req.method(http::verb::head);
+  req.target("http://127.0.0.1:8080/api/%78?a=1&test=%35");
+  res = router.handle(req);
+  CHECK(res.result_int() == 200);
+  CHECK(res.body().empty());
+  CHECK(res[http::field::content_length] != "0");
+  const auto target = vgl::server::parse_target("HTTP://h/api/%78?a=1&test=%35");
+  REQUIRE(target);
+  CHECK(target->match.path == "/api/x");
+  CHECK(target->match.query.at("test") == "5");
+  CHECK_FALSE(vgl::server::parse_target("*").has_value());
+  CHECK_FALSE(vgl::server::parse_target("/a?x=%zz").has_value());
 }
 
 TEST_CASE("estimate: particles x steps; refusals name the reason", "[estimate]") {
