@@ -1,5 +1,8 @@
 #include "vgl/server/http_server.hpp"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <utility>  // Boost 1.74 asio uses std::exchange without including it
@@ -149,6 +152,16 @@ std::optional<std::int64_t> test_id_of(std::string_view path, const Response& re
   return id;
 }
 
+// The state-changing pool runs at a lower CPU priority (nice +5): on a loaded machine the
+// validation of a large request then yields to the I/O thread and the reads.
+void yield_to_readers() {
+  static thread_local const bool done = [] {
+    setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), 5);
+    return true;
+  }();
+  (void)done;
+}
+
 // One connection: read a request (bounded header and body; "100 Continue" when the client
 // waits for it), hand it to a handler pool, write the answer on the I/O thread, repeat while
 // keep-alive. Health is answered on the I/O thread itself, so that it stays fast however busy
@@ -253,7 +266,8 @@ class Session : public std::enable_shared_from_this<Session> {
     // validate and expand whole requests) off the pool that answers reads.
     const bool changes = method == http::verb::post || method == http::verb::put || method == http::verb::patch ||
                          method == http::verb::delete_;
-    asio::post(changes ? shared_.submissions : shared_.handlers, [self = shared_from_this(), request] {
+    asio::post(changes ? shared_.submissions : shared_.handlers, [self = shared_from_this(), request, changes] {
+      if (changes) yield_to_readers();
       auto res = std::make_shared<Response>(self->shared_.router.handle(*request));
       asio::post(self->stream_.get_executor(), [self, res] { self->write(res); });
     });
@@ -470,6 +484,10 @@ struct HttpServer::Impl {
   void accept() {
     acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
       if (ec == asio::error::operation_aborted || !acceptor.is_open()) return;
+      if (!ec) {
+        beast::error_code opt;
+        socket.set_option(tcp::no_delay(true), opt);  // answers leave at once, not after a delayed ACK
+      }
       if (!ec)
         std::make_shared<Session>(std::move(socket),
                                   Shared{options, router, hub, handlers, store, submissions, draining})
