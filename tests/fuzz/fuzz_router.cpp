@@ -23,8 +23,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   };
   vgl::server::Request req;
   const auto method = line();
-  req.method(http::string_to_verb(boost::beast::string_view(method.data(), method.size())));
-  if (req.method() == http::verb::unknown) req.method(http::verb::get);
+  const auto verb = http::string_to_verb(boost::beast::string_view(method.data(), method.size()));
+  req.method(verb == http::verb::unknown ? http::verb::get : verb);  // Beast refuses to set "unknown"
   const auto target = line();
   req.target(boost::beast::string_view(target.data(), target.size()));
   req.version(11);
