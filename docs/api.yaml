@@ -203,7 +203,8 @@ paths:
         '401': {$ref: '#/components/responses/Unauthorized'}
         '403': {$ref: '#/components/responses/Forbidden'}
         '413':
-          description: body over 1 MiB
+          description: body over 1 MiB, or a series of more tests than --max-series (path
+            test.confining_pressure_pa, refused before it is expanded)
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '415':
           description: the body is not JSON; reason says whether the Content-Type (not
@@ -212,8 +213,7 @@ paths:
         '422':
           description: refused up front, the message gives the reason and the limit - too many
             grains (--max-particles), too long an estimated run of one test (--max-run-seconds) or
-            of the request's tests together (--max-request-seconds), or a series longer than
-            --max-series (path test.confining_pressure_pa)
+            of the request's tests together (--max-request-seconds)
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '503':
           description: nothing queued - the store cannot write (reason storage, e.g. the disk is
@@ -405,6 +405,35 @@ paths:
             application/schema+json:
               schema: {type: object}
         '403': {$ref: '#/components/responses/Forbidden'}
+  /api/sweeps:
+    post:
+      operationId: submitSweep
+      summary: 'queue the product of values over a request as one group ({"request", "vary": [{"path", "values" | "range"}]}; docs/cluster.md)'
+      security: [{bearer: []}, {}]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {type: object, required: [request, vary], properties: {request: {$ref: '#/components/schemas/TestRequest'}, vary: {type: array, items: {type: object}}}}
+      responses:
+        '201': {description: 'queued: id (the sweep, also the tests'' series_id), ids, estimate'}
+        '400': {description: 'the body or a test of the product is invalid (reason depth or number for the JSON limits, as POST /api/tests)', content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '413': {description: more tests than --max-series, content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}}
+        '415': {description: the body is not JSON, content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}}
+        '422': {description: a test or the whole sweep is over the run-time limits, content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /api/sweeps/{id}:
+    parameters: [{$ref: '#/components/parameters/id'}]
+    get:
+      operationId: getSweep
+      summary: a sweep's tests and a table of their values and summaries
+      responses:
+        '200': {description: 'id, axes, created_at, tests, table {columns, rows}'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '404': {$ref: '#/components/responses/NotFound'}
   /api/presets:
     get:
       operationId: listPresets
