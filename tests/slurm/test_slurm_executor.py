@@ -6,6 +6,7 @@ Slurm's time limit and reported failed with Slurm's reason.
 
 Usage: test_slurm_executor.py VGL_BINARY SOURCE_DIR. Where Slurm cannot start, the test fails
 with Slurm's own error. Every daemon it started is stopped by pid."""
+import re
 import json, os, signal, subprocess, sys, tempfile, time, urllib.request, urllib.error
 
 VGL, SOURCE = sys.argv[1], sys.argv[2]
@@ -49,8 +50,10 @@ class Server:
             with open(self.log_path) as f:
                 f.seek(start)
                 for line in f:
-                    if "listening on http://" in line:
-                        return int(line.rsplit(":", 1)[1])
+                    # a JSON log line: {"msg": "vgl serve: listening on http://HOST:PORT", ...}
+                    found = re.search(r"listening on http://[^\s\"]*:(\d+)", line)
+                    if found:
+                        return int(found.group(1))
             if self.proc.poll() is not None:
                 raise RuntimeError("vgl serve exited: " + open(self.log_path).read()[-2000:])
             return None
