@@ -91,5 +91,7 @@ TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
   auto r = short_test("undrained");
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
-  check_pinned(r, "0xbc40208a62e5e9de", "0x7320bac9e232c7e7");
+  // Re-pinned when the specimen-state preparation (shearing from the restored specimen value)
+  // and the fluid's held-force limit (the chosen coupling interval) met on one branch.
+  check_pinned(r, "0x284d2b6c08d4581c", "0x1fd3a70cca4022c4");
 }
