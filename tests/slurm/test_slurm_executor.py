@@ -161,7 +161,10 @@ try:
 
     # 4. Slurm's time limit: the job is killed and the test fails with Slurm's reason.
     server = Server("--slurm-time-limit", "1")
-    status, reply = server.call("POST", "/api/tests", quick(8000, 0.3, "slurm timeout"))
+    # Long enough on any machine to outlast a one-minute limit (minutes of work at a slow rate).
+    long_test = quick(20000, 0.3, "slurm timeout")
+    long_test["test"]["loading"]["axial_strain_rate_per_s"] = 0.1
+    status, reply = server.call("POST", "/api/tests", long_test)
     tid = reply["id"]
     t = wait_for(lambda: (lambda t: t if t["status"] in ("done", "failed", "cancelled") else None)(server.test(tid)),
                  240, "the job over its time limit ends", every_s=1)
