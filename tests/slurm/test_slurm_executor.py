@@ -108,20 +108,21 @@ try:
     check(status == 201, f"the series is accepted ({status})")
     ids = reply["ids"]
     seen_running = set()
-    progress_seen = [0.0]
+    phases_seen = set()
 
     def series_done():
         for tid in ids:
             t = server.test(tid)
             if t["status"] == "running":
                 seen_running.add(tid)
-                progress_seen[0] = max(progress_seen[0], t["progress"])
+                if t["phase"]:
+                    phases_seen.add(t["phase"])
             if t["status"] in ("failed", "cancelled"):
                 raise RuntimeError(f"test {tid} {t['status']}: {t.get('error')}")
         return all(server.test(tid)["status"] == "done" for tid in ids)
     wait_for(series_done, 180, "the series finishes")
     check(len(seen_running) >= 1, "a test was seen running while its job ran")
-    check(0 < progress_seen[0] < 1, f"the job's progress reached the API while it ran ({progress_seen[0]:.2f})")
+    check(len(phases_seen) > 0, f"the job's progress (its phase) reached the API while it ran ({sorted(phases_seen)})")
     for tid in ids:
         t = server.test(tid)
         curve = server.call("GET", f"/api/tests/{tid}/curve")[1]

@@ -70,7 +70,11 @@ before(async () => {
     const p = JSON.parse(readFileSync(path.join(source, 'presets', f), 'utf8'));
     if (['loose-static-liquefaction', 'dense-dilation', 'cyclic-liquefaction'].includes(p.name)) {
       p.request.specimen.particles = 1000;
-      if (p.request.test.loading.type !== 'cyclic') p.request.test.loading.max_axial_strain = 0.06;
+      if (p.request.test.loading.type !== 'cyclic') {
+        p.request.test.loading.max_axial_strain = 0.06;
+        const snaps = p.request.output?.snapshot_axial_strains;
+        if (snaps) p.request.output.snapshot_axial_strains = snaps.filter((e) => e <= 0.06);
+      }
       delete p.request.specimen.radius_min_m;
       delete p.request.specimen.radius_max_m;
     }
@@ -282,6 +286,34 @@ test('a series from the form, and two tests overlaid', async () => {
   await page.waitForFunction(() => /critical state line, M = [\d.]+/.test(document.querySelector('figure[data-plot="path"] .legend')?.textContent || ''), null, WAIT);
   await accessible('series');
   await shot('series');
+});
+
+test('a sweep (POST /api/sweeps) has its page: the tests overlaid and a summary table; axe', async () => {
+  const preset = await api('/api/presets/quick');
+  const request = preset.request || preset;
+  request.specimen.particles = 300;
+  request.test.loading.max_axial_strain = 0.01;
+  const r = await fetch(base + '/api/sweeps', {
+    method: 'POST', headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ request, vary: [{ path: 'material.friction', values: [0.3, 0.6] }] }),
+  });
+  assert.equal(r.status, 201);
+  const { id } = await r.json();
+  for (;;) {  // bounded by the test runner's timeout; each poll waits on the server's answer
+    const sweep = await api(`/api/sweeps/${id}`);
+    if (sweep.tests.every((t) => t.status === 'done')) break;
+    assert.ok(sweep.tests.every((t) => t.status !== 'failed'), JSON.stringify(sweep.tests));
+    await new Promise((done) => setTimeout(done, 200));
+  }
+  await open(`#/sweeps/${id}`);
+  await page.waitForSelector('table.sweep-table[data-rows="2"]', WAIT);
+  const header = await page.$$eval('table.sweep-table th', (ths) => ths.map((th) => th.textContent));
+  assert.deepEqual(header.slice(0, 3), ['id', 'material.friction', 'status']);
+  const statuses = await page.$$eval('table.sweep-table tbody tr td:nth-child(3)', (tds) => tds.map((td) => td.textContent));
+  assert.deepEqual(statuses, ['done', 'done']);
+  await page.waitForFunction(() => document.querySelectorAll('figure[data-plot="q"] .legend li').length === 2, null, WAIT);
+  await accessible('sweep');
+  await shot('sweep');
 });
 
 test('the first teaching step runs loose and dense side by side; high contrast', async () => {

@@ -1,6 +1,6 @@
 // The browser laboratory: submit (form from /api/schema), queue (live from /api/events), a page
 // per test and per series, overlays, snapshots, and the liquefaction lesson. Hash routes:
-// #/ (lab), #/tests/{id}, #/series/{id}, #/compare?ids=1,2, #/teach.
+// #/ (lab), #/tests/{id}, #/series/{id}, #/sweeps/{id}, #/compare?ids=1,2, #/teach.
 import { api, onEvent, Curve, seconds, connection } from './api.js';
 import { RequestForm } from './form.js';
 import { XYPlot, curveKinds, criticalStateLine, COLORS } from './plots.js';
@@ -338,6 +338,26 @@ async function seriesView(sid) {
   await compareView(list.tests.map((t) => t.id).sort((a, b) => a - b), `Series ${sid}: ${list.tests.length} tests`, { csl: true });
 }
 
+// A sweep (POST /api/sweeps, vgl sweep --server): its tests overlaid, then a table of the varied
+// values, status and summary numbers of each test (GET /api/sweeps/{id}).
+async function sweepView(id) {
+  const sweep = await api(`/api/sweeps/${id}`);
+  const over = sweep.axes.map((a) => a.path).join(' \u00d7 ');
+  await compareView(sweep.tests.map((t) => t.id), `Sweep ${id}: ${sweep.tests.length} tests over ${over}`);
+  const { columns, rows } = sweep.table;
+  const cell = (v, k) => {
+    if (k === 0) return el('td', {}, el('a', { href: `#/tests/${v}`, text: `#${v}` }));
+    if (typeof v === 'number') return el('td', { class: 'num', text: Number.isInteger(v) ? String(v) : v.toPrecision(4) });
+    return el('td', { text: v === null || v === undefined ? '\u2014' : String(v) });
+  };
+  const table = el('table', { class: 'sweep-table', 'data-rows': String(rows.length) },
+    el('caption', { text: `Each test of sweep ${id}: the values varied, its status and its summary` }),
+    el('thead', {}, el('tr', {}, ...columns.map((c) => el('th', { scope: 'col', text: c })))),
+    el('tbody', {}, ...rows.map((r) => el('tr', {}, ...r.map(cell)))));
+  app.append(el('section', { class: 'sweep-summary', 'aria-labelledby': 'sweep-table-title' },
+    el('h2', { id: 'sweep-table-title', text: 'Summary table' }), el('div', { class: 'table-scroll' }, table)));
+}
+
 // ---- the lesson --------------------------------------------------------------------------------
 const LESSON = [
   {
@@ -444,6 +464,7 @@ async function route() {
     let m;
     if ((m = hash.match(/^#\/tests\/(\d+)/))) { app.dataset.view = 'test'; await testView(+m[1]); }
     else if ((m = hash.match(/^#\/series\/(\d+)/))) { app.dataset.view = 'series'; await seriesView(+m[1]); }
+    else if ((m = hash.match(/^#\/sweeps\/(\d+)/))) { app.dataset.view = 'sweep'; await sweepView(+m[1]); }
     else if ((m = hash.match(/^#\/compare\?ids=([\d,]+)/))) { app.dataset.view = 'compare'; await compareView(m[1].split(',').map(Number), 'Overlay'); }
     else if (hash.startsWith('#/teach')) { app.dataset.view = 'teach'; await teachView(); }
     else { app.dataset.view = 'lab'; await labView(); }
