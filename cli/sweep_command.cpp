@@ -16,9 +16,13 @@
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/sweep.hpp"
+#include "vgl/server/job_script.hpp"
 
 namespace vgl::cli {
 namespace {
+
+using server::shell_quote;
+using server::this_program;
 
 namespace fs = std::filesystem;
 namespace http = boost::beast::http;
@@ -41,18 +45,6 @@ std::string folder_name(std::size_t k, const std::string& label) {
   std::string name = std::to_string(k) + "-";
   for (char c : label) name += (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-') ? c : '_';
   return name;
-}
-
-std::string sh_quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-std::string self_binary() {
-  std::error_code ec;
-  const auto exe = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? std::string("vgl") : exe.string();
 }
 
 // POST body to URL + path; returns (status, body). Plain HTTP (a lab server on a trusted network).
@@ -100,7 +92,9 @@ int write_slurm_array(const SweepOptions& o, const std::vector<lab::SweepTest>& 
   for (const auto& a : axes) index["axes"].push_back(lab::to_json(a));
   for (std::size_t k = 0; k < tests.size(); ++k) {
     std::ofstream(dir / "requests" / (std::to_string(k) + ".json")) << tests[k].request.dump(2) << '\n';
-    index["tests"].push_back({{"task", k}, {"label", tests[k].label}, {"values", tests[k].values},
+    index["tests"].push_back({{"task", k},
+                              {"label", tests[k].label},
+                              {"values", tests[k].values},
                               {"request", "requests/" + std::to_string(k) + ".json"},
                               {"results", "results/" + std::to_string(k)}});
   }
@@ -116,8 +110,8 @@ int write_slurm_array(const SweepOptions& o, const std::vector<lab::SweepTest>& 
          << "#SBATCH --output=" << (dir / "logs" / "%a.out").string() << "\n";
   if (!o.slurm_partition.empty()) script << "#SBATCH --partition=" << o.slurm_partition << "\n";
   if (!o.slurm_account.empty()) script << "#SBATCH --account=" << o.slurm_account << "\n";
-  script << "exec " << sh_quote(self_binary()) << " run " << sh_quote((dir / "requests").string())
-         << "/\"$SLURM_ARRAY_TASK_ID\".json --out " << sh_quote((dir / "results").string())
+  script << "exec " << shell_quote(this_program()) << " run " << shell_quote((dir / "requests").string())
+         << "/\"$SLURM_ARRAY_TASK_ID\".json --out " << shell_quote((dir / "results").string())
          << "/\"$SLURM_ARRAY_TASK_ID\" --threads " << o.threads << " --quiet\n";
   script.close();
   fs::permissions(dir / "sweep.sbatch", fs::perms::owner_all | fs::perms::group_read | fs::perms::others_read, ec);

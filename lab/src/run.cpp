@@ -68,6 +68,7 @@ class Run {
   void couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock) const;
   double measure_skeleton_bulk_modulus(double increment_pa);
   double measure_constrained_modulus(double increment_pa);
+  TriaxialCell drained_probe() const;
   double run_b_check(double increment_pa, double bulk_modulus_pa);
   void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
                         const std::string& what, bool axial_only = false);
@@ -297,10 +298,9 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
   throw SimulationError(what + " did not reach equilibrium in 1,000,000 steps");
 }
 
-// K_skel from a drained isotropic increment on a copy of the specimen (the specimen itself is
-// untouched), with the material's friction: the copy first settles at the consolidation stress
-// with it (a lower friction than the preparation's lets some contacts slip).
-double Run::measure_skeleton_bulk_modulus(double increment_pa) {
+// A copy of the specimen without its pore fluid, at the material's friction: the drained
+// skeleton the modulus probes load (the specimen itself is untouched).
+TriaxialCell Run::drained_probe() const {
   TriaxialCell probe = cell_;
   probe.pore_pressure = {};
   probe.fluid_volume_stiffness = 0;
@@ -309,6 +309,14 @@ double Run::measure_skeleton_bulk_modulus(double increment_pa) {
   probe.scene.extra_stiffness_per_volume = 0;
   probe.scene.law.friction = req_.material.friction;
   probe.scene.reset_energy_reference();
+  return probe;
+}
+
+// K_skel from a drained isotropic increment on a copy of the specimen (the specimen itself is
+// untouched), with the material's friction: the copy first settles at the consolidation stress
+// with it (a lower friction than the preparation's lets some contacts slip).
+double Run::measure_skeleton_bulk_modulus(double increment_pa) {
+  TriaxialCell probe = drained_probe();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
   settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the drained increment for K_skel");
   const double v0 = probe.volume_m3();
@@ -320,14 +328,7 @@ double Run::measure_skeleton_bulk_modulus(double increment_pa) {
 
 // The drained constrained modulus M (for c_v): the platens take an increment, the lateral walls held.
 double Run::measure_constrained_modulus(double increment_pa) {
-  TriaxialCell probe = cell_;
-  probe.pore_pressure = {};
-  probe.fluid_volume_stiffness = 0;
-  probe.scene.extra_forces = {};
-  probe.scene.extra_stiffness_per_grain = 0;
-  probe.scene.extra_stiffness_per_volume = 0;
-  probe.scene.law.friction = req_.material.friction;
-  probe.scene.reset_energy_reference();
+  TriaxialCell probe = drained_probe();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
   settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the increment for M");
   const double h0 = probe.height_m();

@@ -12,6 +12,7 @@
 
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/snapshot.hpp"
+#include "vgl/server/job_script.hpp"
 
 extern char** environ;
 
@@ -76,19 +77,6 @@ nlohmann::json read_json(const fs::path& file) {
   return nlohmann::json::parse(*text, nullptr, false);  // discarded (null-like) on error
 }
 
-// A path in single quotes for /bin/sh.
-std::string sh_quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-std::string self_binary() {
-  std::error_code ec;
-  const auto exe = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? std::string("vgl") : exe.string();
-}
-
 // "KEY=value KEY=value ..." of scontrol -o: the value of one key.
 std::string scontrol_field(const std::string& line, const std::string& key) {
   const auto at = line.find(key + "=");
@@ -123,10 +111,11 @@ JobEnd job_end(std::string_view state, std::string_view reason, const nlohmann::
   }
   if (state == "CANCELLED" && cancel_requested) return {TestStatus::cancelled, ""};
   if (state == "TIMEOUT")
-    return {TestStatus::failed, slurm + "TIMEOUT: killed by Slurm at its time limit of " +
-                                    std::to_string(time_limit_min) + " min" + why};
+    return {TestStatus::failed,
+            slurm + "TIMEOUT: killed by Slurm at its time limit of " + std::to_string(time_limit_min) + " min" + why};
   if (state == "CANCELLED") return {TestStatus::failed, slurm + "CANCELLED by Slurm or an administrator" + why};
-  if (state == "OUT_OF_MEMORY") return {TestStatus::failed, slurm + "OUT_OF_MEMORY: killed for using more memory than it asked for" + why};
+  if (state == "OUT_OF_MEMORY")
+    return {TestStatus::failed, slurm + "OUT_OF_MEMORY: killed for using more memory than it asked for" + why};
   return {TestStatus::failed, slurm + std::string(state) + why};
 }
 
@@ -139,16 +128,20 @@ SlurmExecutor::SlurmExecutor(Store& store, EventHub& hub, SlurmOptions options)
   if (!fs::is_directory(options_.shared_dir, ec))
     throw std::invalid_argument("--shared-dir " + options_.shared_dir.string() + " is not a folder that can be made");
   options_.shared_dir = fs::absolute(options_.shared_dir);
-  if (options_.vgl_binary.empty()) options_.vgl_binary = self_binary();
+  if (options_.vgl_binary.empty()) options_.vgl_binary = this_program();
   const auto probe = run_program({"squeue", "--version"});
   if (probe.exit_code != 0) throw std::runtime_error("the Slurm executor needs squeue: " + trimmed(probe.output));
 }
 
 SlurmExecutor::~SlurmExecutor() { shutdown(); }
 
-fs::path SlurmExecutor::folder_of(std::int64_t id) const { return options_.shared_dir / ("test-" + std::to_string(id)); }
+fs::path SlurmExecutor::folder_of(std::int64_t id) const {
+  return options_.shared_dir / ("test-" + std::to_string(id));
+}
 
-void SlurmExecutor::start() { follower_ = std::thread([this] { follow(); }); }
+void SlurmExecutor::start() {
+  follower_ = std::thread([this] { follow(); });
+}
 
 void SlurmExecutor::enqueue(std::int64_t id, int priority) {
   {
@@ -243,16 +236,14 @@ void SlurmExecutor::submit(Job& job) {
   const auto row = store_.test(job.test_id);
   if (!row || row->status != TestStatus::queued) return;  // deleted or cancelled meanwhile
   const auto request_text = row->request.dump(2) + "\n";
-  job.time_limit_min = options_.time_limit_min > 0
-                           ? options_.time_limit_min
-                           : static_cast<int>(std::ceil((3 * row->estimated_s + 120) / 60));
+  job.time_limit_min = options_.time_limit_min > 0 ? options_.time_limit_min
+                                                   : static_cast<int>(std::ceil((3 * row->estimated_s + 120) / 60));
   // Re-attach: this test's folder already names a job for the same request (a restart).
   if (const auto known = read_json(job.dir / "job.json"); known.is_object() && known.contains("job_id")) {
     if (read_file(job.dir / "request.json") == request_text) {
       job.job_id = known["job_id"].get<std::string>();
       job.time_limit_min = known.value("time_limit_min", job.time_limit_min);
-      std::cerr << "vgl serve: test " << job.test_id << ": following Slurm job " << job.job_id << " again"
-                << std::endl;
+      std::cerr << "vgl serve: test " << job.test_id << ": following Slurm job " << job.job_id << " again" << std::endl;
       return;
     }
   }
@@ -264,9 +255,9 @@ void SlurmExecutor::submit(Job& job) {
   {
     std::ofstream script(job.dir / "job.sh");
     script << "#!/bin/sh\n# vgl test " << job.test_id << " (" << row->name << "), submitted by vgl serve\n"
-           << "exec " << sh_quote(options_.vgl_binary) << " run " << sh_quote((job.dir / "request.json").string())
-           << " --out " << sh_quote((job.dir / "out").string()) << " --threads " << threads << " --quiet"
-           << " --progress-file " << sh_quote((job.dir / "progress.json").string()) << "\n";
+           << "exec " << shell_quote(options_.vgl_binary) << " run " << shell_quote((job.dir / "request.json").string())
+           << " --out " << shell_quote((job.dir / "out").string()) << " --threads " << threads << " --quiet"
+           << " --progress-file " << shell_quote((job.dir / "progress.json").string()) << "\n";
   }
   fs::permissions(job.dir / "job.sh", fs::perms::owner_all | fs::perms::group_read | fs::perms::others_read, ec);
   if (!std::ifstream(job.dir / "job.sh")) {
@@ -427,8 +418,8 @@ void SlurmExecutor::finish(Job& job, const std::string& state, const std::string
   const auto end = job_end(state, reason, result, job.cancel_requested, job.job_id, job.time_limit_min);
   switch (end.status) {
     case TestStatus::done: {
-      lab::TestResult r{result.value("summary", nlohmann::json::object()), result.value("cost", nlohmann::json::object()),
-                        result.value("notes", nlohmann::json::array())};
+      lab::TestResult r{result.value("summary", nlohmann::json::object()),
+                        result.value("cost", nlohmann::json::object()), result.value("notes", nlohmann::json::array())};
       r.cost["executor"] = {{"kind", "slurm"}, {"job_id", job.job_id}};
       store_.mark_done(job.test_id, r);
       publish(job.test_id, TestStatus::done, {{"progress", 1.0}});
