@@ -4,6 +4,7 @@
 #include <string>
 
 #include "vgl/server/handlers.hpp"
+#include "vgl/server/job_queue.hpp"
 #include "vgl/server/log.hpp"
 #include "vgl/server/router.hpp"
 
