@@ -174,6 +174,16 @@ std::optional<Response> check_capacity(ApiContext& ctx, const Request& req, std:
   return std::nullopt;
 }
 
+// Newly stored tests: their "queued" event stored and published, then handed to the executor.
+void announce_queued(ApiContext& ctx, const std::vector<std::int64_t>& ids, int priority) {
+  for (auto id : ids) {
+    const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
+    const auto event_id = ctx.store.add_event(id, "status", event);
+    ctx.hub.publish("status", event, event_id);
+    ctx.queue.enqueue(id, priority);
+  }
+}
+
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto ct = req[http::field::content_type];
   if (!is_json_content_type(std::string_view(ct.data(), ct.size()))) {
@@ -233,12 +243,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   if (dry_run) return dry_run_answer(req, parsed, tests, calibration);
   if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
-  for (auto id : ids) {
-    const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
-    const auto event_id = ctx.store.add_event(id, "status", event);
-    ctx.hub.publish("status", event, event_id);
-    ctx.queue.enqueue(id, priority);
-  }
+  announce_queued(ctx, ids, priority);
   double total_estimate_s = 0;  // all tests of a series, one after the other on one worker
   for (const auto& t : tests) total_estimate_s += t.estimated_s;
   auto res = json_response(req, status::created,
@@ -317,12 +322,7 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
   nlohmann::json axes_json = nlohmann::json::array();
   for (const auto& a : axes) axes_json.push_back(lab::to_json(a));
   ctx.store.insert_sweep(ids.front(), axes_json, labels);
-  for (auto id : ids) {
-    const nlohmann::json event = {{"id", id}, {"status", "queued"}, {"progress", 0.0}, {"phase", ""}};
-    const auto event_id = ctx.store.add_event(id, "status", event);
-    ctx.hub.publish("status", event, event_id);
-    ctx.queue.enqueue(id, 0);
-  }
+  announce_queued(ctx, ids, 0);
   auto res = json_response(req, status::created,
                            {{"id", ids.front()},
                             {"ids", ids},
