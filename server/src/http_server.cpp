@@ -409,6 +409,18 @@ HostPolicy host_policy(const ServerOptions& o) {
   return p;
 }
 
+// The database's folder is made if missing (a first `vgl serve --db var/new.sqlite` just works).
+const std::string& with_db_folder(const std::string& db_path) {
+  if (db_path == ":memory:" || db_path.rfind("file:", 0) == 0) return db_path;
+  const std::filesystem::path folder = std::filesystem::path(db_path).parent_path();
+  std::error_code ec;
+  if (!folder.empty() && !std::filesystem::exists(folder, ec)) {
+    std::filesystem::create_directories(folder, ec);
+    if (ec) throw std::runtime_error("store: cannot make the database's folder " + folder.string() + ": " + ec.message());
+  }
+  return db_path;
+}
+
 std::string read_token(const std::string& file) {
   std::ifstream in(file);
   if (!in) throw std::runtime_error("cannot read the token file " + file);
@@ -463,7 +475,7 @@ struct HttpServer::Impl {
         acceptor(listen_on(io, options)),
         token(options.token_file.empty() ? std::string() : read_token(options.token_file)),
         hosts(host_policy(options)),
-        store(options.db_path),
+        store(with_db_folder(options.db_path)),
         specimens(options.db_path == ":memory:" ? std::filesystem::path()
                                                 : std::filesystem::path(options.db_path + ".specimens")),
         queue(make_executor(options, store, hub, specimens)),

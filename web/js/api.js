@@ -55,6 +55,7 @@ export class Curve {
 
 export function seconds(s) {
   if (s == null || !Number.isFinite(s)) return '–';
+  if (s < 10) return `${s.toFixed(1)} s`;
   if (s < 90) return `${Math.round(s)} s`;
   if (s < 5400) return `${Math.round(s / 60)} min`;
   return `${(s / 3600).toFixed(1)} h`;

@@ -270,9 +270,13 @@ function drawSummary(box, v) {
     const label = key.replace(/_(pa|deg)$/, '').replace(/_/g, ' ');
     add(label, key.endsWith('_pa') ? kPa(val) : key.includes('angle') || key.includes('phi') ? deg(val) : typeof val === 'number' ? (+val.toPrecision(4)).toString() : String(val));
   }
-  for (const group of ['error_indicators', 'fluid']) if (s[group] && typeof s[group] === 'object')
+  for (const group of ['state', 'error_indicators', 'fluid']) if (s[group] && typeof s[group] === 'object')
     for (const [key, val] of Object.entries(s[group])) if (typeof val !== 'object') add(`${group.replace(/_/g, ' ')}: ${key.replace(/_/g, ' ')}`, typeof val === 'number' ? (+val.toPrecision(4)).toString() : String(val));
   if (v.cost && typeof v.cost === 'object') for (const [key, val] of Object.entries(v.cost)) if (typeof val === 'number') add(`cost: ${key.replace(/_/g, ' ')}`, (+val.toPrecision(4)).toString());
+  // Where the time went: each phase's wall time and steps (cost.phases in result.json).
+  for (const [phase, c] of Object.entries(v.cost?.phases || {}))
+    if (c && typeof c === 'object' && Number.isFinite(c.wall_s))
+      add(`time: ${phase.replace(/_/g, ' ')}`, `${seconds(c.wall_s)}${Number.isFinite(c.steps) && c.steps > 0 ? `, ${c.steps.toLocaleString('en')} steps` : ''}${c.reused ? ' (specimen reused)' : ''}`);
   add('estimate', seconds(v.estimate?.seconds));
   const table = el('table', { class: 'kv' }, el('tbody', {}, ...rows.map(([k, val]) => el('tr', {}, el('th', { scope: 'row', text: k }), el('td', { text: val })))));
   const notes = (v.notes || []).map((n) => el('li', { text: typeof n === 'string' ? n : `${n.path ? n.path + ': ' : ''}${n.message || JSON.stringify(n)}` }));
