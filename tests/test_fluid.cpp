@@ -168,6 +168,17 @@ TEST_CASE("Skempton's B from an undrained increment matches 1/(1 + n K_skel/K_f)
     const double expected = 1 / (1 + n * k_skel / kf);
     INFO("K_f " << kf << ": B " << b << ", expected " << expected << " (K_skel " << k_skel << ", n " << n << ")");
     CHECK(std::abs(b - expected) / expected < 0.05);
+    // Every phase counts its steps, the probes theirs (they run on copies of the specimen).
+    const auto& ph = res.cost["phases"];
+    for (const char* p : {"preparation", "consolidation", "b_check", "shearing"}) {
+      INFO(p);
+      REQUIRE(ph.contains(p));
+      CHECK(ph[p]["steps"].get<double>() > 0);
+    }
+    const auto& probes = ph["b_check"]["probe_steps"];
+    CHECK(probes["k_skel"].get<double>() > 0);
+    CHECK(probes["b_check"].get<double>() > 0);
+    CHECK(probes["k_skel"].get<double>() + probes["b_check"].get<double>() == ph["b_check"]["steps"].get<double>());
   }
 }
 

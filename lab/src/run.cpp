@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <memory>
 #include <numbers>
 #include <sstream>
@@ -55,7 +56,7 @@ class Run {
   void mark_shearing_start();
   void take_snapshot(double axial_strain);
   void check_specimen() const;
-  void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0);
+  void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0, std::uint64_t extra_steps = 0);
   void step();
   engine::PoreFluidSettings fluid_settings(bool sealed) const;
   void attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed) const;
@@ -71,7 +72,9 @@ class Run {
   TriaxialCell drained_probe() const;
   double run_b_check(double increment_pa, double bulk_modulus_pa);
   void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
-                        const std::string& what, bool axial_only = false);
+                        const std::string& what, bool axial_only = false,
+                        const std::function<double()>& measured = {});
+  bool rests_before_probes() const;
   double grain_density() const { return req_.material.density_kg_m3 * req_.numerics.density_scaling; }
   std::string fluid_description() const;
   nlohmann::json fluid_stage_summary();
@@ -114,6 +117,7 @@ class Run {
   FluidClock fluid_clock_;
   int interval_min_ = 1 << 30, interval_max_ = 0;  // coupling intervals used in shearing
   double cavitation_strain_ = -1;                  // axial strain where a cell first cavitated
+  std::uint64_t probe_steps_ = 0;                  // steps of the probes' copies (settle_isotropic)
 };
 
 // Absolute pressures for cavitation (model.md section 7): water at 20 C, the sea-level atmosphere.
@@ -130,9 +134,9 @@ void Run::report(const std::string& phase, double phase_start, double phase_shar
   sink_.on_progress(p);
 }
 
-void Run::count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0) {
+void Run::count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0, std::uint64_t extra_steps) {
   const double wall = seconds_since(t0);
-  const std::uint64_t steps = cell_.scene.stats.steps - steps0;
+  const std::uint64_t steps = cell_.scene.stats.steps - steps0 + extra_steps;
   const double ps = static_cast<double>(steps) * static_cast<double>(cell_.scene.grains.size());
   cost_phases_[name] = {{"wall_s", wall}, {"steps", steps}, {"particle_steps_per_s", wall > 0 ? ps / wall : 0}};
 }
@@ -265,15 +269,26 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
   scene.reset_energy_reference();
 }
 
-// Brings every wall of a cell to the same total stress and waits for equilibrium.
+// A probe's increment ends when what it measures has settled: the change still to come,
+// extrapolated geometrically from the last three checks, below this fraction of the change so
+// far (the stresses are measured too, so they need only be near the increment). Full
+// equilibrium, the stress within 2% of the increment, took 2-3 times the steps for a K_skel
+// and B within 1% of it (docs/benchmarks.md, "Preparation to a state").
+constexpr double kProbeSettled = 0.01;
+constexpr double kProbeStressTolerance = 0.1;  // of the increment, where the stresses are measured
+
+// Brings every wall of a cell to the same total stress and waits for equilibrium, or, given
+// what a probe measures, until that has settled near it.
 // axial_only: the platens servoed, the lateral walls held (a constrained, oedometric increment).
 void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target, double tolerance_pa,
-                           const std::string& what, bool axial_only) {
+                           const std::string& what, bool axial_only, const std::function<double()>& measured) {
   const double max_speed = 1.0 * cell.height_m();
   const double unbalanced_max = req_.test.consolidation.unbalanced_force_max;
   int converged = 0;
   FluidClock clock;
   clock.time = cell.scene.time;
+  const double q0 = measured ? measured() : 0;
+  double q1 = q0, d1 = 0;  // the last check's value and change
   for (std::uint64_t k = 0; k < 1'000'000; ++k) {
     if (fluid) couple_fluid(cell, *fluid, clock);
     if (axial_only) {
@@ -289,9 +304,21 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
     for (std::size_t w = 0; w < cell.scene.walls.size(); ++w)
       if (!axial_only || w == cell.bottom() || w == cell.top())
         worst = std::max(worst, std::abs(cell.total_stress_pa(w) - target));
-    converged = worst < tolerance_pa && cell.scene.unbalanced_force_ratio() < unbalanced_max ? converged + 1 : 0;
+    bool settled = worst < tolerance_pa && cell.scene.unbalanced_force_ratio() < unbalanced_max;
+    if (measured) {
+      const double q = measured(), d = q - q1;
+      // Changes shrinking by r per check leave d r / (1 - r) to come.
+      const double r = d1 != 0 ? std::abs(d / d1) : 1;
+      settled = settled && k >= 200 && r < 1 && std::abs(d) * r / (1 - r) < kProbeSettled * std::abs(q - q0);
+      q1 = q;
+      d1 = d;
+      converged = settled ? 3 : 0;
+    } else {
+      converged = settled ? converged + 1 : 0;
+    }
     if (converged >= 3) {
       cell.stop_walls();
+      probe_steps_ += k + 1;
       return;
     }
   }
@@ -312,30 +339,44 @@ TriaxialCell Run::drained_probe() const {
   return probe;
 }
 
-// K_skel from a drained isotropic increment on a copy of the specimen (the specimen itself is
-// untouched), with the material's friction: the copy first settles at the consolidation stress
-// with it (a lower friction than the preparation's lets some contacts slip).
+// The specimen was last consolidated with a friction other than the material's (a preparation
+// friction given in the request): the probes' copies first rest at the consolidation stress
+// with the material's, which lets some contacts slip. The lab's own preparation ends with the
+// material's friction at that stress, so its specimens need no rest.
+bool Run::rests_before_probes() const {
+  const auto& mu = req_.specimen.preparation_friction;
+  return mu && *mu != req_.material.friction;
+}
+
+// K_skel = dp / dev from a drained isotropic increment on a copy of the specimen, with the
+// material's friction, both measured.
 double Run::measure_skeleton_bulk_modulus(double increment_pa) {
   TriaxialCell probe = drained_probe();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
-  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the drained increment for K_skel");
-  const double v0 = probe.volume_m3();
-  settle_isotropic(probe, nullptr, target + increment_pa, 0.02 * increment_pa, "the drained increment for K_skel");
+  if (rests_before_probes())
+    settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the drained increment for K_skel");
+  const auto mean_stress = [&probe] { return (probe.axial_stress_pa() + 2 * probe.lateral_stress_pa()) / 3; };
+  const double v0 = probe.volume_m3(), p0 = mean_stress();
+  settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa,
+                   "the drained increment for K_skel", false, [&probe] { return probe.volume_m3(); });
   const double ev = (v0 - probe.volume_m3()) / v0;
   if (ev <= 0) throw SimulationError("the drained increment for K_skel did not compress the specimen");
-  return increment_pa / ev;
+  return (mean_stress() - p0) / ev;
 }
 
-// The drained constrained modulus M (for c_v): the platens take an increment, the lateral walls held.
+// The drained constrained modulus M = dsigma_a / de_a (for c_v): the platens take an increment,
+// the lateral walls held.
 double Run::measure_constrained_modulus(double increment_pa) {
   TriaxialCell probe = drained_probe();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
-  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the increment for M");
-  const double h0 = probe.height_m();
-  settle_isotropic(probe, nullptr, target + increment_pa, 0.02 * increment_pa, "the constrained increment for M", true);
+  if (rests_before_probes())
+    settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the increment for M");
+  const double h0 = probe.height_m(), s0 = probe.axial_stress_pa();
+  settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa,
+                   "the constrained increment for M", true, [&probe] { return probe.height_m(); });
   const double ea = (h0 - probe.height_m()) / h0;
   if (ea <= 0) throw SimulationError("the constrained increment for M did not compress the specimen");
-  return increment_pa / ea;
+  return (probe.axial_stress_pa() - s0) / ea;
 }
 
 // Skempton's B: an undrained isotropic increment on a copy of the specimen, B = du / dsigma.
@@ -355,14 +396,15 @@ double Run::run_b_check(double increment_pa, double bulk_modulus_pa) {
   // a pore volume change of 1e-5 is 22 kPa. B is then the pressure change over the stress change.
   double u_ref = fluid.mean_pressure();
   for (int rest = 0; rest < 50; ++rest) {  // steady: less than 0.5% of the increment per rest
-    settle_isotropic(probe, &fluid, target, 0.02 * increment_pa, "the b_check rest before the increment");
+    settle_isotropic(probe, &fluid, target, kProbeStressTolerance * increment_pa, "the b_check rest before the increment");
     const double u = fluid.mean_pressure();
     const bool steady = std::abs(u - u_ref) < 0.005 * increment_pa;
     u_ref = u;
     if (steady) break;
   }
   const double stress_ref = mean_total_stress();
-  settle_isotropic(probe, &fluid, target + increment_pa, 0.02 * increment_pa, "the b_check increment");
+  settle_isotropic(probe, &fluid, target + increment_pa, kProbeStressTolerance * increment_pa, "the b_check increment",
+                   false, [&fluid] { return fluid.mean_pressure(); });
   return (fluid.mean_pressure() - u_ref) / (mean_total_stress() - stress_ref);
 }
 
@@ -408,13 +450,19 @@ void Run::obtain_specimen() {
   cell_.restore(*specimen);
   state_ = state_summary(req_, *specimen, how.reused);
   const double wall = seconds_since(t0);
-  const std::uint64_t steps = how.reused ? 0 : specimen->steps;
-  const double ps = static_cast<double>(steps) * static_cast<double>(specimen->radius.size());
-  cost_phases_["preparation"] = {{"wall_s", wall},
-                                 {"steps", steps},
-                                 {"specimens_made", how.reused ? 0 : specimen->preparations},
+  const PreparationCost& c = how.cost;  // zero when reused
+  const double n = static_cast<double>(specimen->radius.size());
+  const double consolidation_wall = std::min(wall, c.consolidation_wall_s), growth_wall = wall - consolidation_wall;
+  const auto rate = [n](std::uint64_t steps, double s) { return s > 0 ? static_cast<double>(steps) * n / s : 0; };
+  // Preparation: placement, growth, the search and the restore; consolidation: the servo of every trial.
+  cost_phases_["preparation"] = {{"wall_s", growth_wall},
+                                 {"steps", c.growth_steps},
+                                 {"specimens_made", c.specimens},
                                  {"reused", how.reused},
-                                 {"particle_steps_per_s", wall > 0 ? ps / wall : 0}};
+                                 {"particle_steps_per_s", rate(c.growth_steps, growth_wall)}};
+  cost_phases_["consolidation"] = {{"wall_s", consolidation_wall},
+                                   {"steps", c.consolidation_steps},
+                                   {"particle_steps_per_s", rate(c.consolidation_steps, consolidation_wall)}};
 }
 
 TriaxialRecord Run::measure() const {
@@ -788,8 +836,17 @@ TestResult Run::execute() {
       const double increment =
           req_.test.b_check ? req_.test.b_check->increment_pa : 0.05 * req_.test.confining_pressure_pa;
       std::optional<double> k_skel, m_drained;
-      if (req_.test.b_check || f.max_bulk_modulus_ratio > 0) k_skel = measure_skeleton_bulk_modulus(increment);
-      if (!sealed) m_drained = measure_constrained_modulus(increment);  // for c_v and the time factor
+      nlohmann::json probe_steps = nlohmann::json::object();
+      probe_steps_ = 0;
+      if (req_.test.b_check || f.max_bulk_modulus_ratio > 0) {
+        k_skel = measure_skeleton_bulk_modulus(increment);
+        probe_steps["k_skel"] = probe_steps_;
+      }
+      if (!sealed) {
+        probe_steps_ = 0;
+        m_drained = measure_constrained_modulus(increment);  // for c_v and the time factor
+        probe_steps["constrained_modulus"] = probe_steps_;
+      }
       bulk_modulus_used_ = f.bulk_modulus_pa;
       if (f.max_bulk_modulus_ratio > 0 && f.bulk_modulus_pa > f.max_bulk_modulus_ratio * *k_skel) {
         bulk_modulus_used_ = f.max_bulk_modulus_ratio * *k_skel;
@@ -808,9 +865,15 @@ TestResult Run::execute() {
       }
       if (req_.test.b_check) {
         report("b_check", plan_.preparation + plan_.consolidation, 0, 0);
+        probe_steps_ = 0;
         skempton_b_ = run_b_check(req_.test.b_check->increment_pa, bulk_modulus_used_);
+        probe_steps["b_check"] = probe_steps_;
       }
-      count_phase("b_check", t0, s0);
+      // The probes run on copies of the specimen: their steps are theirs, not the cell's.
+      std::uint64_t steps = 0;
+      for (const auto& [name, n] : probe_steps.items()) steps += n.get<std::uint64_t>();
+      count_phase("b_check", t0, s0, steps);
+      cost_phases_["b_check"]["probe_steps"] = probe_steps;
       fluid_ = std::make_unique<engine::PoreFluid>(fluid_settings(sealed), cell_.fluid_domain(), scene.grains);
       fluid_clock_ = {};
       fluid_clock_.time = scene.time;

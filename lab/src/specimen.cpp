@@ -3,10 +3,12 @@
 #include "vgl/lab/specimen.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <type_traits>
 
@@ -22,11 +24,14 @@ using nlohmann::json;
 namespace {
 
 // Bumped whenever the procedure changes what a key's specimen is (a cached one is then stale).
-constexpr int kProcedureVersion = 1;
+constexpr int kProcedureVersion = 2;
 // Growth stops when the grains press on the walls with the consolidation stress (times this).
 constexpr double kJamStressFraction = 1.0;
 // Specimens the search may make beyond the two of the range.
 constexpr int kMaxSearchPreparations = 8;
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 std::string fmt(double v, int digits = 4) {
   char buf[32];
@@ -36,9 +41,26 @@ std::string fmt(double v, int digits = 4) {
 
 double effective_stress(const TestRequest& r) { return r.test.confining_pressure_pa - r.test.back_pressure_pa; }
 
+// The search's trial gives up on a specimen whose porosity is clearly outside the target's
+// tolerance: a consolidating packing only compacts, and by at most kCompactionPerUnbalance times
+// its unbalanced force ratio from here (0.22-0.41 measured on 3,000-grain cylinders; the
+// estimate takes kCompactionEstimate). Beyond the tolerance by kAbandonMargin.
+constexpr double kCompactionPerUnbalance = 0.5, kCompactionEstimate = 0.3, kAbandonMargin = 0.001;
+// Consolidation with the preparation friction, before the material's takes over, need only come
+// near equilibrium: this many times the request's limits (the criteria that matter are the final ones).
+constexpr double kPreparationFrictionLooseness = 10;
+
+// Where a trial gave up: the porosity then and the one it would have reached (estimated).
+struct Abandoned {
+  double porosity = 0, estimate = 0;
+};
+// Given (porosity, unbalanced force ratio, steps so far) at a check: true gives up.
+using GiveUp = std::function<bool(double, double, std::uint64_t)>;
+
 // Every wall servo-controlled to the effective confining stress; done when every wall is within
 // the tolerance and the unbalanced force below its limit for three checks in a row.
-std::uint64_t consolidate(TriaxialCell& cell, double target, const ConsolidationSpec& c, const PreparationHooks& hooks) {
+std::optional<Abandoned> consolidate(TriaxialCell& cell, double target, const ConsolidationSpec& c,
+                                     const PreparationHooks& hooks, const GiveUp& give_up = {}) {
   auto& scene = cell.scene;
   // The servo may move a wall at most at a strain rate of 1 /s: fast, yet quasi-static.
   const double max_speed = 1.0 * cell.height_m();
@@ -56,7 +78,12 @@ std::uint64_t consolidate(TriaxialCell& cell, double target, const Consolidation
     converged_checks = (worst < c.stress_tolerance && unbalanced < c.unbalanced_force_max) ? converged_checks + 1 : 0;
     if (converged_checks >= 3) {
       cell.stop_walls();
-      return k + 1;
+      return std::nullopt;
+    }
+    if (give_up && give_up(cell.porosity(), unbalanced, k)) {
+      cell.stop_walls();
+      const double n = cell.porosity();
+      return Abandoned{n, n - kCompactionEstimate * std::min(unbalanced, 0.1)};
     }
     if (k >= kMaxSteps)
       throw SimulationError(
@@ -67,47 +94,98 @@ std::uint64_t consolidate(TriaxialCell& cell, double target, const Consolidation
   }
 }
 
+// A specimen made, or the search's trial given up (no state, its porosity estimated).
+struct Made {
+  std::optional<SpecimenState> state;
+  double porosity = 0;
+};
+
 // One specimen with a given preparation friction: grown until it jams, consolidated with that
-// friction, then with the material's (the specimen must stand with its own friction).
-SpecimenState make_jammed(const TestRequest& request, double friction, const PreparationHooks& hooks) {
+// friction near equilibrium, then with the material's to the request's criteria (the specimen
+// must stand with its own friction). A trial (target > 0) gives up once its porosity is clearly
+// outside the target's tolerance.
+Made make_jammed(const TestRequest& request, double friction, const PreparationHooks& hooks, PreparationCost& cost,
+                 double target_porosity = 0) {
   const double target = effective_stress(request);
   TriaxialCell cell(request);
   const auto cancelled = [&] {
     hooks.poll();
     return false;
   };
+  const double band = kPorosityTolerance + kAbandonMargin;
+  // Denser than the band already: it only gets denser. Looser: only with the final friction,
+  // once it has acted for kLooseCheckSteps (a lower friction lets contacts slip and the packing
+  // compact by far more than the unbalanced force said just before), where what is left to
+  // compact is bounded by the unbalanced force.
+  constexpr std::uint64_t kLooseCheckSteps = 500;
+  const GiveUp too_dense = [&](double n, double, std::uint64_t) {
+    return target_porosity > 0 && n < target_porosity - band;
+  };
+  const GiveUp outside = [&](double n, double unbalanced, std::uint64_t k) {
+    return too_dense(n, unbalanced, k) || (target_porosity > 0 && k >= kLooseCheckSteps &&
+                                           n - kCompactionPerUnbalance * unbalanced > target_porosity + band);
+  };
+  // The range's ends define e_min and e_max: consolidated in full with their friction too.
+  const bool end = friction == kDensestFriction || friction == kLoosestFriction;
+  auto t0 = Clock::now();
+  std::uint64_t s0 = 0;
+  std::optional<Abandoned> abandoned;
   try {
     cell.prepare_jammed(friction, kJamStressFraction * target, hooks.progress, cancelled);
-    consolidate(cell, target, request.test.consolidation, hooks);
+    cost.growth_steps += cell.scene.stats.steps;
+    cost.growth_wall_s += seconds_since(t0);
+    t0 = Clock::now();
+    s0 = cell.scene.stats.steps;
     if (friction != request.material.friction) {
+      ConsolidationSpec near = request.test.consolidation;
+      if (!end) {
+        near.stress_tolerance *= kPreparationFrictionLooseness;
+        near.unbalanced_force_max *= kPreparationFrictionLooseness;
+      }
+      abandoned = consolidate(cell, target, near, hooks, too_dense);
       cell.scene.law.friction = request.material.friction;
       cell.scene.reset_energy_reference();
-      consolidate(cell, target, request.test.consolidation, hooks);
     }
+    if (!abandoned) abandoned = consolidate(cell, target, request.test.consolidation, hooks, outside);
   } catch (const engine::SimulationFailure& e) {
     throw SimulationError("preparation (friction " + fmt(friction) + "): " + e.what());
   }
+  cost.consolidation_steps += cell.scene.stats.steps - s0;
+  cost.consolidation_wall_s += seconds_since(t0);
+  ++cost.specimens;
+  if (abandoned) return {std::nullopt, abandoned->estimate};
   SpecimenState s = cell.capture();
   s.preparation_friction = friction;
   s.steps = cell.scene.stats.steps;
   s.preparations = 1;
-  return s;
+  const double n = s.porosity;
+  return {std::move(s), n};
 }
 
 // The expert's way: grains grown to the sizing porosity with a fixed friction, consolidated with
 // it; the material's friction takes over when shearing starts.
-SpecimenState make_fixed(const TestRequest& request, double friction, const PreparationHooks& hooks) {
+SpecimenState make_fixed(const TestRequest& request, double friction, const PreparationHooks& hooks,
+                         PreparationCost& cost) {
   TriaxialCell cell(request);
   const auto cancelled = [&] {
     hooks.poll();
     return false;
   };
+  auto t0 = Clock::now();
+  std::uint64_t s0 = 0;
   try {
     cell.prepare_to_porosity(friction, hooks.progress, cancelled);
+    cost.growth_steps += cell.scene.stats.steps;
+    cost.growth_wall_s += seconds_since(t0);
+    t0 = Clock::now();
+    s0 = cell.scene.stats.steps;
     consolidate(cell, effective_stress(request), request.test.consolidation, hooks);
   } catch (const engine::SimulationFailure& e) {
     throw SimulationError(std::string("preparation: ") + e.what());
   }
+  cost.consolidation_steps += cell.scene.stats.steps - s0;
+  cost.consolidation_wall_s += seconds_since(t0);
+  ++cost.specimens;
   SpecimenState s = cell.capture();
   s.preparation_friction = friction;
   s.steps = cell.scene.stats.steps;
@@ -218,6 +296,13 @@ json grain_set_json(const TestRequest& r) {
 }  // namespace
 
 std::string grain_set_key(const TestRequest& r) { return grain_set_json(r).dump(); }
+
+std::string grains_key(const TestRequest& r) {
+  json key = grain_set_json(r);
+  key.erase("effective_stress_pa");
+  key["any_stress"] = true;
+  return key.dump();
+}
 
 std::string specimen_key(const TestRequest& r) {
   json key = grain_set_json(r);
@@ -383,27 +468,30 @@ double target_porosity(const SpecimenSpec& s, const PorosityRange& range) {
 // axis, starting from what earlier requests measured on this grain set at this stress, and from
 // a typical curve before anything is known. The ends (no friction, the loosest) are made only
 // where the target needs them: a relative density, a target beyond a bracket, a refusal.
-SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, const PreparationHooks& hooks) {
+SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, const PreparationHooks& hooks,
+                             PreparationCost& cost) {
   const auto& sp = request.specimen;
   const double stress = effective_stress(request);
   const std::string set_key = grain_set_key(request);
   FrictionCurve curve = cache ? cache->find_curve(set_key) : FrictionCurve{};
   int made_count = 0;
-  std::uint64_t steps = 0;
   std::optional<SpecimenState> best;
   double target = sp.porosity;
   const auto closer = [&](double n) { return !best || std::abs(n - target) < std::abs(best->porosity - target); };
-  const auto make = [&](double mu) {
+  // A trial (given the target) gives up once clearly outside the tolerance: its porosity, an
+  // estimate, goes on the curve all the same.
+  const auto make = [&](double mu, double trial_target = 0) {
     const int slot = made_count++;
     PreparationHooks h = hooks;
     h.progress = [&, slot](double f) { hooks.progress(std::min(0.95, (slot + f) / 4.0)); };
-    SpecimenState s = make_jammed(request, mu, h);
-    steps += s.steps;
-    curve.add(mu, s.porosity);
-    if (cache) cache->keep_curve(set_key, curve);
-    const double n = s.porosity;
-    if (closer(n)) best = std::move(s);
-    return n;
+    Made m = make_jammed(request, mu, h, cost, trial_target);
+    curve.add(mu, m.porosity);
+    if (cache) {
+      cache->keep_curve(set_key, curve);
+      cache->keep_curve(grains_key(request), curve);  // the latest stress's, for a series
+    }
+    if (m.state && closer(m.porosity)) best = std::move(m.state);
+    return m.porosity;
   };
   const auto range = [&]() -> PorosityRange {
     auto densest = curve.at(kDensestFriction), loosest = curve.at(kLoosestFriction);
@@ -418,11 +506,42 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   };
   if (sp.state == StateMeasure::relative_density) target = target_porosity(sp, range());
   const std::string as_porosity = sp.state == StateMeasure::porosity ? "" : " (porosity " + fmt(target) + ")";
-  // A typical curve (porosity 0.385 to 0.455 over the axis) for the first guess and the steps
-  // towards a bracket.
-  constexpr double kTypicalDensest = 0.385, kTypicalLoosest = 0.455;
+  // A typical curve for the first guess and the steps towards a bracket: porosity over the
+  // friction axis, flat at low friction and steepest between 0.1 and 0.5 (cylinders of 3,000
+  // and 10,000 grains at 200 kPa, friction 0.5: 0.391-0.40 at x 0.45, 0.417 at 0.62, 0.422 at
+  // 0.73, 0.4435 at 0.83, 0.439-0.445 at the loosest). In a series, the curve these grains
+  // gave at another stress is the typical one, where it has two points or more.
+  std::vector<std::pair<double, double>> typical = {{0.0, 0.385}, {0.45, 0.395}, {0.83, 0.44}, {1.0 / 1.1, 0.45}};
+  if (curve.points.empty() && cache) {
+    std::vector<std::pair<double, double>> other;
+    for (const auto& [mu, n] : cache->find_curve(grains_key(request)).points) other.emplace_back(axis_of(mu), n);
+    bool rising = other.size() >= 2;
+    for (std::size_t k = 1; k < other.size(); ++k) rising = rising && other[k].second > other[k - 1].second;
+    if (rising) typical = other;
+  }
+  // Piecewise linear through the points, extended along the end segments.
+  const auto segment = [&](double v, bool by_porosity) {
+    std::size_t k = 1;
+    while (k + 1 < typical.size() && v > (by_porosity ? typical[k].second : typical[k].first)) ++k;
+    return k;
+  };
+  const auto typical_axis = [&](double n) {  // the x where the typical curve has porosity n
+    const std::size_t k = segment(n, true);
+    const auto [x0, n0] = typical[k - 1];
+    const auto [x1, n1] = typical[k];
+    return x0 + (n - n0) * (x1 - x0) / (n1 - n0);
+  };
+  const auto typical_porosity = [&](double x) {
+    const std::size_t k = segment(x, false);
+    const auto [x0, n0] = typical[k - 1];
+    const auto [x1, n1] = typical[k];
+    return n0 + (x - x0) * (n1 - n0) / (x1 - x0);
+  };
+  // From one known point towards the target: along the typical curve moved through the point
+  // (a half further, as before, stepped past targets that the typical slope would have hit, and
+  // a trial outside the tolerance costs little now).
+  const auto step_from = [&](double x, double n) { return typical_axis(target + typical_porosity(x) - n); };
   const double x_lo = axis_of(kDensestFriction), x_hi = axis_of(kLoosestFriction);
-  const double slope = (kTypicalLoosest - kTypicalDensest) / (x_hi - x_lo);
   double weight_lo = 1, weight_hi = 1;
   int last_side = 0;
   for (int k = 0; k < kMaxSearchPreparations; ++k) {
@@ -446,16 +565,17 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
       x = std::clamp(x, std::min(lo->first, hi->first) + margin, std::max(lo->first, hi->first) - margin);
     } else if (lo) {  // everything is too dense: a higher friction
       if (curve.at(kLoosestFriction)) throw refuse(as_porosity + " is looser than the loosest packing: ");
-      x = std::min(x_hi, lo->first + 1.5 * (target - lo->second) / slope);
+      x = std::min(x_hi, step_from(lo->first, lo->second));
     } else if (hi) {  // everything is too loose: a lower friction
       if (curve.at(kDensestFriction)) throw refuse(as_porosity + " is denser than the densest packing: ");
-      x = std::max(x_lo, hi->first - 1.5 * (hi->second - target) / slope);
+      x = std::max(x_lo, step_from(hi->first, hi->second));
     } else {
-      x = std::clamp(x_lo + (target - kTypicalDensest) / slope, x_lo + 0.05, x_hi - 0.05);
+      x = std::clamp(typical_axis(target), x_lo + 0.05, x_hi - 0.05);
     }
     // The ends are the frictions themselves, not their round trip through the axis.
     const double mu = x >= x_hi - 1e-9 ? kLoosestFriction : x <= x_lo + 1e-9 ? kDensestFriction : friction_of(x);
-    const double n = make(mu);
+    const bool end = mu == kLoosestFriction || mu == kDensestFriction;  // the range: made in full
+    const double n = make(mu, known_hit || end ? 0.0 : target);
     const int side = n < target ? -1 : 1;
     if (side == last_side) (side < 0 ? weight_hi : weight_lo) *= 0.5;
     else weight_lo = weight_hi = 1;
@@ -472,7 +592,7 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     best->loosest = *l;
   }
   best->preparations = made_count;
-  best->steps = steps;
+  best->steps = cost.growth_steps + cost.consolidation_steps;
   return std::move(*best);
 }
 
@@ -488,9 +608,9 @@ std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request,
   }
   std::shared_ptr<const SpecimenState> made;
   if (sp.preparation_friction) {
-    made = std::make_shared<const SpecimenState>(make_fixed(request, *sp.preparation_friction, hooks));
+    made = std::make_shared<const SpecimenState>(make_fixed(request, *sp.preparation_friction, hooks, report.cost));
   } else {
-    made = std::make_shared<const SpecimenState>(search_friction(request, cache, hooks));
+    made = std::make_shared<const SpecimenState>(search_friction(request, cache, hooks, report.cost));
   }
   if (cache) cache->keep(key, made);
   return made;

@@ -67,6 +67,8 @@ inline constexpr double kPorosityTolerance = 0.003;
 
 // What the cache keys on: the grain set (for e_min / e_max) and the specimen (with its state).
 std::string grain_set_key(const TestRequest& request);
+// The grain set at any stress: the curve measured last, which guides a series' next stress.
+std::string grains_key(const TestRequest& request);
 std::string specimen_key(const TestRequest& request);
 
 // Prepared specimens and measured porosity ranges, in memory (bounded) and, given a folder, on
@@ -108,9 +110,18 @@ struct PackingState {
 PackingState packing_state(const engine::Grains& grains, const engine::PairList& pairs);
 nlohmann::json to_json(const PackingState& state);
 
+// What making the specimen cost, split as result.json's cost.phases has it: placement and
+// growth (preparation), the servo to the consolidation stress (consolidation), all trials.
+struct PreparationCost {
+  std::uint64_t growth_steps = 0, consolidation_steps = 0;
+  double growth_wall_s = 0, consolidation_wall_s = 0;
+  int specimens = 0;
+};
+
 // How the specimen was obtained, for result.json.
 struct SpecimenReport {
   bool reused = false;
+  PreparationCost cost;  // zero when reused
 };
 // The state's part of result.json: the target, the porosity and void ratio reached and the
 // error, e_min / e_max and the relative density where measured, the preparation friction.
