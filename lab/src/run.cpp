@@ -74,7 +74,6 @@ class Run {
   void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
                         const std::string& what, bool axial_only = false,
                         const std::function<double()>& measured = {});
-  bool rests_before_probes() const;
   double grain_density() const { return req_.material.density_kg_m3 * req_.numerics.density_scaling; }
   std::string fluid_description() const;
   nlohmann::json fluid_stage_summary();
@@ -271,9 +270,9 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
 
 // A probe's increment ends when what it measures has settled: the change still to come,
 // extrapolated geometrically from the last three checks, below this fraction of the change so
-// far (the stresses are measured too, so they need only be near the increment). Full
-// equilibrium, the stress within 2% of the increment, took 2-3 times the steps for a K_skel
-// and B within 1% of it (docs/benchmarks.md, "Preparation to a state").
+// far (the stresses are measured too, so they need only be near the increment). Against full
+// equilibrium (the stress within 2% of the increment): K_skel within 0.3%, B within 0.2%, the
+// b_check phase 1.4-2.6x cheaper (docs/benchmarks.md, "Preparation to a state").
 constexpr double kProbeSettled = 0.01;
 constexpr double kProbeStressTolerance = 0.1;  // of the increment, where the stresses are measured
 
@@ -339,22 +338,15 @@ TriaxialCell Run::drained_probe() const {
   return probe;
 }
 
-// The specimen was last consolidated with a friction other than the material's (a preparation
-// friction given in the request): the probes' copies first rest at the consolidation stress
-// with the material's, which lets some contacts slip. The lab's own preparation ends with the
-// material's friction at that stress, so its specimens need no rest.
-bool Run::rests_before_probes() const {
-  const auto& mu = req_.specimen.preparation_friction;
-  return mu && *mu != req_.material.friction;
-}
-
 // K_skel = dp / dev from a drained isotropic increment on a copy of the specimen, with the
-// material's friction, both measured.
+// material's friction, both measured (a lower friction than the preparation's lets some
+// contacts slip in the rest).
 double Run::measure_skeleton_bulk_modulus(double increment_pa) {
   TriaxialCell probe = drained_probe();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
-  if (rests_before_probes())
-    settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the drained increment for K_skel");
+  // The copy first rests at the consolidation stress: consolidation's criteria leave a creep
+  // that, in the increment, took K_skel 10% low (10,000 grains, porosity 0.436).
+  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the drained increment for K_skel");
   const auto mean_stress = [&probe] { return (probe.axial_stress_pa() + 2 * probe.lateral_stress_pa()) / 3; };
   const double v0 = probe.volume_m3(), p0 = mean_stress();
   settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa,
@@ -369,8 +361,7 @@ double Run::measure_skeleton_bulk_modulus(double increment_pa) {
 double Run::measure_constrained_modulus(double increment_pa) {
   TriaxialCell probe = drained_probe();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
-  if (rests_before_probes())
-    settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the increment for M");
+  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the increment for M");
   const double h0 = probe.height_m(), s0 = probe.axial_stress_pa();
   settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa,
                    "the constrained increment for M", true, [&probe] { return probe.height_m(); });
