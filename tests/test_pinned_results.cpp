@@ -85,7 +85,7 @@ nlohmann::json short_test(const char* drainage) {
 }  // namespace
 
 TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
-  check_pinned(short_test("drained"), "0xfc6790a80ba179f8", "0x38a67bade1e03f47");
+  check_pinned(short_test("drained"), "0x884106c4c2498d5d", "0x437e865e58f71078");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -93,5 +93,5 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
   // Re-pinned when the specimen-state preparation (shearing from the restored specimen value)
   // and the fluid's held-force limit (the chosen coupling interval) met on one branch.
-  check_pinned(r, "0x284d2b6c08d4581c", "0x1fd3a70cca4022c4");
+  check_pinned(r, "0x83fab320726ae61d", "0xd7d7ee1559c1397e");
 }

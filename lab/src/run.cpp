@@ -940,6 +940,14 @@ TestResult Run::execute() {
   if (cell_.radius_scale() < 0.98 || cell_.radius_scale() > 1.02)
     notes_.push_back("grain radii scaled by " + fmt(cell_.radius_scale()) +
                      " so that the requested particle count fills the specimen at the target porosity");
+  // The expert's fixed preparation friction sizes the grains for the porosity but does not search
+  // for it: say how far the state is from the one asked for, so nobody reads the target as reached.
+  if (req_.specimen.preparation_friction && state_.contains("porosity_error") &&
+      std::abs(state_["porosity_error"].get<double>()) > kPorosityTolerance)
+    notes_.push_back("the specimen's porosity when shearing starts is " + fmt(state_["porosity"].get<double>()) +
+                     ", not the " + fmt(state_["porosity_target"].get<double>()) +
+                     " asked for: specimen.preparation_friction (given) fixes the preparation instead of searching "
+                     "for the state; leave it out to have the porosity within " + fmt(kPorosityTolerance));
   if (fluid_ && cavitation_strain_ >= 0)
     notes_.push_back("the pore water cavitated (absolute pressure at the vapour pressure, " + fmt(kVapourPressurePa) +
                      " Pa) from " + fmt(100 * cavitation_strain_) + "% axial strain: u can fall no further, so q is "
