@@ -664,3 +664,171 @@ TEST_CASE("a skeleton sliding past the fluid grid carries its water: no pressure
   // left); measured 2026-12-16: 814 Pa against 1.09e7 Pa.
   CHECK(p_max[0] < 1e-3 * p_max[1]);
 }
+
+namespace {
+
+// Radial drainage of a cylinder to its lateral wall, free strain (Rendulic): the degree of
+// consolidation 1 - sum 4 / a_n^2 exp(-a_n^2 T), a_n the roots of J0, T = c_v t / R^2.
+double radial_degree_free_strain(double tr) {
+  double s = 0;
+  for (int m = 1; m <= 60; ++m) {
+    double a = (m - 0.25) * std::numbers::pi;  // McMahon's start, then Newton on J0 (J0' = -J1)
+    for (int it = 0; it < 20; ++it) a += std::cyl_bessel_j(0.0, a) / std::cyl_bessel_j(1.0, a);
+    s += 4 / (a * a) * std::exp(-a * a * tr);
+  }
+  return 1 - s;
+}
+// The same with equal strain (rigid platens: every vertical line settles alike; Barron 1948
+// without a drain well): the mean pressure decays as exp(-8 T).
+double radial_degree_equal_strain(double tr) { return 1 - std::exp(-8 * tr); }
+
+// The time factor at which a degree of consolidation is reached (bisection; U rises with T).
+double time_factor_at(double (*degree)(double), double u) {
+  double lo = 1e-6, hi = 10;
+  for (int it = 0; it < 100; ++it) {
+    const double mid = std::sqrt(lo * hi);
+    (degree(mid) < u ? lo : hi) = mid;
+  }
+  return std::sqrt(lo * hi);
+}
+
+// One load step through run_triaxial on an elastic skeleton (every contact bonded, bonds that do
+// not break: Terzaghi's theory takes an elastic skeleton).
+struct LoadStep {
+  nlohmann::json summary;
+  std::vector<TriaxialRecord> records;
+};
+LoadStep load_step(SpecimenShape shape, DrainageBoundary boundary, double permeability, double duration,
+                   std::uint64_t seed) {
+  auto req = small_test(0.38, 0.1, Drainage::drained);
+  req.specimen.shape = shape;
+  req.specimen.seed = seed;
+  req.material.bond_normal_strength_n = req.material.bond_shear_strength_n = 1e9;
+  req.test.drainage_boundary = boundary;
+  req.test.loading.type = LoadingType::load_step;
+  req.test.loading.axial_stress_increment_pa = 20e3;
+  req.test.loading.duration_s = duration;
+  req.test.loading.lateral = LateralWall::held;
+  req.fluid->permeability_m2 = permeability;
+  req.fluid->cell_size_m = 0.0125;  // the drainage path over several cells (4 x 4 x 8 in the cuboid)
+  CollectingSink sink;
+  const auto res = run_triaxial(req, sink, 1);
+  return {res.summary, sink.records};
+}
+
+}  // namespace
+
+TEST_CASE("Terzaghi's consolidation through run_triaxial: a load step drained through both platens",
+          "[fluid][terzaghi][load_step]") {
+  // Oedometric (lateral walls held), drained top and bottom (H_dr = H / 2), real water. t50 and t90
+  // from the curve's degree of consolidation (settlement over the drained copy's) against Terzaghi's
+  // series with c_v = k / (mu (1/M + n / K_f)), M the lab's own drained measurement.
+  const auto r = load_step(SpecimenShape::cuboid, DrainageBoundary::platens, 2e-12, 0.12, 1);
+  const auto& fl = r.summary["fluid"];
+  const auto& c = r.summary["consolidation"];
+  const double cv = fl["consolidation_coefficient_m2_s"].get<double>(), hdr = fl["drainage_path_m"].get<double>();
+  const double t50 = 0.197 * hdr * hdr / cv, t90 = 0.848 * hdr * hdr / cv;
+  INFO("M " << fl["constrained_modulus_pa"] << " Pa, c_v " << cv << " m^2/s, H_dr " << hdr << " m; t50 " << c["t50_s"]
+            << " s (Terzaghi " << t50 << "), t90 " << c["t90_s"] << " s (Terzaghi " << t90 << "); end U "
+            << c["end_degree_of_consolidation"] << ", intervals " << fl["coupling_interval"]);
+  REQUIRE(c["t90_s"].is_number());
+  CHECK(std::abs(c["t50_s"].get<double>() - t50) / t50 < 0.10);
+  CHECK(std::abs(c["t90_s"].get<double>() - t90) / t90 < 0.10);
+  // The pore pressure carries the step at first and is gone at the end.
+  double u_peak = 0;
+  for (const auto& rec : r.records) u_peak = std::max(u_peak, rec.pore_pressure_base_pa);
+  CHECK(u_peak > 0.5 * 20e3);
+  CHECK(std::abs(r.records.back().pore_pressure_pa) < 0.05 * 20e3);
+}
+
+TEST_CASE("radial consolidation through run_triaxial: a cylinder drained through its lateral wall only",
+          "[fluid][radial][load_step]") {
+  const auto r = load_step(SpecimenShape::cylinder, DrainageBoundary::lateral, 2e-12, 0.06, 1);
+  const auto& fl = r.summary["fluid"];
+  const auto& c = r.summary["consolidation"];
+  const double cv = fl["consolidation_coefficient_m2_s"].get<double>(), R = fl["drainage_path_m"].get<double>();
+  const double free50 = time_factor_at(radial_degree_free_strain, 0.5) * R * R / cv,
+               free90 = time_factor_at(radial_degree_free_strain, 0.9) * R * R / cv,
+               eq50 = time_factor_at(radial_degree_equal_strain, 0.5) * R * R / cv,
+               eq90 = time_factor_at(radial_degree_equal_strain, 0.9) * R * R / cv;
+  INFO("M " << fl["constrained_modulus_pa"] << " Pa, c_v " << cv << " m^2/s, R " << R << " m; t50 " << c["t50_s"]
+            << " s (free strain " << free50 << ", equal strain " << eq50 << "), t90 " << c["t90_s"] << " s (free "
+            << free90 << ", equal " << eq90 << "); end U " << c["end_degree_of_consolidation"]);
+  REQUIRE(c["t90_s"].is_number());
+  CHECK(std::abs(c["t50_s"].get<double>() - free50) / free50 < 0.10);
+  CHECK(std::abs(c["t90_s"].get<double>() - free90) / free90 < 0.10);
+}
+
+TEST_CASE("the fluid alone under Terzaghi's own skeleton motion: a grid that follows the top platen",
+          "[fluid][advection][terzaghi]") {
+  // A unit check of the fluid with the grains moved as Terzaghi's elastic skeleton moves (no DEM):
+  // a sealed bottom held still, a drained top platen that settles, the grid tied to both, so the
+  // grid compresses evenly while the skeleton compresses near the drain first and the grains slide
+  // through the cells. The known answer is Terzaghi's pressure. Without the water carried across
+  // the faces, a cell the consolidation has not reached sees its void shrink by n times the grid's
+  // strain, and the pressure there is wrong by a share of order n.
+  const int nz = 16;
+  const double h = 0.01, r = 0.002, H = nz * h;
+  const double M = 1e7, dsigma = 1e5, kf = 2.2e9, mu = 1e-3, k = 1e-10;
+  std::vector<Vec3> z0;
+  vgl::engine::Grains g0;
+  for (int kk = 0; kk < 2 * nz; ++kk)
+    for (int j = 0; j < 2; ++j)
+      for (int i = 0; i < 2; ++i) {
+        g0.add({(i + 0.5) * h / 2, (j + 0.5) * h / 2, (kk + 0.5) * h / 2}, r, 2650);
+        z0.push_back(g0.position.back());
+      }
+  const double n = 1 - 8 * (4.0 / 3.0 * std::numbers::pi * r * r * r) / (h * h * h);
+  const double cv = k / (mu * (1 / M + n / kf)), tc = H * H / cv;
+  const double u0 = dsigma / (1 + n * M / kf);  // the undrained share of the step
+  // Terzaghi's settlement below a height z (from the sealed bottom): int_0^z (dsigma - u) / M, the
+  // series integrated term by term (cos of the m-th term vanishes at the sealed bottom).
+  const auto displacement = [&](double z, double tv) {
+    double s = 0;
+    for (int m = 0; m < 100; ++m) {
+      const double Mm = std::numbers::pi * (2 * m + 1) / 2;
+      s += 2 / (Mm * Mm) * H * std::cos(Mm * (H - z) / H) * std::exp(-Mm * Mm * tv);
+    }
+    return (dsigma * z - u0 * s) / M;
+  };
+  double worst[2] = {0, 0};
+  for (bool carry : {true, false}) {
+    vgl::engine::Grains g = g0;
+    const auto place = [&](double tv) {
+      for (std::size_t q = 0; q < g.size(); ++q) g.position[q].z = z0[q].z - displacement(z0[q].z, tv);
+    };
+    FluidDomain d;
+    d.x1 = d.y1 = h;
+    const auto top = [&](double tv) { return H - displacement(H, tv); };
+    place(0);
+    d.z1 = top(0);
+    PoreFluidSettings s;
+    s.bulk_modulus_pa = kf;
+    s.viscosity_pa_s = mu;
+    s.permeability_m2 = k;
+    s.n1 = s.n2 = 1;
+    s.n3 = nz;
+    s.drained_top = true;
+    s.advect_with_grains = carry;
+    PoreFluid fluid(s, d, g);
+    fluid.set_pressure(u0);
+    const int steps = 1000;
+    const double dt = 0.5 * tc / steps;
+    for (int step = 1; step <= steps; ++step) {
+      const double tv = step * dt / tc;
+      place(tv);
+      d.z1 = top(tv);
+      fluid.update(g, d, dt);
+      if (step % 50 != 0) continue;
+      for (int c = 0; c < nz; ++c) {
+        const double zc = (c + 0.5) / nz * d.z1;  // the cell's centre now; Terzaghi's z is the grain's
+        const double exact = u0 * terzaghi_pressure(H - (zc + displacement(zc, tv)), H, tv);
+        worst[carry ? 0 : 1] =
+            std::max(worst[carry ? 0 : 1], std::abs(fluid.pressure()[static_cast<std::size_t>(c)] - exact) / u0);
+      }
+    }
+  }
+  INFO("worst |P - P_Terzaghi| / u0: carried " << worst[0] << ", left out " << worst[1]);
+  CHECK(worst[0] < 0.02);
+  CHECK(worst[1] > 0.05);
+}

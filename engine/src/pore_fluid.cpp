@@ -419,6 +419,13 @@ double PoreFluid::top_pressure() const {
   return s / (s_.n1 * s_.n2);
 }
 
+double PoreFluid::base_pressure() const {
+  double s = 0;
+  for (int j = 0; j < s_.n2; ++j)
+    for (int i = 0; i < s_.n1; ++i) s += pressure_[index(i, j, 0)];
+  return s / (s_.n1 * s_.n2);
+}
+
 double PoreFluid::lateral_pressure() const {
   if (s_.drained_lateral) return 0;
   double s = 0;

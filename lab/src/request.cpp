@@ -51,8 +51,12 @@ constexpr Named<SpecimenShape> kShapeNames[] = {{SpecimenShape::cylinder, "cylin
 constexpr Named<Drainage> kDrainageNames[] = {
     {Drainage::drained, "drained"}, {Drainage::undrained, "undrained"}, {Drainage::constant_volume, "constant_volume"}};
 constexpr Named<DrainageBoundary> kBoundaryNames[] = {{DrainageBoundary::platens, "platens"},
-                                                      {DrainageBoundary::all_sides, "all_sides"}};
-constexpr Named<LoadingType> kLoadingNames[] = {{LoadingType::monotonic, "monotonic"}, {LoadingType::cyclic, "cyclic"}};
+                                                      {DrainageBoundary::all_sides, "all_sides"},
+                                                      {DrainageBoundary::lateral, "lateral"}};
+constexpr Named<LoadingType> kLoadingNames[] = {
+    {LoadingType::monotonic, "monotonic"}, {LoadingType::cyclic, "cyclic"}, {LoadingType::load_step, "load_step"}};
+constexpr Named<LateralWall> kLateralNames[] = {{LateralWall::held, "held"},
+                                                {LateralWall::cell_pressure, "cell_pressure"}};
 constexpr Named<FluidSolver> kSolverNames[] = {{FluidSolver::implicit, "implicit"},
                                                {FluidSolver::explicit_, "explicit"}};
 constexpr Named<StateMeasure> kStateNames[] = {{StateMeasure::porosity, "porosity"},
@@ -64,6 +68,7 @@ std::span<const Named<SpecimenShape>> names(SpecimenShape) { return kShapeNames;
 std::span<const Named<Drainage>> names(Drainage) { return kDrainageNames; }
 std::span<const Named<DrainageBoundary>> names(DrainageBoundary) { return kBoundaryNames; }
 std::span<const Named<LoadingType>> names(LoadingType) { return kLoadingNames; }
+std::span<const Named<LateralWall>> names(LateralWall) { return kLateralNames; }
 std::span<const Named<FluidSolver>> names(FluidSolver) { return kSolverNames; }
 std::span<const Named<StateMeasure>> names(StateMeasure) { return kStateNames; }
 
@@ -257,7 +262,8 @@ constexpr Field kFields[] = {
     {"test.consolidation.unbalanced_force_max", Kind::number, kSmallFraction, "", "Unbalanced force ratio",
      "largest unbalanced force ratio"},
     {"test.loading", Kind::object, kAny, "", "Loading", "the shearing"},
-    {"test.loading.type", Kind::choice, kAny, "", "Loading", "monotonic or cyclic", {}, 1,
+    {"test.loading.type", Kind::choice, kAny, "", "Loading",
+     "monotonic, cyclic, or load_step (consolidation under an axial stress increment)", {}, 1,
      choice_names<kLoadingNames>},
     {"test.loading.axial_strain_rate_per_s", Kind::number, above(0, 100), "1/s", "Axial strain rate",
      "platen speed over height", "%/s", 100, nullptr, false, "quality"},
@@ -273,6 +279,12 @@ constexpr Field kFields[] = {
      "cyclic stop criterion", "%", 100},
     {"test.loading.stop_pore_pressure_ratio", Kind::number, above(0, 1), "", "Stop at r_u",
      "cyclic stop criterion, u / sigma'_3c"},
+    {"test.loading.axial_stress_increment_pa", Kind::number, above(0, 1e8), "Pa", "Axial stress increment",
+     "load_step: total axial stress added at once over the cell pressure", "kPa", 1e-3, nullptr, true},
+    {"test.loading.duration_s", Kind::number, above(0, 1e6), "s", "Load step duration",
+     "load_step: how long the increment is held (consolidation time)"},
+    {"test.loading.lateral", Kind::choice, kAny, "", "Lateral wall",
+     "load_step: held still (oedometric) or kept at the cell pressure", {}, 1, choice_names<kLateralNames>},
     {"numerics", Kind::object, kAny, "", "Numerics", "time step and neighbour search"},
     {"numerics.time_step_safety", Kind::number, above(0, 1), "", "Time-step safety",
      "fraction of the critical time step", {}, 1, nullptr, false, "quality"},
@@ -462,6 +474,7 @@ struct Given {
   bool contact_modulus = false, stiffness_ratio = false, kn = false, ks = false;
   bool kozeny = false, permeability = false;
   bool rate = false, deviator_amplitude = false, strain_amplitude = false;
+  bool stress_increment = false, duration = false, lateral = false;
   bool safety = false, snapshots = false;
   bool porosity = false, void_ratio = false, relative_density = false;
   bool sizes() const { return radius_min || radius_max || gradation; }
@@ -606,6 +619,9 @@ void read_loading(Issues& issues, const json* object, LoadingSpec& l, Given& g) 
   f.number("frequency_hz", l.frequency_hz);
   f.number("stop_double_amplitude_strain", l.stop_double_amplitude_strain);
   f.number("stop_pore_pressure_ratio", l.stop_pore_pressure_ratio);
+  g.stress_increment = f.number("axial_stress_increment_pa", l.axial_stress_increment_pa);
+  g.duration = f.number("duration_s", l.duration_s);
+  g.lateral = f.choice("lateral", l.lateral);
   f.finish();
 }
 
@@ -818,6 +834,28 @@ void check_loading(Issues& issues, const TestRequest& r, const Given& g, const s
   if (issues.any_failed("test.loading.type", "test.loading.deviator_amplitude_pa",
                         "test.loading.axial_strain_amplitude", "test.loading.max_axial_strain"))
     return;
+  const std::string type = "type \"" + std::string(name_in(l.type)) + "\"";
+  if (l.type != LoadingType::load_step) {
+    if (g.stress_increment || g.duration || g.lateral)
+      issues.error(g.stress_increment ? "test.loading.axial_stress_increment_pa"
+                                      : (g.duration ? "test.loading.duration_s" : "test.loading.lateral"),
+                   "belongs to a load step (type \"load_step\"), got " + type);
+  } else {
+    if (g.deviator_amplitude || g.strain_amplitude)
+      issues.error(g.deviator_amplitude ? "test.loading.deviator_amplitude_pa" : "test.loading.axial_strain_amplitude",
+                   "an amplitude needs cyclic loading (type \"cyclic\"), got " + type);
+    if (!l.axial_stress_increment_pa && !issues.failed("test.loading.axial_stress_increment_pa"))
+      issues.error("test.loading.axial_stress_increment_pa",
+                   "a load step needs its total axial stress increment, a number in " +
+                       field("test.loading.axial_stress_increment_pa").range.text() + " Pa");
+    // Consolidation is the pore fluid draining: without one the step would only show the skeleton's creep.
+    if (!r.models_pore_fluid() && !issues.failed("fluid") && !issues.failed("test.drainage"))
+      issues.error(r.fluid ? "test.drainage" : "fluid",
+                   r.fluid ? "a load step consolidates the pore fluid: drainage must be \"drained\" or "
+                             "\"undrained\", got \"constant_volume\""
+                           : "a load step consolidates the pore fluid: give a \"fluid\" object");
+    return;
+  }
   if (l.type == LoadingType::monotonic) {
     if (g.deviator_amplitude || g.strain_amplitude)
       issues.error(g.deviator_amplitude ? "test.loading.deviator_amplitude_pa" : "test.loading.axial_strain_amplitude",
@@ -903,6 +941,7 @@ std::string_view name_of(SpecimenShape v) { return name_in(v); }
 std::string_view name_of(Drainage v) { return name_in(v); }
 std::string_view name_of(DrainageBoundary v) { return name_in(v); }
 std::string_view name_of(LoadingType v) { return name_in(v); }
+std::string_view name_of(LateralWall v) { return name_in(v); }
 std::string_view name_of(FluidSolver v) { return name_in(v); }
 std::string_view name_of(StateMeasure v) { return name_in(v); }
 
@@ -1030,7 +1069,10 @@ json to_json(const TestRequest& r) {
                  {"cycles", l.cycles},
                  {"frequency_hz", l.frequency_hz},
                  {"stop_double_amplitude_strain", l.stop_double_amplitude_strain},
-                 {"stop_pore_pressure_ratio", l.stop_pore_pressure_ratio}}}};
+                 {"stop_pore_pressure_ratio", l.stop_pore_pressure_ratio},
+                 {"axial_stress_increment_pa", optional_number(l.axial_stress_increment_pa)},
+                 {"duration_s", l.duration_s},
+                 {"lateral", name_json(l.lateral)}}}};
 
   return {{"name", r.name},
           {"quality", name_json(r.quality)},

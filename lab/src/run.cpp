@@ -51,6 +51,7 @@ class Run {
   void shear();
   void shear_monotonic();
   void shear_cyclic();
+  void shear_load_step();
   void lateral_control();
   TriaxialRecord measure() const;
   void mark_shearing_start();
@@ -69,14 +70,20 @@ class Run {
   void couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock) const;
   double measure_skeleton_bulk_modulus(double increment_pa);
   double measure_constrained_modulus(double increment_pa);
+  // A drained copy's response to an axial increment: its axial strain and the stress change measured.
+  struct DrainedStep {
+    double axial_strain, axial_stress_change_pa;
+  };
+  DrainedStep drained_step(double increment_pa, bool lateral_servo, const std::string& what);
   TriaxialCell drained_probe() const;
   double run_b_check(double increment_pa, double bulk_modulus_pa);
   void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
-                        const std::string& what, bool axial_only = false,
+                        const std::string& what, bool axial_only = false, std::optional<double> lateral_pa = {},
                         const std::function<double()>& measured = {});
   double grain_density() const { return req_.material.density_kg_m3 * req_.numerics.density_scaling; }
   std::string fluid_description() const;
   nlohmann::json fluid_stage_summary();
+  nlohmann::json consolidation_summary() const;
 
   const TestRequest& req_;
   TestSink& sink_;
@@ -117,6 +124,9 @@ class Run {
   int interval_min_ = 1 << 30, interval_max_ = 0;  // coupling intervals used in shearing
   double cavitation_strain_ = -1;                  // axial strain where a cell first cavitated
   std::uint64_t probe_steps_ = 0;                  // steps of the probes' copies (settle_isotropic)
+  // A load step: the settlement the drained skeleton reaches under it (from a drained copy),
+  // the denominator of the degree of consolidation.
+  double final_settlement_m_ = 0;
 };
 
 // Absolute pressures for cavitation (model.md section 7): water at 20 C, the sea-level atmosphere.
@@ -209,8 +219,9 @@ engine::PoreFluidSettings Run::fluid_settings(bool sealed) const {
     s.n3 = count(H);
   }
   if (!sealed) {
-    s.drained_bottom = s.drained_top = true;
-    s.drained_lateral = req_.test.drainage_boundary == DrainageBoundary::all_sides;
+    const DrainageBoundary b = req_.test.drainage_boundary;
+    s.drained_bottom = s.drained_top = b != DrainageBoundary::lateral;
+    s.drained_lateral = b != DrainageBoundary::platens;
   }
   return s;
 }
@@ -279,8 +290,10 @@ constexpr double kProbeStressTolerance = 0.1;  // of the increment, where the st
 // Brings every wall of a cell to the same total stress and waits for equilibrium, or, given
 // what a probe measures, until that has settled near it.
 // axial_only: the platens servoed, the lateral walls held (a constrained, oedometric increment).
+// lateral_pa (with axial_only): the lateral walls servoed to it instead of held.
 void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target, double tolerance_pa,
-                           const std::string& what, bool axial_only, const std::function<double()>& measured) {
+                           const std::string& what, bool axial_only, std::optional<double> lateral_pa,
+                           const std::function<double()>& measured) {
   const double max_speed = 1.0 * cell.height_m();
   const double unbalanced_max = req_.test.consolidation.unbalanced_force_max;
   int converged = 0;
@@ -293,6 +306,7 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
     if (axial_only) {
       cell.stop_walls();
       cell.servo_axial(target, max_speed);
+      if (lateral_pa) cell.servo_lateral(*lateral_pa, max_speed);
     } else {
       cell.servo_isotropic(target, max_speed);
     }
@@ -300,9 +314,11 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
     if (k % 100 != 0) continue;
     poll_cancel();
     double worst = 0;
-    for (std::size_t w = 0; w < cell.scene.walls.size(); ++w)
-      if (!axial_only || w == cell.bottom() || w == cell.top())
-        worst = std::max(worst, std::abs(cell.total_stress_pa(w) - target));
+    for (std::size_t w = 0; w < cell.scene.walls.size(); ++w) {
+      const bool platen = w == cell.bottom() || w == cell.top();
+      if (!axial_only || platen) worst = std::max(worst, std::abs(cell.total_stress_pa(w) - target));
+      if (axial_only && !platen && lateral_pa) worst = std::max(worst, std::abs(cell.total_stress_pa(w) - *lateral_pa));
+    }
     bool settled = worst < tolerance_pa && cell.scene.unbalanced_force_ratio() < unbalanced_max;
     if (measured) {
       const double q = measured(), d = q - q1;
@@ -350,7 +366,7 @@ double Run::measure_skeleton_bulk_modulus(double increment_pa) {
   const auto mean_stress = [&probe] { return (probe.axial_stress_pa() + 2 * probe.lateral_stress_pa()) / 3; };
   const double v0 = probe.volume_m3(), p0 = mean_stress();
   settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa,
-                   "the drained increment for K_skel", false, [&probe] { return probe.volume_m3(); });
+                   "the drained increment for K_skel", false, {}, [&probe] { return probe.volume_m3(); });
   const double ev = (v0 - probe.volume_m3()) / v0;
   if (ev <= 0) throw SimulationError("the drained increment for K_skel did not compress the specimen");
   return (mean_stress() - p0) / ev;
@@ -359,15 +375,22 @@ double Run::measure_skeleton_bulk_modulus(double increment_pa) {
 // The drained constrained modulus M = dsigma_a / de_a (for c_v): the platens take an increment,
 // the lateral walls held.
 double Run::measure_constrained_modulus(double increment_pa) {
+  const DrainedStep r = drained_step(increment_pa, false, "the constrained increment for M");
+  return r.axial_stress_change_pa / r.axial_strain;
+}
+
+// The axial strain a drained copy of the specimen reaches under an axial increment, the lateral
+// walls held or kept at the (effective) cell pressure.
+Run::DrainedStep Run::drained_step(double increment_pa, bool lateral_servo, const std::string& what) {
   TriaxialCell probe = drained_probe();
   const double target = req_.test.confining_pressure_pa - back_pressure_;
-  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before the increment for M");
+  settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before " + what);
   const double h0 = probe.height_m(), s0 = probe.axial_stress_pa();
-  settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa,
-                   "the constrained increment for M", true, [&probe] { return probe.height_m(); });
+  settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa, what, true,
+                   lateral_servo ? std::optional<double>(target) : std::nullopt, [&probe] { return probe.height_m(); });
   const double ea = (h0 - probe.height_m()) / h0;
-  if (ea <= 0) throw SimulationError("the constrained increment for M did not compress the specimen");
-  return (probe.axial_stress_pa() - s0) / ea;
+  if (ea <= 0) throw SimulationError(what + " did not compress the specimen");
+  return {ea, probe.axial_stress_pa() - s0};
 }
 
 // Skempton's B: an undrained isotropic increment on a copy of the specimen, B = du / dsigma.
@@ -395,7 +418,7 @@ double Run::run_b_check(double increment_pa, double bulk_modulus_pa) {
   }
   const double stress_ref = mean_total_stress();
   settle_isotropic(probe, &fluid, target + increment_pa, kProbeStressTolerance * increment_pa, "the b_check increment",
-                   false, [&fluid] { return fluid.mean_pressure(); });
+                   false, {}, [&fluid] { return fluid.mean_pressure(); });
   return (fluid.mean_pressure() - u_ref) / (mean_total_stress() - stress_ref);
 }
 
@@ -496,6 +519,9 @@ TriaxialRecord Run::measure() const {
   const double rate = req_.test.loading.type == LoadingType::monotonic ? req_.test.loading.axial_strain_rate_per_s : 0;
   const double rho = req_.material.density_kg_m3 * cell_.mass_scaling();
   r.inertial_number = r.p_eff_pa > 0 ? rate * cell_.mean_diameter_m() * std::sqrt(rho / r.p_eff_pa) : 0;
+  r.settlement_m = h0_ - h;
+  r.pore_pressure_base_pa = fluid_ ? back_pressure_ + fluid_->base_pressure() : u;
+  r.degree_of_consolidation = final_settlement_m_ > 0 ? r.settlement_m / final_settlement_m_ : 0;
   return r;
 }
 
@@ -634,8 +660,10 @@ void Run::shear() {
   packing_start_ = to_json(packing_state(scene.grains, scene.pairs));
   if (req_.test.loading.type == LoadingType::monotonic)
     shear_monotonic();
-  else
+  else if (req_.test.loading.type == LoadingType::cyclic)
     shear_cyclic();
+  else
+    shear_load_step();
 }
 
 void Run::shear_monotonic() {
@@ -728,14 +756,58 @@ void Run::shear_cyclic() {
   cell_.stop_walls();
 }
 
+// Consolidation under a load step: the total axial stress rises by the increment at once (as fast
+// as the platen servo brings it) and is held; the lateral walls are held (oedometric) or kept at
+// the cell pressure. Recorded at even times; the degree of consolidation is the settlement over
+// the drained copy's.
+void Run::shear_load_step() {
+  auto& scene = cell_.scene;
+  const auto& L = req_.test.loading;
+  constexpr int kRecords = 250;
+  const double target = confining_ + *L.axial_stress_increment_pa, record_dt = L.duration_s / kRecords;
+  const double max_speed = 1.0 * h0_;
+  double next_record = 0;
+  take_snapshot(0);
+  for (std::uint64_t k = 0;; ++k) {
+    const double t = scene.time - time0_;
+    const double eps = (h0_ - cell_.height_m()) / h0_;
+    const bool done = t >= L.duration_s || eps >= L.max_axial_strain;
+    if (t >= next_record || done) {
+      records_.push_back(measure());
+      sink_.on_record(records_.back());
+      next_record += record_dt;
+      check_specimen();
+    }
+    if (done) break;
+    if (k % 500 == 0) {
+      poll_cancel();
+      report("shearing", plan_.preparation + plan_.consolidation, plan_.shearing, t / L.duration_s);
+    }
+    cell_.servo_axial(target, max_speed);
+    if (L.lateral == LateralWall::held)
+      for (std::size_t w : cell_.lateral()) scene.walls[w].velocity = 0;
+    else
+      lateral_control();
+    step();
+  }
+  if (records_.back().axial_strain >= L.max_axial_strain)
+    notes_.push_back("the load step stopped at max_axial_strain (" + fmt(L.max_axial_strain) + ") before its duration");
+  take_snapshot(records_.back().axial_strain);
+  cell_.stop_walls();
+}
+
 // What the fluid did in shearing: the coupling intervals, the drainage time factor, cavitation.
 nlohmann::json Run::fluid_stage_summary() {
   nlohmann::json s = nlohmann::json::object();
   s["coupling_interval"] = {{"min", interval_min_ <= interval_max_ ? interval_min_ : 0}, {"max", interval_max_}};
-  // T = c_v t / H_dr^2, c_v = k / (mu (1/M + n / K_f)), drainage through both platens (H_dr = H/2).
+  // T = c_v t / H_dr^2, c_v = k / (mu (1/M + n / K_f)); the drainage path H_dr is half the height
+  // through the platens (both), the radius (or half-width) through the lateral wall alone.
   const double t = records_.empty() ? 0 : records_.back().time_s;
   const bool sealed = fluid_summary_.value("sealed", true);
-  s["drainage_path_m"] = sealed ? nlohmann::json(nullptr) : nlohmann::json(0.5 * h0_);
+  const double path = req_.test.drainage_boundary == DrainageBoundary::lateral
+                          ? (cell_.cylinder() ? r0_ : 0.5 * std::min(wx0_, wy0_))
+                          : 0.5 * h0_;
+  s["drainage_path_m"] = sealed ? nlohmann::json(nullptr) : nlohmann::json(path);
   if (sealed) {
     s["drainage_time_factor"] = 0.0;
     s["drainage_regime"] = "undrained (sealed)";
@@ -743,7 +815,7 @@ nlohmann::json Run::fluid_stage_summary() {
     const double m = fluid_summary_["constrained_modulus_pa"].get<double>();
     const double k = fluid_->mean_permeability(), mu = req_.fluid->viscosity_pa_s;
     const double cv = k / (mu * (1 / m + porosity_consolidated_ / bulk_modulus_used_));
-    const double tv = cv * t / (0.25 * h0_ * h0_);
+    const double tv = cv * t / (path * path);
     s["consolidation_coefficient_m2_s"] = cv;
     s["drainage_time_factor"] = tv;
     // Terzaghi's consolidation is 99% done at T = 1.8: beyond T = 2 the test drained as it went.
@@ -757,6 +829,25 @@ nlohmann::json Run::fluid_stage_summary() {
                                                                          : nlohmann::json(u_min + kAtmosphericPa)},
                      {"vapour_volume_m3", fluid_->vapour_volume()}};
   return s;
+}
+
+// A load step's consolidation: the drained copy's settlement, and when the degree of consolidation
+// reached 50% and 90% (interpolated between records; null where it did not).
+nlohmann::json Run::consolidation_summary() const {
+  const auto time_at = [&](double u) -> nlohmann::json {
+    for (std::size_t k = 1; k < records_.size(); ++k) {
+      const auto &a = records_[k - 1], &b = records_[k];
+      if (b.degree_of_consolidation >= u && a.degree_of_consolidation < u)
+        return a.time_s + (u - a.degree_of_consolidation) / (b.degree_of_consolidation - a.degree_of_consolidation) *
+                              (b.time_s - a.time_s);
+    }
+    return nullptr;
+  };
+  return {{"axial_stress_increment_pa", *req_.test.loading.axial_stress_increment_pa},
+          {"final_settlement_m", final_settlement_m_},
+          {"t50_s", time_at(0.5)},
+          {"t90_s", time_at(0.9)},
+          {"end_degree_of_consolidation", records_.empty() ? 0.0 : records_.back().degree_of_consolidation}};
 }
 
 nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_like) {
@@ -833,10 +924,26 @@ TestResult Run::execute() {
         k_skel = measure_skeleton_bulk_modulus(increment);
         probe_steps["k_skel"] = probe_steps_;
       }
+      const auto& L = req_.test.loading;
+      const bool step_load = L.type == LoadingType::load_step;
       if (!sealed) {
         probe_steps_ = 0;
-        m_drained = measure_constrained_modulus(increment);  // for c_v and the time factor
+        // For c_v and the time factor; a load step's M is the skeleton's under that step.
+        m_drained = measure_constrained_modulus(step_load ? *L.axial_stress_increment_pa : increment);
         probe_steps["constrained_modulus"] = probe_steps_;
+      }
+      if (step_load) {
+        const double inc = *L.axial_stress_increment_pa;
+        double strain = 0;
+        if (L.lateral == LateralWall::held && m_drained) {
+          strain = inc / *m_drained;
+        } else {
+          probe_steps_ = 0;
+          const DrainedStep r = drained_step(inc, L.lateral == LateralWall::cell_pressure, "the drained load step");
+          strain = r.axial_strain * inc / r.axial_stress_change_pa;  // the secant, to the full increment
+          probe_steps["drained_load_step"] = probe_steps_;
+        }
+        final_settlement_m_ = cell_.height_m() * strain;
       }
       bulk_modulus_used_ = f.bulk_modulus_pa;
       if (f.max_bulk_modulus_ratio > 0 && f.bulk_modulus_pa > f.max_bulk_modulus_ratio * *k_skel) {
@@ -907,6 +1014,7 @@ TestResult Run::execute() {
   result.summary["skempton_b"] = skempton_b_ ? nlohmann::json(*skempton_b_) : nlohmann::json(nullptr);
   if (fluid_) fluid_summary_.update(fluid_stage_summary());
   result.summary["fluid"] = fluid_summary_;
+  if (req_.test.loading.type == LoadingType::load_step) result.summary["consolidation"] = consolidation_summary();
   if (req_.test.loading.type == LoadingType::cyclic) {
     result.summary["cycles_done"] = cycles_done_;
     result.summary["cycles_to_liquefaction"] =

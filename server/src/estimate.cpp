@@ -72,8 +72,8 @@ RunEstimate estimate_run(const lab::TestRequest& r) {
   double dt = r.numerics.time_step_safety * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));
   if (r.models_pore_fluid()) dt /= kFluidStepFactor;
   const auto& ld = r.test.loading;
-  const double shear_time_s = ld.type == lab::LoadingType::cyclic
-                                  ? ld.cycles / std::max(ld.frequency_hz, 1e-9)
+  const double shear_time_s = ld.type == lab::LoadingType::cyclic      ? ld.cycles / std::max(ld.frequency_hz, 1e-9)
+                              : ld.type == lab::LoadingType::load_step ? ld.duration_s
                                   : ld.max_axial_strain / std::max(ld.axial_strain_rate_per_s, 1e-12);
   RunEstimate e;
   e.particles = sp.particles;

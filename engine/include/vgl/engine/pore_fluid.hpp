@@ -61,6 +61,7 @@ class PoreFluid {
   double bottom_pressure() const;
   double top_pressure() const;
   double lateral_pressure() const;
+  double base_pressure() const;  // the mean of the cells on the bottom platen, drained or not
   double pressure_at(const Vec3& p) const;
   std::vector<double> grain_pressures(const Grains& grains) const;
 

@@ -28,7 +28,10 @@ namespace vgl::lab {
   X(unbalanced_force)         \
   X(inertial_number)          \
   X(fluid_mass_error)         \
-  X(fabric_anisotropy)
+  X(fabric_anisotropy)        \
+  X(settlement_m)             \
+  X(pore_pressure_base_pa)    \
+  X(degree_of_consolidation)
 
 struct TriaxialRecord {
 #define VGL_FIELD(name) double name = 0;

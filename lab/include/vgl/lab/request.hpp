@@ -17,8 +17,12 @@ enum class Quality { fast, balanced, accurate };
 enum class SpecimenShape { cylinder, cuboid };
 enum class Drainage { drained, undrained, constant_volume };
 // Where a drained test (or the fluid of any test) meets the back pressure.
-enum class DrainageBoundary { platens, all_sides };
-enum class LoadingType { monotonic, cyclic };
+// lateral: the lateral wall only (radial drainage).
+enum class DrainageBoundary { platens, all_sides, lateral };
+// load_step: a total axial stress increment held for a duration (consolidation under a load step).
+enum class LoadingType { monotonic, cyclic, load_step };
+// A load step's lateral wall: held still (oedometric) or servoed to the cell pressure.
+enum class LateralWall { held, cell_pressure };
 enum class FluidSolver { implicit, explicit_ };
 // How the request gives the specimen's state when shearing starts (one of three).
 enum class StateMeasure { porosity, void_ratio, relative_density };
@@ -112,6 +116,10 @@ struct LoadingSpec {
   double frequency_hz = 1.0;
   double stop_double_amplitude_strain = 0.05;
   double stop_pore_pressure_ratio = 0.95;
+  // load_step: the total axial stress increment (Pa) applied at once and held for duration_s.
+  std::optional<double> axial_stress_increment_pa;
+  double duration_s = 1.0;
+  LateralWall lateral = LateralWall::held;
 
   bool operator==(const LoadingSpec&) const = default;
 };
@@ -208,6 +216,7 @@ std::string_view name_of(SpecimenShape);
 std::string_view name_of(Drainage);
 std::string_view name_of(DrainageBoundary);
 std::string_view name_of(LoadingType);
+std::string_view name_of(LateralWall);
 std::string_view name_of(FluidSolver);
 std::string_view name_of(StateMeasure);
 
