@@ -274,6 +274,14 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
   const double dv = cell.fluid_domain().volume() - squeezed.volume();
   probe.update(scene.grains, squeezed, m * dt);
   cell.fluid_volume_stiffness = std::max(probe.lateral_pressure(), 0.0) / dv * m;
+  // The same behind the platens (sealed where only the lateral wall drains): the servo's one fluid
+  // term is the stiffer of the two, or a sealed platen's servo overshoots against the water.
+  engine::PoreFluid axial_probe(fluid_settings(sealed), cell.fluid_domain(), scene.grains);
+  engine::FluidDomain pressed = cell.fluid_domain();
+  pressed.z1 -= kSqueeze * (pressed.z1 - pressed.z0);
+  axial_probe.update(scene.grains, pressed, m * dt);
+  const double dv_axial = cell.fluid_domain().volume() - pressed.volume();
+  cell.fluid_volume_stiffness = std::max(cell.fluid_volume_stiffness, std::max(axial_probe.top_pressure(), 0.0) / dv_axial * m);
   if (sealed) cell.fluid_volume_stiffness = std::max(cell.fluid_volume_stiffness, fluid.sealed_volume_stiffness() * m);
   scene.request_rebuild();  // the time step now accounts for the fluid
   scene.reset_energy_reference();

@@ -36,9 +36,10 @@ struct PoreFluidSettings {
   // Cavitation: the excess pressure cannot fall below this (vapour pressure less atmospheric
   // and back pressure, Pa); below it the cell holds vapour instead. -inf: no limit.
   double min_pressure_pa = -1e300;
-  // Each grain carries its pore water (n / (1 - n) of its volume) across the moving cell faces.
-  // Off by default: with it, Terzaghi's check runs ahead of the theory (docs/model.md section 4).
-  bool advect_with_grains = false;
+  // Each grain carries its pore water (n / (1 - n) of its volume) across the moving cell faces (the
+  // grid follows the walls, not the grains). Without it a cell the skeleton slides through sees its
+  // void change by n times the grid's strain: tests/test_fluid.cpp, Terzaghi's own skeleton motion.
+  bool advect_with_grains = true;
 };
 
 class PoreFluid {
