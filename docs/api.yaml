@@ -88,7 +88,7 @@ components:
             particle_steps: {type: number}
         error: {type: string, description: only when failed}
         request: {type: object, description: 'the resolved request (every default filled in), in GET /api/tests/{id} only'}
-        summary: {type: object, nullable: true, description: 'peak q, friction angles, ... (when done)'}
+        summary: {type: object, nullable: true, description: 'peak q, friction angles, ...; fluid (drainage time factor, cavitation); a load step''s consolidation (t50_s, t90_s, final_settlement_m) (when done)'}
         cost: {type: object, nullable: true, description: 'wall time per phase, steps, particle_steps_per_s'}
         notes: {type: array, nullable: true, items: {type: string}, description: reductions applied and warnings}
         created_at: {type: number, description: unix seconds}
@@ -271,7 +271,7 @@ paths:
     parameters: [{$ref: '#/components/parameters/id'}]
     get:
       operationId: getCurve
-      summary: the recorded curve so far (columns of vgl::lab::kRecordColumns)
+      summary: 'the recorded curve so far (columns of vgl::lab::kRecordColumns; a load step''s consolidation reads settlement_m, pore_pressure_base_pa and degree_of_consolidation against time_s)'
       parameters:
         - {name: format, in: query, schema: {type: string, enum: [json, csv], default: json}}
         - name: since

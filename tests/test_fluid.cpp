@@ -9,6 +9,7 @@
 
 #include "support/small_specimen.hpp"
 #include "vgl/engine/pore_fluid.hpp"
+#include "vgl/lab/request.hpp"
 #include "vgl/lab/run.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
@@ -692,3 +693,42 @@ TEST_CASE("the fluid alone under Terzaghi's own skeleton motion: a grid that fol
   CHECK(worst[1] > 0.05);
 }
 
+
+TEST_CASE("a load step request: parsed, and refused naming the field and its range", "[fluid][load_step][request]") {
+  using nlohmann::json;
+  const auto errors_of = [](const json& body) {
+    std::string t;
+    for (const auto& e : parse_request(body).errors) t += e.path + ": " + e.message + "\n";
+    return t;
+  };
+  const json ok = {{"fluid", {{"permeability_m2", 1e-12}}},
+                   {"test",
+                    {{"drainage", "drained"},
+                     {"drainage_boundary", "lateral"},
+                     {"loading", {{"type", "load_step"}, {"axial_stress_increment_pa", 20e3}, {"duration_s", 0.5}}}}}};
+  const auto parsed = parse_request(ok);
+  REQUIRE(parsed.ok());
+  const auto& l = parsed.tests.at(0).test.loading;
+  CHECK(l.type == LoadingType::load_step);
+  CHECK(*l.axial_stress_increment_pa == 20e3);
+  CHECK(l.lateral == LateralWall::held);
+  CHECK(parsed.tests.at(0).test.drainage_boundary == DrainageBoundary::lateral);
+  CHECK(parse_request(to_json(parsed.tests.at(0))).ok());  // the resolved request parses to itself
+  json no_increment = ok;
+  no_increment["test"]["loading"].erase("axial_stress_increment_pa");
+  CHECK_THAT(errors_of(no_increment), Catch::Contains("test.loading.axial_stress_increment_pa: a load step needs") &&
+                                          Catch::Contains("(0, 1e8]"));
+  json negative = ok;
+  negative["test"]["loading"]["duration_s"] = -1;
+  CHECK_THAT(errors_of(negative), Catch::Contains("test.loading.duration_s: must be in (0, 1e6]"));
+  json dry = ok;
+  dry.erase("fluid");
+  CHECK_THAT(errors_of(dry), Catch::Contains("fluid: a load step consolidates the pore fluid"));
+  json monotonic = ok;
+  monotonic["test"]["loading"]["type"] = "monotonic";
+  CHECK_THAT(errors_of(monotonic), Catch::Contains("test.loading.axial_stress_increment_pa: an axial stress increment "
+                                                   "needs a load step"));
+  json lateral = ok;
+  lateral["test"]["loading"]["lateral"] = "free";
+  CHECK_THAT(errors_of(lateral), Catch::Contains("test.loading.lateral: must be \"held\" or \"cell_pressure\""));
+}

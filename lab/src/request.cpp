@@ -474,7 +474,7 @@ struct Given {
   bool contact_modulus = false, stiffness_ratio = false, kn = false, ks = false;
   bool kozeny = false, permeability = false;
   bool rate = false, deviator_amplitude = false, strain_amplitude = false;
-  bool stress_increment = false, duration = false, lateral = false;
+  bool stress_increment = false;
   bool safety = false, snapshots = false;
   bool porosity = false, void_ratio = false, relative_density = false;
   bool sizes() const { return radius_min || radius_max || gradation; }
@@ -620,8 +620,8 @@ void read_loading(Issues& issues, const json* object, LoadingSpec& l, Given& g) 
   f.number("stop_double_amplitude_strain", l.stop_double_amplitude_strain);
   f.number("stop_pore_pressure_ratio", l.stop_pore_pressure_ratio);
   g.stress_increment = f.number("axial_stress_increment_pa", l.axial_stress_increment_pa);
-  g.duration = f.number("duration_s", l.duration_s);
-  g.lateral = f.choice("lateral", l.lateral);
+  f.number("duration_s", l.duration_s);
+  f.choice("lateral", l.lateral);
   f.finish();
 }
 
@@ -836,10 +836,10 @@ void check_loading(Issues& issues, const TestRequest& r, const Given& g, const s
     return;
   const std::string type = "type \"" + std::string(name_in(l.type)) + "\"";
   if (l.type != LoadingType::load_step) {
-    if (g.stress_increment || g.duration || g.lateral)
-      issues.error(g.stress_increment ? "test.loading.axial_stress_increment_pa"
-                                      : (g.duration ? "test.loading.duration_s" : "test.loading.lateral"),
-                   "belongs to a load step (type \"load_step\"), got " + type);
+    // (duration_s and lateral are accepted and unused, as cycles are with monotonic loading.)
+    if (g.stress_increment)
+      issues.error("test.loading.axial_stress_increment_pa",
+                   "an axial stress increment needs a load step (type \"load_step\"), got " + type);
   } else {
     if (g.deviator_amplitude || g.strain_amplitude)
       issues.error(g.deviator_amplitude ? "test.loading.deviator_amplitude_pa" : "test.loading.axial_strain_amplitude",
