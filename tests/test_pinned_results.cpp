@@ -6,6 +6,9 @@
 // Changed on purpose (issue 14): records gained the fabric_anisotropy column, and shearing now
 // starts from the prepared specimen restored as a value (a fresh neighbour build and one step
 // at rest), the same path a reused specimen takes.
+// Changed on purpose (issue 15, load step): records gained settlement_m, pore_pressure_base_pa and
+// degree_of_consolidation (both hashes of records), and the pore water is carried with the grains
+// across the moving fluid cells (the coupled test's grain state).
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
@@ -85,7 +88,7 @@ nlohmann::json short_test(const char* drainage) {
 }  // namespace
 
 TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
-  check_pinned(short_test("drained"), "0x884106c4c2498d5d", "0x437e865e58f71078");
+  check_pinned(short_test("drained"), "0x3a6bcba2db53dbf8", "0x38a67bade1e03f47");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -93,5 +96,5 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
   // Re-pinned when the specimen-state preparation (shearing from the restored specimen value)
   // and the fluid's held-force limit (the chosen coupling interval) met on one branch.
-  check_pinned(r, "0x83fab320726ae61d", "0xd7d7ee1559c1397e");
+  check_pinned(r, "0x6181dfc8e9793bec", "0xa3d4d9678a7d6374");
 }
