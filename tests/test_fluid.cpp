@@ -732,3 +732,23 @@ TEST_CASE("a load step request: parsed, and refused naming the field and its ran
   lateral["test"]["loading"]["lateral"] = "free";
   CHECK_THAT(errors_of(lateral), Catch::Contains("test.loading.lateral: must be \"held\" or \"cell_pressure\""));
 }
+
+TEST_CASE("drained with real water at k = 1e-10: the cell pressure within 1% on medium-dense and dense specimens",
+          "[fluid][drained][permeability]") {
+  // The issue's bar. As shearing began, the lateral servo's integral term learnt the drainage-driven
+  // wall motion too slowly: sigma_3 dipped 1.1% (dense) to 1.4% at the first record; measured
+  // 2026-12-16 with the faster lateral integral: within 0.3% on both, to 10% strain.
+  for (auto [n, friction] : {std::pair{0.40, 0.2}, std::pair{0.37, 0.0}}) {
+    CollectingSink sink;
+    auto req = small_test(n, friction, Drainage::drained);
+    req.fluid->permeability_m2 = 1e-10;
+    const auto res = run_triaxial(req, sink, 1);
+    const auto [s3_lo, s3_hi] = range_of(sink.records, &TriaxialRecord::sigma3_pa);
+    const auto [u_lo, u_hi] = range_of(sink.records, &TriaxialRecord::pore_pressure_pa);
+    INFO("porosity " << n << ": sigma_3 " << s3_lo << ".." << s3_hi << " Pa, u " << u_lo << ".." << u_hi << " Pa, T "
+                     << res.summary["fluid"]["drainage_time_factor"]);
+    CHECK(s3_lo > 0.99 * 100e3);
+    CHECK(s3_hi < 1.01 * 100e3);
+    CHECK(std::max(-u_lo, u_hi) < 0.10 * 100e3);  // drained: the pore pressure stays small
+  }
+}

@@ -143,8 +143,11 @@ double TriaxialCell::lateral_stress_pa() const {
 double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_area, double max_speed) {
   constexpr double kRelaxation = 0.3;
   // With a pore fluid the wall must keep moving while the fluid drains: the proportional servo
-  // alone would lag by the whole load, so an integral term learns the drainage rate.
-  constexpr double kIntegral = 0.02;
+  // alone would lag by the whole load, so an integral term learns the drainage rate. The lateral
+  // wall learns faster (0.02 let sigma_3 dip 1.1% as drained shearing began at k = 1e-10; 0.05
+  // holds it within 0.3%); a drained platen under a load step is unstable at 0.05.
+  const bool platen = w == bottom() || w == top();
+  const double kIntegral = platen ? 0.02 : 0.05;
   const double area = wall_area_m2(w);
   const double k = scene.walls[w].stiffness_sum + fluid_volume_stiffness * area * moving_area;
   const double error_pa = total_stress_pa(w) - target_pa;  // > 0: too much stress, open up
