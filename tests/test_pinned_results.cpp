@@ -8,7 +8,8 @@
 // at rest), the same path a reused specimen takes.
 // Changed on purpose (issue 15, load step): records gained settlement_m, pore_pressure_base_pa and
 // degree_of_consolidation (both hashes of records), and the pore water is carried with the grains
-// across the moving fluid cells (the coupled test's grain state).
+// across the moving fluid cells and the lateral servo's integral term is faster with a fluid (the
+// coupled test's grain state).
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
@@ -96,5 +97,5 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
   // Re-pinned when the specimen-state preparation (shearing from the restored specimen value)
   // and the fluid's held-force limit (the chosen coupling interval) met on one branch.
-  check_pinned(r, "0x6181dfc8e9793bec", "0xa3d4d9678a7d6374");
+  check_pinned(r, "0x332e6f72c5388849", "0xaef3e26f152774eb");
 }
