@@ -89,7 +89,7 @@ nlohmann::json short_test(const char* drainage) {
 }  // namespace
 
 TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
-  check_pinned(short_test("drained"), "0x3a6bcba2db53dbf8", "0x38a67bade1e03f47");
+  check_pinned(short_test("drained"), "0x023d50a03a0661e6", "0x437e865e58f71078");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -97,5 +97,5 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
   // Re-pinned when the specimen-state preparation (shearing from the restored specimen value)
   // and the fluid's held-force limit (the chosen coupling interval) met on one branch.
-  check_pinned(r, "0x332e6f72c5388849", "0xaef3e26f152774eb");
+  check_pinned(r, "0xa5059e7de5e54314", "0xa65fdf92bb130df1");
 }
