@@ -143,6 +143,9 @@ TEST_CASE("vgl sweep --out runs a small sweep here and tables it", "[sweep][cli]
   vgl::test::TempDir dir;
   auto request = vgl::test::quick_request();
   request["specimen"]["particles"] = 300;
+  // The sweep's mechanics, not a state: a fixed preparation (a state search scatters on 300 grains).
+  request["specimen"]["porosity"] = 0.40;
+  request["specimen"]["preparation_friction"] = 0.1;
   request["test"]["loading"]["max_axial_strain"] = 0.01;
   std::ofstream(dir.file("spec.json")) << request.dump();
   int status = -1;
@@ -164,6 +167,9 @@ TEST_CASE("POST /api/sweeps queues the product as one group; GET tables it", "[s
   vgl::test::InProcessServer server(o);
   auto request = vgl::test::quick_request();
   request["specimen"]["particles"] = 300;
+  // The sweep's mechanics, not a state: a fixed preparation (a state search scatters on 300 grains).
+  request["specimen"]["porosity"] = 0.40;
+  request["specimen"]["preparation_friction"] = 0.1;
   request["test"]["loading"]["max_axial_strain"] = 0.01;
   const nlohmann::json body = {{"request", request},
                                {"vary", {{{"path", "material.friction"}, {"range", {0.3, 0.6, 2}}},

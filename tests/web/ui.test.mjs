@@ -292,6 +292,9 @@ test('a sweep (POST /api/sweeps) has its page: the tests overlaid and a summary 
   const preset = await api('/api/presets/quick');
   const request = preset.request || preset;
   request.specimen.particles = 300;
+  // The sweep's page, not a state: a fixed preparation (a state search scatters on 300 grains).
+  request.specimen.porosity = 0.40;
+  request.specimen.preparation_friction = 0.1;
   request.test.loading.max_axial_strain = 0.01;
   const r = await fetch(base + '/api/sweeps', {
     method: 'POST', headers: { 'Content-Type': 'application/json' },
