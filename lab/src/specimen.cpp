@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -581,12 +582,17 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     else weight_lo = weight_hi = 1;
     last_side = side;
   }
-  if (!best || std::abs(best->porosity - target) > kPorosityTolerance)
+  if (!best || std::abs(best->porosity - target) > kPorosityTolerance) {
+    // The closest of every trial, also those given up once clearly outside the tolerance.
+    double closest = best ? best->porosity : std::numeric_limits<double>::quiet_NaN();
+    for (const auto& point : curve.points)
+      if (!(std::abs(closest - target) <= std::abs(point.second - target))) closest = point.second;
     throw SimulationError(state_field(sp) + ": " + state_name(sp) + as_porosity + " was not reached within " +
                           fmt(kPorosityTolerance) + " in " + std::to_string(made_count) +
-                          " preparations (closest: porosity " + (best ? fmt(best->porosity) : std::string("none")) +
+                          " preparations (closest: porosity " + fmt(closest) +
                           "); the porosity scatters with the preparation friction on so few grains: use more "
                           "particles or another target");
+  }
   if (const auto d = curve.at(kDensestFriction), l = curve.at(kLoosestFriction); d && l) {
     best->densest = *d;
     best->loosest = *l;
