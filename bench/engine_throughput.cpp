@@ -254,13 +254,10 @@ int main(int argc, char** argv) {
       };
 #ifdef VGL_STAGE_TIMERS
       const auto& st = last.stats.seconds;
-      const double total = st.neighbours + st.pairs + st.gather + st.walls + st.extra + st.integrate + st.other;
+      const double total = st.neighbours + st.pairs + st.grains + st.other;
       line["stage_fraction"] = {{"neighbours", st.neighbours / total},
                                 {"pairs", st.pairs / total},
-                                {"gather", st.gather / total},
-                                {"walls", st.walls / total},
-                                {"extra", st.extra / total},
-                                {"integrate", st.integrate / total},
+                                {"grains", st.grains / total},
                                 {"other", st.other / total}};
       line["stage_timers"] = true;
 #endif

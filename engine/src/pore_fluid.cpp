@@ -1,5 +1,7 @@
 #include "vgl/engine/pore_fluid.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -15,6 +17,10 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 constexpr double kPorosityMin = 0.02, kPorosityMax = 0.98;
 constexpr int kMaxExplicitSubsteps = 100000;
+// The per-grain loops run on several threads from this many grains (Scene's threshold, for the
+// same reason: below it a parallel region costs more than it saves).
+constexpr std::size_t kParallelMinGrains = 4000;
+bool parallel_for(std::size_t grains) { return grains >= kParallelMinGrains && omp_get_max_threads() > 1; }
 
 double clamp_porosity(double n) { return std::clamp(n, kPorosityMin, kPorosityMax); }
 double harmonic(double a, double b) { return a + b > 0 ? 2 * a * b / (a + b) : 0; }
@@ -158,11 +164,15 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
 
 void PoreFluid::spread_solid(const Grains& g) {
   std::fill(solid_volume_.begin(), solid_volume_.end(), 0.0);
+  const std::int64_t n = static_cast<std::int64_t>(g.size());
   grain_weights_.resize(g.size());
-  for (std::size_t k = 0; k < g.size(); ++k) {
+  // The weights on several threads; the sums into the cells in grain order (the same bits).
+#pragma omp parallel for schedule(static) if (parallel_for(g.size()))
+  for (std::int64_t k = 0; k < n; ++k) grain_weights_[k] = weights(g.position[k]);
+  for (std::int64_t k = 0; k < n; ++k) {
     const double r = g.radius[k];
     const double vol = 4.0 / 3.0 * kPi * r * r * r;
-    const Weights& wt = grain_weights_[k] = weights(g.position[k]);
+    const Weights& wt = grain_weights_[k];
     for (int m = 0; m < 8; ++m) solid_volume_[wt.cell[m]] += vol * wt.w[m];
   }
   const double vc = domain_.volume() / static_cast<double>(cells());
@@ -247,7 +257,9 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   if (s_.advect_with_grains && grain_weights_.size() == grains.size()) {
     old_weights = grain_weights_;
     carried.resize(grains.size());
-    for (std::size_t k = 0; k < grains.size(); ++k) {
+    const std::int64_t ng = static_cast<std::int64_t>(grains.size());
+#pragma omp parallel for schedule(static) if (parallel_for(grains.size()))
+    for (std::int64_t k = 0; k < ng; ++k) {
       double nloc = 0;
       for (int m = 0; m < 8; ++m) nloc += old_weights[k].w[m] * porosity_[old_weights[k].cell[m]];
       const double r = grains.radius[k];
@@ -345,7 +357,9 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   }
   // Forces: F_i = -V_i / (1 - n) grad P, grad P from the same weights as the spreading.
   grain_force_.resize(grains.size());
-  for (std::size_t k = 0; k < grains.size(); ++k) {
+  const std::int64_t ng = static_cast<std::int64_t>(grains.size());
+#pragma omp parallel for schedule(static) if (parallel_for(grains.size()))
+  for (std::int64_t k = 0; k < ng; ++k) {
     const Weights& wt = grain_weights_[k];  // the grains have not moved since the spreading
     Vec3 grad{};
     double nloc = 0;
@@ -358,15 +372,6 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
     const double vol = 4.0 / 3.0 * kPi * r * r * r;
     grain_force_[k] = grad * (-vol / (1 - nloc));
   }
-}
-
-double PoreFluid::add_forces(Grains& g) const {
-  double power = 0;
-  for (std::size_t k = 0; k < g.size(); ++k) {
-    g.force[k] += grain_force_[k];
-    power += dot(grain_force_[k], g.velocity[k]);
-  }
-  return power;
 }
 
 double PoreFluid::mean_pressure() const {

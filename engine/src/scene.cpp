@@ -287,10 +287,8 @@ PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool ro
 // Per grain, the pairs where it is j (indirect, k ascending) and then its own row (where it is
 // i, contiguous): the order of the sums is fixed by the pair list alone.
 template <bool kRolling>
-void gather_grain_forces(Grains& g, const PairList& p, const Vec3& gravity, bool parallel) {
-  const std::int64_t n = static_cast<std::int64_t>(g.size());
-#pragma omp parallel for schedule(static) if (parallel)
-  for (std::int64_t a = 0; a < n; ++a) {
+void gather_grain_forces(Grains& g, const PairList& p, const Vec3& gravity, std::int64_t begin, std::int64_t end) {
+  for (std::int64_t a = begin; a < end; ++a) {
     Vec3 f = gravity * g.mass[a], t{}, mr{};
     for (std::uint32_t s = p.incident_start[a]; s < p.incident_start[a + 1]; ++s) {
       const std::uint32_t k = p.incident[s];
@@ -318,24 +316,44 @@ double wall_stiffness(const Grains& g, const ContactLaw& law, std::uint32_t k) {
   return 2.0 * law.contact_modulus_pa * g.radius[k];  // a wall is a sphere of infinite radius
 }
 
-void wall_forces(Grains& g, std::vector<Wall>& walls, const std::vector<std::vector<std::uint32_t>>& candidates,
-                 const ContactLaw& law, double dt) {
+// Wall w's candidates among grains [begin, end) (the candidates are in grain order): each
+// adds its contact force to its grain and keeps it in `hits` for the wall's sums.
+void wall_forces_range(Grains& g, const std::vector<Wall>& walls,
+                       const std::vector<std::vector<std::uint32_t>>& candidates, std::vector<std::vector<WallHit>>& hits,
+                       const ContactLaw& law, std::int64_t begin, std::int64_t end) {
+  for (std::size_t w = 0; w < walls.size(); ++w) {
+    const Wall& wall = walls[w];
+    const std::vector<std::uint32_t>& cand = candidates[w];
+    auto at = std::lower_bound(cand.begin(), cand.end(), static_cast<std::uint32_t>(begin));
+    for (; at != cand.end() && *at < end; ++at) {
+      const std::uint32_t k = *at;
+      WallHit& hit = hits[w][static_cast<std::size_t>(at - cand.begin())];
+      const double overlap = g.radius[k] - wall.distance(g.position[k]);
+      if (overlap <= 0) {
+        hit.fn = 0;
+        continue;
+      }
+      hit.kw = wall_stiffness(g, law, k);
+      hit.fn = hit.kw * overlap;
+      hit.f = wall.inward_normal(g.position[k]) * hit.fn;
+      g.force[k] += hit.f;
+    }
+  }
+}
+
+// Each wall's sums over its contacts, in candidate order, and the work it did in this step.
+void sum_wall_forces(std::vector<Wall>& walls, const std::vector<std::vector<WallHit>>& hits, double dt) {
   for (std::size_t w = 0; w < walls.size(); ++w) {
     Wall& wall = walls[w];
     wall.force = {};
     wall.normal_force = 0;
     wall.stiffness_sum = 0;
     wall.contacts = 0;
-    for (std::uint32_t k : candidates[w]) {
-      const double overlap = g.radius[k] - wall.distance(g.position[k]);
-      if (overlap <= 0) continue;
-      const double kw = wall_stiffness(g, law, k);
-      const double fn = kw * overlap;
-      const Vec3 f = wall.inward_normal(g.position[k]) * fn;
-      g.force[k] += f;
-      wall.force -= f;
-      wall.normal_force += fn;
-      wall.stiffness_sum += kw;
+    for (const WallHit& hit : hits[w]) {
+      if (hit.fn <= 0) continue;
+      wall.force -= hit.f;
+      wall.normal_force += hit.fn;
+      wall.stiffness_sum += hit.kw;
       ++wall.contacts;
     }
     // Power of the wall on the grains: the face moves along +normal (plane) or outward (cylinder).
@@ -374,36 +392,82 @@ void integrate_range(Grains& g, const Vec3* position_at_build, double alpha, dou
   }
 }
 
-// With AVX-512 (and `vector`), eight grains at a time and the last few by the scalar loop: the
-// same bits. Several threads each take a contiguous share; their sums add in thread order.
-detail::IntegrateSums integrate(Grains& g, const std::vector<Vec3>& position_at_build, double alpha, double dt,
-                                const Vec3& gravity, bool parallel, bool vector) {
-  const std::int64_t n = static_cast<std::int64_t>(g.size());
-  const bool simd = vector && detail::cpu_has_avx512();
-  const std::int64_t blocks = simd ? n / 8 : 0;
-  // Thread t of nt: its share of the blocks, then (the last thread) the remaining grains.
-  const auto share = [&](std::int64_t t, std::int64_t nt, detail::IntegrateSums& sums) {
-    std::int64_t rest = n * t / nt, rest_end = n * (t + 1) / nt;
-    if (simd) {
-      detail::integrate_blocks_avx512(g, position_at_build.data(), alpha, dt, gravity, blocks * t / nt,
-                                      blocks * (t + 1) / nt, sums);
-      rest = t == nt - 1 ? 8 * blocks : n;
-      rest_end = n;
+// ---- Stage: per grain, its forces completed and its motion integrated ----
+
+// What the grain stage reads besides the grains.
+struct GrainStageArgs {
+  const PairList& pairs;
+  const std::vector<Wall>& walls;
+  const std::vector<std::vector<std::uint32_t>>& wall_candidates;
+  std::vector<std::vector<WallHit>>& wall_hits;
+  const std::vector<Vec3>& held_forces;  // empty: none
+  const ContactLaw& law;
+  const Vec3* position_at_build;
+  Vec3 gravity;
+  double alpha, dt;
+  bool gather, rolling, simd;
+};
+
+// What each thread's share of the grain stage sums.
+struct GrainSums {
+  detail::IntegrateSums integrate;
+  double held_power = 0;  // sum of F_held . v, W
+};
+
+// Grains [begin, end), a chunk at a time: the pair forces gathered (unless the pair stage
+// scattered them), the walls' forces added in wall order, then the held forces, then local
+// damping and the central-difference update. A grain's force is summed in the order of the
+// separate stages this replaces (the same bits), and reads only its own grain and its pairs'
+// results, so the chunks may run in any order; one pass keeps each chunk in cache.
+// `begin` is a multiple of 8 where `simd`, so are the chunks but the last one's end.
+void grain_stage_range(Grains& g, const GrainStageArgs& a, std::int64_t begin, std::int64_t end, GrainSums& sums) {
+  constexpr std::int64_t kChunk = 512;
+  for (std::int64_t c0 = begin; c0 < end; c0 += kChunk) {
+    const std::int64_t c1 = std::min(end, c0 + kChunk);
+    if (a.gather) {
+      if (a.rolling)
+        gather_grain_forces<true>(g, a.pairs, a.gravity, c0, c1);
+      else
+        gather_grain_forces<false>(g, a.pairs, a.gravity, c0, c1);
     }
-    integrate_range(g, position_at_build.data(), alpha, dt, gravity, rest, rest_end, sums);
-  };
-  detail::IntegrateSums total;
+    wall_forces_range(g, a.walls, a.wall_candidates, a.wall_hits, a.law, c0, c1);
+    if (!a.held_forces.empty())
+      for (std::int64_t k = c0; k < c1; ++k) {
+        g.force[k] += a.held_forces[k];
+        sums.held_power += dot(a.held_forces[k], g.velocity[k]);
+      }
+    std::int64_t rest = c0;
+    if (a.simd) {
+      detail::integrate_blocks_avx512(g, a.position_at_build, a.alpha, a.dt, a.gravity, c0 / 8, c1 / 8,
+                                      sums.integrate);
+      rest = 8 * (c1 / 8);
+    }
+    integrate_range(g, a.position_at_build, a.alpha, a.dt, a.gravity, rest, c1, sums.integrate);
+  }
+}
+
+// Several threads each take a contiguous share (of whole blocks of eight where `simd`, the last
+// thread the remainder); their sums add in thread order.
+GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel) {
+  const std::int64_t n = static_cast<std::int64_t>(g.size());
+  GrainSums total;
   if (!parallel) {
-    share(0, 1, total);
+    grain_stage_range(g, a, 0, n, total);
     return total;
   }
-  std::vector<detail::IntegrateSums> part(static_cast<std::size_t>(omp_get_max_threads()));
+  const std::int64_t unit = a.simd ? 8 : 1, units = n / unit;
+  std::vector<GrainSums> part(static_cast<std::size_t>(omp_get_max_threads()));
 #pragma omp parallel num_threads(static_cast <int>(part.size()))
-  share(omp_get_thread_num(), omp_get_num_threads(), part[static_cast<std::size_t>(omp_get_thread_num())]);
+  {
+    const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
+    const std::int64_t begin = unit * (units * t / nt), end = t == nt - 1 ? n : unit * (units * (t + 1) / nt);
+    grain_stage_range(g, a, begin, end, part[static_cast<std::size_t>(t)]);
+  }
   for (const auto& s : part) {  // in thread order
-    total.max_displacement2 = std::max(total.max_displacement2, s.max_displacement2);
-    total.gravity_power += s.gravity_power;
-    total.non_finite += s.non_finite;
+    total.integrate.max_displacement2 = std::max(total.integrate.max_displacement2, s.integrate.max_displacement2);
+    total.integrate.gravity_power += s.integrate.gravity_power;
+    total.integrate.non_finite += s.integrate.non_finite;
+    total.held_power += s.held_power;
   }
   return total;
 }
@@ -544,39 +608,41 @@ void Scene::step() {
         kernel == &linear_pair_forces_vector<true> || kernel == &linear_pair_forces_vector<false>;
     bonds_broken_ += kernel({grains, law, pairs, torque_sum_, settings.gravity, dt, parallel});
   }
-  if (!scatter) {
-    VGL_STAGE_TIMER(gather);
-    if (law.rolling())
-      gather_grain_forces<true>(grains, pairs, settings.gravity, parallel);
-    else
-      gather_grain_forces<false>(grains, pairs, settings.gravity, parallel);
-  }
+  GrainSums r;
   {
-    VGL_STAGE_TIMER(walls);
-    wall_forces(grains, walls, wall_candidates_, law, dt);
-  }
-  double extra_power = 0;
-  if (extra_forces) {
-    VGL_STAGE_TIMER(extra);
-    extra_power = extra_forces(*this);
-  }
-  detail::IntegrateSums r;
-  {
-    VGL_STAGE_TIMER(integrate);
-    r = integrate(grains, position_at_build_, settings.local_damping, dt, settings.gravity, parallel,
-                  settings.vector_kernel);
+    VGL_STAGE_TIMER(grains);
+    wall_hits_.resize(walls.size());
+    for (std::size_t w = 0; w < walls.size(); ++w) wall_hits_[w].resize(wall_candidates_[w].size());
+    if (!held_forces.empty() && held_forces.size() != grains.size())
+      throw std::invalid_argument("Scene::held_forces has " + std::to_string(held_forces.size()) +
+                                  " forces for " + std::to_string(grains.size()) + " grains");
+    const GrainStageArgs args{pairs,
+                              walls,
+                              wall_candidates_,
+                              wall_hits_,
+                              held_forces,
+                              law,
+                              position_at_build_.data(),
+                              settings.gravity,
+                              settings.local_damping,
+                              dt,
+                              !scatter,
+                              law.rolling(),
+                              settings.vector_kernel && detail::cpu_has_avx512()};
+    r = grain_stage(grains, args, parallel);
+    sum_wall_forces(walls, wall_hits_, dt);
   }
   VGL_STAGE_TIMER(other);
-  if (r.non_finite > 0)
+  if (r.integrate.non_finite > 0)
     throw SimulationFailure("a grain's position or spin became NaN or infinite at t=" + describe(time) +
                             " s: the time step (" + describe(dt) + " s, safety " + describe(settings.time_step_safety) +
                             ") is too large for the contact stiffness, or grains started with very large overlaps");
   for (auto& w : walls) w.advance(dt);
   double wall_work = 0;
   for (const auto& w : walls) wall_work += w.work_on_grains;
-  external_work_ += (r.gravity_power + extra_power) * dt;
+  external_work_ += (r.integrate.gravity_power + r.held_power) * dt;
   external_work_walls_ = wall_work;
-  max_displacement_ = std::sqrt(r.max_displacement2);
+  max_displacement_ = std::sqrt(r.integrate.max_displacement2);
   time += dt;
   ++stats.steps;
   stats.particle_steps += grains.size();

@@ -167,6 +167,7 @@ void Run::couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock&
     return;
   }
   fluid.update(scene.grains, cell.fluid_domain(), scene.time - clock.time);
+  scene.held_forces = fluid.grain_forces();  // held until the next fluid step
   clock.time = scene.time;
   clock.steps_since = 1;
   clock.interval = coupling_interval(fluid, scene.dt);
@@ -234,7 +235,7 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
     if (w == cell.top()) return u0 + fluid.top_pressure();
     return u0 + fluid.lateral_pressure();
   };
-  cell.scene.extra_forces = [&fluid](engine::Scene& s) { return fluid.add_forces(s.grains); };
+  cell.scene.held_forces = fluid.grain_forces();
   // The time step: the stiffness the fluid presents to a cell's grains moving together, over one step.
   auto& scene = cell.scene;
   const double rho = grain_density();
@@ -354,7 +355,7 @@ TriaxialCell Run::drained_probe() const {
   TriaxialCell probe = cell_;
   probe.pore_pressure = {};
   probe.fluid_volume_stiffness = 0;
-  probe.scene.extra_forces = {};
+  probe.scene.held_forces.clear();
   probe.scene.extra_stiffness_per_grain = 0;
   probe.scene.extra_stiffness_per_volume = 0;
   probe.scene.law.friction = req_.material.friction;

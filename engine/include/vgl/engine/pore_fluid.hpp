@@ -49,8 +49,8 @@ class PoreFluid {
   // One fluid step over dt: void volumes from the grains and the boundary, then the pressure
   // (backward Euler, or explicit sub-steps within the stability limit), then the forces.
   void update(const Grains& grains, const FluidDomain& domain, double dt);
-  // Adds the stored fluid forces to the grains; returns their power (W).
-  double add_forces(Grains& grains) const;
+  // The fluid force on each grain from the last update (what Scene::held_forces holds).
+  const std::vector<Vec3>& grain_forces() const { return grain_force_; }
 
   std::size_t cells() const { return pressure_.size(); }
   const std::vector<double>& pressure() const { return pressure_; }

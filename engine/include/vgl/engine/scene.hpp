@@ -2,7 +2,6 @@
 // A DEM scene and its time step. Scene::step() is the list of stages; each stage is a free
 // function over whole arrays, and a stage runs only when the scene needs it.
 #include <cstdint>
-#include <functional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -45,8 +44,17 @@ inline bool vector_kernel_covers(StiffnessMode stiffness, bool bonds, bool rolli
 }
 
 // Seconds spent per stage of the step; filled only in a build with -DVGL_STAGE_TIMERS.
+// `grains` is the one pass per grain: gathering its pair forces (several threads), its wall
+// and held forces, and the integration.
 struct StageSeconds {
-  double neighbours = 0, pairs = 0, gather = 0, walls = 0, extra = 0, integrate = 0, other = 0;
+  double neighbours = 0, pairs = 0, grains = 0, other = 0;
+};
+
+// One wall contact of the last step (the scene's scratch): its force on the grain, normal force
+// (0: the candidate did not touch) and stiffness.
+struct WallHit {
+  Vec3 f;
+  double fn = 0, kw = 0;
 };
 
 struct StepStats {
@@ -63,9 +71,9 @@ class Scene {
   ContactLaw law;
   SceneSettings settings;
   PairList pairs;
-  // Optional stage: extra forces on grains (the pore fluid), called after contacts, before
-  // integration. Returns the power it puts into the grains (W), for the energy guard.
-  std::function<double(Scene&)> extra_forces;
+  // Forces held on the grains between updates of their source (the pore fluid's), added every
+  // step after the contacts, before integration; empty: none, else one per grain.
+  std::vector<Vec3> held_forces;
 
   double time = 0;
   double dt = 0;
@@ -121,6 +129,7 @@ class Scene {
   std::vector<Vec3> torque_sum_;  // per grain, the pair kernel's scatter scratch
   std::vector<double> wall_ref_at_build_;
   std::vector<std::vector<std::uint32_t>> wall_candidates_;
+  std::vector<std::vector<WallHit>> wall_hits_;  // per wall, per candidate
   double radius_growth_ = 0;     // max radius increase since the last build, m
   double max_displacement_ = 0;  // max grain displacement since the last build, m
   double skin_ = 0;
