@@ -5,6 +5,9 @@ add_executable(speed_error speed_error.cpp)
 target_link_libraries(speed_error PRIVATE vgl_lab vgl_warnings)
 add_executable(stage_cost stage_cost.cpp)
 target_link_libraries(stage_cost PRIVATE vgl_lab vgl_warnings)
+# The contacts' time step against the stability limit (docs/benchmarks.md, "How large a time step").
+add_executable(time_step_bound time_step_bound.cpp)
+target_link_libraries(time_step_bound PRIVATE vgl_lab vgl_warnings)
 
 # Engine throughput: particle-steps per second of Scene::step() on a settled dense packing.
 add_executable(engine_throughput engine_throughput.cpp)

@@ -1,6 +1,8 @@
 // vgl: the virtual geotechnical laboratory's one program.
 #include <CLI/CLI.hpp>
 
+#include <unistd.h>
+
 #include <cstdlib>
 #include <iostream>
 
@@ -13,7 +15,20 @@
 #include "vgl/server/log.hpp"
 #include "vgl/version.hpp"
 
+namespace {
+// OpenMP threads that spin at a barrier while the other thread is descheduled lose its whole
+// time slice: on this shared 2-core machine a two-thread test ran 10x slower spinning than
+// sleeping (docs/benchmarks.md, "Two threads"). libgomp reads its wait policy once, before
+// main, so where the caller chose none: choose passive waits and start again.
+void wait_passively(char** argv) {
+  if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return;
+  if (setenv("OMP_WAIT_POLICY", "passive", 1) != 0) return;
+  execv("/proc/self/exe", argv);  // returns only on failure: carry on with the default policy
+}
+}  // namespace
+
 int main(int argc, char** argv) {
+  wait_passively(argv);
   CLI::App app{"vgl - virtual geotechnical laboratory: fluid-coupled DEM triaxial tests"};
   app.set_version_flag("--version", std::string("vgl ") + vgl::kVersion);
   app.require_subcommand(1);
