@@ -446,6 +446,17 @@ void grain_stage_range(Grains& g, const GrainStageArgs& a, std::int64_t begin, s
   }
 }
 
+GrainSums sum_in_thread_order(const std::vector<GrainSums>& part) {
+  GrainSums total;
+  for (const auto& s : part) {
+    total.integrate.max_displacement2 = std::max(total.integrate.max_displacement2, s.integrate.max_displacement2);
+    total.integrate.gravity_power += s.integrate.gravity_power;
+    total.integrate.non_finite += s.integrate.non_finite;
+    total.held_power += s.held_power;
+  }
+  return total;
+}
+
 // Several threads each take a contiguous share (of whole blocks of eight where `simd`, the last
 // thread the remainder); their sums add in thread order.
 GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel) {
@@ -463,13 +474,30 @@ GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel) {
     const std::int64_t begin = unit * (units * t / nt), end = t == nt - 1 ? n : unit * (units * (t + 1) / nt);
     grain_stage_range(g, a, begin, end, part[static_cast<std::size_t>(t)]);
   }
-  for (const auto& s : part) {  // in thread order
-    total.integrate.max_displacement2 = std::max(total.integrate.max_displacement2, s.integrate.max_displacement2);
-    total.integrate.gravity_power += s.integrate.gravity_power;
-    total.integrate.non_finite += s.integrate.non_finite;
-    total.held_power += s.held_power;
+  return sum_in_thread_order(part);
+}
+
+// The common case on several threads in one parallel region (one fork and join less per step):
+// the AVX-512 pair kernel's share of the blocks (the last thread also the last few pairs), a
+// barrier, then the grain pass's share. The same work and bits as linear_pair_forces_vector<false>
+// followed by grain_stage.
+GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const GrainStageArgs& a) {
+  const std::int64_t np = static_cast<std::int64_t>(pa.p.size()), blocks = np / 8;
+  const std::int64_t n = static_cast<std::int64_t>(g.size());
+  const std::int64_t unit = a.simd ? 8 : 1, units = n / unit;
+  PairKernelArgs tail = pa;
+  tail.parallel = false;
+  std::vector<GrainSums> part(static_cast<std::size_t>(omp_get_max_threads()));
+#pragma omp parallel num_threads(static_cast <int>(part.size()))
+  {
+    const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
+    detail::linear_pair_blocks_avx512(pa, blocks * t / nt, blocks * (t + 1) / nt, false);
+    if (t == nt - 1) pair_forces_range<false, false, false, false, false>(tail, 8 * blocks, np);
+#pragma omp barrier
+    const std::int64_t begin = unit * (units * t / nt), end = t == nt - 1 ? n : unit * (units * (t + 1) / nt);
+    grain_stage_range(g, a, begin, end, part[static_cast<std::size_t>(t)]);
   }
-  return total;
+  return sum_in_thread_order(part);
 }
 
 std::string describe(double v) {
@@ -598,40 +626,43 @@ void Scene::step() {
   }
   // One thread scatters pair forces straight into the grains; several gather them afterwards.
   const bool scatter = !parallel;
-  {
-    VGL_STAGE_TIMER(pairs);
-    const PairKernel kernel =
-        pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(), law.rolling(),
-                         law.viscous(), settings.vector_kernel && grains.size() <= detail::kMaxVectorGrains);
-    if (scatter) torque_sum_.resize(grains.size());
-    vector_pair_kernel_used_ =
-        kernel == &linear_pair_forces_vector<true> || kernel == &linear_pair_forces_vector<false>;
-    bonds_broken_ += kernel({grains, law, pairs, torque_sum_, settings.gravity, dt, parallel});
-  }
+  const PairKernel kernel =
+      pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(), law.rolling(),
+                       law.viscous(), settings.vector_kernel && grains.size() <= detail::kMaxVectorGrains);
+  if (scatter) torque_sum_.resize(grains.size());
+  vector_pair_kernel_used_ = kernel == &linear_pair_forces_vector<true> || kernel == &linear_pair_forces_vector<false>;
+  const PairKernelArgs pair_args{grains, law, pairs, torque_sum_, settings.gravity, dt, parallel};
+  wall_hits_.resize(walls.size());
+  for (std::size_t w = 0; w < walls.size(); ++w) wall_hits_[w].resize(wall_candidates_[w].size());
+  if (!held_forces.empty() && held_forces.size() != grains.size())
+    throw std::invalid_argument("Scene::held_forces has " + std::to_string(held_forces.size()) + " forces for " +
+                                std::to_string(grains.size()) + " grains");
+  const GrainStageArgs args{pairs,
+                            walls,
+                            wall_candidates_,
+                            wall_hits_,
+                            held_forces,
+                            law,
+                            position_at_build_.data(),
+                            settings.gravity,
+                            settings.local_damping,
+                            dt,
+                            !scatter,
+                            law.rolling(),
+                            settings.vector_kernel && detail::cpu_has_avx512()};
   GrainSums r;
-  {
+  if (kernel == &linear_pair_forces_vector<false>) {
+    VGL_STAGE_TIMER(pairs);  // both stages: one parallel region
+    r = linear_pairs_then_grains(pair_args, grains, args);
+  } else {
+    {
+      VGL_STAGE_TIMER(pairs);
+      bonds_broken_ += kernel(pair_args);
+    }
     VGL_STAGE_TIMER(grains);
-    wall_hits_.resize(walls.size());
-    for (std::size_t w = 0; w < walls.size(); ++w) wall_hits_[w].resize(wall_candidates_[w].size());
-    if (!held_forces.empty() && held_forces.size() != grains.size())
-      throw std::invalid_argument("Scene::held_forces has " + std::to_string(held_forces.size()) +
-                                  " forces for " + std::to_string(grains.size()) + " grains");
-    const GrainStageArgs args{pairs,
-                              walls,
-                              wall_candidates_,
-                              wall_hits_,
-                              held_forces,
-                              law,
-                              position_at_build_.data(),
-                              settings.gravity,
-                              settings.local_damping,
-                              dt,
-                              !scatter,
-                              law.rolling(),
-                              settings.vector_kernel && detail::cpu_has_avx512()};
     r = grain_stage(grains, args, parallel);
-    sum_wall_forces(walls, wall_hits_, dt);
   }
+  sum_wall_forces(walls, wall_hits_, dt);
   VGL_STAGE_TIMER(other);
   if (r.integrate.non_finite > 0)
     throw SimulationFailure("a grain's position or spin became NaN or infinite at t=" + describe(time) +
