@@ -3,7 +3,7 @@
 //
 //   engine_throughput [--n 1000,5000] [--threads 1,2] [--particle-steps 1e7] [--repeats 3]
 //                     [--max-seconds 6] [--prepare-threads 1] [--write-packing DIR]
-//                     [--kernel vector|scalar]
+//                     [--kernel vector|scalar] [--parallel-min-grains N]
 //
 // --write-packing writes DIR/packing_<N>.data (a LAMMPS/LIGGGHTS data file, atom_style
 // granular) and DIR/packing_<N>.vars (the walls, the mean contact stiffness, our time step and
@@ -167,6 +167,7 @@ int main(int argc, char** argv) {
   int prepare_threads = 1;  // the packing does not depend on it (bitwise), only its time
   double max_seconds = 6;   // per (N, threads): no further repeat once this is spent
   std::string kernel = "vector";
+  long parallel_min_grains = -1;  // -1: SceneSettings' default
   for (int a = 1; a + 1 < argc; a += 2) {
     const std::string k = argv[a], v = argv[a + 1];
     if (k == "--n")
@@ -183,6 +184,8 @@ int main(int argc, char** argv) {
       prepare_threads = std::max(1, std::stoi(v));
     else if (k == "--max-seconds")
       max_seconds = std::stod(v);
+    else if (k == "--parallel-min-grains")
+      parallel_min_grains = std::max(0L, std::stol(v));
     else if (k == "--kernel" && (v == "vector" || v == "scalar"))
       kernel = v;
     else {
@@ -206,6 +209,7 @@ int main(int argc, char** argv) {
         vgl::engine::Scene s = s0;
         s.stats = {};
         s.settings.vector_kernel = kernel == "vector";
+        if (parallel_min_grains >= 0) s.settings.parallel_min_grains = static_cast<std::size_t>(parallel_min_grains);
         const auto t0 = Clock::now();
         const double c0 = cpu_seconds();
         s.run(steps);
@@ -233,6 +237,7 @@ int main(int argc, char** argv) {
           {"threads", t},
           {"kernel", kernel == "vector" && vgl::engine::vector_kernel_available() ? "avx512" : "scalar"},
           {"steps", steps},
+          {"parallel_min_grains", last.settings.parallel_min_grains},
           {"repeats", rates.size()},
           {"particle_steps_per_s", median},
           {"particle_steps_per_s_best", best},
