@@ -145,6 +145,53 @@ TEST_CASE("the same scene gives bitwise the same run, on one thread and on two",
   CHECK(same_ac);
 }
 
+TEST_CASE("held forces, walls and several chunks of the grain pass: the same run on one thread and on two",
+          "[engine][reproducible]") {
+  // 1,500 grains: three chunks of the grain pass, split unevenly between two threads; a held
+  // force field (as the pore fluid's) pushing the grains up against gravity at one side.
+  auto run = [](int threads) {
+    omp_set_num_threads(threads);
+    Scene s = box_scene(1500, 0.025, 0.04, 0.8e-3, 1.2e-3, 9);
+    s.settings.gravity = {0, 0, -9.81};
+    s.settings.parallel_min_grains = 0;
+    s.initialise();
+    s.held_forces.resize(s.grains.size());
+    for (std::size_t k = 0; k < s.grains.size(); ++k)
+      s.held_forces[k] = Vec3{0, 0, 1.5 * 9.81 * s.grains.mass[k] * (s.grains.position[k].x / 0.025)};
+    for (int k = 0; k < 2000; ++k) s.step();
+    return s;
+  };
+  const Scene a = run(1), b = run(2);
+  omp_set_num_threads(1);
+  bool same = true;
+  for (std::size_t k = 0; k < a.grains.size(); ++k)
+    same = same && a.grains.position[k].x == b.grains.position[k].x && a.grains.position[k].y == b.grains.position[k].y &&
+           a.grains.position[k].z == b.grains.position[k].z;
+  CHECK(same);
+  for (std::size_t w = 0; w < a.walls.size(); ++w) {
+    CHECK(a.walls[w].normal_force == b.walls[w].normal_force);
+    CHECK(a.walls[w].contacts == b.walls[w].contacts);
+  }
+  // The held forces acted: at x > 0.68 L they outweigh gravity and the grains there rose on
+  // average, at x < 0.32 L they fell (1.5 g x / L up, g down).
+  const Scene start = [] {
+    Scene s = box_scene(1500, 0.025, 0.04, 0.8e-3, 1.2e-3, 9);
+    s.initialise();
+    return s;
+  }();
+  double dz_low = 0, dz_high = 0;
+  int n_low = 0, n_high = 0;
+  for (std::size_t k = 0; k < a.grains.size(); ++k) {
+    const double x = start.grains.position[k].x, dz = a.grains.position[k].z - start.grains.position[k].z;
+    if (x < 0.008) dz_low += dz, ++n_low;
+    if (x > 0.017) dz_high += dz, ++n_high;
+  }
+  REQUIRE(n_low > 0);
+  REQUIRE(n_high > 0);
+  CHECK(dz_high / n_high > 0);
+  CHECK(dz_low / n_low < 0);
+}
+
 TEST_CASE("the AVX-512 kernels (pairs, integration) give bitwise the scalar kernels' run", "[engine][reproducible]") {
   // A dense specimen made by the laboratory, then squeezed by its top platen: contacts stick,
   // slide, open and close, so every branch of the contact law is taken.
