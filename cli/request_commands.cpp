@@ -3,11 +3,13 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <iterator>
 #include <memory>
 
+#include "vgl/lab/estimate.hpp"
 #include "vgl/lab/json_text.hpp"
 #include "vgl/lab/presets.hpp"
 #include "exit_codes.hpp"
@@ -16,8 +18,21 @@
 namespace vgl::cli {
 namespace {
 
-// Reads and checks one request file; prints errors (stderr) or the resolved request (stdout).
-int validate(const std::string& file) {
+// One line: the up-front estimate of a test's run time, per phase.
+std::string estimate_line(const lab::TestRequest& t, int threads) {
+  const auto e = lab::estimate_run(t, threads);
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "estimated %.0f s on %d thread%s: preparation %.0f s, fluid setup %.0f s, shearing %.0f s "
+                "(%.3g steps at dt %.3g s)",
+                e.seconds, threads, threads == 1 ? "" : "s", e.preparation.seconds, e.b_check.seconds,
+                e.shearing.seconds, e.shearing.steps, e.time_step_s);
+  return buf;
+}
+
+// Reads and checks one request file; prints errors (stderr) or the resolved request (stdout),
+// or with `estimate` each test's estimate (lab/estimate.hpp) as JSON.
+int validate(const std::string& file, int threads, bool estimate) {
   std::string text;
   if (file == "-") {
     text.assign(std::istreambuf_iterator<char>(std::cin), {});
@@ -44,16 +59,19 @@ int validate(const std::string& file) {
     std::cerr << file << ": " << parsed.errors.size() << (parsed.errors.size() == 1 ? " error" : " errors") << '\n';
     return kExitBadRequest;
   }
+  const auto shown = [&](const lab::TestRequest& t) {
+    return estimate ? lab::to_json(lab::estimate_run(t, threads)) : lab::to_json(t);
+  };
   if (parsed.is_series) {
     nlohmann::json all = nlohmann::json::array();
-    for (const auto& t : parsed.tests) all.push_back(lab::to_json(t));
+    for (const auto& t : parsed.tests) all.push_back(shown(t));
     std::cout << all.dump(2) << '\n';
     std::cerr << file << ": valid, a series of " << parsed.tests.size() << " tests:";
-    for (const auto& t : parsed.tests) std::cerr << "\n  " << t.name;
+    for (const auto& t : parsed.tests) std::cerr << "\n  " << t.name << ": " << estimate_line(t, threads);
     std::cerr << '\n';
   } else {
-    std::cout << lab::to_json(parsed.tests.front()).dump(2) << '\n';
-    std::cerr << file << ": valid, one test\n";
+    std::cout << shown(parsed.tests.front()).dump(2) << '\n';
+    std::cerr << file << ": valid, one test; " << estimate_line(parsed.tests.front(), threads) << '\n';
   }
   return kExitDone;
 }
@@ -88,7 +106,13 @@ void add_request_commands(CLI::App& app, int& exit_code) {
   auto* validate_cmd = app.add_subcommand(
       "validate", "Check a test request: every error with its field path, or the resolved request (- reads stdin)");
   validate_cmd->add_option("SPEC.json", *file, "The request file")->required();
-  validate_cmd->callback([file, &exit_code] { exit_code = validate(*file); });
+  auto threads = std::make_shared<int>(1);
+  auto estimate = std::make_shared<bool>(false);
+  validate_cmd->add_option("--threads", *threads, "Engine threads the estimate is for (as vgl run --threads)")
+      ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  validate_cmd->add_flag("--estimate", *estimate, "Print each test's run-time estimate (JSON, per phase), not the request");
+  validate_cmd->callback([file, threads, estimate, &exit_code] { exit_code = validate(*file, *threads, *estimate); });
 
   auto name = std::make_shared<std::string>();
   auto dir = std::make_shared<std::string>();

@@ -5,6 +5,7 @@ function(vgl_add_lab_library name engine)
   add_library(${name}
     ${PROJECT_SOURCE_DIR}/lab/src/triaxial_cell.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/run.cpp
+    ${PROJECT_SOURCE_DIR}/lab/src/estimate.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/specimen.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/request.cpp
     ${PROJECT_SOURCE_DIR}/lab/src/json_text.cpp

@@ -176,6 +176,70 @@ TEST_CASE("estimate: particles x steps; refusals name the reason", "[estimate]")
   CHECK(vgl::server::estimate_run(r).steps > e.steps);
 }
 
+// The estimate's structure (lab/estimate.hpp), never its seconds: bench/whole_test measures those.
+TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads no slower", "[estimate]") {
+  using vgl::lab::estimate_run;
+  vgl::lab::TestRequest r;
+  r.specimen.particles = 10000;
+  const auto base = estimate_run(r, 1);
+  CHECK(base.threads == 1);
+  CHECK(base.seconds == Approx(base.preparation.seconds + base.b_check.seconds + base.shearing.seconds));
+  CHECK(static_cast<double>(base.steps) ==
+        Approx(base.preparation.steps + base.b_check.steps + base.shearing.steps).epsilon(1e-6));
+  CHECK(base.b_check.seconds == 0);  // no fluid, no fluid setup
+  // Shearing steps are the shearing time over the time step.
+  CHECK(base.shearing.steps * base.time_step_s ==
+        Approx(r.test.loading.max_axial_strain / r.test.loading.axial_strain_rate_per_s));
+
+  for (const int n : {1000, 2000, 5000, 20000, 50000, 100000}) {
+    auto bigger = r;
+    bigger.specimen.particles = n;
+    const bool more = n > r.specimen.particles;
+    CHECK((estimate_run(bigger, 1).seconds > base.seconds) == more);
+    CHECK((estimate_run(bigger, 2).seconds > estimate_run(r, 2).seconds) == more);
+  }
+  auto longer = r;
+  longer.test.loading.max_axial_strain *= 2;
+  CHECK(estimate_run(longer, 1).shearing.steps == Approx(2 * base.shearing.steps));
+  CHECK(estimate_run(longer, 1).preparation.seconds == Approx(base.preparation.seconds));
+  auto slower = r;
+  slower.test.loading.axial_strain_rate_per_s /= 4;
+  CHECK(estimate_run(slower, 1).seconds > estimate_run(longer, 1).seconds);
+  // Eight times the grains in the same cylinder: the lab halves the radii, so the step halves.
+  auto finer = r;
+  finer.specimen.particles *= 8;
+  CHECK(estimate_run(finer, 1).time_step_s == Approx(base.time_step_s / 2));
+
+  for (const int n : {1000, 10000, 100000}) {
+    auto t = r;
+    t.specimen.particles = n;
+    CHECK(estimate_run(t, 2).seconds <= estimate_run(t, 1).seconds);
+    CHECK(estimate_run(t, 4).seconds < estimate_run(t, 2).seconds);
+    CHECK(estimate_run(t, 2).shearing.steps == estimate_run(t, 1).shearing.steps);
+  }
+
+  // The coupled fluid: its setup (K_skel, B check) and a dearer shearing step.
+  auto coupled = r;
+  coupled.fluid = vgl::lab::FluidSpec{};
+  coupled.test.drainage = vgl::lab::Drainage::undrained;
+  const auto wet = estimate_run(coupled, 1);
+  CHECK(wet.b_check.seconds > 0);
+  CHECK(wet.shearing.seconds > base.shearing.seconds);
+  // Preparation: a fixed friction makes one specimen, a search several, a relative density more.
+  auto fixed = r;
+  fixed.specimen.preparation_friction = 0.1;
+  auto dense = r;
+  dense.specimen.state = vgl::lab::StateMeasure::relative_density;
+  CHECK(estimate_run(fixed, 1).specimens_made == 1);
+  CHECK(base.specimens_made >= 1);
+  CHECK(estimate_run(dense, 1).specimens_made > base.specimens_made);
+  CHECK(estimate_run(dense, 1).preparation.seconds > base.preparation.seconds);
+
+  const auto j = vgl::lab::to_json(wet);
+  CHECK(j.at("phases").at("b_check").at("seconds").get<double>() == Approx(wet.b_check.seconds));
+  CHECK(j.at("seconds").get<double>() == Approx(wet.seconds));
+}
+
 TEST_CASE("estimate calibration: the median of measured over estimated, from finished tests", "[estimate]") {
   using vgl::server::calibration_from;
   CHECK(calibration_from({}).factor == 1.0);

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "vgl/engine/pore_fluid.hpp"
+#include "vgl/lab/estimate.hpp"
 #include "vgl/lab/specimen.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
@@ -1050,7 +1051,8 @@ TestResult Run::execute() {
                  {"critical_time_step_s", scene.critical_time_step()},
                  {"threads", omp_get_max_threads()},
                  {"pair_kernel", scene.vector_pair_kernel_used() ? "avx512" : "scalar"},  // in shearing
-                 {"phases", cost_phases_}};
+                 {"phases", cost_phases_},
+                 {"estimate", to_json(estimate_run(req_, omp_get_max_threads()))}};  // the up-front one, beside
   if (req_.numerics.density_scaling != 1.0)
     notes_.push_back("density scaling x" + fmt(req_.numerics.density_scaling) +
                      " applied to grain masses (quasi-static assumption; check the inertial number)");

@@ -222,7 +222,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   std::vector<NewTest> tests;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   for (const auto& t : parsed.tests) {
-    auto estimate = estimate_run(t);
+    auto estimate = estimate_run(t, ctx.engine_threads);
     estimate.seconds *= calibration.factor;
     if (auto reason = refusal(estimate, ctx.limits))
       return json_response(req, status::unprocessable_entity,
@@ -304,7 +304,7 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
                                     "giving a list"}});
       continue;
     }
-    auto estimate = estimate_run(parsed.tests.front());
+    auto estimate = estimate_run(parsed.tests.front(), ctx.engine_threads);
     estimate.seconds *= calibration.factor;
     if (auto reason = refusal(estimate, ctx.limits))
       return error_response(req, status::unprocessable_entity, "test " + std::to_string(k) + ": " + *reason, "");

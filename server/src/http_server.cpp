@@ -490,6 +490,7 @@ struct HttpServer::Impl {
     if (!token.empty()) router.set_token(token);
     router.set_host_policy(hosts);
     context.http = &router.stats();
+    context.engine_threads = std::max(1, options.engine_threads);
     install_routes(router, context);
   }
 

@@ -1,21 +1,18 @@
 #pragma once
-// The up-front cost estimate of a test (particles x steps), in one place so it can be retuned
-// against the engine's measured cost (cost.particle_steps_per_s of finished tests).
+// What the server does with a test's up-front estimate (lab/estimate.hpp: the model, per phase,
+// refitted by bench/whole_test --fit): its limits, its calibration against finished tests.
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "vgl/lab/estimate.hpp"
 #include "vgl/lab/request.hpp"
 
 namespace vgl::server {
 
-struct RunEstimate {
-  std::int64_t particles = 0;
-  std::int64_t steps = 0;
-  double particle_steps = 0;
-  double seconds = 0;  // on one engine thread
-};
+using lab::estimate_run;
+using lab::RunEstimate;
 
 // What one server accepts (vgl serve's --max-* flags).
 struct RunLimits {
@@ -25,8 +22,6 @@ struct RunLimits {
   std::size_t max_series_tests = 1000;          // tests in one request, a series or a sweep (413 above)
   std::size_t max_queued = 1000;                // tests waiting (503 with Retry-After above)
 };
-
-RunEstimate estimate_run(const lab::TestRequest& request);
 
 // How this server's finished tests compared with their estimates: the median of measured wall
 // time over estimated seconds. New estimates are multiplied by it, so they follow the machine

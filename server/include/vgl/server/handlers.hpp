@@ -22,6 +22,7 @@ struct ApiContext {
   std::string presets_dir;
   std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
   const HttpStats* http = nullptr;  // request counters for /api/metrics (the server's router)
+  int engine_threads = 1;           // each test's (vgl serve --engine-threads), for the estimates
 };
 
 void install_routes(Router& router, ApiContext& context);

@@ -1,0 +1,145 @@
+#include "vgl/lab/estimate.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <numbers>
+#include <span>
+
+#include "vgl/engine/scene.hpp"
+
+namespace vgl::lab {
+
+namespace {
+
+struct CostPoint {
+  double grains;
+  double seconds_per_particle_step;
+};
+
+// The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
+// axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
+// BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
+// Fitted by hand from the session-5 baseline (main 6f9cd7f), before bench/whole_test existed.
+constexpr double kStiffnessPerGrain = 15;          // k^n multiples in the critical step (shearing's steps)
+constexpr double kFluidStepFactor = 1.0;           // shearing steps with the pore fluid over dry ones
+constexpr double kSearchSpecimens = 3;             // specimens a search for the state makes
+constexpr double kStepsPerSpecimen = 7250;         // grown and consolidated, at 10,000 grains
+constexpr double kStepsPerSpecimenSlope = 0;       // ... times (N / 10,000)^slope
+constexpr double kFixedFrictionSteps = 10000;      // one specimen at a given preparation friction
+constexpr double kFluidSetupSteps = 3000;          // K_skel, M and the B check, as steps of the specimen
+constexpr double kPreparationCostFactor = 0.95;    // a preparation particle-step over a dry shearing one
+constexpr double kFluidCostFactor = 1.29;          // a coupled shearing particle-step over a dry one
+constexpr CostPoint kCostOneThread[] = {{1000, 8.4e-8}, {5000, 7.2e-8}, {10000, 8.9e-8}, {50000, 1.3e-7}};
+constexpr CostPoint kCostTwoThreads[] = {{1000, 8.4e-8}, {5000, 6.7e-8}, {10000, 4.4e-8}, {50000, 1.1e-7}};
+// END fitted constants
+
+// Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
+// viscous damping, per-particle stiffness, no AVX-512) cost this much more per particle-step
+// (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains), and a
+// relative density needs the densest and the loosest specimens besides the search.
+constexpr double kScalarKernelFactor = 2.0;
+constexpr double kRelativeDensitySpecimens = 2;
+
+// Log-log interpolation in a table sorted by grains; beyond its ends, the nearest segment's
+// slope above (never falling with N) and the first point's cost below.
+double seconds_per_particle_step(std::span<const CostPoint> table, double grains) {
+  if (grains <= table.front().grains || table.size() == 1) return table.front().seconds_per_particle_step;
+  std::size_t k = 1;
+  while (k + 1 < table.size() && table[k].grains < grains) ++k;
+  const CostPoint a = table[k - 1], b = table[k];
+  double slope = std::log(b.seconds_per_particle_step / a.seconds_per_particle_step) / std::log(b.grains / a.grains);
+  if (grains > b.grains) slope = std::max(slope, 0.0);
+  return a.seconds_per_particle_step * std::pow(grains / a.grains, slope);
+}
+
+// The engine runs the AVX-512 kernels for the common law only (engine/src/scene.cpp).
+bool runs_vector_kernels(const TestRequest& r) {
+  const auto& m = r.material;
+  return engine::vector_kernel_available() &&
+         engine::vector_kernel_covers(
+             m.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus,
+             m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
+}
+
+// A dry shearing particle-step, in seconds. Beyond two threads: the two-thread cost shared out
+// evenly (not measured on the project's two-core machine; the server's calibration corrects it).
+double dry_cost(const TestRequest& r, int threads) {
+  const double n = static_cast<double>(std::max(r.specimen.particles, 1));
+  double c = threads <= 1 ? seconds_per_particle_step(kCostOneThread, n)
+                          : seconds_per_particle_step(kCostTwoThreads, n) * 2.0 / threads;
+  if (!runs_vector_kernels(r)) c *= kScalarKernelFactor;
+  return c;
+}
+
+// The lab's time step: safety x sqrt(m / (kStiffnessPerGrain K^n)) on the smallest grain, with
+// the radii scaled as the lab scales them (so that the grains fill the specimen at its porosity).
+double time_step(const TestRequest& r) {
+  const auto& sp = r.specimen;
+  double r_min = sp.gradation.size() >= 2 ? 0.5 * sp.gradation.front().first * sp.gradation_scale : sp.radius_min_m;
+  const double solid = static_cast<double>(std::max(sp.particles, 1)) * mean_grain_volume(sp);
+  if (solid > 0) r_min *= std::cbrt((1 - sp.porosity) * specimen_volume(sp) / solid);
+  r_min = std::max(r_min, 1e-6);
+  const double mass =
+      r.material.density_kg_m3 * r.numerics.density_scaling * 4.0 / 3.0 * std::numbers::pi * r_min * r_min * r_min;
+  const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m
+                                                     : r.material.contact_modulus_pa * r_min;  // 2E r r/(2r)
+  double dt = r.numerics.time_step_safety * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));
+  if (r.models_pore_fluid()) dt /= kFluidStepFactor;
+  return std::max(dt, 1e-15);
+}
+
+double specimens_made(const SpecimenSpec& sp) {
+  if (sp.preparation_friction) return 1;
+  return kSearchSpecimens + (sp.state == StateMeasure::relative_density ? kRelativeDensitySpecimens : 0);
+}
+
+double preparation_steps(const SpecimenSpec& sp) {
+  if (sp.preparation_friction) return kFixedFrictionSteps;
+  const double n = static_cast<double>(std::max(sp.particles, 1));
+  return specimens_made(sp) * kStepsPerSpecimen * std::pow(n / 10000, kStepsPerSpecimenSlope);
+}
+
+}  // namespace
+
+RunEstimate estimate_run(const TestRequest& r, int threads) {
+  threads = std::max(threads, 1);
+  const double n = static_cast<double>(std::max(r.specimen.particles, 1));
+  const double dry = dry_cost(r, threads);
+  RunEstimate e;
+  e.particles = r.specimen.particles;
+  e.threads = threads;
+  e.time_step_s = time_step(r);
+  e.specimens_made = specimens_made(r.specimen);
+  e.preparation.steps = preparation_steps(r.specimen);
+  e.preparation.seconds = n * e.preparation.steps * dry * kPreparationCostFactor;
+  if (r.models_pore_fluid()) {
+    e.b_check.steps = kFluidSetupSteps;
+    e.b_check.seconds = n * e.b_check.steps * dry;
+  }
+  const auto& ld = r.test.loading;
+  const double shear_time_s = ld.type == LoadingType::cyclic      ? ld.cycles / std::max(ld.frequency_hz, 1e-9)
+                              : ld.type == LoadingType::load_step ? ld.duration_s
+                                                                  : ld.max_axial_strain / std::max(ld.axial_strain_rate_per_s, 1e-12);
+  e.shearing.steps = std::min(shear_time_s / e.time_step_s, 1e15);
+  e.shearing.seconds = n * e.shearing.steps * dry * (r.models_pore_fluid() ? kFluidCostFactor : 1.0);
+  const double steps = e.preparation.steps + e.b_check.steps + e.shearing.steps;
+  e.steps = static_cast<std::int64_t>(std::min(steps, 1e15));
+  e.particle_steps = n * steps;
+  e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
+  return e;
+}
+
+nlohmann::json to_json(const RunEstimate& e) {
+  const auto phase = [](const PhaseEstimate& p) { return nlohmann::json{{"steps", p.steps}, {"seconds", p.seconds}}; };
+  return {{"particles", e.particles},
+          {"threads", e.threads},
+          {"time_step_s", e.time_step_s},
+          {"specimens_made", e.specimens_made},
+          {"steps", e.steps},
+          {"particle_steps", e.particle_steps},
+          {"seconds", e.seconds},
+          {"phases", {{"preparation", phase(e.preparation)}, {"b_check", phase(e.b_check)}, {"shearing", phase(e.shearing)}}}};
+}
+
+}  // namespace vgl::lab
