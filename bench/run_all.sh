@@ -67,6 +67,16 @@ else
   echo "yade not installed: comparison skipped" >&2
 fi
 
+log "whole tests, 1,000 to 100,000 grains, dry and coupled, 1 and 2 threads, beside YADE (#17)"
+# Writes bench/results/whole-test-<date>/ (runs.jsonl, whole-test.md, whole-test.png); the full
+# set is hours (100,000 grains alone is 10+ minutes a test), --quick a few minutes.
+py=$(/usr/bin/python3 -c "import matplotlib" 2>/dev/null && echo /usr/bin/python3 || echo python3)
+if [[ $quick == 1 ]]; then
+  $py bench/whole_test --sizes 1000,2000,5000 --threads 1,2 --yade "$(command -v yade >/dev/null && echo 1000)"
+else
+  $py bench/whole_test --yade "$(command -v yade >/dev/null && echo 1000,2000,5000)"
+fi
+
 log "the server under load (#5)"
 if command -v wrk >/dev/null; then bench/server_load.sh 10 64 > "bench/results/server-load-$day$tag.txt"; fi
 

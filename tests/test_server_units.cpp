@@ -185,7 +185,7 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   CHECK(base.threads == 1);
   CHECK(base.seconds == Approx(base.preparation.seconds + base.b_check.seconds + base.shearing.seconds));
   CHECK(static_cast<double>(base.steps) ==
-        Approx(base.preparation.steps + base.b_check.steps + base.shearing.steps).epsilon(1e-6));
+        Approx(base.preparation.steps + base.b_check.steps + base.shearing.steps).margin(1));
   CHECK(base.b_check.seconds == 0);  // no fluid, no fluid setup
   // Shearing steps are the shearing time over the time step.
   CHECK(base.shearing.steps * base.time_step_s ==

@@ -62,12 +62,13 @@ bool runs_vector_kernels(const TestRequest& r) {
              m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
 }
 
-// A dry shearing particle-step, in seconds. Beyond two threads: the two-thread cost shared out
-// evenly (not measured on the project's two-core machine; the server's calibration corrects it).
+// A dry shearing particle-step, in seconds. Two threads never cost more than one (the engine
+// runs one below parallel_min_grains); beyond two: the two-thread cost shared out evenly (not
+// measured on the project's two-core machine; the server's calibration corrects it).
 double dry_cost(const TestRequest& r, int threads) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
-  double c = threads <= 1 ? seconds_per_particle_step(kCostOneThread, n)
-                          : seconds_per_particle_step(kCostTwoThreads, n) * 2.0 / threads;
+  const double one = seconds_per_particle_step(kCostOneThread, n);
+  double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(kCostTwoThreads, n)) * 2.0 / threads;
   if (!runs_vector_kernels(r)) c *= kScalarKernelFactor;
   return c;
 }
