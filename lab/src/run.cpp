@@ -38,7 +38,14 @@ struct PhasePlan {
 
 class Run {
  public:
-  Run(const TestRequest& r, TestSink& sink, SpecimenCache* cache) : req_(r), sink_(sink), cell_(r), cache_(cache) {}
+  Run(const TestRequest& r, TestSink& sink, SpecimenCache* cache) : req_(r), sink_(sink), cell_(r), cache_(cache) {
+    // The shares from the up-front estimate (for the threads this run has), so the ETA is right early.
+    const RunEstimate e = estimate_run(r, omp_get_max_threads());
+    if (e.seconds > 0 && e.shearing.seconds > 0) {
+      plan_.shearing = std::clamp(e.shearing.seconds / e.seconds, 0.05, 0.95);
+      plan_.preparation = plan_.consolidation = 0.5 * (1 - plan_.shearing);
+    }
+  }
 
   TestResult execute();
 
