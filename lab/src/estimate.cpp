@@ -40,6 +40,9 @@ constexpr CostPoint kCostTwoThreads[] = {{1000, 8.4e-8}, {5000, 6.7e-8}, {10000,
 // relative density needs the densest and the loosest specimens besides the search.
 constexpr double kScalarKernelFactor = 2.0;
 constexpr double kRelativeDensitySpecimens = 2;
+// K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
+// max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
+constexpr double kSkeletonModulusPerStress = 34;
 
 // Log-log interpolation in a table sorted by grains; beyond its ends, the nearest segment's
 // slope above (never falling with N) and the first point's cost below.
@@ -73,6 +76,38 @@ double dry_cost(const TestRequest& r, int threads) {
   return c;
 }
 
+// The fluid's stiffness on a cell's grains bounds the step as in lab/src/run.cpp (attach_fluid):
+// 4 K_f / (n h^2) on the smallest cell size h, softened by the cell's drainage over the step
+// (t_d ~ n mu h^2 / (6 k K_f)). It matters only at low permeability (a clay, a silt).
+double fluid_time_step(const TestRequest& r, double dt_contacts, double mean_diameter) {
+  const auto& f = *r.fluid;
+  const auto& sp = r.specimen;
+  const double n = sp.porosity, mu = f.viscosity_pa_s;
+  const double size = f.cell_size_m.value_or(4 * mean_diameter);
+  const auto count = [&](double length) { return std::max(1.0, std::round(length / size)); };
+  double h;
+  if (sp.shape == SpecimenShape::cylinder) {  // engine/src/pore_fluid.cpp, undrained_stiffness_per_volume()
+    const double R = 0.5 * sp.diameter_m, n1 = count(R), n2 = std::max(1.0, std::round(std::numbers::pi * R / size));
+    h = std::min({R * (1 - std::sqrt((n1 - 0.5) / n1)) * 2, sp.height_m / count(sp.height_m),
+                  2 * std::numbers::pi * R * std::sqrt(0.5 / n1) / n2});
+  } else {
+    h = std::min(sp.width_m / count(sp.width_m), sp.height_m / count(sp.height_m));
+  }
+  double kf = f.bulk_modulus_pa;
+  if (f.max_bulk_modulus_ratio > 0)
+    kf = std::min(kf, f.max_bulk_modulus_ratio * kSkeletonModulusPerStress *
+                          (r.test.confining_pressure_pa - r.test.back_pressure_pa));
+  const double k = f.permeability_m2.value_or(f.kozeny_carman_factor * mean_diameter * mean_diameter * n * n * n /
+                                              (180 * (1 - n) * (1 - n)));
+  const double t_d = n * mu * h * h / (6 * std::max(k, 1e-30) * kf);
+  const double undrained = 4 * kf / (n * h * h);
+  const double rho = r.material.density_kg_m3 * r.numerics.density_scaling, s = r.numerics.time_step_safety;
+  double dt = dt_contacts;
+  for (int i = 0; i < 3; ++i)
+    dt = 1 / std::sqrt(1 / (dt_contacts * dt_contacts) + undrained / (1 + dt / t_d) / (rho * s * s));
+  return dt;
+}
+
 // The lab's time step: safety x sqrt(m / (kStiffnessPerGrain K^n)) on the smallest grain, with
 // the radii scaled as the lab scales them (so that the grains fill the specimen at its porosity).
 double time_step(const TestRequest& r) {
@@ -86,7 +121,7 @@ double time_step(const TestRequest& r) {
   const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m
                                                      : r.material.contact_modulus_pa * r_min;  // 2E r r/(2r)
   double dt = r.numerics.time_step_safety * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));
-  if (r.models_pore_fluid()) dt /= kFluidStepFactor;
+  if (r.models_pore_fluid()) dt = fluid_time_step(r, dt / kFluidStepFactor, 2 * r_min * (sp.radius_max_m / sp.radius_min_m + 1) / 2);
   return std::max(dt, 1e-15);
 }
 
