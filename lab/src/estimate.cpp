@@ -20,18 +20,18 @@ struct CostPoint {
 // The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
-// Fitted by hand from the session-5 baseline (main 6f9cd7f), before bench/whole_test existed.
-constexpr double kStiffnessPerGrain = 15;          // k^n multiples in the critical step (shearing's steps)
-constexpr double kFluidStepFactor = 1.0;           // shearing steps with the pore fluid over dry ones
-constexpr double kSearchSpecimens = 3;             // specimens a search for the state makes
-constexpr double kStepsPerSpecimen = 7250;         // grown and consolidated, at 10,000 grains
-constexpr double kStepsPerSpecimenSlope = 0;       // ... times (N / 10,000)^slope
-constexpr double kFixedFrictionSteps = 10000;      // one specimen at a given preparation friction
-constexpr double kFluidSetupSteps = 3000;          // K_skel, M and the B check, as steps of the specimen
-constexpr double kPreparationCostFactor = 0.95;    // a preparation particle-step over a dry shearing one
-constexpr double kFluidCostFactor = 1.29;          // a coupled shearing particle-step over a dry one
-constexpr CostPoint kCostOneThread[] = {{1000, 8.4e-8}, {5000, 7.2e-8}, {10000, 8.9e-8}, {50000, 1.3e-7}};
-constexpr CostPoint kCostTwoThreads[] = {{1000, 8.4e-8}, {5000, 6.7e-8}, {10000, 4.4e-8}, {50000, 1.1e-7}};
+// Fitted 2026-12-16 by bench/whole_test --fit from 18 runs (vgl of ceb4757).
+constexpr double kStiffnessPerGrain = 14.76;          // k^n multiples in the critical step (shearing's steps)
+constexpr double kFluidStepFactor = 1.012;           // shearing steps with the pore fluid over dry ones
+constexpr double kSearchSpecimens = 2.75;             // specimens a search for the state makes
+constexpr double kStepsPerSpecimen = 7121.0;         // grown and consolidated, at 10,000 grains
+constexpr double kStepsPerSpecimenSlope = 0.1497;       // ... times (N / 10,000)^slope
+constexpr double kFixedFrictionSteps = 7202.0;      // one specimen at a given preparation friction
+constexpr double kFluidSetupSteps = 2013.0;          // K_skel, M and the B check, as steps of the specimen
+constexpr double kPreparationCostFactor = 0.9954;    // a preparation particle-step over a dry shearing one
+constexpr double kFluidCostFactor = 1.192;          // a coupled shearing particle-step over a dry one
+constexpr CostPoint kCostOneThread[] = {{1000, 7.648e-08}, {2000, 7.002e-08}, {5000, 6.279e-08}, {10000, 7.977e-08}};
+constexpr CostPoint kCostTwoThreads[] = {{1000, 5.723e-08}, {2000, 5.948e-08}, {5000, 6.096e-08}, {10000, 5.549e-08}};
 // END fitted constants
 
 // Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
