@@ -206,6 +206,24 @@ TEST_CASE("series: every pressure starts shearing at the same requested state", 
     CHECK(std::abs(porosity_of_e(range.e_max() - 0.5 * (range.e_max() - range.e_min())) - s->porosity) <=
           kPorosityTolerance);
     CHECK((range.e_max() - e) / (range.e_max() - range.e_min()) == Approx(0.5).margin(0.06));
+    // Every specimen made is accounted for: the range's ends (no friction, the loosest) where
+    // this stress had none yet, their steps summing to the phase totals, the chosen one listed.
+    const auto& made = how.cost.made;
+    REQUIRE(made.size() == static_cast<std::size_t>(how.cost.specimens));
+    std::uint64_t growth = 0, consolidation = 0;
+    int ends = 0;
+    bool chosen_listed = false;
+    for (const SpecimenCost& m : made) {
+      growth += m.growth_steps;
+      consolidation += m.consolidation_steps;
+      ends += m.range_end;
+      CHECK(m.range_end == (m.friction == kDensestFriction || m.friction == kLoosestFriction));
+      chosen_listed = chosen_listed || (!m.given_up && m.porosity == s->porosity);
+    }
+    CHECK(growth == how.cost.growth_steps);
+    CHECK(consolidation == how.cost.consolidation_steps);
+    CHECK(ends == 2);
+    CHECK(chosen_listed);
   }
 }
 

@@ -486,9 +486,18 @@ void Run::obtain_specimen() {
   const double consolidation_wall = std::min(wall, c.consolidation_wall_s), growth_wall = wall - consolidation_wall;
   const auto rate = [n](std::uint64_t steps, double s) { return s > 0 ? static_cast<double>(steps) * n / s : 0; };
   // Preparation: placement, growth, the search and the restore; consolidation: the servo of every trial.
+  nlohmann::json made = nlohmann::json::array();
+  for (const SpecimenCost& m : c.made)
+    made.push_back({{"preparation_friction", m.friction},
+                    {"porosity", m.porosity},
+                    {"growth_steps", m.growth_steps},
+                    {"consolidation_steps", m.consolidation_steps},
+                    {"range_end", m.range_end},
+                    {"given_up", m.given_up}});
   cost_phases_["preparation"] = {{"wall_s", growth_wall},
                                  {"steps", c.growth_steps},
                                  {"specimens_made", c.specimens},
+                                 {"specimens", std::move(made)},
                                  {"reused", how.reused},
                                  {"particle_steps_per_s", rate(c.growth_steps, growth_wall)}};
   cost_phases_["consolidation"] = {{"wall_s", consolidation_wall},

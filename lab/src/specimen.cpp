@@ -154,6 +154,8 @@ Made make_jammed(const TestRequest& request, double friction, const PreparationH
   cost.consolidation_steps += cell.scene.stats.steps - s0;
   cost.consolidation_wall_s += seconds_since(t0);
   ++cost.specimens;
+  cost.made.push_back({friction, abandoned ? abandoned->estimate : cell.porosity(), s0, cell.scene.stats.steps - s0,
+                       end, abandoned.has_value()});
   if (abandoned) return {std::nullopt, abandoned->estimate};
   SpecimenState s = cell.capture();
   s.preparation_friction = friction;
@@ -187,6 +189,7 @@ SpecimenState make_fixed(const TestRequest& request, double friction, const Prep
   cost.consolidation_steps += cell.scene.stats.steps - s0;
   cost.consolidation_wall_s += seconds_since(t0);
   ++cost.specimens;
+  cost.made.push_back({friction, cell.porosity(), s0, cell.scene.stats.steps - s0, false, false});
   SpecimenState s = cell.capture();
   s.preparation_friction = friction;
   s.steps = cell.scene.stats.steps;

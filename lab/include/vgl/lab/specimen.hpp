@@ -110,12 +110,22 @@ struct PackingState {
 PackingState packing_state(const engine::Grains& grains, const engine::PairList& pairs);
 nlohmann::json to_json(const PackingState& state);
 
+// One specimen the preparation made: its friction, steps per part, the porosity reached (or
+// estimated, where a trial gave up once clearly outside the tolerance).
+struct SpecimenCost {
+  double friction = 0, porosity = 0;
+  std::uint64_t growth_steps = 0, consolidation_steps = 0;
+  bool range_end = false;  // the densest or loosest packing, consolidated in full
+  bool given_up = false;
+};
+
 // What making the specimen cost, split as result.json's cost.phases has it: placement and
 // growth (preparation), the servo to the consolidation stress (consolidation), all trials.
 struct PreparationCost {
   std::uint64_t growth_steps = 0, consolidation_steps = 0;
   double growth_wall_s = 0, consolidation_wall_s = 0;
   int specimens = 0;
+  std::vector<SpecimenCost> made;  // in the order made
 };
 
 // How the specimen was obtained, for result.json.
