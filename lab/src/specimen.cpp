@@ -481,6 +481,9 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   int made_count = 0;
   std::optional<SpecimenState> best;
   double target = sp.porosity;
+  // A relative density's target is known only once the range's ends are made: they wait here.
+  bool target_known = sp.state != StateMeasure::relative_density;
+  std::vector<SpecimenState> waiting;
   const auto closer = [&](double n) { return !best || std::abs(n - target) < std::abs(best->porosity - target); };
   // A trial (given the target) gives up once clearly outside the tolerance: its porosity, an
   // estimate, goes on the curve all the same.
@@ -494,7 +497,8 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
       cache->keep_curve(set_key, curve);
       cache->keep_curve(grains_key(request), curve);  // the latest stress's, for a series
     }
-    if (m.state && closer(m.porosity)) best = std::move(m.state);
+    if (m.state && !target_known) waiting.push_back(std::move(*m.state));
+    else if (m.state && closer(m.porosity)) best = std::move(m.state);
     return m.porosity;
   };
   const auto range = [&]() -> PorosityRange {
@@ -508,7 +512,13 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     return SimulationError(state_field(sp) + ": " + state_name(sp) + why + range_text(r, stress) +
                            "; ask for a porosity in [" + fmt(r.densest) + ", " + fmt(r.loosest) + "]");
   };
-  if (sp.state == StateMeasure::relative_density) target = target_porosity(sp, range());
+  if (!target_known) {
+    target = target_porosity(sp, range());
+    target_known = true;
+    for (auto& s : waiting)  // an end within the tolerance is the specimen: not made twice
+      if (closer(s.porosity)) best = std::move(s);
+    waiting.clear();
+  }
   const std::string as_porosity = sp.state == StateMeasure::porosity ? "" : " (porosity " + fmt(target) + ")";
   // A typical curve for the first guess and the steps towards a bracket: porosity over the
   // friction axis, flat at low friction and steepest between 0.1 and 0.5 (cylinders of 3,000
