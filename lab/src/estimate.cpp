@@ -20,13 +20,17 @@ struct CostPoint {
 // The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
-// Fitted 2026-12-16 by bench/whole_test --fit from 18 runs (vgl of ceb4757).
+// Fitted 2026-12-16 by bench/whole_test --fit from 18 runs (vgl of ceb4757); the preparation's steps
+// refitted 2026-12-16 from 16 runs (8 presets, the grid at 1%) with every specimen's steps (vgl of c870e0c).
 constexpr double kStiffnessPerGrain = 14.76;          // k^n multiples in the critical step (shearing's steps)
 constexpr double kFluidStepFactor = 1.012;           // shearing steps with the pore fluid over dry ones
-constexpr double kSearchSpecimens = 2.75;             // specimens a search for the state makes
-constexpr double kStepsPerSpecimen = 7121.0;         // grown and consolidated, at 10,000 grains
-constexpr double kStepsPerSpecimenSlope = 0.1497;       // ... times (N / 10,000)^slope
-constexpr double kFixedFrictionSteps = 7202.0;      // one specimen at a given preparation friction
+constexpr double kSearchSpecimens = 1.8;             // trial specimens a search for the state makes
+constexpr double kStepsPerSpecimen = 4295.0;         // a trial grown and consolidated, at 10,000 grains
+constexpr double kStepsPerSpecimenSlope = -0.03376;       // ... times (N / 10,000)^slope
+constexpr double kDensestSteps = 66960.0;            // the range's densest end (no friction), at 10,000 grains
+constexpr double kLoosestSteps = 22420.0;            // the range's loosest end, at 10,000 grains
+constexpr double kRangeEndSlope = 0.2512;               // ... both times (N / 10,000)^slope
+constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
 constexpr double kFluidSetupSteps = 2013.0;          // K_skel, M and the B check, as steps of the specimen
 constexpr double kPreparationCostFactor = 0.9954;    // a preparation particle-step over a dry shearing one
 constexpr double kFluidCostFactor = 1.192;          // a coupled shearing particle-step over a dry one
@@ -36,10 +40,8 @@ constexpr CostPoint kCostTwoThreads[] = {{1000, 5.723e-08}, {2000, 5.948e-08}, {
 
 // Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
 // viscous damping, per-particle stiffness, no AVX-512) cost this much more per particle-step
-// (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains), and a
-// relative density needs the densest and the loosest specimens besides the search.
+// (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains).
 constexpr double kScalarKernelFactor = 2.0;
-constexpr double kRelativeDensitySpecimens = 2;
 // K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
@@ -125,15 +127,21 @@ double time_step(const TestRequest& r) {
   return std::max(dt, 1e-15);
 }
 
+// A relative density needs the range's ends first: the densest packing (no friction), which
+// compacts slowly, and the loosest, both consolidated in full (lab/src/specimen.cpp).
+bool needs_range(const SpecimenSpec& sp) { return !sp.preparation_friction && sp.state == StateMeasure::relative_density; }
+
 double specimens_made(const SpecimenSpec& sp) {
   if (sp.preparation_friction) return 1;
-  return kSearchSpecimens + (sp.state == StateMeasure::relative_density ? kRelativeDensitySpecimens : 0);
+  return kSearchSpecimens + (needs_range(sp) ? 2 : 0);
 }
 
 double preparation_steps(const SpecimenSpec& sp) {
   if (sp.preparation_friction) return kFixedFrictionSteps;
-  const double n = static_cast<double>(std::max(sp.particles, 1));
-  return specimens_made(sp) * kStepsPerSpecimen * std::pow(n / 10000, kStepsPerSpecimenSlope);
+  const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000;
+  double steps = kSearchSpecimens * kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope);
+  if (needs_range(sp)) steps += (kDensestSteps + kLoosestSteps) * std::pow(n, kRangeEndSlope);
+  return steps;
 }
 
 }  // namespace
