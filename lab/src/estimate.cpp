@@ -21,7 +21,8 @@ struct CostPoint {
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
 // Fitted 2026-12-16 by bench/whole_test --fit from 18 runs (vgl of ceb4757); the preparation's steps
-// refitted 2026-12-16 from 16 runs (8 presets, the grid at 1%) with every specimen's steps (vgl of c870e0c).
+// refitted 2026-12-16 from 16 runs (8 presets, the grid at 1%) with every specimen's steps (vgl of c870e0c);
+// the 100,000-grain two-thread point from bench/requests/drained-100k-fast.json (idle machine, vgl of ef05210).
 constexpr double kStiffnessPerGrain = 14.76;          // k^n multiples in the critical step (shearing's steps)
 constexpr double kFluidStepFactor = 1.012;           // shearing steps with the pore fluid over dry ones
 constexpr double kSearchSpecimens = 1.8;             // trial specimens a search for the state makes
@@ -35,7 +36,7 @@ constexpr double kFluidSetupSteps = 2013.0;          // K_skel, M and the B chec
 constexpr double kPreparationCostFactor = 0.9954;    // a preparation particle-step over a dry shearing one
 constexpr double kFluidCostFactor = 1.192;          // a coupled shearing particle-step over a dry one
 constexpr CostPoint kCostOneThread[] = {{1000, 7.648e-08}, {2000, 7.002e-08}, {5000, 6.279e-08}, {10000, 7.977e-08}};
-constexpr CostPoint kCostTwoThreads[] = {{1000, 5.723e-08}, {2000, 5.948e-08}, {5000, 6.096e-08}, {10000, 5.549e-08}};
+constexpr CostPoint kCostTwoThreads[] = {{1000, 5.723e-08}, {2000, 5.948e-08}, {5000, 6.096e-08}, {10000, 5.549e-08}, {100000, 7.158e-08}};
 // END fitted constants
 
 // Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
