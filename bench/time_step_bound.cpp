@@ -8,12 +8,16 @@
 // lambda_max is bounded above by Gershgorin's row sums (block norms, 3 x 3 blocks) and
 // estimated from below by power iteration; both over the touching pairs and over all pairs
 // within the skin. Then the step is tried: copies of the packing stirred with random velocities,
-// run at multiples of today's step until the energy guard or a NaN stops them.
+// run at multiples of today's step until the energy guard or a NaN stops them. Last, the
+// scene's own eigenvalue bound (TimeStepBound::eigenvalue): its estimate after the first build
+// and after further builds, its cost per build against a step's, and stirred runs at safeties
+// around the quality levels', each with the cuts its fastest-mode check made.
 //
 //   time_step_bound [n] [safety]      (defaults 5000 and 0.9, the `fast` quality's)
 #include <omp.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -148,9 +152,11 @@ double power_iteration(const Scene& s, const std::vector<Contact>& cs, const std
 
 // Whether a copy of the packing, stirred, runs `steps` steps at `safety` without the energy
 // guard or a NaN stopping it.
-bool stable_at(const Scene& settled, double safety, int steps, double& dt_used, double& max_speed) {
+bool stable_at(const Scene& settled, double safety, int steps, double& dt_used, double& max_speed,
+               vgl::engine::TimeStepBound bound = vgl::engine::TimeStepBound::grain, std::uint64_t* cuts = nullptr) {
   Scene s = settled;
   s.settings.time_step_safety = safety;
+  s.settings.time_step_bound = bound;
   s.settings.energy_check_interval = 50;
   std::mt19937_64 rng(11);
   std::normal_distribution<double> normal;
@@ -165,6 +171,7 @@ bool stable_at(const Scene& settled, double safety, int steps, double& dt_used, 
   }
   dt_used = s.dt;
   max_speed = s.max_speed();
+  if (cuts) *cuts = s.stats.step_cuts;
   return ok;
 }
 
@@ -213,6 +220,44 @@ int main(int argc, char** argv) {
     const bool ok = stable_at(s, safety * f, 3000, dt_used, max_speed);
     std::printf("{\"safety\":%.3f,\"times_today\":%.1f,\"dt_s\":%.4g,\"stable_3000_steps\":%s,\"max_speed_m_s\":%.3g}\n",
                 safety * f, f, dt_used, ok ? "true" : "false", max_speed);
+    std::fflush(stdout);
+  }
+  // The scene's eigenvalue bound: the first build's estimate, then 20 builds warm-started.
+  using vgl::engine::TimeStepBound;
+  Scene e = s;
+  e.settings.time_step_bound = TimeStepBound::eigenvalue;
+  e.stats = {};
+  e.request_rebuild();
+  e.step();
+  const double lambda_first = e.lambda_max_estimate(), seconds_first = e.stats.eigen_seconds;
+  for (int b = 0; b < 20; ++b) {
+    e.request_rebuild();
+    e.step();
+  }
+  const double lambda_warm = e.lambda_max_estimate();
+  const double per_build = (e.stats.eigen_seconds - seconds_first) / 20;
+  Scene timing = s;  // a step's cost without a build
+  timing.settings.energy_check_interval = 0;
+  timing.step();
+  const auto t1 = std::chrono::steady_clock::now();
+  timing.run(200);
+  const double step_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() / 200;
+  std::printf(
+      "{\"eigen_bound\":{\"lambda_first_build\":%.5g,\"lambda_after_20_builds\":%.5g,\"lambda_power_300\":%.5g,"
+      "\"limit_s\":%.4g,\"limit_over_grain_bound\":%.3f,\"first_build_s\":%.3g,\"per_build_s\":%.3g,\"step_s\":%.3g,"
+      "\"per_build_over_step\":%.3f,\"iterations_first\":%d,\"iterations_per_build\":%d}}\n",
+      lambda_first, lambda_warm, p_all, e.critical_time_step(), e.critical_time_step() / e.grain_time_step_bound(),
+      seconds_first, per_build, step_s, per_build / step_s, e.settings.eigen_iterations_first,
+      e.settings.eigen_iterations_per_build);
+  std::fflush(stdout);
+  for (double es : {0.6, 0.7, 0.75, 0.8, 0.9, 1.0, 1.2, 1.5}) {
+    double dt_used = 0, max_speed = 0;
+    std::uint64_t cuts = 0;
+    const bool ok = stable_at(s, es, 3000, dt_used, max_speed, TimeStepBound::eigenvalue, &cuts);
+    std::printf(
+        "{\"eigen_safety\":%.2f,\"dt_s\":%.4g,\"dt_over_grain_bound\":%.3f,\"stable_3000_steps\":%s,\"step_cuts\":%llu,"
+        "\"max_speed_m_s\":%.3g}\n",
+        es, dt_used, dt_used / dt_today, ok ? "true" : "false", static_cast<unsigned long long>(cuts), max_speed);
     std::fflush(stdout);
   }
   return 0;

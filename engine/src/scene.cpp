@@ -526,6 +526,7 @@ void Scene::initialise() {
   }
   force_rebuild_ = true;
   energy_reference_ = -1;
+  kinetic_at_last_check_ = -1;
   rebuild_neighbours();
 }
 
@@ -595,9 +596,57 @@ void Scene::update_time_step() {
       dt_min = std::min(dt_min, std::sqrt(grains.mass[a] / (2.0 * kn)));
     }
   }
-  dt_critical_ = dt_min;
-  dt = settings.time_step_safety * dt_min;
+  dt_grain_ = dt_min;
+  dt_critical_ = settings.time_step_bound == TimeStepBound::eigenvalue ? estimate_stability_limit() : dt_min;
+  dt = settings.time_step_safety * dt_critical_;
   if (settings.max_time_step > 0) dt = std::min(dt, settings.max_time_step);
+}
+
+namespace {
+// The eigenvalue bound never exceeds this many times the proven one: a backstop should the
+// estimate go wrong (the real limit measured 1.7-2.0 x on dense packings, docs/benchmarks.md).
+constexpr double kEigenCapOverGrain = 2.0;
+// Fresh start values mixed into the warm-started vector at each build (as a fraction of its
+// norm): a new contact's mode starts from this much, not from rounding.
+constexpr double kFreshMix = 0.05;
+// What a growing fastest mode does to the eigenvalue bound's step, and how often before it stops.
+constexpr double kStepCut = 0.7;
+constexpr std::uint64_t kMaxStepCuts = 3;
+}  // namespace
+
+// The eigenvalue bound: power iterations over every candidate pair and wall (and the fluid's
+// stiffness), warm-started from the last build's vector; times eigen_scale_ after cuts.
+double Scene::estimate_stability_limit() {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::size_t n = grains.size();
+  std::vector<WallSpring> springs;
+  for (std::size_t w = 0; w < walls.size(); ++w)
+    for (std::uint32_t k : wall_candidates_[w])
+      springs.push_back({k, walls[w].inward_normal(grains.position[k]), wall_stiffness(grains, law, k)});
+  extra_k_.clear();
+  if (extra_stiffness_per_grain > 0 || extra_stiffness_per_volume > 0) {
+    extra_k_.resize(n);
+    for (std::size_t a = 0; a < n; ++a) {
+      const double r = grains.radius[a];
+      extra_k_[a] = extra_stiffness_per_grain + extra_stiffness_per_volume * (4.0 / 3.0) * std::numbers::pi * r * r * r;
+    }
+  }
+  stiffness_operator_.build(grains, law, pairs, std::move(springs), extra_k_);
+  const bool warm = eigen_vector_.size() == 6 * n;
+  if (warm) {
+    const double mix = kFreshMix / std::sqrt(static_cast<double>(6 * n));
+    for (std::size_t k = 0; k < eigen_vector_.size(); ++k) {
+      // A different start each build: the index runs on with the build count.
+      const std::uint64_t h = (stats.neighbour_builds * 0x9e3779b97f4a7c15ULL) ^ (k * 0xbf58476d1ce4e5b9ULL);
+      eigen_vector_[k] += mix * (static_cast<double>(h >> 11) * 0x1.0p-52 - 1.0);
+    }
+  }
+  const int iterations = warm ? settings.eigen_iterations_per_build : settings.eigen_iterations_first;
+  lambda_estimate_ = power_iteration(stiffness_operator_, eigen_vector_, eigen_scratch_, iterations);
+  stats.eigen_iterations += static_cast<std::uint64_t>(iterations);
+  const double limit = stability_limit(lambda_estimate_, settings.local_damping, law.viscous_damping);
+  stats.eigen_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return std::min(eigen_scale_ * limit, kEigenCapOverGrain * dt_grain_);
 }
 
 // Stage timers, compiled in only with -DVGL_STAGE_TIMERS (bench/engine_stage_times): the
@@ -677,9 +726,16 @@ void Scene::step() {
   time += dt;
   ++stats.steps;
   stats.particle_steps += grains.size();
-  if (settings.energy_check_interval > 0 &&
-      stats.steps % static_cast<std::uint64_t>(settings.energy_check_interval) == 0)
-    check_energy();
+  if (settings.energy_check_interval > 0) {
+    const auto interval = static_cast<std::uint64_t>(settings.energy_check_interval);
+    if (stats.steps % interval == 0) {
+      check_fastest_mode();
+      check_energy();
+    } else if ((stats.steps + 1) % interval == 0) {
+      velocity_before_check_ = grains.velocity;
+      spin_before_check_ = grains.angular_velocity;
+    }
+  }
 }
 
 // ---- Guards ----
@@ -713,7 +769,51 @@ void Scene::check_energy() {
                             describe(settings.time_step_safety) + ") is too large for the stiffness");
 }
 
-void Scene::reset_energy_reference() { energy_reference_ = -1; }
+void Scene::reset_energy_reference() {
+  energy_reference_ = -1;
+  kinetic_at_last_check_ = -1;
+}
+
+// A step beyond the stability limit grows the fastest mode, whose velocities flip sign at every
+// step, long before the energy guard sees it (docs/benchmarks.md). Caught here: the velocities
+// of two successive steps mostly opposed (correlation below -1/2) while the kinetic energy grew
+// since the last check. The eigenvalue bound then cuts its step; otherwise the run stops.
+void Scene::check_fastest_mode() {
+  const std::size_t n = grains.size();
+  if (velocity_before_check_.size() != n || spin_before_check_.size() != n) return;
+  double cross_sum = 0, before = 0, now = 0, mass = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double m = grains.mass[k], inertia = 1.0 / grains.inv_inertia[k];
+    const Vec3 &v0 = velocity_before_check_[k], &v1 = grains.velocity[k];
+    const Vec3 &w0 = spin_before_check_[k], &w1 = grains.angular_velocity[k];
+    cross_sum += m * dot(v0, v1) + inertia * dot(w0, w1);
+    before += m * norm2(v0) + inertia * norm2(w0);
+    now += m * norm2(v1) + inertia * norm2(w1);
+    mass += m;
+  }
+  const double kinetic = 0.5 * now, last = kinetic_at_last_check_;
+  kinetic_at_last_check_ = kinetic;
+  const double floor_j = 1e-6 * mass + 1e-12;  // as the energy guard's: numerical noise
+  const bool flipping = before > 0 && now > 0 && cross_sum < -0.5 * std::sqrt(before * now);
+  if (!(flipping && last >= 0 && kinetic > 1.2 * last && kinetic > floor_j)) return;
+  if (settings.time_step_bound == TimeStepBound::eigenvalue && stats.step_cuts < kMaxStepCuts) {
+    ++stats.step_cuts;
+    eigen_scale_ *= kStepCut;
+    dt_critical_ = std::min(dt_critical_ * kStepCut, kEigenCapOverGrain * dt_grain_);
+    dt = settings.time_step_safety * dt_critical_;
+    if (settings.max_time_step > 0) dt = std::min(dt, settings.max_time_step);
+    kinetic_at_last_check_ = -1;
+    return;
+  }
+  throw SimulationFailure("the fastest mode grows at t=" + describe(time) + " s: the velocities flip sign at every step " +
+                          "and the kinetic energy rose from " + describe(last) + " J to " + describe(kinetic) +
+                          " J in " + std::to_string(settings.energy_check_interval) + " steps: the time step (" +
+                          describe(dt) + " s, safety " + describe(settings.time_step_safety) +
+                          (settings.time_step_bound == TimeStepBound::eigenvalue
+                               ? ", eigenvalue bound, cut " + std::to_string(stats.step_cuts) + " times"
+                               : std::string(", grain bound")) +
+                          ") is beyond the stability limit of the contact stiffness");
+}
 
 // ---- Operations used by the laboratory procedure ----
 

@@ -922,6 +922,9 @@ TestResult Run::execute() {
   if (!(safety > 0 && safety <= 1))
     throw SimulationError("numerics.time_step_safety is " + fmt(safety) +
                           ": the time step must be a fraction in (0, 1] of the critical time step sqrt(m / k)");
+  if (req_.numerics.time_step_bound == TimeStepBound::eigenvalue && safety > kEigenvalueSafetyMax)
+    throw SimulationError("numerics.time_step_safety is " + fmt(safety) + ": with time_step_bound \"eigenvalue\" it must be in (0, " +
+                          fmt(kEigenvalueSafetyMax) + "] (the estimated stability limit is an upper bound on the real one)");
   back_pressure_ = req_.test.back_pressure_pa;
   auto& scene = cell_.scene;
   // Preparation and consolidation: the specimen at its state.
@@ -1065,10 +1068,19 @@ TestResult Run::execute() {
                  {"particle_steps_per_s", wall > 0 ? ps / wall : 0},
                  {"time_step_s", scene.dt},
                  {"critical_time_step_s", scene.critical_time_step()},
+                 {"time_step_bound", std::string(name_of(req_.numerics.time_step_bound))},
+                 {"grain_time_step_bound_s", scene.grain_time_step_bound()},
+                 {"eigen_iterations", scene.stats.eigen_iterations},
+                 {"eigen_s", scene.stats.eigen_seconds},
+                 {"step_cuts", scene.stats.step_cuts},
                  {"threads", omp_get_max_threads()},
                  {"pair_kernel", scene.vector_pair_kernel_used() ? "avx512" : "scalar"},  // in shearing
                  {"phases", cost_phases_},
                  {"estimate", to_json(estimate_run(req_, omp_get_max_threads()))}};  // the up-front one, beside
+  if (scene.stats.step_cuts > 0)
+    notes_.push_back("the time step was cut " + std::to_string(scene.stats.step_cuts) +
+                     " times in shearing: the fastest mode grew at the eigenvalue bound's step (to " + fmt(scene.dt) +
+                     " s; lower numerics.time_step_safety or use time_step_bound \"grain\")");
   if (req_.numerics.density_scaling != 1.0)
     notes_.push_back("density scaling x" + fmt(req_.numerics.density_scaling) +
                      " applied to grain masses (quasi-static assumption; check the inertial number)");

@@ -10,6 +10,7 @@
 #include "vgl/engine/grains.hpp"
 #include "vgl/engine/neighbour_search.hpp"
 #include "vgl/engine/pair_list.hpp"
+#include "vgl/engine/stability.hpp"
 #include "vgl/engine/walls.hpp"
 
 namespace vgl::engine {
@@ -19,10 +20,20 @@ struct SimulationFailure : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Which critical step `time_step_safety` multiplies (docs/model.md, "The time step").
+enum class TimeStepBound {
+  grain,       // min over grains of sqrt(m / sum(K^n + k^s)), every candidate pair: proven
+  eigenvalue,  // 2 / sqrt((1 + alpha) lambda_max), lambda_max estimated by power iteration
+};
+
 struct SceneSettings {
   Vec3 gravity{0, 0, 0};
   double local_damping = 0.7;       // PFC's alpha
-  double time_step_safety = 0.5;    // fraction of min sqrt(m / k_sum)
+  double time_step_safety = 0.5;    // fraction of the critical step (time_step_bound's)
+  TimeStepBound time_step_bound = TimeStepBound::grain;
+  // Power iterations of the eigenvalue bound: from a fixed start, then warm-started at each build.
+  int eigen_iterations_first = 60;
+  int eigen_iterations_per_build = 4;
   double skin = 0;                  // Verlet skin, m (0: skin_fraction of the mean radius)
   double skin_fraction = 0.3;
   double max_time_step = 0;         // optional cap, s (0: none)
@@ -61,6 +72,11 @@ struct StepStats {
   std::uint64_t steps = 0;
   std::uint64_t neighbour_builds = 0;
   std::uint64_t particle_steps = 0;
+  // The eigenvalue bound: its power iterations' cost, and how often a growing fastest mode cut
+  // the step (each cut: the estimated limit times kStepCut).
+  std::uint64_t eigen_iterations = 0;
+  double eigen_seconds = 0;
+  std::uint64_t step_cuts = 0;
   StageSeconds seconds;
 };
 
@@ -110,6 +126,10 @@ class Scene {
   std::size_t bond_count() const;
   std::uint64_t bonds_broken() const { return bonds_broken_; }
   double critical_time_step() const { return dt_critical_; }
+  // The proven bound, min sqrt(m / k_sum) over grains (the critical step of TimeStepBound::grain).
+  double grain_time_step_bound() const { return dt_grain_; }
+  // TimeStepBound::eigenvalue: the last estimate of lambda_max (1/s^2; 0: none yet).
+  double lambda_max_estimate() const { return lambda_estimate_; }
   double external_work() const { return external_work_ + external_work_walls_; }
   double max_speed() const;
   // Whether the last step's pair stage ran the AVX-512 kernel (reported with a run's cost).
@@ -120,7 +140,9 @@ class Scene {
   bool needs_rebuild() const;
   void check_escape() const;
   void check_energy();
+  void check_fastest_mode();
   void update_time_step();
+  double estimate_stability_limit();
 
   PairList spare_pairs_;  // the list before the last build: its buffers are reused
   NeighbourScratch neighbour_scratch_;
@@ -134,6 +156,16 @@ class Scene {
   double max_displacement_ = 0;  // max grain displacement since the last build, m
   double skin_ = 0;
   double dt_critical_ = 0;
+  double dt_grain_ = 0;
+  // The eigenvalue bound's state: the top eigenvector's estimate (warm start), scratch, the
+  // walls and extra stiffness as springs, the estimate and the factor left after cuts.
+  std::vector<double> eigen_vector_, eigen_scratch_, extra_k_;
+  ScaledStiffness stiffness_operator_;
+  double lambda_estimate_ = 0;
+  double eigen_scale_ = 1;
+  // The fastest-mode check: velocities one step before the energy check, and its kinetic energy.
+  std::vector<Vec3> velocity_before_check_, spin_before_check_;
+  double kinetic_at_last_check_ = -1;
   bool force_rebuild_ = true;
   bool vector_pair_kernel_used_ = false;
   std::uint64_t bonds_broken_ = 0;

@@ -26,6 +26,12 @@ enum class LateralWall { held, cell_pressure };
 enum class FluidSolver { implicit, explicit_ };
 // How the request gives the specimen's state when shearing starts (one of three).
 enum class StateMeasure { porosity, void_ratio, relative_density };
+// Which critical step numerics.time_step_safety multiplies (docs/model.md, section 2): grain,
+// min sqrt(m / k_sum) per grain (proven); eigenvalue, the contact network's stability limit
+// from a power-iteration estimate of its largest eigenvalue.
+enum class TimeStepBound { grain, eigenvalue };
+// The largest safety the eigenvalue bound takes: its estimate is from below (docs/model.md).
+inline constexpr double kEigenvalueSafetyMax = 0.85;
 
 struct SpecimenSpec {
   SpecimenShape shape = SpecimenShape::cylinder;
@@ -137,7 +143,8 @@ struct TestSpec {
 };
 
 struct NumericsSpec {
-  double time_step_safety = 0.5;     // fraction of the critical step sqrt(m / k_sum)
+  double time_step_safety = 0.5;     // fraction of the critical step (time_step_bound's)
+  TimeStepBound time_step_bound = TimeStepBound::grain;
   double density_scaling = 1.0;      // mass multiplier for quasi-static runs; reported
   double skin_fraction = 0.3;        // Verlet skin as a fraction of the mean radius
   // DEM steps per fluid step (the fluid forces are held between); 0: chosen from the fluid's time
@@ -192,6 +199,7 @@ struct QualitySettings {
   int particles = 0;
   double axial_strain_rate_per_s = 0;
   double time_step_safety = 0;
+  TimeStepBound time_step_bound = TimeStepBound::grain;
 };
 QualitySettings settings_of(Quality quality);
 
@@ -219,5 +227,6 @@ std::string_view name_of(LoadingType);
 std::string_view name_of(LateralWall);
 std::string_view name_of(FluidSolver);
 std::string_view name_of(StateMeasure);
+std::string_view name_of(TimeStepBound);
 
 }  // namespace vgl::lab
