@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "curves.hpp"
@@ -151,6 +152,26 @@ int main(int argc, char** argv) {
     r.numerics.time_step_safety = safety;
     report("drained", "time step safety " + std::to_string(safety).substr(0, 3), r, 1, &ref, strain);
   }
+  // The eigenvalue bound (a fraction of the contact network's estimated stability limit, about
+  // 1.7 times the grain bound on these packings).
+  for (double safety : {0.65, 0.75, 0.85}) {
+    auto r = ref_req;
+    r.numerics.time_step_bound = TimeStepBound::eigenvalue;  // in shearing; the preparation is the reference's
+    r.numerics.eigenvalue_safety = safety;
+    report("drained", "eigenvalue bound safety " + std::to_string(safety).substr(0, 4), r, 1, &ref, strain);
+  }
+  // The quality levels' steps at their strain rates: the grain bound they had, the eigenvalue
+  // bound they have.
+  for (const auto& [rate, grain, eigen] : {std::tuple{1.0, 0.9, 0.75}, std::tuple{0.5, 0.8, 0.65}}) {
+    auto r = ref_req;
+    r.test.loading.axial_strain_rate_per_s = rate;
+    r.numerics.time_step_safety = grain;
+    const std::string at = "rate " + std::to_string(rate).substr(0, 3) + " /s, ";
+    report("drained", at + "grain bound safety " + std::to_string(grain).substr(0, 3), r, 1, &ref, strain);
+    r.numerics.time_step_bound = TimeStepBound::eigenvalue;
+    r.numerics.eigenvalue_safety = eigen;
+    report("drained", at + "eigenvalue bound safety " + std::to_string(eigen).substr(0, 4), r, 1, &ref, strain);
+  }
   for (double scaling : {10.0, 100.0}) {
     auto r = ref_req;
     r.numerics.density_scaling = scaling;
@@ -191,6 +212,12 @@ int main(int argc, char** argv) {
           std::cbrt((1 - r.specimen.porosity) * volume / (particles * 4.0 / 3.0 * 3.14159265358979 * mean_r3));
       r.fluid->cell_size_m = cell * (a + b) * scale;
       report("undrained", "cell size " + std::to_string(static_cast<int>(cell)) + " d", r, 1, &uref, strain);
+    }
+    for (double safety : {0.75}) {
+      auto r = uref_req;
+      r.numerics.time_step_bound = TimeStepBound::eigenvalue;
+      r.numerics.eigenvalue_safety = safety;
+      report("undrained", "eigenvalue bound safety " + std::to_string(safety).substr(0, 4), r, 1, &uref, strain);
     }
     auto cv = uref_req;
     cv.test.drainage = Drainage::constant_volume;

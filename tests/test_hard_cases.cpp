@@ -17,10 +17,13 @@ using vgl::test::CollectingSink;
 
 namespace {
 
-// The shared small specimen, to 5% axial strain.
+// The shared small specimen, to 5% axial strain, sheared at `fast`'s time step: the eigenvalue
+// bound (docs/model.md, section 2), the largest step a quality level takes.
 TestRequest small_test(double porosity, double preparation_friction, Drainage drainage, double confining_pa = 100e3) {
   TestRequest r = vgl::test::small_test(porosity, preparation_friction, drainage, confining_pa);
   r.test.loading.max_axial_strain = 0.05;
+  r.numerics.time_step_bound = settings_of(Quality::fast).time_step_bound;
+  r.numerics.eigenvalue_safety = settings_of(Quality::fast).eigenvalue_safety;
   return r;
 }
 
@@ -38,13 +41,16 @@ Outcome run(const TestRequest& req) {
   const auto t0 = std::chrono::steady_clock::now();
   o.result = run_triaxial(r, o.sink, 1);
   o.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // Stable at the step it was given: the fastest-mode check never had to cut it.
+  CHECK(o.result.cost["step_cuts"].get<std::uint64_t>() == 0);
   return o;
 }
 
 void print(const char* name, const Outcome& o, const std::string& extra) {
-  std::printf("hard case %s: wall %.2f s, steps %llu, records %zu, %s\n", name, o.wall_s,
-              static_cast<unsigned long long>(o.result.cost["steps"].get<std::uint64_t>()), o.sink.records.size(),
-              extra.c_str());
+  std::printf("hard case %s: wall %.2f s, steps %llu, dt / grain bound %.3f, records %zu, %s\n", name, o.wall_s,
+              static_cast<unsigned long long>(o.result.cost["steps"].get<std::uint64_t>()),
+              o.result.cost["time_step_s"].get<double>() / o.result.cost["grain_time_step_bound_s"].get<double>(),
+              o.sink.records.size(), extra.c_str());
   std::fflush(stdout);
 }
 

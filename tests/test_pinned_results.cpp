@@ -89,7 +89,9 @@ nlohmann::json short_test(const char* drainage) {
 }  // namespace
 
 TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
-  check_pinned(short_test("drained"), "0x023d50a03a0661e6", "0x437e865e58f71078");
+  // Re-pinned when `fast` sheared at the eigenvalue bound (issue 17); with time_step_bound "grain"
+  // it still gives the hashes before it (0x023d50a03a0661e6, 0x437e865e58f71078).
+  check_pinned(short_test("drained"), "0xbfe81b8c7330b35a", "0x2903b965e4874594");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -97,5 +99,7 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   r["fluid"] = {{"bulk_modulus_pa", 2.2e9}, {"viscosity_pa_s", 1e-3}};
   // Re-pinned when the specimen-state preparation (shearing from the restored specimen value)
   // and the fluid's held-force limit (the chosen coupling interval) met on one branch.
-  check_pinned(r, "0xa5059e7de5e54314", "0xa65fdf92bb130df1");
+  // And when `fast` sheared at the eigenvalue bound (before: 0xa5059e7de5e54314, 0xa65fdf92bb130df1,
+  // still given with time_step_bound "grain").
+  check_pinned(r, "0xd2bf72ce3cd49fb2", "0x2e6ab1b13930683a");
 }

@@ -142,6 +142,8 @@ TEST_CASE("an empty request gets every default", "[request]") {
   CHECK(r.test.loading.axial_strain_rate_per_s == 0.5);
   CHECK(r.test.loading.max_axial_strain == 0.15);
   CHECK(r.numerics.time_step_safety == 0.8);
+  CHECK(r.numerics.time_step_bound == TimeStepBound::eigenvalue);
+  CHECK(r.numerics.eigenvalue_safety == 0.65);
   CHECK(r.numerics.density_scaling == 1.0);
   CHECK(r.output.record_every_axial_strain == 0.001);
   CHECK(r.output.snapshot_axial_strains == std::vector<double>{0, 0.05, 0.10, 0.15});
@@ -173,6 +175,8 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
       CHECK(r.specimen.particles == settings_of(q).particles);
       CHECK(r.test.loading.axial_strain_rate_per_s == settings_of(q).axial_strain_rate_per_s);
       CHECK(r.numerics.time_step_safety == settings_of(q).time_step_safety);
+      CHECK(r.numerics.time_step_bound == settings_of(q).time_step_bound);
+      CHECK(r.numerics.eigenvalue_safety == settings_of(q).eigenvalue_safety);
       // More grains, smaller grains: the specimen is filled alike at every level.
       CHECK(uniform_radius_solid_volume(r.specimen) == Approx((1 - 0.42) * specimen_volume(r.specimen)));
     }
@@ -180,10 +184,13 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
   const TestRequest fast = parse_one(R"({"quality": "fast"})");
   CHECK(fast.test.loading.axial_strain_rate_per_s == 1.0);
   CHECK(fast.numerics.time_step_safety == 0.9);
+  CHECK(fast.numerics.time_step_bound == TimeStepBound::eigenvalue);
+  CHECK(fast.numerics.eigenvalue_safety == 0.75);
   const TestRequest accurate = parse_one(R"({"quality": "accurate"})");
   CHECK(accurate.specimen.particles == 15000);
   CHECK(accurate.test.loading.axial_strain_rate_per_s == 0.2);
   CHECK(accurate.numerics.time_step_safety == 0.5);
+  CHECK(accurate.numerics.time_step_bound == TimeStepBound::grain);
   CHECK(accurate.specimen.radius_max_m < fast.specimen.radius_max_m);
 
   SECTION("explicit fields override the quality") {
@@ -199,7 +206,35 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
     CHECK(r.specimen.particles == 800);
     CHECK(r.test.loading.axial_strain_rate_per_s == 1.0);
     CHECK(r.numerics.time_step_safety == 0.9);
+    CHECK(r.numerics.time_step_bound == TimeStepBound::eigenvalue);
   }
+}
+
+TEST_CASE("shearing's time-step bound: a safety given alone keeps the grain bound, the eigenvalue safety is capped",
+          "[request][quality]") {
+  // A safety given alone meant a fraction of the grain bound in shearing too: it still does.
+  const TestRequest careful = parse_one(R"({"quality": "fast", "numerics": {"time_step_safety": 0.3}})");
+  CHECK(careful.numerics.time_step_bound == TimeStepBound::grain);
+  CHECK(careful.numerics.time_step_safety == 0.3);
+  const TestRequest e = parse_one(R"({"quality": "accurate", "numerics": {"time_step_bound": "eigenvalue"}})");
+  CHECK(e.numerics.time_step_bound == TimeStepBound::eigenvalue);
+  CHECK(e.numerics.time_step_safety == settings_of(Quality::accurate).time_step_safety);
+  CHECK(e.numerics.eigenvalue_safety == settings_of(Quality::accurate).eigenvalue_safety);
+  const TestRequest both = parse_one(
+      R"({"quality": "accurate", "numerics": {"time_step_bound": "eigenvalue", "time_step_safety": 0.6, "eigenvalue_safety": 0.7}})");
+  CHECK(both.numerics.time_step_bound == TimeStepBound::eigenvalue);
+  CHECK(both.numerics.time_step_safety == 0.6);
+  CHECK(both.numerics.eigenvalue_safety == 0.7);
+  CHECK(parse_one(to_json(both).dump()) == both);  // the round trip keeps them
+
+  const auto too_large = parse(R"({"numerics": {"eigenvalue_safety": 0.9}})");
+  REQUIRE(too_large.errors.size() == 1);
+  CHECK(too_large.errors[0].path == "numerics.eigenvalue_safety");
+  CHECK(too_large.errors[0].message.find("0.85") != std::string::npos);
+  const auto unknown = parse(R"({"numerics": {"time_step_bound": "lanczos"}})");
+  REQUIRE(unknown.errors.size() == 1);
+  CHECK(unknown.errors[0].path == "numerics.time_step_bound");
+  CHECK(unknown.errors[0].message.find("eigenvalue") != std::string::npos);
 }
 
 TEST_CASE("a list of confining pressures makes a series", "[request][series]") {
@@ -658,13 +693,17 @@ TEST_CASE("docs/request.md documents every field and the code's quality table", 
     INFO(row_start);
     REQUIRE(at != std::string::npos);
     std::istringstream row(doc.substr(at + row_start.size(), doc.find('\n', at) - at - row_start.size()));
-    std::string particles, rate, safety;
+    std::string particles, rate, safety, bound, eigen;
     std::getline(row, particles, '|');
     std::getline(row, rate, '|');
     std::getline(row, safety, '|');
+    std::getline(row, bound, '|');
+    std::getline(row, eigen, '|');
     CHECK(std::stoi(particles) == s.particles);
     CHECK(std::stod(rate) == s.axial_strain_rate_per_s);
     CHECK(std::stod(safety) == s.time_step_safety);
+    CHECK(bound.find(std::string(name_of(s.time_step_bound))) != std::string::npos);
+    CHECK(std::stod(eigen) == s.eigenvalue_safety);
   }
 }
 

@@ -559,6 +559,13 @@ void Scene::rebuild_neighbours() {
   update_time_step();
 }
 
+void Scene::set_time_step(TimeStepBound bound, double safety) {
+  if (settings.time_step_bound == bound && settings.time_step_safety == safety) return;
+  settings.time_step_bound = bound;
+  settings.time_step_safety = safety;
+  rebuild_neighbours();
+}
+
 void Scene::update_time_step() {
   // Conservative: every candidate pair and wall within the skin counts as a contact.
   const std::size_t n = grains.size();
@@ -610,7 +617,7 @@ constexpr double kEigenCapOverGrain = 2.0;
 // norm): a new contact's mode starts from this much, not from rounding.
 constexpr double kFreshMix = 0.05;
 // What a growing fastest mode does to the eigenvalue bound's step, and how often before it stops.
-constexpr double kStepCut = 0.7;
+constexpr double kStepCut = 0.6;
 constexpr std::uint64_t kMaxStepCuts = 3;
 }  // namespace
 

@@ -38,6 +38,10 @@ constexpr double kFluidCostFactor = 1.192;          // a coupled shearing partic
 constexpr CostPoint kCostOneThread[] = {{1000, 7.648e-08}, {2000, 7.002e-08}, {5000, 6.279e-08}, {10000, 7.977e-08}};
 constexpr CostPoint kCostTwoThreads[] = {{1000, 5.723e-08}, {2000, 5.948e-08}, {5000, 6.096e-08}, {10000, 5.549e-08}, {100000, 7.158e-08}};
 // END fitted constants
+// The eigenvalue bound's critical step over the grain bound's (result.json's critical_time_step_s
+// over grain_time_step_bound_s: 1.75 on bench/time_step_bound's 2,000-grain cuboid, 1.76 in a
+// 2,000-grain coupled cylinder; the scene caps it at 2).
+constexpr double kEigenvalueOverGrain = 1.75;
 
 // Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
 // viscous damping, per-particle stiffness, no AVX-512) cost this much more per particle-step
@@ -79,6 +83,12 @@ double dry_cost(const TestRequest& r, int threads) {
   return c;
 }
 
+// Shearing's step as a fraction of the grain bound.
+double shearing_safety(const TestRequest& r) {
+  return r.numerics.time_step_bound == TimeStepBound::eigenvalue ? r.numerics.eigenvalue_safety * kEigenvalueOverGrain
+                                                                  : r.numerics.time_step_safety;
+}
+
 // The fluid's stiffness on a cell's grains bounds the step as in lab/src/run.cpp (attach_fluid):
 // 4 K_f / (n h^2) on the smallest cell size h, softened by the cell's drainage over the step
 // (t_d ~ n mu h^2 / (6 k K_f)). It matters only at low permeability (a clay, a silt).
@@ -104,7 +114,7 @@ double fluid_time_step(const TestRequest& r, double dt_contacts, double mean_dia
                                               (180 * (1 - n) * (1 - n)));
   const double t_d = n * mu * h * h / (6 * std::max(k, 1e-30) * kf);
   const double undrained = 4 * kf / (n * h * h);
-  const double rho = r.material.density_kg_m3 * r.numerics.density_scaling, s = r.numerics.time_step_safety;
+  const double rho = r.material.density_kg_m3 * r.numerics.density_scaling, s = shearing_safety(r);
   double dt = dt_contacts;
   for (int i = 0; i < 3; ++i)
     dt = 1 / std::sqrt(1 / (dt_contacts * dt_contacts) + undrained / (1 + dt / t_d) / (rho * s * s));
@@ -123,7 +133,7 @@ double time_step(const TestRequest& r) {
       r.material.density_kg_m3 * r.numerics.density_scaling * 4.0 / 3.0 * std::numbers::pi * r_min * r_min * r_min;
   const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m
                                                      : r.material.contact_modulus_pa * r_min;  // 2E r r/(2r)
-  double dt = r.numerics.time_step_safety * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));
+  double dt = shearing_safety(r) * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));
   if (r.models_pore_fluid()) dt = fluid_time_step(r, dt / kFluidStepFactor, 2 * r_min * (sp.radius_max_m / sp.radius_min_m + 1) / 2);
   return std::max(dt, 1e-15);
 }

@@ -25,12 +25,10 @@ struct QualityRow {
   QualitySettings settings;
 };
 constexpr QualityRow kQualityTable[] = {
-    {Quality::fast, {1500, 1.0, 0.75, TimeStepBound::eigenvalue}},
-    {Quality::balanced, {5000, 0.5, 0.65, TimeStepBound::eigenvalue}},
-    {Quality::accurate, {15000, 0.2, 0.5, TimeStepBound::grain}},
+    {Quality::fast, {1500, 1.0, 0.9, TimeStepBound::eigenvalue, 0.75}},
+    {Quality::balanced, {5000, 0.5, 0.8, TimeStepBound::eigenvalue, 0.65}},
+    {Quality::accurate, {15000, 0.2, 0.5, TimeStepBound::grain, 0.5}},
 };
-// The safety where the request names a bound other than its quality level's and no safety.
-constexpr double kDefaultSafety[] = {0.5, 0.5};  // grain, eigenvalue
 
 // Growth factors within this of 1 are 1 (so that a resolved request parses to itself).
 constexpr double kSizeTolerance = 1e-9;
@@ -292,10 +290,13 @@ constexpr Field kFields[] = {
      "load_step: held still (oedometric) or kept at the cell pressure", {}, 1, choice_names<kLateralNames>},
     {"numerics", Kind::object, kAny, "", "Numerics", "time step and neighbour search"},
     {"numerics.time_step_safety", Kind::number, above(0, 1), "", "Time-step safety",
-     "fraction of the critical time step (at most 0.85 with the eigenvalue bound)", {}, 1, nullptr, false, "quality"},
-    {"numerics.time_step_bound", Kind::choice, kAny, "", "Time-step bound",
-     "the critical step: grain (proven, per grain) or eigenvalue (the contact network's, estimated)", {}, 1,
+     "fraction of the critical time step sqrt(m / k_sum) per grain", {}, 1, nullptr, false, "quality"},
+    {"numerics.time_step_bound", Kind::choice, kAny, "", "Shearing's time-step bound",
+     "grain (proven, per grain: the safety's) or eigenvalue (the contact network's, estimated)", {}, 1,
      choice_names<kBoundNames>, false, "quality"},
+    {"numerics.eigenvalue_safety", Kind::number, above(0, kEigenvalueSafetyMax), "", "Eigenvalue-bound safety",
+     "shearing's fraction of the estimated stability limit (time_step_bound eigenvalue)", {}, 1, nullptr, false,
+     "quality"},
     {"numerics.density_scaling", Kind::number, closed(1, 1e10), "", "Density scaling",
      "mass multiplier for quasi-static runs"},
     {"numerics.skin_fraction", Kind::number, above(0, 2), "", "Verlet skin", "fraction of the mean radius"},
@@ -483,7 +484,7 @@ struct Given {
   bool kozeny = false, permeability = false;
   bool rate = false, deviator_amplitude = false, strain_amplitude = false;
   bool stress_increment = false;
-  bool safety = false, bound = false, snapshots = false;
+  bool safety = false, bound = false, eigen_safety = false, snapshots = false;
   bool porosity = false, void_ratio = false, relative_density = false;
   bool sizes() const { return radius_min || radius_max || gradation; }
 };
@@ -660,6 +661,7 @@ void read_numerics(Issues& issues, const json* object, NumericsSpec& n, Given& g
   Fields f(issues, object, "numerics");
   g.safety = f.number("time_step_safety", n.time_step_safety);
   g.bound = f.choice("time_step_bound", n.time_step_bound);
+  g.eigen_safety = f.number("eigenvalue_safety", n.eigenvalue_safety);
   f.number("density_scaling", n.density_scaling);
   f.number("skin_fraction", n.skin_fraction);
   f.integer("fluid_coupling_interval", n.fluid_coupling_interval);
@@ -984,19 +986,12 @@ ParsedRequest parse_request(const json& body) {
     const QualitySettings q = settings_of(r.quality);
     if (!g.particles) r.specimen.particles = q.particles;
     if (!g.rate) r.test.loading.axial_strain_rate_per_s = q.axial_strain_rate_per_s;
-    // A safety given alone keeps its old meaning (the grain bound); a bound given alone takes
-    // the level's safety if it is the level's bound.
-    auto& nu = r.numerics;
-    if (!g.bound) nu.time_step_bound = g.safety ? TimeStepBound::grain : q.time_step_bound;
-    if (!g.safety)
-      nu.time_step_safety = nu.time_step_bound == q.time_step_bound ? q.time_step_safety
-                                                                    : kDefaultSafety[static_cast<int>(nu.time_step_bound)];
+    // A safety given alone keeps shearing on the grain bound (the safety's meaning before the
+    // eigenvalue bound): a careful step is not overridden.
+    if (!g.safety) r.numerics.time_step_safety = q.time_step_safety;
+    if (!g.bound) r.numerics.time_step_bound = g.safety ? TimeStepBound::grain : q.time_step_bound;
+    if (!g.eigen_safety) r.numerics.eigenvalue_safety = q.eigenvalue_safety;
   }
-  if (r.numerics.time_step_bound == TimeStepBound::eigenvalue && r.numerics.time_step_safety > kEigenvalueSafetyMax)
-    issues.error("numerics.time_step_safety", "must be in (0, " + num(kEigenvalueSafetyMax) +
-                                                  "] with time_step_bound \"eigenvalue\" (its estimate of the "
-                                                  "stiffness is from below), got " +
-                                                  num(r.numerics.time_step_safety));
   resolve_specimen(issues, r.specimen, g);
   resolve_material(issues, r.material, g);
   check_fluid(issues, r, g);
@@ -1104,6 +1099,7 @@ json to_json(const TestRequest& r) {
           {"numerics",
            {{"time_step_safety", r.numerics.time_step_safety},
             {"time_step_bound", name_json(r.numerics.time_step_bound)},
+            {"eigenvalue_safety", r.numerics.eigenvalue_safety},
             {"density_scaling", r.numerics.density_scaling},
             {"skin_fraction", r.numerics.skin_fraction},
             {"fluid_coupling_interval", r.numerics.fluid_coupling_interval}}},

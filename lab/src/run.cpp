@@ -63,6 +63,7 @@ class Run {
   void lateral_control();
   TriaxialRecord measure() const;
   void mark_shearing_start();
+  void use_shearing_time_step();
   void take_snapshot(double axial_strain);
   void check_specimen() const;
   void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0, std::uint64_t extra_steps = 0);
@@ -566,6 +567,14 @@ std::vector<int> bonds_per_grain(const engine::Scene& scene) {
 
 // Positions, layers and bonds when shearing begins: displacements, the layer colouring and
 // broken bonds are measured from them. Taken once; snapshots only read them.
+// Shearing's time step: the request's bound. Preparation, consolidation and the probes keep the
+// grain bound, so the specimen (and the specimen cache) does not depend on it: the densest
+// packing a preparation finds moved with the larger step (docs/benchmarks.md).
+void Run::use_shearing_time_step() {
+  if (req_.numerics.time_step_bound == TimeStepBound::eigenvalue)
+    cell_.scene.set_time_step(engine::TimeStepBound::eigenvalue, req_.numerics.eigenvalue_safety);
+}
+
 void Run::mark_shearing_start() {
   const auto& g = cell_.scene.grains;
   position0_ = g.position;
@@ -922,8 +931,9 @@ TestResult Run::execute() {
   if (!(safety > 0 && safety <= 1))
     throw SimulationError("numerics.time_step_safety is " + fmt(safety) +
                           ": the time step must be a fraction in (0, 1] of the critical time step sqrt(m / k)");
-  if (req_.numerics.time_step_bound == TimeStepBound::eigenvalue && safety > kEigenvalueSafetyMax)
-    throw SimulationError("numerics.time_step_safety is " + fmt(safety) + ": with time_step_bound \"eigenvalue\" it must be in (0, " +
+  const double eigen_safety = req_.numerics.eigenvalue_safety;
+  if (req_.numerics.time_step_bound == TimeStepBound::eigenvalue && !(eigen_safety > 0 && eigen_safety <= kEigenvalueSafetyMax))
+    throw SimulationError("numerics.eigenvalue_safety is " + fmt(eigen_safety) + ": it must be in (0, " +
                           fmt(kEigenvalueSafetyMax) + "] (the estimated stability limit is an upper bound on the real one)");
   back_pressure_ = req_.test.back_pressure_pa;
   auto& scene = cell_.scene;
@@ -1001,6 +1011,7 @@ TestResult Run::execute() {
       for (const auto& [name, n] : probe_steps.items()) steps += n.get<std::uint64_t>();
       count_phase("b_check", t0, s0, steps);
       cost_phases_["b_check"]["probe_steps"] = probe_steps;
+      use_shearing_time_step();  // before the fluid's stiffness is set from the step
       fluid_ = std::make_unique<engine::PoreFluid>(fluid_settings(sealed), cell_.fluid_domain(), scene.grains);
       fluid_clock_ = {};
       fluid_clock_.time = scene.time;
@@ -1012,6 +1023,7 @@ TestResult Run::execute() {
       throw SimulationError(std::string("the pore fluid's setup (K_skel, B check): ") + e.what());
     }
   // Shearing.
+  use_shearing_time_step();
   t0 = Clock::now();
   s0 = scene.stats.steps;
   try {
@@ -1080,7 +1092,7 @@ TestResult Run::execute() {
   if (scene.stats.step_cuts > 0)
     notes_.push_back("the time step was cut " + std::to_string(scene.stats.step_cuts) +
                      " times in shearing: the fastest mode grew at the eigenvalue bound's step (to " + fmt(scene.dt) +
-                     " s; lower numerics.time_step_safety or use time_step_bound \"grain\")");
+                     " s; lower numerics.eigenvalue_safety or use time_step_bound \"grain\")");
   if (req_.numerics.density_scaling != 1.0)
     notes_.push_back("density scaling x" + fmt(req_.numerics.density_scaling) +
                      " applied to grain masses (quasi-static assumption; check the inertial number)");

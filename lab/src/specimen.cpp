@@ -294,7 +294,6 @@ json grain_set_json(const TestRequest& r) {
           {"effective_stress_pa", effective_stress(r)},
           {"consolidation", full["test"]["consolidation"]},
           {"time_step_safety", r.numerics.time_step_safety},
-          {"time_step_bound", name_of(r.numerics.time_step_bound)},
           {"density_scaling", r.numerics.density_scaling},
           {"wall_layout", sizeof(engine::Wall)}};
 }

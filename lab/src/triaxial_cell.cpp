@@ -75,9 +75,6 @@ TriaxialCell::TriaxialCell(const TestRequest& request)
   law.bond_shear_strength_n = mat.bond_shear_strength_n;
   scene.settings.local_damping = mat.local_damping;
   scene.settings.time_step_safety = request.numerics.time_step_safety;
-  scene.settings.time_step_bound = request.numerics.time_step_bound == TimeStepBound::eigenvalue
-                                       ? engine::TimeStepBound::eigenvalue
-                                       : engine::TimeStepBound::grain;
   scene.settings.skin_fraction = request.numerics.skin_fraction;
   scene.settings.gravity = {0, 0, 0};  // a triaxial cell's stresses dwarf the grains' weight
   mass_scaling_ = request.numerics.density_scaling;

@@ -108,6 +108,8 @@ class Scene {
   // Installs bonds on every touching pair (contact bond); returns how many.
   std::size_t install_bonds();
   void request_rebuild() { force_rebuild_ = true; }
+  // Another bound or safety from now on: the neighbours and the step are rebuilt at once.
+  void set_time_step(TimeStepBound bound, double safety);
   // Call after changing the law or the grains by hand: the energy guard starts afresh.
   void reset_energy_reference();
   // Added to every grain's stiffness sum for the critical step (the pore fluid's stiffness).

@@ -26,9 +26,10 @@ enum class LateralWall { held, cell_pressure };
 enum class FluidSolver { implicit, explicit_ };
 // How the request gives the specimen's state when shearing starts (one of three).
 enum class StateMeasure { porosity, void_ratio, relative_density };
-// Which critical step numerics.time_step_safety multiplies (docs/model.md, section 2): grain,
-// min sqrt(m / k_sum) per grain (proven); eigenvalue, the contact network's stability limit
-// from a power-iteration estimate of its largest eigenvalue.
+// Shearing's critical step (docs/model.md, section 2): grain, min sqrt(m / k_sum) per grain
+// (proven; time_step_safety times it, as in every phase before shearing); eigenvalue, the contact
+// network's stability limit from a power-iteration estimate of its largest eigenvalue
+// (eigenvalue_safety times it).
 enum class TimeStepBound { grain, eigenvalue };
 // The largest safety the eigenvalue bound takes: its estimate is from below (docs/model.md).
 inline constexpr double kEigenvalueSafetyMax = 0.85;
@@ -143,8 +144,9 @@ struct TestSpec {
 };
 
 struct NumericsSpec {
-  double time_step_safety = 0.5;     // fraction of the critical step (time_step_bound's)
-  TimeStepBound time_step_bound = TimeStepBound::grain;
+  double time_step_safety = 0.5;     // fraction of the grain bound sqrt(m / k_sum)
+  TimeStepBound time_step_bound = TimeStepBound::grain;  // shearing's
+  double eigenvalue_safety = 0.5;    // shearing's fraction of the eigenvalue bound, where it is used
   double density_scaling = 1.0;      // mass multiplier for quasi-static runs; reported
   double skin_fraction = 0.3;        // Verlet skin as a fraction of the mean radius
   // DEM steps per fluid step (the fluid forces are held between); 0: chosen from the fluid's time
@@ -200,6 +202,7 @@ struct QualitySettings {
   double axial_strain_rate_per_s = 0;
   double time_step_safety = 0;
   TimeStepBound time_step_bound = TimeStepBound::grain;
+  double eigenvalue_safety = 0;
 };
 QualitySettings settings_of(Quality quality);
 
