@@ -40,7 +40,7 @@ constexpr CostPoint kCostTwoThreads[] = {{1000, 5.723e-08}, {2000, 5.948e-08}, {
 // END fitted constants
 // The eigenvalue bound's critical step over the grain bound's (result.json's critical_time_step_s
 // over grain_time_step_bound_s: 1.75 on bench/time_step_bound's 2,000-grain cuboid, 1.76 in a
-// 2,000-grain coupled cylinder; the scene caps it at 2).
+// 2,000-grain coupled cylinder, 1.744 in the 10,000-grain coupled test; the scene caps it at 2).
 constexpr double kEigenvalueOverGrain = 1.75;
 
 // Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
