@@ -32,9 +32,9 @@ struct Outcome {
 
 // The same request sheared at `fast`'s step, the eigenvalue bound (docs/model.md, section 2):
 // stable, i.e. the fastest-mode check never cut it, every record finite, every grain inside its
-// walls. (Its sigma_3 is not held to the cases' tolerance: with zero friction and at 30% strain
-// it strayed 5.6-9.8% from the cell pressure at 1.1-1.3x the grain bound, and 5.2% at `fast`'s
-// grain-bound 0.9 before, against 3% at these cases' 0.5.)
+// walls, and sigma_3 held within the cases' 5% (at most 2.6%, with zero friction; before the
+// lateral servo learnt the wall's steady speed it strayed 5.6-9.8% with zero friction and at
+// 30% strain).
 void check_stable_at_eigenvalue_step(const TestRequest& req) {
   TestRequest r = req;
   r.numerics.time_step_bound = TimeStepBound::eigenvalue;
@@ -53,6 +53,7 @@ void check_stable_at_eigenvalue_step(const TestRequest& req) {
               static_cast<unsigned long long>(result.cost["step_cuts"].get<std::uint64_t>()), s3_err);
   CHECK(ratio > 1.2);
   CHECK(result.cost["step_cuts"].get<std::uint64_t>() == 0);
+  CHECK(s3_err < 0.05);
   CHECK(finite);
   REQUIRE(!sink.snapshots.empty());
   const Snapshot& s = sink.snapshots.back();

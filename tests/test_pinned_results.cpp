@@ -91,7 +91,7 @@ nlohmann::json short_test(const char* drainage) {
 TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
   // Re-pinned when `fast` sheared at the eigenvalue bound (issue 17); with time_step_bound "grain"
   // it still gives the hashes before it (0x023d50a03a0661e6, 0x437e865e58f71078).
-  check_pinned(short_test("drained"), "0xbfe81b8c7330b35a", "0x2903b965e4874594");
+  check_pinned(short_test("drained"), "0x3c92c8d06067dd15", "0x63c9a05ee1d9a676");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {

@@ -140,7 +140,12 @@ double TriaxialCell::lateral_stress_pa() const {
 
 // PFC-style servo: closes a fraction of the force error per step, G = alpha A / (k dt). With a
 // sealed pore fluid, k includes the fluid's answer to the volume swept by all moving walls.
-double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_area, double max_speed) {
+// learn_rate: an integral term learns the speed the wall must keep (the lateral wall in shearing,
+// where the specimen dilates or contracts steadily: the proportional term alone lags by an error
+// that grows with the strain per step, 9.8% of sigma_3 with no friction at fast's eigenvalue step,
+// 2.6% with it; tests/test_hard_cases.cpp).
+double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_area, double max_speed,
+                                 bool learn_rate) {
   constexpr double kRelaxation = 0.3;
   // With a pore fluid the wall must keep moving while the fluid drains: the proportional servo
   // alone would lag by the whole load, so an integral term learns the drainage rate. The lateral
@@ -152,7 +157,7 @@ double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_
   const double k = scene.walls[w].stiffness_sum + fluid_volume_stiffness * area * moving_area;
   const double error_pa = total_stress_pa(w) - target_pa;  // > 0: too much stress, open up
   double speed = k > 0 ? kRelaxation * error_pa * area / (k * scene.dt) : (error_pa > 0 ? max_speed : -max_speed);
-  if (fluid_volume_stiffness > 0) {
+  if (learn_rate || fluid_volume_stiffness > 0) {
     if (integral_.size() != scene.walls.size()) integral_.assign(scene.walls.size(), 0.0);
     integral_[w] = std::clamp(integral_[w] + kIntegral * speed, -max_speed, max_speed);
     speed += integral_[w];
@@ -169,7 +174,7 @@ void TriaxialCell::servo_lateral(double target_pa, double max_speed) {
   double moving = 0;
   for (std::size_t w : lateral_) moving += wall_area_m2(w);
   for (std::size_t w : lateral_) {
-    const double s = servo_speed(w, target_pa, moving, max_speed);
+    const double s = servo_speed(w, target_pa, moving, max_speed, true);
     scene.walls[w].velocity = cylinder_ ? s : -s;  // the cylinder's velocity opens it
   }
 }

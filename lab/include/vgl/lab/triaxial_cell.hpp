@@ -79,7 +79,7 @@ class TriaxialCell {
  private:
   double place_grains();
   void set_own_radii(double growth);
-  double servo_speed(std::size_t wall, double target_pa, double moving_area, double max_speed);
+  double servo_speed(std::size_t wall, double target_pa, double moving_area, double max_speed, bool learn_rate = false);
   std::vector<double> integral_;  // per wall, the servo's integral term (pore fluid only)
   const TestRequest& request_;
   bool cylinder_;
