@@ -534,9 +534,10 @@ double time_factor_at(double (*degree)(double), double u) {
 struct LoadStep {
   nlohmann::json summary;
   std::vector<TriaxialRecord> records;
+  bool small_cells_noted = false;  // the note on fluid cells below 3 grain diameters
 };
 LoadStep load_step(SpecimenShape shape, DrainageBoundary boundary, double permeability, double duration,
-                   double cell_size) {
+                   double cell_size, LateralWall lateral = LateralWall::held) {
   auto req = small_test(0.38, 0.1, Drainage::drained);
   req.specimen.shape = shape;
   req.material.bond_normal_strength_n = req.material.bond_shear_strength_n = 1e9;
@@ -544,12 +545,14 @@ LoadStep load_step(SpecimenShape shape, DrainageBoundary boundary, double permea
   req.test.loading.type = LoadingType::load_step;
   req.test.loading.axial_stress_increment_pa = 20e3;
   req.test.loading.duration_s = duration;
-  req.test.loading.lateral = LateralWall::held;
+  req.test.loading.lateral = lateral;
   req.fluid->permeability_m2 = permeability;
   req.fluid->cell_size_m = cell_size;
   CollectingSink sink;
   const auto res = run_triaxial(req, sink, 1);
-  return {res.summary, sink.records};
+  bool noted = false;
+  for (const auto& n : res.notes) noted = noted || n.get<std::string>().rfind("fluid.cell_size_m", 0) == 0;
+  return {res.summary, sink.records, noted};
 }
 
 }  // namespace
@@ -560,31 +563,35 @@ TEST_CASE("Terzaghi's consolidation through run_triaxial: a load step drained th
   // coupling (interval chosen, water carried with the grains). t50 and t90 from the curve's degree
   // of consolidation (settlement over the drained copy's) against Terzaghi's series with
   // c_v = k / (mu (1/M + n / K_f)), M the lab's own drained measurement under the same step.
-  // Cells of 2.5 cm (3.2 mean diameters, model.md's 3 to 6): 2 x 2 x 4. Measured 2026-12-16: t50 -8%,
-  // t90 -8%; the discrete diffusion of 4 cells alone is 5% slow, so the coupled DEM runs ~13% ahead of
-  // Terzaghi, and further on finer grids (1.6 diameters: t50 -17%), which is not explained yet.
-  const auto r = load_step(SpecimenShape::cuboid, DrainageBoundary::platens, 2e-12, 0.12, 0.025);
-  const auto& fl = r.summary["fluid"];
-  const auto& c = r.summary["consolidation"];
-  const double cv = fl["consolidation_coefficient_m2_s"].get<double>(), hdr = fl["drainage_path_m"].get<double>();
-  const double t50 = 0.197 * hdr * hdr / cv, t90 = 0.848 * hdr * hdr / cv;
-  INFO("M " << fl["constrained_modulus_pa"] << " Pa, c_v " << cv << " m^2/s, H_dr " << hdr << " m; t50 " << c["t50_s"]
-            << " s (Terzaghi " << t50 << "), t90 " << c["t90_s"] << " s (Terzaghi " << t90 << "); end U "
-            << c["end_degree_of_consolidation"] << ", intervals " << fl["coupling_interval"]);
-  REQUIRE(c["t90_s"].is_number());
-  CHECK(std::abs(c["t50_s"].get<double>() - t50) / t50 < 0.10);
-  CHECK(std::abs(c["t90_s"].get<double>() - t90) / t90 < 0.10);
-  // The water carries the step at first (the centre's pressure near the increment) and has left at the end.
-  double u_centre = 0;
-  for (const auto& rec : r.records) u_centre = std::max(u_centre, rec.pore_pressure_center_pa);
-  CHECK(u_centre > 0.7 * 20e3);
-  CHECK(std::abs(r.records.back().pore_pressure_pa) < 0.05 * 20e3);
-  const auto [s1_lo, s1_hi] = range_of(std::vector<TriaxialRecord>(r.records.begin() + 5, r.records.end()),
-                                       &TriaxialRecord::sigma1_pa);
-  // The platen servo holds the total axial stress (measured: within 1.6%, the drained platen against
-  // the skeleton alone; the sealed platens of the radial test hold 1%).
-  CHECK(s1_lo > 120e3 - 0.02 * 120e3);
-  CHECK(s1_hi < 120e3 + 0.02 * 120e3);
+  // Two grids within model.md's cells of 3 to 6 mean diameters (d = 7.8 mm): 2 x 2 x 4 (2.5 cm cubes)
+  // and 2 x 2 x 3 (2.5 x 2.5 x 3.3 cm). Measured 2026-12-16: t50 +0.2% and +6.1%, t90 -2.0% and -5.4%.
+  // Finer grids run ahead (3 x 3 x 6, 2.1 d: t50 -22%, t90 -13%; 4 x 4 x 8, 1.6 d: -22%, -16%): the
+  // lab notes cells below 3 diameters (docs/model.md section 4, docs/validation.md).
+  for (const double cell_size : {0.025, 0.031}) {
+    const auto r = load_step(SpecimenShape::cuboid, DrainageBoundary::platens, 2e-12, 0.12, cell_size);
+    const auto& fl = r.summary["fluid"];
+    const auto& c = r.summary["consolidation"];
+    const double cv = fl["consolidation_coefficient_m2_s"].get<double>(), hdr = fl["drainage_path_m"].get<double>();
+    const double t50 = 0.197 * hdr * hdr / cv, t90 = 0.848 * hdr * hdr / cv;
+    INFO("cells " << fl["cells"] << ", M " << fl["constrained_modulus_pa"] << " Pa, c_v " << cv << " m^2/s, H_dr " << hdr
+                  << " m; t50 " << c["t50_s"] << " s (Terzaghi " << t50 << "), t90 " << c["t90_s"] << " s (Terzaghi "
+                  << t90 << "); end U " << c["end_degree_of_consolidation"] << ", intervals " << fl["coupling_interval"]);
+    REQUIRE(c["t90_s"].is_number());
+    CHECK(std::abs(c["t50_s"].get<double>() - t50) / t50 < 0.10);
+    CHECK(std::abs(c["t90_s"].get<double>() - t90) / t90 < 0.10);
+    // The water carries the step at first (the centre's pressure near the increment) and has left at the end.
+    double u_centre = 0;
+    for (const auto& rec : r.records) u_centre = std::max(u_centre, rec.pore_pressure_center_pa);
+    CHECK(u_centre > 0.7 * 20e3);
+    CHECK(std::abs(r.records.back().pore_pressure_pa) < 0.05 * 20e3);
+    // The platen servo holds the total axial stress within the issue's 1% (before the drained platens'
+    // servo answered the grains alone: 1.6%, and 10% of the increment short early on).
+    const auto [s1_lo, s1_hi] = range_of(std::vector<TriaxialRecord>(r.records.begin() + 5, r.records.end()),
+                                         &TriaxialRecord::sigma1_pa);
+    CHECK(s1_lo > 120e3 - 0.01 * 120e3);
+    CHECK(s1_hi < 120e3 + 0.01 * 120e3);
+    CHECK_FALSE(r.small_cells_noted);  // 3.2 and 4.3 diameters: within the bound
+  }
 }
 
 TEST_CASE("radial consolidation through run_triaxial: a cylinder drained through its lateral wall only",
@@ -613,10 +620,35 @@ TEST_CASE("radial consolidation through run_triaxial: a cylinder drained through
   CHECK(std::abs(c["t90_s"].get<double>() - eq90) / eq90 < 0.25);
   CHECK(c["end_degree_of_consolidation"].get<double>() > 0.95);
   CHECK_FALSE(fl["cavitation"]["reached"].get<bool>());
+  CHECK(r.small_cells_noted);  // 1.25 cm cells: 1.6 mean diameters
   const auto [s1_lo, s1_hi] = range_of(std::vector<TriaxialRecord>(r.records.begin() + 50, r.records.end()),
                                        &TriaxialRecord::sigma1_pa);
   CHECK(s1_lo > 120e3 - 0.01 * 120e3);
   CHECK(s1_hi < 120e3 + 0.01 * 120e3);
+}
+
+TEST_CASE("a load step at the cell pressure: sigma_3 held, u starts near a third of the step, the drained settlement",
+          "[fluid][load_step][cell_pressure]") {
+  // The lateral wall servoed to the cell pressure, the platens drained, k = 1e-11 (T ~ 1.7 by the
+  // end). Known answers: the total lateral stress stays at the cell pressure (the issue's 1%); the
+  // water takes the mean total stress change at first, Delta sigma_1 / 3 on an isotropic elastic
+  // skeleton with B ~ 1 (Skempton's A = 1/3; the oedometer of the Terzaghi test takes all of it);
+  // at the end the settlement is the drained copy's under the same triaxial increment and u has left.
+  const auto r = load_step(SpecimenShape::cuboid, DrainageBoundary::platens, 1e-11, 0.03, 0.025,
+                           LateralWall::cell_pressure);
+  const auto& c = r.summary["consolidation"];
+  double u_centre = 0;
+  for (const auto& rec : r.records) u_centre = std::max(u_centre, rec.pore_pressure_center_pa);
+  const auto [s3_lo, s3_hi] = range_of(std::vector<TriaxialRecord>(r.records.begin() + 5, r.records.end()),
+                                       &TriaxialRecord::sigma3_pa);
+  INFO("sigma_3 " << s3_lo << " .. " << s3_hi << " Pa; peak centre u " << u_centre << " Pa; end U "
+                  << c["end_degree_of_consolidation"] << ", end u " << r.records.back().pore_pressure_pa << " Pa");
+  CHECK(s3_lo > 100e3 * 0.99);
+  CHECK(s3_hi < 100e3 * 1.01);
+  CHECK(u_centre > 0.2 * 20e3);
+  CHECK(u_centre < 0.5 * 20e3);
+  CHECK(std::abs(c["end_degree_of_consolidation"].get<double>() - 1) < 0.05);
+  CHECK(std::abs(r.records.back().pore_pressure_pa) < 0.05 * 20e3);
 }
 
 TEST_CASE("the fluid alone under Terzaghi's own skeleton motion: a grid that follows the top platen",
@@ -752,3 +784,4 @@ TEST_CASE("drained with real water at k = 1e-10: the cell pressure within 1% on 
     CHECK(std::max(-u_lo, u_hi) < 0.10 * 100e3);  // drained: the pore pressure stays small
   }
 }
+

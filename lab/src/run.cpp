@@ -82,8 +82,12 @@ class Run {
   // A drained copy's response to an axial increment: its axial strain and the stress change measured.
   struct DrainedStep {
     double axial_strain, axial_stress_change_pa;
+    double gauge_strain;  // between the interior gauge's bands (0 without one)
   };
   DrainedStep drained_step(double increment_pa, bool lateral_servo, const std::string& what);
+  struct Gauge;
+  static Gauge interior_gauge(const TriaxialCell& cell);
+  void note_small_fluid_cells();
   TriaxialCell drained_probe() const;
   double run_b_check(double increment_pa, double bulk_modulus_pa);
   void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
@@ -136,6 +140,17 @@ class Run {
   // A load step: the settlement the drained skeleton reaches under it (from a drained copy),
   // the denominator of the degree of consolidation.
   double final_settlement_m_ = 0;
+  // A load step's interior gauge (a local strain gauge, clear of the platens' soft contact layer):
+  // the grains of two bands at a quarter and three quarters of the height, their mean heights'
+  // distance at the start, its drained copy's shortening, and its shortening at each record.
+  struct Gauge {
+    std::vector<std::uint32_t> low, high;
+    double z_low = 0, z_high = 0;  // the bands' mean heights above the bottom platen at the start
+    double length(const engine::Grains& g) const;
+  };
+  std::optional<Gauge> gauge_;
+  double gauge_final_m_ = 0;
+  std::vector<double> gauge_shortening_;
 };
 
 // Absolute pressures for cavitation (model.md section 7): water at 20 C, the sea-level atmosphere.
@@ -284,15 +299,20 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
   const double dv = cell.fluid_domain().volume() - squeezed.volume();
   probe.update(scene.grains, squeezed, m * dt);
   cell.fluid_volume_stiffness = std::max(probe.lateral_pressure(), 0.0) / dv * m;
-  // The same behind the platens (sealed where only the lateral wall drains): the servo's one fluid
-  // term is the stiffer of the two, or a sealed platen's servo overshoots against the water.
+  // The same behind the platens (sealed where only the lateral wall drains): the lateral wall's term
+  // is the stiffer of the two, or a sealed platen's servo overshoots against the water. Where the
+  // platens drain, no water stands behind them: their servo answers the grains alone (with the
+  // lateral wall's term it lagged a load step by 10% of the increment early on, and with its integral
+  // term added it swung the load by 1.6%).
   engine::PoreFluid axial_probe(fluid_settings(sealed), cell.fluid_domain(), scene.grains);
   engine::FluidDomain pressed = cell.fluid_domain();
   pressed.z1 -= kSqueeze * (pressed.z1 - pressed.z0);
   axial_probe.update(scene.grains, pressed, m * dt);
   const double dv_axial = cell.fluid_domain().volume() - pressed.volume();
-  cell.fluid_volume_stiffness = std::max(cell.fluid_volume_stiffness, std::max(axial_probe.top_pressure(), 0.0) / dv_axial * m);
+  cell.platen_fluid_volume_stiffness = std::max(axial_probe.top_pressure(), 0.0) / dv_axial * m;
+  cell.fluid_volume_stiffness = std::max(cell.fluid_volume_stiffness, cell.platen_fluid_volume_stiffness);
   if (sealed) cell.fluid_volume_stiffness = std::max(cell.fluid_volume_stiffness, fluid.sealed_volume_stiffness() * m);
+  if (sealed || req_.test.drainage_boundary == DrainageBoundary::lateral) cell.platen_fluid_volume_stiffness = cell.fluid_volume_stiffness;
   scene.request_rebuild();  // the time step now accounts for the fluid
   scene.reset_energy_reference();
 }
@@ -363,7 +383,7 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
 TriaxialCell Run::drained_probe() const {
   TriaxialCell probe = cell_;
   probe.pore_pressure = {};
-  probe.fluid_volume_stiffness = 0;
+  probe.fluid_volume_stiffness = probe.platen_fluid_volume_stiffness = 0;
   probe.scene.held_forces.clear();
   probe.scene.extra_stiffness_per_grain = 0;
   probe.scene.extra_stiffness_per_volume = 0;
@@ -404,11 +424,62 @@ Run::DrainedStep Run::drained_step(double increment_pa, bool lateral_servo, cons
   const double target = req_.test.confining_pressure_pa - back_pressure_;
   settle_isotropic(probe, nullptr, target, 0.02 * increment_pa, "the rest before " + what);
   const double h0 = probe.height_m(), s0 = probe.axial_stress_pa();
+  const double g0 = gauge_ ? gauge_->length(probe.scene.grains) : 0;
   settle_isotropic(probe, nullptr, target + increment_pa, kProbeStressTolerance * increment_pa, what, true,
                    lateral_servo ? std::optional<double>(target) : std::nullopt, [&probe] { return probe.height_m(); });
   const double ea = (h0 - probe.height_m()) / h0;
   if (ea <= 0) throw SimulationError(what + " did not compress the specimen");
-  return {ea, probe.axial_stress_pa() - s0};
+  const double eg = gauge_ ? (g0 - gauge_->length(probe.scene.grains)) / g0 : 0;
+  return {ea, probe.axial_stress_pa() - s0, eg};
+}
+
+// Model.md's fluid cells are 3 to 6 mean grain diameters. Below 3 the coupled consolidation was
+// measured ahead of Terzaghi's series (a drained load step, 2026-12-16: t50 -22% at 2.1 and 1.6
+// diameters, within 6% at 3.2 and 4.3): a drained test on such cells is noted, not refused (the
+// request may want the finer pressure field, and an undrained test is not affected).
+void Run::note_small_fluid_cells() {
+  constexpr double kMinCellDiameters = 3;
+  const engine::PoreFluidSettings s = fluid_settings(false);
+  const double H = cell_.height_m();
+  const double cell = cell_.cylinder() ? std::min(cell_.radius_m() / s.n1, H / s.n3)
+                                       : std::min({cell_.width_x_m() / s.n1, cell_.width_y_m() / s.n2, H / s.n3});
+  const double diameters = cell / cell_.mean_diameter_m();
+  if (diameters < kMinCellDiameters)
+    notes_.push_back("fluid.cell_size_m: the fluid cells are " + fmt(diameters) +
+                     " mean grain diameters across at their narrowest, below the 3 to 6 the model is checked at "
+                     "(docs/model.md section 4); on such cells a drained load step consolidated up to 22% ahead of "
+                     "Terzaghi's series");
+}
+
+// The interior gauge: the grains whose centres lie within 0.2-0.3 and 0.7-0.8 of the height.
+Run::Gauge Run::interior_gauge(const TriaxialCell& cell) {
+  const engine::FluidDomain d = cell.fluid_domain();
+  const double H = d.z1 - d.z0;
+  Gauge g;
+  const auto& pos = cell.scene.grains.position;
+  for (std::size_t k = 0; k < pos.size(); ++k) {
+    const double f = (pos[k].z - d.z0) / H;
+    if (f >= 0.2 && f <= 0.3) g.low.push_back(static_cast<std::uint32_t>(k));
+    if (f >= 0.7 && f <= 0.8) g.high.push_back(static_cast<std::uint32_t>(k));
+  }
+  if (g.low.empty() || g.high.empty()) throw SimulationError("the load step's interior gauge found no grains in its bands");
+  const auto mean_z = [&](const std::vector<std::uint32_t>& band) {
+    double z = 0;
+    for (std::uint32_t k : band) z += pos[k].z;
+    return z / static_cast<double>(band.size()) - d.z0;
+  };
+  g.z_low = mean_z(g.low);
+  g.z_high = mean_z(g.high);
+  return g;
+}
+
+double Run::Gauge::length(const engine::Grains& grains) const {
+  const auto mean_z = [&](const std::vector<std::uint32_t>& band) {
+    double z = 0;
+    for (std::uint32_t k : band) z += grains.position[k].z;
+    return z / static_cast<double>(band.size());
+  };
+  return mean_z(high) - mean_z(low);
 }
 
 // Skempton's B: an undrained isotropic increment on a copy of the specimen, B = du / dsigma.
@@ -809,6 +880,7 @@ void Run::shear_load_step() {
     const bool done = t >= L.duration_s || eps >= L.max_axial_strain;
     if (t >= next_record || done) {
       records_.push_back(measure());
+      if (gauge_) gauge_shortening_.push_back(gauge_->z_high - gauge_->z_low - gauge_->length(scene.grains));
       sink_.on_record(records_.back());
       next_record += record_dt;
       check_specimen();
@@ -869,20 +941,32 @@ nlohmann::json Run::fluid_stage_summary() {
 // A load step's consolidation: the drained copy's settlement, and when the degree of consolidation
 // reached 50% and 90% (interpolated between records; null where it did not).
 nlohmann::json Run::consolidation_summary() const {
-  const auto time_at = [&](double u) -> nlohmann::json {
+  const auto time_at = [&](const std::function<double(std::size_t)>& degree, double u) -> nlohmann::json {
     for (std::size_t k = 1; k < records_.size(); ++k) {
-      const auto &a = records_[k - 1], &b = records_[k];
-      if (b.degree_of_consolidation >= u && a.degree_of_consolidation < u)
-        return a.time_s + (u - a.degree_of_consolidation) / (b.degree_of_consolidation - a.degree_of_consolidation) *
-                              (b.time_s - a.time_s);
+      const double a = degree(k - 1), b = degree(k);
+      if (b >= u && a < u) return records_[k - 1].time_s + (u - a) / (b - a) * (records_[k].time_s - records_[k - 1].time_s);
     }
     return nullptr;
   };
+  const auto platens = [&](std::size_t k) { return records_[k].degree_of_consolidation; };
+  nlohmann::json interior = nullptr;
+  if (gauge_ && gauge_final_m_ > 0 && gauge_shortening_.size() == records_.size()) {
+    const auto gauge = [&](std::size_t k) { return gauge_shortening_[k] / gauge_final_m_; };
+    const double length = gauge_->z_high - gauge_->z_low;
+    interior = {{"gauge_low_m", gauge_->z_low},
+                {"gauge_high_m", gauge_->z_high},
+                {"final_shortening_m", gauge_final_m_},
+                {"constrained_modulus_pa", *req_.test.loading.axial_stress_increment_pa * length / gauge_final_m_},
+                {"t50_s", time_at(gauge, 0.5)},
+                {"t90_s", time_at(gauge, 0.9)},
+                {"end_degree_of_consolidation", records_.empty() ? 0.0 : gauge(records_.size() - 1)}};
+  }
   return {{"axial_stress_increment_pa", *req_.test.loading.axial_stress_increment_pa},
           {"final_settlement_m", final_settlement_m_},
-          {"t50_s", time_at(0.5)},
-          {"t90_s", time_at(0.9)},
-          {"end_degree_of_consolidation", records_.empty() ? 0.0 : records_.back().degree_of_consolidation}};
+          {"t50_s", time_at(platens, 0.5)},
+          {"t90_s", time_at(platens, 0.9)},
+          {"end_degree_of_consolidation", records_.empty() ? 0.0 : records_.back().degree_of_consolidation},
+          {"interior", interior}};
 }
 
 nlohmann::json summarise(const std::vector<TriaxialRecord>& rec, bool undrained_like) {
@@ -965,24 +1049,32 @@ TestResult Run::execute() {
       }
       const auto& L = req_.test.loading;
       const bool step_load = L.type == LoadingType::load_step;
+      if (step_load) gauge_ = interior_gauge(cell_);
+      std::optional<DrainedStep> held_step;
       if (!sealed) {
         probe_steps_ = 0;
         // For c_v and the time factor; a load step's M is the skeleton's under that step.
-        m_drained = measure_constrained_modulus(step_load ? *L.axial_stress_increment_pa : increment);
+        if (step_load && L.lateral == LateralWall::held) {
+          held_step = drained_step(*L.axial_stress_increment_pa, false, "the constrained increment for M");
+          m_drained = held_step->axial_stress_change_pa / held_step->axial_strain;
+        } else {
+          m_drained = measure_constrained_modulus(step_load ? *L.axial_stress_increment_pa : increment);
+        }
         probe_steps["constrained_modulus"] = probe_steps_;
       }
       if (step_load) {
         const double inc = *L.axial_stress_increment_pa;
-        double strain = 0;
-        if (L.lateral == LateralWall::held && m_drained) {
-          strain = inc / *m_drained;
+        DrainedStep r{};
+        if (held_step) {
+          r = *held_step;
         } else {
           probe_steps_ = 0;
-          const DrainedStep r = drained_step(inc, L.lateral == LateralWall::cell_pressure, "the drained load step");
-          strain = r.axial_strain * inc / r.axial_stress_change_pa;  // the secant, to the full increment
+          r = drained_step(inc, L.lateral == LateralWall::cell_pressure, "the drained load step");
           probe_steps["drained_load_step"] = probe_steps_;
         }
-        final_settlement_m_ = cell_.height_m() * strain;
+        const double scale = inc / r.axial_stress_change_pa;  // the secant, to the full increment
+        final_settlement_m_ = cell_.height_m() * r.axial_strain * scale;
+        gauge_final_m_ = (gauge_->z_high - gauge_->z_low) * r.gauge_strain * scale;
       }
       bulk_modulus_used_ = f.bulk_modulus_pa;
       if (f.max_bulk_modulus_ratio > 0 && f.bulk_modulus_pa > f.max_bulk_modulus_ratio * *k_skel) {
@@ -1017,6 +1109,7 @@ TestResult Run::execute() {
       fluid_clock_.time = scene.time;
       attach_fluid(cell_, *fluid_, sealed);
       fluid_summary_["cells"] = fluid_->cells();
+      if (!sealed) note_small_fluid_cells();
       fluid_summary_["drainage_time_s"] = fluid_->drainage_time_s();
       fluid_summary_["max_held_time_s"] = fluid_->max_held_time_s(grain_density());
     } catch (const engine::SimulationFailure& e) {

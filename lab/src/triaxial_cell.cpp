@@ -154,10 +154,11 @@ double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_
   const bool platen = w == bottom() || w == top();
   const double kIntegral = platen ? 0.02 : 0.05;
   const double area = wall_area_m2(w);
-  const double k = scene.walls[w].stiffness_sum + fluid_volume_stiffness * area * moving_area;
+  const double fluid = platen ? platen_fluid_volume_stiffness : fluid_volume_stiffness;
+  const double k = scene.walls[w].stiffness_sum + fluid * area * moving_area;
   const double error_pa = total_stress_pa(w) - target_pa;  // > 0: too much stress, open up
   double speed = k > 0 ? kRelaxation * error_pa * area / (k * scene.dt) : (error_pa > 0 ? max_speed : -max_speed);
-  if (learn_rate || fluid_volume_stiffness > 0) {
+  if (learn_rate || fluid > 0) {
     if (integral_.size() != scene.walls.size()) integral_.assign(scene.walls.size(), 0.0);
     integral_[w] = std::clamp(integral_[w] + kIntegral * speed, -max_speed, max_speed);
     speed += integral_[w];

@@ -40,9 +40,11 @@ class TriaxialCell {
   engine::FluidDomain fluid_domain() const;
 
   // The pore fluid's part in the wall stresses: pressure on each wall (absolute, incl. the back
-  // pressure), and dP/dV of the sealed specimen for the servo gain (0: drained or no fluid).
+  // pressure), and dP/dV of the water behind the walls for the servo gain (0: drained or no fluid):
+  // the lateral wall's, and the platens' (0 where the platens drain: nothing but the grains answers them).
   std::function<double(std::size_t wall)> pore_pressure;
   double fluid_volume_stiffness = 0;
+  double platen_fluid_volume_stiffness = 0;
 
   // Wall controls for the next step (set velocities).
   void servo_axial(double target_pa, double max_speed_m_s);
