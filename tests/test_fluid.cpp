@@ -601,7 +601,8 @@ TEST_CASE("radial consolidation through run_triaxial: a cylinder drained through
   // take: the known answer is between Barron's equal-strain decay exp(-8 T) and the free-strain
   // series, T = c_v t / R^2. Measured 2026-12-16 with 2 rings of cells: t50 0.0018 s (free strain
   // 0.0015, equal 0.0020), t90 0.0060 s (0.0078, 0.0067): within 25% of the equal-strain answer, not
-  // the 10% the issue asks (3 rings move t50 to 0.0014 s: the radial grid is too coarse to settle it).
+  // the 10% the issue asks (3 rings move t50 to 0.0014 s). R is 3.3 grain diameters, so every radial
+  // grid here is below model.md's 3-diameter cells (docs/validation.md section 4): the lab notes it.
   // Before the servo took the water behind a sealed platen, the platen overshot to 140 kPa and the run
   // cavitated: the total axial stress is checked here too.
   const auto r = load_step(SpecimenShape::cylinder, DrainageBoundary::lateral, 2e-12, 0.02, 0.0125);
