@@ -13,15 +13,10 @@ target_link_libraries(time_step_bound PRIVATE vgl_lab vgl_warnings)
 add_executable(engine_throughput engine_throughput.cpp)
 target_link_libraries(engine_throughput PRIVATE vgl_lab vgl_warnings nlohmann_json::nlohmann_json)
 
-# The same benchmark on an engine built with -DVGL_STAGE_TIMERS: the time split per stage of
-# the step (a clock read per stage; the ordinary engine above carries none).
-vgl_add_engine_library(vgl_engine_timed)
-set_target_properties(vgl_engine_timed PROPERTIES EXCLUDE_FROM_ALL ON)
-target_compile_definitions(vgl_engine_timed PUBLIC VGL_STAGE_TIMERS)
-vgl_add_lab_library(vgl_lab_timed vgl_engine_timed)
-set_target_properties(vgl_lab_timed PROPERTIES EXCLUDE_FROM_ALL ON)
+# The engine keeps its stage clock always (StageSeconds); engine_throughput prints the split.
+# This name stays for bench/run_engine_bench.sh and run_all.sh: the same program.
 add_executable(engine_stage_times EXCLUDE_FROM_ALL engine_throughput.cpp)
-target_link_libraries(engine_stage_times PRIVATE vgl_lab_timed vgl_warnings nlohmann_json::nlohmann_json)
+target_link_libraries(engine_stage_times PRIVATE vgl_lab vgl_warnings nlohmann_json::nlohmann_json)
 
 # Reference solutions for the standard tests (bench/run_all.sh runs it).
 add_executable(reference reference.cpp)

@@ -15,7 +15,7 @@
 // same work, and the final positions must agree bit for bit (reported as "bitwise_same").
 // --kernel scalar times the scalar pair kernel where the CPU would run the AVX-512 one (the two
 // give the same bits, so the packing and the final hash are the same).
-// Built with VGL_STAGE_TIMERS (target engine_stage_times), it also reports the time per stage.
+// It also reports the time per stage of the step (the engine's stage clock, StageSeconds).
 #include <omp.h>
 #include <time.h>
 
@@ -257,15 +257,12 @@ int main(int argc, char** argv) {
           {"bitwise_same_as_first_thread_count", h == first_hash},
           {"load_average", load_average()},
       };
-#ifdef VGL_STAGE_TIMERS
       const auto& st = last.stats.seconds;
-      const double total = st.neighbours + st.pairs + st.grains + st.other;
+      const double total = st.total();
       line["stage_fraction"] = {{"neighbours", st.neighbours / total},
                                 {"pairs", st.pairs / total},
                                 {"grains", st.grains / total},
-                                {"other", st.other / total}};
-      line["stage_timers"] = true;
-#endif
+                                {"walls", st.walls / total}};
       std::cout << line.dump() << std::endl;
     }
   }

@@ -46,7 +46,7 @@ echo "== vgl: N = 5000 on 2 threads with spinning waits (OMP_WAIT_POLICY=active)
 OMP_WAIT_POLICY=active "$build/bin/engine_throughput" --n 5000 --threads 2 --repeats 1 --particle-steps 2e6 \
   | tee "$work/engine_active_wait.jsonl"
 
-echo "== vgl: time per stage (engine built with -DVGL_STAGE_TIMERS), N = $stage_ns, 1 thread" >&2
+echo "== vgl: time per stage (the engine's stage clock), N = $stage_ns, 1 thread" >&2
 "$build/bin/engine_stage_times" --n "$stage_ns" --threads 1 --repeats 1 | tee "$work/stages.jsonl"
 
 echo "== LIGGGHTS next to vgl: the same N=5000 packing, alternately, 3 times" >&2

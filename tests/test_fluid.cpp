@@ -172,6 +172,14 @@ TEST_CASE("Skempton's B from an undrained increment matches 1/(1 + n K_skel/K_f)
     CHECK(probes["k_skel"].get<double>() > 0);
     CHECK(probes["b_check"].get<double>() > 0);
     CHECK(probes["k_skel"].get<double>() + probes["b_check"].get<double>() == ph["b_check"]["steps"].get<double>());
+    // Seconds per stage: the fluid's in shearing and in the probes' B check (run on a copy).
+    for (const char* p : {"b_check", "shearing"}) {
+      INFO(p);
+      const auto& st = ph[p]["stages_s"];
+      CHECK(st["fluid"].get<double>() > 0);
+      CHECK(st["pairs"].get<double>() > 0);
+      CHECK(st["servo"].get<double>() > 0);
+    }
   }
 }
 

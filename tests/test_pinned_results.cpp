@@ -100,6 +100,8 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   // Re-pinned when the specimen-state preparation (shearing from the restored specimen value)
   // and the fluid's held-force limit (the chosen coupling interval) met on one branch.
   // And when `fast` sheared at the eigenvalue bound (before: 0xa5059e7de5e54314, 0xa65fdf92bb130df1,
-  // still given with time_step_bound "grain").
-  check_pinned(r, "0xd2bf72ce3cd49fb2", "0x2e6ab1b13930683a");
+  // then with time_step_bound "grain"). And when the fluid's spreading summed into the cells per
+  // block of grains (summation order only: the first record's q, u and volumetric strain agree to
+  // 1e-9 with the grain-order sums; before: 0xd2bf72ce3cd49fb2, 0x2e6ab1b13930683a).
+  check_pinned(r, "0x5c48578ad1eb7c25", "0x0fe697520937c00c");
 }

@@ -60,6 +60,24 @@ TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one con
   // The cost and the error indicators are reported.
   CHECK(rd.cost["particle_steps_per_s"].get<double>() > 0);
   CHECK(rd.cost["pair_kernel"] == (vgl::engine::vector_kernel_available() ? "avx512" : "scalar"));
+  // Where the time went, per stage of each phase (docs/results.md): a dry test has no fluid
+  // seconds, and its stages account for the shearing's wall time.
+  const auto& shearing = rd.cost["phases"]["shearing"];
+  const auto& st = shearing["stages_s"];
+  double stage_sum = 0;
+  for (const char* k : {"neighbours", "pairs", "grains", "walls", "fluid", "servo", "records", "other"}) {
+    INFO(k);
+    REQUIRE(st.contains(k));
+    CHECK(st[k].get<double>() >= 0);
+    stage_sum += st[k].get<double>();
+  }
+  CHECK(st.size() == 8);
+  CHECK(st["fluid"].get<double>() == 0);
+  CHECK(st["pairs"].get<double>() > 0);
+  CHECK(st["servo"].get<double>() > 0);
+  CHECK(st["records"].get<double>() > 0);
+  CHECK(stage_sum >= shearing["wall_s"].get<double>() * (1 - 1e-9));
+  for (const char* p : {"preparation", "consolidation"}) CHECK(rd.cost["phases"][p]["stages_s"]["pairs"].get<double>() > 0);
   CHECK(rd.summary["error_indicators"]["max_inertial_number"].get<double>() < 1e-2);
   CHECK(dense.snapshots.size() == 2);
 }

@@ -21,6 +21,9 @@ constexpr int kMaxExplicitSubsteps = 100000;
 // same reason: below it a parallel region costs more than it saves).
 constexpr std::size_t kParallelMinGrains = 4000;
 bool parallel_for(std::size_t grains) { return grains >= kParallelMinGrains && omp_get_max_threads() > 1; }
+// The spreading sums into the cells a block of grains at a time, each block into its own row,
+// and the rows add in block order: the same bits on any number of threads.
+constexpr std::size_t kSpreadBlock = 1024;
 
 double clamp_porosity(double n) { return std::clamp(n, kPorosityMin, kPorosityMax); }
 double harmonic(double a, double b) { return a + b > 0 ? 2 * a * b / (a + b) : 0; }
@@ -162,21 +165,51 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
   return out;
 }
 
-void PoreFluid::spread_solid(const Grains& g) {
-  std::fill(solid_volume_.begin(), solid_volume_.end(), 0.0);
-  const std::int64_t n = static_cast<std::int64_t>(g.size());
-  grain_weights_.resize(g.size());
-  // The weights on several threads; the sums into the cells in grain order (the same bits).
-#pragma omp parallel for schedule(static) if (parallel_for(g.size()))
-  for (std::int64_t k = 0; k < n; ++k) grain_weights_[k] = weights(g.position[k]);
-  for (std::int64_t k = 0; k < n; ++k) {
-    const double r = g.radius[k];
-    const double vol = 4.0 / 3.0 * kPi * r * r * r;
-    const Weights& wt = grain_weights_[k];
-    for (int m = 0; m < 8; ++m) solid_volume_[wt.cell[m]] += vol * wt.w[m];
+void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
+  const std::size_t nc = cells(), ng = g.size();
+  // The water each grain carries, n / (1 - n) of its volume at the porosity it left, moves from
+  // its old weights to its new ones: the weights still held are the old positions'.
+  const bool carry = moved && grain_weights_.size() == ng;
+  grain_weights_.resize(ng);
+  const std::size_t blocks = (ng + kSpreadBlock - 1) / kSpreadBlock;
+  block_solid_.assign(blocks * nc, 0.0);
+  if (carry) block_moved_.assign(blocks * nc, 0.0);
+  const std::int64_t nb = static_cast<std::int64_t>(blocks);
+#pragma omp parallel for schedule(static) if (parallel_for(ng))
+  for (std::int64_t b = 0; b < nb; ++b) {
+    double* solid = block_solid_.data() + b * nc;
+    double* water = carry ? block_moved_.data() + b * nc : nullptr;
+    const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * kSpreadBlock);
+    for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
+      const double r = g.radius[k];
+      const double vol = 4.0 / 3.0 * kPi * r * r * r;
+      Weights& wt = grain_weights_[k];
+      double carried = 0;
+      if (carry) {
+        double nloc = 0;
+        for (int m = 0; m < 8; ++m) nloc += wt.w[m] * porosity_[wt.cell[m]];
+        carried = nloc / (1 - nloc) * vol;
+        for (int m = 0; m < 8; ++m) water[wt.cell[m]] -= carried * wt.w[m];
+      }
+      wt = weights(g.position[k]);
+      for (int m = 0; m < 8; ++m) solid[wt.cell[m]] += vol * wt.w[m];
+      if (carry)
+        for (int m = 0; m < 8; ++m) water[wt.cell[m]] += carried * wt.w[m];
+    }
   }
-  const double vc = domain_.volume() / static_cast<double>(cells());
-  for (std::size_t c = 0; c < cells(); ++c) {
+  for (std::size_t c = 0; c < nc; ++c) {
+    double v = 0;
+    for (std::size_t b = 0; b < blocks; ++b) v += block_solid_[b * nc + c];
+    solid_volume_[c] = v;
+  }
+  if (moved) {
+    moved->assign(nc, 0.0);
+    if (carry)
+      for (std::size_t c = 0; c < nc; ++c)
+        for (std::size_t b = 0; b < blocks; ++b) (*moved)[c] += block_moved_[b * nc + c];
+  }
+  const double vc = domain_.volume() / static_cast<double>(nc);
+  for (std::size_t c = 0; c < nc; ++c) {
     porosity_[c] = clamp_porosity(1.0 - solid_volume_[c] / vc);
     void_volume_[c] = porosity_[c] * vc;
   }
@@ -251,31 +284,13 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   std::vector<double> old_mass(cells());
   for (std::size_t c = 0; c < cells(); ++c)
     old_mass[c] = (void_volume_[c] - vapour_[c]) * (1 + pressure_[c] / s_.bulk_modulus_pa);
-  // The water each grain carries, n / (1 - n) of its volume, at the porosity it left.
-  std::vector<Weights> old_weights;
-  std::vector<double> carried;
-  if (s_.advect_with_grains && grain_weights_.size() == grains.size()) {
-    old_weights = grain_weights_;
-    carried.resize(grains.size());
-    const std::int64_t ng = static_cast<std::int64_t>(grains.size());
-#pragma omp parallel for schedule(static) if (parallel_for(grains.size()))
-    for (std::int64_t k = 0; k < ng; ++k) {
-      double nloc = 0;
-      for (int m = 0; m < 8; ++m) nloc += old_weights[k].w[m] * porosity_[old_weights[k].cell[m]];
-      const double r = grains.radius[k];
-      carried[k] = nloc / (1 - nloc) * 4.0 / 3.0 * kPi * r * r * r;
-    }
-  }
   domain_ = domain;
-  spread_solid(grains);
   // Grid-relative motion: a grain that crossed a face (in the grid's scaled coordinates) took its
   // pore water along; without this a skeleton sliding past the grid would compress the water in
   // the cells it enters by its porosity contrast (K_f / n times it), although it did not deform.
-  if (!carried.empty())
-    for (std::size_t k = 0; k < grains.size(); ++k) {
-      for (int m = 0; m < 8; ++m) old_mass[old_weights[k].cell[m]] -= carried[k] * old_weights[k].w[m];
-      for (int m = 0; m < 8; ++m) old_mass[grain_weights_[k].cell[m]] += carried[k] * grain_weights_[k].w[m];
-    }
+  spread_solid(grains, s_.advect_with_grains ? &moved_water_ : nullptr);
+  if (s_.advect_with_grains)
+    for (std::size_t c = 0; c < cells(); ++c) old_mass[c] += moved_water_[c];
   assemble_transmissibility();
   const double kf = s_.bulk_modulus_pa;
   const std::size_t n = cells();

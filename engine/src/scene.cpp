@@ -481,7 +481,9 @@ GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel) {
 // the AVX-512 pair kernel's share of the blocks (the last thread also the last few pairs), a
 // barrier, then the grain pass's share. The same work and bits as linear_pair_forces_vector<false>
 // followed by grain_stage.
-GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const GrainStageArgs& a) {
+// `pairs_done` is when the barrier released (the pair stage's end, for the stage clock).
+GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const GrainStageArgs& a,
+                                   std::chrono::steady_clock::time_point& pairs_done) {
   const std::int64_t np = static_cast<std::int64_t>(pa.p.size()), blocks = np / 8;
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   const std::int64_t unit = a.simd ? 8 : 1, units = n / unit;
@@ -494,6 +496,7 @@ GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const Gr
     detail::linear_pair_blocks_avx512(pa, blocks * t / nt, blocks * (t + 1) / nt, false);
     if (t == nt - 1) pair_forces_range<false, false, false, false, false>(tail, 8 * blocks, np);
 #pragma omp barrier
+    if (t == 0) pairs_done = std::chrono::steady_clock::now();
     const std::int64_t begin = unit * (units * t / nt), end = t == nt - 1 ? n : unit * (units * (t + 1) / nt);
     grain_stage_range(g, a, begin, end, part[static_cast<std::size_t>(t)]);
   }
@@ -656,30 +659,19 @@ double Scene::estimate_stability_limit() {
   return std::min(eigen_scale_ * limit, kEigenCapOverGrain * dt_grain_);
 }
 
-// Stage timers, compiled in only with -DVGL_STAGE_TIMERS (bench/engine_stage_times): the
-// ordinary build's step carries no clock reads.
-#ifdef VGL_STAGE_TIMERS
 namespace {
-struct StageTimer {
-  double& seconds;
-  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
-  ~StageTimer() { seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); }
-};
+using StageClock = std::chrono::steady_clock;
+double seconds_between(StageClock::time_point a, StageClock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
 }  // namespace
-#define VGL_STAGE_TIMER(field) \
-  const StageTimer stage_timer_ { stats.seconds.field }
-#else
-#define VGL_STAGE_TIMER(field) \
-  do {                         \
-  } while (false)
-#endif
 
 void Scene::step() {
   const bool parallel = grains.size() >= settings.parallel_min_grains && omp_get_max_threads() > 1;
-  {
-    VGL_STAGE_TIMER(neighbours);
-    if (needs_rebuild()) rebuild_neighbours();
-  }
+  const StageClock::time_point t_start = StageClock::now();
+  if (needs_rebuild()) rebuild_neighbours();
+  const StageClock::time_point t_pairs = StageClock::now();
+  stats.seconds.neighbours += seconds_between(t_start, t_pairs);
   // One thread scatters pair forces straight into the grains; several gather them afterwards.
   const bool scatter = !parallel;
   const PairKernel kernel =
@@ -707,19 +699,18 @@ void Scene::step() {
                             law.rolling(),
                             settings.vector_kernel && detail::cpu_has_avx512()};
   GrainSums r;
+  StageClock::time_point t_grains;
   if (kernel == &linear_pair_forces_vector<false>) {
-    VGL_STAGE_TIMER(pairs);  // both stages: one parallel region
-    r = linear_pairs_then_grains(pair_args, grains, args);
+    r = linear_pairs_then_grains(pair_args, grains, args, t_grains);  // both stages: one parallel region
   } else {
-    {
-      VGL_STAGE_TIMER(pairs);
-      bonds_broken_ += kernel(pair_args);
-    }
-    VGL_STAGE_TIMER(grains);
+    bonds_broken_ += kernel(pair_args);
+    t_grains = StageClock::now();
     r = grain_stage(grains, args, parallel);
   }
+  const StageClock::time_point t_walls = StageClock::now();
+  stats.seconds.pairs += seconds_between(t_pairs, t_grains);
+  stats.seconds.grains += seconds_between(t_grains, t_walls);
   sum_wall_forces(walls, wall_hits_, dt);
-  VGL_STAGE_TIMER(other);
   if (r.integrate.non_finite > 0)
     throw SimulationFailure("a grain's position or spin became NaN or infinite at t=" + describe(time) +
                             " s: the time step (" + describe(dt) + " s, safety " + describe(settings.time_step_safety) +
@@ -743,6 +734,7 @@ void Scene::step() {
       spin_before_check_ = grains.angular_velocity;
     }
   }
+  stats.seconds.walls += seconds_between(t_walls, StageClock::now());
 }
 
 // ---- Guards ----

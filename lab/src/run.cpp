@@ -24,6 +24,37 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
+// Adds the seconds of its scope to a stage's count (a clock read at each end, never per grain).
+struct StageTimer {
+  double& seconds;
+  Clock::time_point t0 = Clock::now();
+  explicit StageTimer(double& s) : seconds(s) {}
+  StageTimer(const StageTimer&) = delete;
+  StageTimer& operator=(const StageTimer&) = delete;
+  ~StageTimer() { seconds += seconds_since(t0); }
+};
+
+// The lab's stages around the engine's step: the fluid steps (PoreFluid::update and what
+// follows it), the wall servos, and the records (measure, the sink, snapshots).
+struct LabSeconds {
+  double fluid = 0, servo = 0, records = 0;
+};
+// Where the stage clocks stood when a phase began.
+struct StageMark {
+  engine::StageSeconds engine;
+  LabSeconds lab;
+};
+
+// A phase's seconds per stage, as cost.phases.<phase>.stages_s has them: the engine's four, the
+// lab's three, and "other" (the phase's wall time not in any of them: setup, probes' fluid
+// setup, the progress reports).
+nlohmann::json stages_json(const engine::StageSeconds& e, const LabSeconds& lab, double wall_s) {
+  const double counted = e.total() + lab.fluid + lab.servo + lab.records;
+  return {{"neighbours", e.neighbours}, {"pairs", e.pairs},       {"grains", e.grains},
+          {"walls", e.walls},           {"fluid", lab.fluid},     {"servo", lab.servo},
+          {"records", lab.records},     {"other", std::max(0.0, wall_s - counted)}};
+}
+
 std::string fmt(double v) {
   std::ostringstream s;
   s.precision(4);
@@ -66,7 +97,14 @@ class Run {
   void use_shearing_time_step();
   void take_snapshot(double axial_strain);
   void check_specimen() const;
-  void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0, std::uint64_t extra_steps = 0);
+  void count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0, const StageMark& mark,
+                   std::uint64_t extra_steps = 0);
+  StageMark stage_mark() const {
+    engine::StageSeconds e = cell_.scene.stats.seconds;
+    e += probe_seconds_;
+    return {e, lab_seconds_};
+  }
+  void record();
   void step();
   engine::PoreFluidSettings fluid_settings(bool sealed) const;
   void attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed) const;
@@ -76,7 +114,7 @@ class Run {
     int interval = 1;
     double time = 0;
   };
-  void couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock) const;
+  void couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock);
   double measure_skeleton_bulk_modulus(double increment_pa);
   double measure_constrained_modulus(double increment_pa);
   // A drained copy's response to an axial increment: its axial strain and the stress change measured.
@@ -137,6 +175,8 @@ class Run {
   int interval_min_ = 1 << 30, interval_max_ = 0;  // coupling intervals used in shearing
   double cavitation_strain_ = -1;                  // axial strain where a cell first cavitated
   std::uint64_t probe_steps_ = 0;                  // steps of the probes' copies (settle_isotropic)
+  engine::StageSeconds probe_seconds_;             // and their engine's seconds per stage
+  LabSeconds lab_seconds_;
   // A load step: the settlement the drained skeleton reaches under it (from a drained copy),
   // the denominator of the degree of consolidation.
   double final_settlement_m_ = 0;
@@ -167,11 +207,26 @@ void Run::report(const std::string& phase, double phase_start, double phase_shar
   sink_.on_progress(p);
 }
 
-void Run::count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0, std::uint64_t extra_steps) {
+void Run::count_phase(const std::string& name, Clock::time_point t0, std::uint64_t steps0, const StageMark& mark,
+                      std::uint64_t extra_steps) {
   const double wall = seconds_since(t0);
   const std::uint64_t steps = cell_.scene.stats.steps - steps0 + extra_steps;
   const double ps = static_cast<double>(steps) * static_cast<double>(cell_.scene.grains.size());
-  cost_phases_[name] = {{"wall_s", wall}, {"steps", steps}, {"particle_steps_per_s", wall > 0 ? ps / wall : 0}};
+  const StageMark now = stage_mark();
+  const LabSeconds lab{now.lab.fluid - mark.lab.fluid, now.lab.servo - mark.lab.servo,
+                       now.lab.records - mark.lab.records};
+  cost_phases_[name] = {{"wall_s", wall},
+                        {"steps", steps},
+                        {"particle_steps_per_s", wall > 0 ? ps / wall : 0},
+                        {"stages_s", stages_json(now.engine - mark.engine, lab, wall)}};
+}
+
+// A record of the test's state, to the sink.
+void Run::record() {
+  const StageTimer timer{lab_seconds_.records};
+  records_.push_back(measure());
+  sink_.on_record(records_.back());
+  check_specimen();
 }
 
 // DEM steps per fluid step: the request's, or the longest within the held-force limit (at most
@@ -184,12 +239,13 @@ int Run::coupling_interval(const engine::PoreFluid& fluid, double dt) const {
 }
 
 // The fluid step where one is due, before a DEM step; the fluid's stiffness follows into the time step.
-void Run::couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock) const {
+void Run::couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock& clock) {
   auto& scene = cell.scene;
   if (clock.steps_since > 0 && clock.steps_since < static_cast<std::uint64_t>(clock.interval)) {
     ++clock.steps_since;
     return;
   }
+  const StageTimer timer{lab_seconds_.fluid};
   fluid.update(scene.grains, cell.fluid_domain(), scene.time - clock.time);
   scene.held_forces = fluid.grain_forces();  // held until the next fluid step
   clock.time = scene.time;
@@ -339,14 +395,23 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
   clock.time = cell.scene.time;
   const double q0 = measured ? measured() : 0;
   double q1 = q0, d1 = 0;  // the last check's value and change
+  // A probe's copy steps its own scene: its engine seconds count in the phase (the cell's own
+  // are in its scene's stats already).
+  const engine::StageSeconds e0 = cell.scene.stats.seconds;
+  const auto count_probe = [&] {
+    if (&cell != &cell_) probe_seconds_ += cell.scene.stats.seconds - e0;
+  };
   for (std::uint64_t k = 0; k < 1'000'000; ++k) {
     if (fluid) couple_fluid(cell, *fluid, clock);
-    if (axial_only) {
-      cell.stop_walls();
-      cell.servo_axial(target, max_speed);
-      if (lateral_pa) cell.servo_lateral(*lateral_pa, max_speed);
-    } else {
-      cell.servo_isotropic(target, max_speed);
+    {
+      const StageTimer timer{lab_seconds_.servo};
+      if (axial_only) {
+        cell.stop_walls();
+        cell.servo_axial(target, max_speed);
+        if (lateral_pa) cell.servo_lateral(*lateral_pa, max_speed);
+      } else {
+        cell.servo_isotropic(target, max_speed);
+      }
     }
     cell.scene.step();
     if (k % 100 != 0) continue;
@@ -372,9 +437,11 @@ void Run::settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double 
     if (converged >= 3) {
       cell.stop_walls();
       probe_steps_ += k + 1;
+      count_probe();
       return;
     }
   }
+  count_probe();
   throw SimulationError(what + " did not reach equilibrium in 1,000,000 steps");
 }
 
@@ -566,15 +633,18 @@ void Run::obtain_specimen() {
                     {"consolidation_steps", m.consolidation_steps},
                     {"range_end", m.range_end},
                     {"given_up", m.given_up}});
+  // The preparation's servos and records are not split out: they are in "other".
   cost_phases_["preparation"] = {{"wall_s", growth_wall},
                                  {"steps", c.growth_steps},
                                  {"specimens_made", c.specimens},
                                  {"specimens", std::move(made)},
                                  {"reused", how.reused},
-                                 {"particle_steps_per_s", rate(c.growth_steps, growth_wall)}};
+                                 {"particle_steps_per_s", rate(c.growth_steps, growth_wall)},
+                                 {"stages_s", stages_json(c.growth_stages, {}, growth_wall)}};
   cost_phases_["consolidation"] = {{"wall_s", consolidation_wall},
                                    {"steps", c.consolidation_steps},
-                                   {"particle_steps_per_s", rate(c.consolidation_steps, consolidation_wall)}};
+                                   {"particle_steps_per_s", rate(c.consolidation_steps, consolidation_wall)},
+                                   {"stages_s", stages_json(c.consolidation_stages, {}, consolidation_wall)}};
 }
 
 TriaxialRecord Run::measure() const {
@@ -658,6 +728,7 @@ void Run::mark_shearing_start() {
 }
 
 void Run::take_snapshot(double axial_strain) {
+  const StageTimer timer{lab_seconds_.records};
   const auto& scene = cell_.scene;
   const auto& g = scene.grains;
   Snapshot s;
@@ -727,6 +798,7 @@ void Run::take_snapshot(double axial_strain) {
 }
 
 void Run::lateral_control() {
+  const StageTimer timer{lab_seconds_.servo};
   const double max_speed = 1.0 * cell_.height_m();
   if (req_.test.drainage == Drainage::constant_volume) {
     cell_.hold_volume(v0_);
@@ -781,10 +853,8 @@ void Run::shear_monotonic() {
   for (std::uint64_t k = 0;; ++k) {
     const double eps = (h0_ - cell_.height_m()) / h0_;
     if (eps >= next_record - 1e-12) {
-      records_.push_back(measure());
-      sink_.on_record(records_.back());
+      record();
       next_record += out.record_every_axial_strain;
-      check_specimen();
     }
     while (next_snapshot_ < snaps.size() && eps >= snaps[next_snapshot_] - 1e-12) {
       take_snapshot(eps);
@@ -821,10 +891,8 @@ void Run::shear_cyclic() {
     cycle_min = std::min(cycle_min, eps);
     cycle_max = std::max(cycle_max, eps);
     if (t >= next_record) {
-      records_.push_back(measure());
-      sink_.on_record(records_.back());
+      record();
       next_record += record_dt;
-      check_specimen();
       const auto& r = records_.back();
       const double ru = sigma3_eff0 > 0 ? (r.pore_pressure_pa - back_pressure_) / sigma3_eff0 : 0;
       if (!cycles_to_liquefaction_ &&
@@ -847,6 +915,7 @@ void Run::shear_cyclic() {
     }
     const double phase = std::sin(2 * std::numbers::pi * t / period);
     if (L.deviator_amplitude_pa) {
+      const StageTimer timer{lab_seconds_.servo};
       cell_.servo_axial(cell_.total_lateral_stress_pa() + *L.deviator_amplitude_pa * phase, max_speed);
     } else {
       // Strain control: platens follow eps(t) = amplitude sin(2 pi f t).
@@ -879,22 +948,22 @@ void Run::shear_load_step() {
     const double eps = (h0_ - cell_.height_m()) / h0_;
     const bool done = t >= L.duration_s || eps >= L.max_axial_strain;
     if (t >= next_record || done) {
-      records_.push_back(measure());
+      record();
       if (gauge_) gauge_shortening_.push_back(gauge_->z_high - gauge_->z_low - gauge_->length(scene.grains));
-      sink_.on_record(records_.back());
       next_record += record_dt;
-      check_specimen();
     }
     if (done) break;
     if (k % 500 == 0) {
       poll_cancel();
       report("shearing", plan_.preparation + plan_.consolidation, plan_.shearing, t / L.duration_s);
     }
-    cell_.servo_axial(target, max_speed);
-    if (L.lateral == LateralWall::held)
-      for (std::size_t w : cell_.lateral()) scene.walls[w].velocity = 0;
-    else
-      lateral_control();
+    {
+      const StageTimer timer{lab_seconds_.servo};
+      cell_.servo_axial(target, max_speed);
+      if (L.lateral == LateralWall::held)
+        for (std::size_t w : cell_.lateral()) scene.walls[w].velocity = 0;
+    }
+    if (L.lateral != LateralWall::held) lateral_control();
     step();
   }
   if (records_.back().axial_strain >= L.max_axial_strain)
@@ -1036,6 +1105,7 @@ TestResult Run::execute() {
   if (req_.models_pore_fluid()) try {
       t0 = Clock::now();
       s0 = scene.stats.steps;
+      const StageMark mark = stage_mark();
       const FluidSpec& f = *req_.fluid;
       const bool sealed = req_.test.drainage == Drainage::undrained;
       const double increment =
@@ -1101,7 +1171,7 @@ TestResult Run::execute() {
       // The probes run on copies of the specimen: their steps are theirs, not the cell's.
       std::uint64_t steps = 0;
       for (const auto& [name, n] : probe_steps.items()) steps += n.get<std::uint64_t>();
-      count_phase("b_check", t0, s0, steps);
+      count_phase("b_check", t0, s0, mark, steps);
       cost_phases_["b_check"]["probe_steps"] = probe_steps;
       use_shearing_time_step();  // before the fluid's stiffness is set from the step
       fluid_ = std::make_unique<engine::PoreFluid>(fluid_settings(sealed), cell_.fluid_domain(), scene.grains);
@@ -1119,6 +1189,7 @@ TestResult Run::execute() {
   use_shearing_time_step();
   t0 = Clock::now();
   s0 = scene.stats.steps;
+  const StageMark shear_mark = stage_mark();
   try {
     shear();
   } catch (const engine::SimulationFailure& e) {
@@ -1127,7 +1198,7 @@ TestResult Run::execute() {
                             "): the fluid coupling went unstable or drove the grains beyond the walls: " + e.what());
     throw SimulationError(std::string("shearing: ") + e.what());
   }
-  count_phase("shearing", t0, s0);
+  count_phase("shearing", t0, s0, shear_mark);
   packing_end_ = to_json(packing_state(scene.grains, scene.pairs));
   report("done", 1, 0, 1);
 

@@ -130,13 +130,16 @@ Made make_jammed(const TestRequest& request, double friction, const PreparationH
   const bool end = friction == kDensestFriction || friction == kLoosestFriction;
   auto t0 = Clock::now();
   std::uint64_t s0 = 0;
+  engine::StageSeconds e0;
   std::optional<Abandoned> abandoned;
   try {
     cell.prepare_jammed(friction, kJamStressFraction * target, hooks.progress, cancelled);
     cost.growth_steps += cell.scene.stats.steps;
     cost.growth_wall_s += seconds_since(t0);
+    cost.growth_stages += cell.scene.stats.seconds;
     t0 = Clock::now();
     s0 = cell.scene.stats.steps;
+    e0 = cell.scene.stats.seconds;
     if (friction != request.material.friction) {
       ConsolidationSpec near = request.test.consolidation;
       if (!end) {
@@ -153,6 +156,7 @@ Made make_jammed(const TestRequest& request, double friction, const PreparationH
   }
   cost.consolidation_steps += cell.scene.stats.steps - s0;
   cost.consolidation_wall_s += seconds_since(t0);
+  cost.consolidation_stages += cell.scene.stats.seconds - e0;
   ++cost.specimens;
   cost.made.push_back({friction, abandoned ? abandoned->estimate : cell.porosity(), s0, cell.scene.stats.steps - s0,
                        end, abandoned.has_value()});
@@ -176,18 +180,22 @@ SpecimenState make_fixed(const TestRequest& request, double friction, const Prep
   };
   auto t0 = Clock::now();
   std::uint64_t s0 = 0;
+  engine::StageSeconds e0;
   try {
     cell.prepare_to_porosity(friction, hooks.progress, cancelled);
     cost.growth_steps += cell.scene.stats.steps;
     cost.growth_wall_s += seconds_since(t0);
+    cost.growth_stages += cell.scene.stats.seconds;
     t0 = Clock::now();
     s0 = cell.scene.stats.steps;
+    e0 = cell.scene.stats.seconds;
     consolidate(cell, effective_stress(request), request.test.consolidation, hooks);
   } catch (const engine::SimulationFailure& e) {
     throw SimulationError(std::string("preparation: ") + e.what());
   }
   cost.consolidation_steps += cell.scene.stats.steps - s0;
   cost.consolidation_wall_s += seconds_since(t0);
+  cost.consolidation_stages += cell.scene.stats.seconds - e0;
   ++cost.specimens;
   cost.made.push_back({friction, cell.porosity(), s0, cell.scene.stats.steps - s0, false, false});
   SpecimenState s = cell.capture();

@@ -101,7 +101,9 @@ class PoreFluid {
     double grad[8][3];  // d(weight)/d(x, y, z)
   };
   Weights weights(const Vec3& p) const;
-  void spread_solid(const Grains& grains);
+  // The solid volume per cell from the grains' new weights; with `moved`, also the water the
+  // grains carried from their last weights to the new ones, per cell (m^3 at reference density).
+  void spread_solid(const Grains& grains, std::vector<double>* moved = nullptr);
   void assemble_transmissibility();
   double permeability(double n) const;
 
@@ -111,6 +113,8 @@ class PoreFluid {
   std::vector<double> vapour_;  // per cell, m^3 (cavitation)
   std::vector<Vec3> grain_force_;
   std::vector<Weights> grain_weights_;  // of the last spreading, reused for the forces
+  std::vector<double> block_solid_, block_moved_;  // the spreading's sums per block of grains
+  std::vector<double> moved_water_;                // per cell, of the last update
   // Face transmissibilities k A / (mu L): neighbours (a < b), and boundary faces to drained sides.
   std::vector<std::uint32_t> face_a_, face_b_;
   std::vector<int> face_dir_;

@@ -54,11 +54,29 @@ inline bool vector_kernel_covers(StiffnessMode stiffness, bool bonds, bool rolli
   return stiffness == StiffnessMode::contact_modulus && !bonds && !rolling && !viscous;
 }
 
-// Seconds spent per stage of the step; filled only in a build with -DVGL_STAGE_TIMERS.
-// `grains` is the one pass per grain: gathering its pair forces (several threads), its wall
-// and held forces, and the integration.
+// Seconds spent per stage of the step, always collected: a steady_clock read at each stage
+// boundary (five a step, ~0.1 us against a 10,000-grain step's ~700 us), never per grain.
+// `neighbours`: the rebuild check and the rebuilds (the pair list, wall candidates, time step).
+// `pairs`: the pair forces (on several threads up to the barrier, so it holds the wait there).
+// `grains`: the one pass per grain: its pair forces gathered, its wall and held forces, the
+// integration. `walls`: the walls' force sums and motion, the energy guard, the rest of the step.
 struct StageSeconds {
-  double neighbours = 0, pairs = 0, grains = 0, other = 0;
+  double neighbours = 0, pairs = 0, grains = 0, walls = 0;
+  double total() const { return neighbours + pairs + grains + walls; }
+  StageSeconds& operator+=(const StageSeconds& o) {
+    neighbours += o.neighbours;
+    pairs += o.pairs;
+    grains += o.grains;
+    walls += o.walls;
+    return *this;
+  }
+  friend StageSeconds operator-(StageSeconds a, const StageSeconds& b) {
+    a.neighbours -= b.neighbours;
+    a.pairs -= b.pairs;
+    a.grains -= b.grains;
+    a.walls -= b.walls;
+    return a;
+  }
 };
 
 // One wall contact of the last step (the scene's scratch): its force on the grain, normal force

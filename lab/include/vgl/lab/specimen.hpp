@@ -20,6 +20,7 @@
 
 #include "vgl/engine/grains.hpp"
 #include "vgl/engine/pair_list.hpp"
+#include "vgl/engine/scene.hpp"
 #include "vgl/engine/vec3.hpp"
 #include "vgl/engine/walls.hpp"
 #include "vgl/lab/request.hpp"
@@ -124,6 +125,7 @@ struct SpecimenCost {
 struct PreparationCost {
   std::uint64_t growth_steps = 0, consolidation_steps = 0;
   double growth_wall_s = 0, consolidation_wall_s = 0;
+  engine::StageSeconds growth_stages, consolidation_stages;  // the engine's share of each
   int specimens = 0;
   std::vector<SpecimenCost> made;  // in the order made
 };
