@@ -111,7 +111,7 @@ PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domai
   grain_force_.assign(grains.size(), {});
 }
 
-PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
+void PoreFluid::weights(const Vec3& p, Weights& out) const {
   double u, v, w, du[3], dv[3], dwz[3];
   const double H = domain_.z1 - domain_.z0;
   w = s_.n3 * (p.z - domain_.z0) / H;
@@ -151,7 +151,6 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
   const Axis a = axis_weights(u, s_.n1, false, lat && !domain_.cylinder, lat),  // the cylinder's u = 0 is its axis
       b = axis_weights(v, s_.n2, domain_.cylinder, lat, lat),
              c = axis_weights(w, s_.n3, false, s_.drained_bottom, s_.drained_top);
-  Weights out;
   int m = 0;
   for (int kk = 0; kk < 2; ++kk)
     for (int jj = 0; jj < 2; ++jj)
@@ -162,7 +161,6 @@ PoreFluid::Weights PoreFluid::weights(const Vec3& p) const {
                      gw = a.w[ii] * b.w[jj] * c.dw[kk];
         for (int d = 0; d < 3; ++d) out.grad[m][d] = gu * du[d] + gv * dv[d] + gw * dwz[d];
       }
-  return out;
 }
 
 void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
@@ -191,7 +189,7 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
         carried = nloc / (1 - nloc) * vol;
         for (int m = 0; m < 8; ++m) water[wt.cell[m]] -= carried * wt.w[m];
       }
-      wt = weights(g.position[k]);
+      weights(g.position[k], wt);
       for (int m = 0; m < 8; ++m) solid[wt.cell[m]] += vol * wt.w[m];
       if (carry)
         for (int m = 0; m < 8; ++m) water[wt.cell[m]] += carried * wt.w[m];
@@ -399,7 +397,8 @@ double PoreFluid::mean_pressure() const {
 }
 
 double PoreFluid::pressure_at(const Vec3& p) const {
-  const Weights wt = weights(p);
+  Weights wt;
+  weights(p, wt);
   double s = 0;
   for (int m = 0; m < 8; ++m) s += wt.w[m] * pressure_[wt.cell[m]];
   return s;

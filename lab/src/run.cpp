@@ -247,7 +247,7 @@ void Run::couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock&
   }
   const StageTimer timer{lab_seconds_.fluid};
   fluid.update(scene.grains, cell.fluid_domain(), scene.time - clock.time);
-  scene.held_forces = fluid.grain_forces();  // held until the next fluid step
+  fluid.move_grain_forces(scene.held_forces);  // held until the next fluid step
   clock.time = scene.time;
   clock.steps_since = 1;
   clock.interval = coupling_interval(fluid, scene.dt);

@@ -51,6 +51,12 @@ class PoreFluid {
   void update(const Grains& grains, const FluidDomain& domain, double dt);
   // The fluid force on each grain from the last update (what Scene::held_forces holds).
   const std::vector<Vec3>& grain_forces() const { return grain_force_; }
+  // The same forces moved into `into` (a Scene's held_forces) without a copy; what `into` held
+  // becomes the fluid's buffer, and grain_forces() is empty until the next update.
+  void move_grain_forces(std::vector<Vec3>& into) {
+    into.swap(grain_force_);
+    grain_force_.clear();
+  }
 
   std::size_t cells() const { return pressure_.size(); }
   const std::vector<double>& pressure() const { return pressure_; }
@@ -100,7 +106,7 @@ class PoreFluid {
     double w[8];
     double grad[8][3];  // d(weight)/d(x, y, z)
   };
-  Weights weights(const Vec3& p) const;
+  void weights(const Vec3& p, Weights& out) const;  // in place: the struct is 288 bytes
   // The solid volume per cell from the grains' new weights; with `moved`, also the water the
   // grains carried from their last weights to the new ones, per cell (m^3 at reference density).
   void spread_solid(const Grains& grains, std::vector<double>* moved = nullptr);
