@@ -89,7 +89,7 @@ components:
         error: {type: string, description: only when failed}
         request: {type: object, description: 'the resolved request (every default filled in), in GET /api/tests/{id} only'}
         summary: {type: object, nullable: true, description: 'peak q, friction angles, ...; fluid (drainage time factor, cavitation); a load step''s consolidation (t50_s, t90_s, final_settlement_m) (when done)'}
-        cost: {type: object, nullable: true, description: 'wall time per phase, steps, particle_steps_per_s'}
+        cost: {type: object, nullable: true, description: 'wall time per phase and per stage of each phase (stages_s, docs/request.md), steps, particle_steps_per_s'}
         notes: {type: array, nullable: true, items: {type: string}, description: reductions applied and warnings}
         created_at: {type: number, description: unix seconds}
         started_at: {type: number, nullable: true}

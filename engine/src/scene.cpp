@@ -542,19 +542,22 @@ bool Scene::needs_rebuild() const {
 }
 
 void Scene::rebuild_neighbours() {
-  check_escape();
+  // The wall candidates, and the escape check on the same distances (one pass per wall).
+  wall_ref_at_build_.resize(walls.size());
+  wall_candidates_.resize(walls.size());
+  for (std::size_t w = 0; w < walls.size(); ++w) {
+    wall_ref_at_build_[w] = walls[w].reference();
+    wall_candidates_[w].clear();
+    for (std::size_t k = 0; k < grains.size(); ++k) {
+      const double d = walls[w].distance(grains.position[k]);
+      if (d < -grains.radius[k]) throw_escape(w, k);
+      if (d < grains.radius[k] + skin_) wall_candidates_[w].push_back(static_cast<std::uint32_t>(k));
+    }
+  }
   build_pair_list(grains, skin_, {law.rolling(), pairs.bonded.size() == pairs.size() && !pairs.bonded.empty()}, pairs,
                   spare_pairs_, neighbour_scratch_);
   std::swap(pairs, spare_pairs_);  // the old list's buffers take the next build
   position_at_build_ = grains.position;
-  wall_ref_at_build_.resize(walls.size());
-  wall_candidates_.assign(walls.size(), {});
-  for (std::size_t w = 0; w < walls.size(); ++w) {
-    wall_ref_at_build_[w] = walls[w].reference();
-    for (std::size_t k = 0; k < grains.size(); ++k)
-      if (walls[w].distance(grains.position[k]) < grains.radius[k] + skin_)
-        wall_candidates_[w].push_back(static_cast<std::uint32_t>(k));
-  }
   radius_growth_ = 0;
   max_displacement_ = 0;
   force_rebuild_ = false;
@@ -739,14 +742,11 @@ void Scene::step() {
 
 // ---- Guards ----
 
-void Scene::check_escape() const {
-  for (std::size_t w = 0; w < walls.size(); ++w)
-    for (std::size_t k = 0; k < grains.size(); ++k)
-      if (walls[w].distance(grains.position[k]) < -grains.radius[k])
-        throw SimulationFailure("grain " + std::to_string(k) + " escaped through wall " + std::to_string(w) +
-                                " at t=" + describe(time) +
-                                " s: a wall moved faster than the grains could follow, or the time step (" +
-                                describe(dt) + " s) is too large for the stiffness so overlaps grew too deep");
+void Scene::throw_escape(std::size_t w, std::size_t k) const {
+  throw SimulationFailure("grain " + std::to_string(k) + " escaped through wall " + std::to_string(w) + " at t=" +
+                          describe(time) +
+                          " s: a wall moved faster than the grains could follow, or the time step (" + describe(dt) +
+                          " s) is too large for the stiffness so overlaps grew too deep");
 }
 
 void Scene::check_energy() {

@@ -158,7 +158,7 @@ class Scene {
  private:
   void rebuild_neighbours();
   bool needs_rebuild() const;
-  void check_escape() const;
+  [[noreturn]] void throw_escape(std::size_t wall, std::size_t grain) const;
   void check_energy();
   void check_fastest_mode();
   void update_time_step();
