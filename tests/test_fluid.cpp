@@ -179,6 +179,10 @@ TEST_CASE("Skempton's B from an undrained increment matches 1/(1 + n K_skel/K_f)
       CHECK(st["fluid"].get<double>() > 0);
       CHECK(st["pairs"].get<double>() > 0);
       CHECK(st["servo"].get<double>() > 0);
+      double counted = 0;  // inside the phase, none counted twice
+      for (const auto& [k, v] : st.items())
+        if (k != "other") counted += v.get<double>();
+      CHECK(counted <= ph[p]["wall_s"].get<double>() * (1 + 1e-9));
     }
   }
 }

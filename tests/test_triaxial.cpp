@@ -60,8 +60,8 @@ TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one con
   // The cost and the error indicators are reported.
   CHECK(rd.cost["particle_steps_per_s"].get<double>() > 0);
   CHECK(rd.cost["pair_kernel"] == (vgl::engine::vector_kernel_available() ? "avx512" : "scalar"));
-  // Where the time went, per stage of each phase (docs/results.md): a dry test has no fluid
-  // seconds, and its stages account for the shearing's wall time.
+  // Where the time went, per stage of each phase (docs/request.md, "Cost"): a dry test has no
+  // fluid seconds.
   const auto& shearing = rd.cost["phases"]["shearing"];
   const auto& st = shearing["stages_s"];
   double stage_sum = 0;
@@ -76,7 +76,8 @@ TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one con
   CHECK(st["pairs"].get<double>() > 0);
   CHECK(st["servo"].get<double>() > 0);
   CHECK(st["records"].get<double>() > 0);
-  CHECK(stage_sum >= shearing["wall_s"].get<double>() * (1 - 1e-9));
+  // The stages lie inside the phase (none counted twice): without "other" they fit its wall time.
+  CHECK(stage_sum - st["other"].get<double>() <= shearing["wall_s"].get<double>() * (1 + 1e-9));
   for (const char* p : {"preparation", "consolidation"}) CHECK(rd.cost["phases"][p]["stages_s"]["pairs"].get<double>() > 0);
   CHECK(rd.summary["error_indicators"]["max_inertial_number"].get<double>() < 1e-2);
   CHECK(dense.snapshots.size() == 2);
