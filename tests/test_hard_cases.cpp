@@ -30,6 +30,17 @@ struct Outcome {
   double wall_s = 0;
 };
 
+// Grains of a snapshot further than their radius outside its walls' bounding box.
+std::size_t grains_outside(const Snapshot& s) {
+  std::size_t outside = 0;
+  for (std::size_t k = 0; k < s.x.size(); ++k) {
+    const double tol = s.radius[k];
+    outside += s.x[k] < s.bounds[0] - tol || s.x[k] > s.bounds[1] + tol || s.y[k] < s.bounds[2] - tol ||
+               s.y[k] > s.bounds[3] + tol || s.z[k] < s.bounds[4] - tol || s.z[k] > s.bounds[5] + tol;
+  }
+  return outside;
+}
+
 // The same request sheared at `fast`'s step, the eigenvalue bound (docs/model.md, section 2):
 // stable, i.e. the fastest-mode check never cut it, every record finite, every grain inside its
 // walls, and sigma_3 held within the cases' 5% (at most 2.6%, with zero friction; before the
@@ -56,14 +67,7 @@ void check_stable_at_eigenvalue_step(const TestRequest& req) {
   CHECK(s3_err < 0.05);
   CHECK(finite);
   REQUIRE(!sink.snapshots.empty());
-  const Snapshot& s = sink.snapshots.back();
-  std::size_t outside = 0;
-  for (std::size_t k = 0; k < s.x.size(); ++k) {
-    const double tol = s.radius[k];
-    outside += s.x[k] < s.bounds[0] - tol || s.x[k] > s.bounds[1] + tol || s.y[k] < s.bounds[2] - tol ||
-               s.y[k] > s.bounds[3] + tol || s.z[k] < s.bounds[4] - tol || s.z[k] > s.bounds[5] + tol;
-  }
-  CHECK(outside == 0);
+  CHECK(grains_outside(sink.snapshots.back()) == 0);
 }
 
 Outcome run(const TestRequest& req) {
@@ -144,13 +148,7 @@ void check_sensible(const TestRequest& req, const Outcome& o, double sigma3_tole
   CHECK(s3_err < sigma3_tolerance);
   REQUIRE(!o.sink.snapshots.empty());
   const Snapshot& s = o.sink.snapshots.back();
-  std::size_t outside = 0;
-  for (std::size_t k = 0; k < s.x.size(); ++k) {
-    const double tol = s.radius[k];
-    outside += s.x[k] < s.bounds[0] - tol || s.x[k] > s.bounds[1] + tol || s.y[k] < s.bounds[2] - tol ||
-               s.y[k] > s.bounds[3] + tol || s.z[k] < s.bounds[4] - tol || s.z[k] > s.bounds[5] + tol;
-  }
-  CHECK(outside == 0);
+  CHECK(grains_outside(s) == 0);
   CHECK(o.result.summary["grains"].get<std::size_t>() == s.x.size());
 }
 
