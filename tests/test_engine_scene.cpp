@@ -145,6 +145,87 @@ TEST_CASE("the same scene gives bitwise the same run, on one thread and on two",
   CHECK(same_ac);
 }
 
+TEST_CASE("bonds, rolling, viscous damping and per-particle stiffness: the same run on one, two and three threads",
+          "[engine][reproducible]") {
+  // The scalar kernel on several threads: grains in random order, so that most pairs join grains
+  // of different threads' shares; bonds break and rolling moments build as the top wall moves.
+  auto run = [](int threads) {
+    omp_set_num_threads(threads);
+    Scene s = box_scene(700, 0.02, 0.03, 0.8e-3, 1.2e-3, 13);
+    s.settings.gravity = {0, 0, -9.81};
+    s.settings.parallel_min_grains = 0;
+    s.law.stiffness = StiffnessMode::per_particle;
+    s.grains.kn.assign(s.grains.size(), 2e4);
+    s.grains.ks.assign(s.grains.size(), 1e4);
+    s.law.rolling_friction = 0.1;
+    s.law.viscous_damping = 0.2;
+    s.law.bond_normal_strength_n = 0.05;
+    s.law.bond_shear_strength_n = 0.05;
+    // Radii grown by 5% so that many grains touch, and bonded where they do.
+    for (auto& r : s.grains.radius) r *= 1.05;
+    s.initialise();
+    s.install_bonds();
+    s.walls[1].velocity = -0.05;
+    for (int k = 0; k < 2500; ++k) s.step();
+    return s;
+  };
+  const Scene a = run(1), b = run(2), c = run(3);
+  omp_set_num_threads(1);
+  INFO("bonds left " << a.bond_count() << " of " << a.pairs.bonded.size() << ", contacts " << a.contact_count());
+  CHECK(a.bond_count() > 0);
+  CHECK(a.stats.steps == 2500);
+  bool same_b = true, same_c = true;
+  for (std::size_t k = 0; k < a.grains.size(); ++k) {
+    const auto same = [&](const Scene& o) {
+      return a.grains.position[k].x == o.grains.position[k].x && a.grains.position[k].y == o.grains.position[k].y &&
+             a.grains.position[k].z == o.grains.position[k].z &&
+             a.grains.angular_velocity[k].x == o.grains.angular_velocity[k].x &&
+             a.grains.angular_velocity[k].z == o.grains.angular_velocity[k].z;
+    };
+    same_b = same_b && same(b);
+    same_c = same_c && same(c);
+  }
+  CHECK(same_b);
+  CHECK(same_c);
+  CHECK(a.bond_count() == b.bond_count());
+  CHECK(a.bond_count() == c.bond_count());
+}
+
+TEST_CASE("a 5,000-grain cylinder on two threads: every grain's force the same as on one, step by step",
+          "[engine][reproducible]") {
+  // Big enough that one thread's grains move while the other still computes its pairs: a stage
+  // that read grains another thread is moving would differ here now and then (a trial of
+  // per-thread scatter zones did, before its fix).
+  vgl::lab::TestRequest request;
+  request.specimen.particles = 5000;
+  request.specimen.porosity = 0.42;
+  omp_set_num_threads(1);
+  vgl::lab::TriaxialCell cell(request);
+  cell.prepare([](double) {}, [] { return false; });
+  Scene one = cell.scene, two = cell.scene;
+  one.settings.parallel_min_grains = two.settings.parallel_min_grains = 0;
+  const double height = one.walls[1].point.z - one.walls[0].point.z;
+  one.walls[1].velocity = two.walls[1].velocity = 0.02 * height / (400 * one.dt);  // squeezed by 2%
+  std::size_t differing = 0, first_step = 0;
+  for (int k = 0; k < 400 && differing == 0; ++k) {
+    omp_set_num_threads(1);
+    one.step();
+    omp_set_num_threads(2);
+    two.step();
+    for (std::size_t g = 0; g < one.grains.size(); ++g) {
+      const Vec3 &f1 = one.grains.force[g], &f2 = two.grains.force[g];
+      const Vec3 &m1 = one.grains.moment[g], &m2 = two.grains.moment[g];
+      differing += !(f1.x == f2.x && f1.y == f2.y && f1.z == f2.z && m1.x == m2.x && m1.y == m2.y && m1.z == m2.z);
+    }
+    first_step = static_cast<std::size_t>(k);
+  }
+  omp_set_num_threads(1);
+  INFO("grains differing " << differing << " at step " << first_step);
+  CHECK(differing == 0);
+  INFO("contacts " << one.contact_count());
+  CHECK(one.contact_count() > one.grains.size());
+}
+
 TEST_CASE("held forces, walls and several chunks of the grain pass: the same run on one thread and on two",
           "[engine][reproducible]") {
   // 1,500 grains: three chunks of the grain pass, split unevenly between two threads; a held
