@@ -548,10 +548,22 @@ struct LoadStep {
   std::vector<TriaxialRecord> records;
   bool small_cells_noted = false;  // the note on fluid cells below 3 grain diameters
 };
+// A cylinder other than the small specimen's (its grains stay about 7.3 mm across).
+struct Cylinder {
+  int particles = 600;
+  double diameter_m = 0.05, height_m = 0.1;
+  std::uint64_t seed = 1;
+};
 LoadStep load_step(SpecimenShape shape, DrainageBoundary boundary, double permeability, double duration,
-                   double cell_size, LateralWall lateral = LateralWall::held) {
+                   double cell_size, LateralWall lateral = LateralWall::held, const Cylinder& cylinder = {}) {
   auto req = small_test(0.38, 0.1, Drainage::drained);
   req.specimen.shape = shape;
+  if (shape == SpecimenShape::cylinder) {
+    req.specimen.particles = cylinder.particles;
+    req.specimen.diameter_m = cylinder.diameter_m;
+    req.specimen.height_m = cylinder.height_m;
+    req.specimen.seed = cylinder.seed;
+  }
   req.material.bond_normal_strength_n = req.material.bond_shear_strength_n = 1e9;
   req.test.drainage_boundary = boundary;
   req.test.loading.type = LoadingType::load_step;
@@ -609,35 +621,44 @@ TEST_CASE("Terzaghi's consolidation through run_triaxial: a load step drained th
 TEST_CASE("radial consolidation through run_triaxial: a cylinder drained through its lateral wall only",
           "[fluid][radial][load_step]") {
   // Sealed platens, the lateral wall drained and held, the step on the platens. Rigid platens make
-  // every vertical line settle alike (equal strain), which the free-strain Bessel series does not
-  // take: the known answer is between Barron's equal-strain decay exp(-8 T) and the free-strain
-  // series, T = c_v t / R^2. Measured 2026-12-16 with 2 rings of cells: t50 0.0018 s (free strain
-  // 0.0015, equal 0.0020), t90 0.0060 s (0.0078, 0.0067): within 25% of the equal-strain answer, not
-  // the 10% the issue asks (3 rings move t50 to 0.0014 s). R is 3.3 grain diameters, so every radial
-  // grid here is below model.md's 3-diameter cells (docs/validation.md section 4): the lab notes it.
-  // Before the servo took the water behind a sealed platen, the platen overshot to 140 kPa and the run
-  // cavitated: the total axial stress is checked here too.
-  const auto r = load_step(SpecimenShape::cylinder, DrainageBoundary::lateral, 2e-12, 0.02, 0.0125);
-  const auto& fl = r.summary["fluid"];
-  const auto& c = r.summary["consolidation"];
-  const double cv = fl["consolidation_coefficient_m2_s"].get<double>(), R = fl["drainage_path_m"].get<double>();
-  const double free50 = time_factor_at(radial_degree_free_strain, 0.5) * R * R / cv,
-               free90 = time_factor_at(radial_degree_free_strain, 0.9) * R * R / cv,
-               eq50 = time_factor_at(radial_degree_equal_strain, 0.5) * R * R / cv,
-               eq90 = time_factor_at(radial_degree_equal_strain, 0.9) * R * R / cv;
-  INFO("M " << fl["constrained_modulus_pa"] << " Pa, c_v " << cv << " m^2/s, R " << R << " m; t50 " << c["t50_s"]
-            << " s (free strain " << free50 << ", equal strain " << eq50 << "), t90 " << c["t90_s"] << " s (free "
-            << free90 << ", equal " << eq90 << "); end U " << c["end_degree_of_consolidation"]);
-  REQUIRE(c["t90_s"].is_number());
-  CHECK(std::abs(c["t50_s"].get<double>() - eq50) / eq50 < 0.25);
-  CHECK(std::abs(c["t90_s"].get<double>() - eq90) / eq90 < 0.25);
-  CHECK(c["end_degree_of_consolidation"].get<double>() > 0.95);
-  CHECK_FALSE(fl["cavitation"]["reached"].get<bool>());
-  CHECK(r.small_cells_noted);  // 1.25 cm cells: 1.6 mean diameters
-  const auto [s1_lo, s1_hi] = range_of(std::vector<TriaxialRecord>(r.records.begin() + 50, r.records.end()),
-                                       &TriaxialRecord::sigma1_pa);
-  CHECK(s1_lo > 120e3 - 0.01 * 120e3);
-  CHECK(s1_hi < 120e3 + 0.01 * 120e3);
+  // every vertical line settle alike (equal strain): the known answer is Barron's equal-strain
+  // decay exp(-8 T), T = c_v t / R^2 (the free-strain Bessel series, Rendulic's, is printed).
+  // The cylinder is 8.8 x 10 cm with 1,858 grains: R = 6.1 mean diameters, so that 2 rings of
+  // cells are 3.1 diameters wide (model.md's bound; no small-cell note). Measured 2026-12-18,
+  // seeds 1 and 2: t50 -0.8%, -1.6%, t90 -3.9%, +0.2% of equal strain (free strain: t50 +36%,
+  // t90 -17%; seed 3 at k = 5.9e-12: -3.1%, -3.6%). The small specimen (R = 3.3 diameters, cells 1.8) read -12% / -10%; a
+  // flat disc of the same R (H = 4 diameters) runs as free strain early (t50 -19% to -30%,
+  // t90 within 4%): its unbonded end layers, soft against the platens, let the drained rim settle
+  // first, so the equal-strain answer needs a specimen taller than its ends (docs/validation.md).
+  // Before the servo took the water behind a sealed platen, the platen overshot to 140 kPa and the
+  // run cavitated: the total axial stress is checked here too.
+  for (const std::uint64_t seed : {1, 2}) {
+    const auto r = load_step(SpecimenShape::cylinder, DrainageBoundary::lateral, 6e-12, 0.02, 0.0235,
+                             LateralWall::held, {1858, 0.088, 0.1, seed});
+    const auto& fl = r.summary["fluid"];
+    const auto& c = r.summary["consolidation"];
+    const double cv = fl["consolidation_coefficient_m2_s"].get<double>(), R = fl["drainage_path_m"].get<double>();
+    const double free50 = time_factor_at(radial_degree_free_strain, 0.5) * R * R / cv,
+                 free90 = time_factor_at(radial_degree_free_strain, 0.9) * R * R / cv,
+                 eq50 = time_factor_at(radial_degree_equal_strain, 0.5) * R * R / cv,
+                 eq90 = time_factor_at(radial_degree_equal_strain, 0.9) * R * R / cv;
+    INFO("seed " << seed << ": cells " << fl["cells"] << ", M " << fl["constrained_modulus_pa"] << " Pa, c_v " << cv
+                 << " m^2/s, R " << R << " m; t50 " << c["t50_s"] << " s (free strain " << free50 << ", equal strain "
+                 << eq50 << "), t90 " << c["t90_s"] << " s (free " << free90 << ", equal " << eq90 << "); end U "
+                 << c["end_degree_of_consolidation"]);
+    REQUIRE(c["t90_s"].is_number());
+    CHECK(std::abs(c["t50_s"].get<double>() - eq50) / eq50 < 0.10);
+    CHECK(std::abs(c["t90_s"].get<double>() - eq90) / eq90 < 0.10);
+    CHECK(c["end_degree_of_consolidation"].get<double>() > 0.95);
+    CHECK_FALSE(fl["cavitation"]["reached"].get<bool>());
+    CHECK_FALSE(r.small_cells_noted);  // 2 rings of 2.24 cm: 3.1 mean diameters
+    const auto [s1_lo, s1_hi] = range_of(std::vector<TriaxialRecord>(r.records.begin() + 50, r.records.end()),
+                                         &TriaxialRecord::sigma1_pa);
+    CHECK(s1_lo > 120e3 - 0.01 * 120e3);
+    CHECK(s1_hi < 120e3 + 0.01 * 120e3);
+  }
+  // The small-cell note where cells are under 3 diameters: the small specimen's radial grid (1.8).
+  CHECK(load_step(SpecimenShape::cylinder, DrainageBoundary::lateral, 2e-12, 0.002, 0.0125).small_cells_noted);
 }
 
 TEST_CASE("a load step at the cell pressure: sigma_3 held, u starts near a third of the step, the drained settlement",
