@@ -124,6 +124,25 @@ TEST_CASE("the mass-scaled stiffness is symmetric, has the rigid modes and its p
   CHECK(e.critical_time_step() <= 2.0 * e.grain_time_step_bound());
 }
 
+TEST_CASE("the power iteration gives bitwise the same estimate on one thread and on two", "[engine][time_step][reproducible]") {
+  // apply() sums each grain's terms in pair order whatever the threads: the step it sets, and so
+  // the whole run, do not depend on the thread count.
+  ScaledStiffness op = operator_of(dense_packing());
+  op.parallel = true;
+  auto estimate = [&](int threads) {
+    omp_set_num_threads(threads);
+    std::vector<double> v, scratch;
+    const double lambda = power_iteration(op, v, scratch, 40);
+    omp_set_num_threads(1);
+    return std::make_pair(lambda, v);
+  };
+  const auto [one, v1] = estimate(1);
+  const auto [two, v2] = estimate(2);
+  CHECK(one == two);
+  CHECK(v1 == v2);
+  CHECK(one > 0);
+}
+
 TEST_CASE("a stirred dense packing at the eigenvalue bound's step loses energy; 1.5x beyond the real limit is caught",
           "[engine][time_step]") {
   const double limit = stability_limit(exact_lambda_max(dense_packing()), dense_packing().settings.local_damping, 0);

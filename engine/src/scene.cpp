@@ -420,8 +420,11 @@ struct GrainSums {
 // separate stages this replaces (the same bits), and reads only its own grain and its pairs'
 // results, so the chunks may run in any order; one pass keeps each chunk in cache.
 // `begin` is a multiple of 8 where `simd`, so are the chunks but the last one's end.
-void grain_stage_range(Grains& g, const GrainStageArgs& a, std::int64_t begin, std::int64_t end, GrainSums& sums) {
+void grain_stage_range(Grains& g, const GrainStageArgs& a, std::int64_t begin, std::int64_t end, GrainSums& out) {
   constexpr std::int64_t kChunk = 512;
+  // Summed on this thread's stack, stored once: the threads' sums sit side by side in one cache
+  // line, and updating them in place per grain made the two cores fight over it.
+  GrainSums sums = out;
   for (std::int64_t c0 = begin; c0 < end; c0 += kChunk) {
     const std::int64_t c1 = std::min(end, c0 + kChunk);
     if (a.gather) {
@@ -444,6 +447,7 @@ void grain_stage_range(Grains& g, const GrainStageArgs& a, std::int64_t begin, s
     }
     integrate_range(g, a.position_at_build, a.alpha, a.dt, a.gravity, rest, c1, sums.integrate);
   }
+  out = sums;
 }
 
 GrainSums sum_in_thread_order(const std::vector<GrainSums>& part) {
@@ -644,6 +648,7 @@ double Scene::estimate_stability_limit() {
       extra_k_[a] = extra_stiffness_per_grain + extra_stiffness_per_volume * (4.0 / 3.0) * std::numbers::pi * r * r * r;
     }
   }
+  stiffness_operator_.parallel = grains.size() >= settings.parallel_min_grains && omp_get_max_threads() > 1;
   stiffness_operator_.build(grains, law, pairs, std::move(springs), extra_k_);
   const bool warm = eigen_vector_.size() == 6 * n;
   if (warm) {

@@ -37,74 +37,105 @@ bool normalise(std::vector<double>& x) {
 
 void ScaledStiffness::build(const Grains& g, const ContactLaw& law, const PairList& pairs,
                             std::vector<WallSpring> wall_springs, const std::vector<double>& extra) {
-  const std::size_t n = g.size(), np = pairs.size();
-  a.resize(n);
-  c.resize(n);
-  for (std::size_t k = 0; k < n; ++k) {
+  const std::int64_t n = static_cast<std::int64_t>(g.size()), np = static_cast<std::int64_t>(pairs.size());
+  a.resize(static_cast<std::size_t>(n));
+  c.resize(static_cast<std::size_t>(n));
+  for (std::int64_t k = 0; k < n; ++k) {
     a[k] = g.fixed[k] ? 0.0 : std::sqrt(g.inv_mass[k]);
     c[k] = g.fixed[k] ? 0.0 : std::sqrt(g.inv_inertia[k]);
   }
-  diagonal.assign(extra.empty() ? 0 : n, 0.0);
+  diagonal.assign(extra.empty() ? 0 : static_cast<std::size_t>(n), 0.0);
   for (std::size_t k = 0; k < diagonal.size(); ++k) diagonal[k] = a[k] * a[k] * extra[k];
   walls = std::move(wall_springs);
   const bool pp = law.stiffness == StiffnessMode::per_particle, rolling = law.rolling();
-  i.clear();
-  j.clear();
-  normal.clear();
-  kn.clear();
-  ks.clear();
-  ri.clear();
-  rj.clear();
-  k_roll.clear();
-  for (std::size_t k = 0; k < np; ++k) {
-    const std::uint32_t p = pairs.i[k], q = pairs.j[k];
+  i = pairs.i;
+  j = pairs.j;
+  row_start = pairs.row_start;
+  incident_start = pairs.incident_start;
+  incident = pairs.incident;
+  const std::size_t m = static_cast<std::size_t>(np);
+  normal.resize(m);
+  kn.resize(m);
+  ks.resize(m);
+  ri.resize(m);
+  rj.resize(m);
+  k_roll.resize(rolling ? m : 0);
+#pragma omp parallel for schedule(static) if (parallel)
+  for (std::int64_t k = 0; k < np; ++k) {
+    const std::uint32_t p = i[k], q = j[k];
     const Vec3 d = g.position[q] - g.position[p];
     const double dist = norm(d);
-    if (!(dist > 0)) continue;
     const double rp = g.radius[p], rq = g.radius[q];
     const PairStiffness st = pp ? series_stiffness(g.kn[p], g.kn[q], g.ks[p], g.ks[q]) : modulus_stiffness(law, rp, rq);
-    i.push_back(p);
-    j.push_back(q);
-    normal.push_back(d * (1 / dist));
-    kn.push_back(st.kn);
-    ks.push_back(st.ks);
-    ri.push_back(rp);
-    rj.push_back(rq);
+    const bool apart = !(dist > 0);  // coincident centres: no direction, the pair counts for nothing
+    normal[k] = apart ? Vec3{} : d * (1 / dist);
+    kn[k] = apart ? 0.0 : st.kn;
+    ks[k] = apart ? 0.0 : st.ks;
+    ri[k] = rp;
+    rj[k] = rq;
     if (rolling) {
       const double r_eff = rp * rq / (rp + rq);
-      k_roll.push_back(st.ks * r_eff * r_eff);
+      k_roll[k] = ks[k] * r_eff * r_eff;
     }
   }
 }
 
 void ScaledStiffness::apply(const std::vector<double>& x, std::vector<double>& y) const {
-  const std::size_t n = a.size();
-  y.assign(6 * n, 0.0);
+  const std::int64_t n = static_cast<std::int64_t>(a.size()), np = static_cast<std::int64_t>(i.size());
+  y.resize(static_cast<std::size_t>(6 * n));
+  force.resize(static_cast<std::size_t>(np));
+  moment_i.resize(static_cast<std::size_t>(np));
+  moment_j.resize(static_cast<std::size_t>(np));
   const double* __restrict xs = x.data();
   double* __restrict ys = y.data();
   const bool rolling = !k_roll.empty();
-  for (std::size_t k = 0; k < i.size(); ++k) {
-    const std::uint32_t p = i[k], q = j[k];
-    const Vec3 nrm = normal[k];
-    const double ap = a[p], aq = a[q], cp = c[p], cq = c[q];
-    const Vec3 tp = load3(xs + 6 * p + 3) * cp, tq = load3(xs + 6 * q + 3) * cq;
-    // The relative displacement of q's contact point against p's (the step's vrel, integrated).
-    const Vec3 delta = load3(xs + 6 * q) * aq - load3(xs + 6 * p) * ap + cross(nrm, tp * ri[k] + tq * rj[k]);
-    const double dn = dot(delta, nrm);
-    const Vec3 f = nrm * ((kn[k] - ks[k]) * dn) + delta * ks[k];
-    const Vec3 fxn = cross(f, nrm);
-    add3(ys + 6 * q, f * aq);
-    add3(ys + 6 * p, f * -ap);
-    Vec3 mp = fxn * ri[k], mq = fxn * rj[k];
-    if (rolling) {  // the rolling spring on the relative rotation in the contact plane
-      Vec3 wr = tq - tp;
-      wr -= nrm * dot(wr, nrm);
-      const Vec3 m = wr * k_roll[k];
-      mq += m;
-      mp -= m;
+#pragma omp parallel if (parallel)
+  {
+#pragma omp for schedule(static)
+    for (std::int64_t k = 0; k < np; ++k) {
+      const std::uint32_t p = i[k], q = j[k];
+      const Vec3 nrm = normal[k];
+      const double ap = a[p], aq = a[q], cp = c[p], cq = c[q];
+      const Vec3 tp = load3(xs + 6 * p + 3) * cp, tq = load3(xs + 6 * q + 3) * cq;
+      // The relative displacement of q's contact point against p's (the step's vrel, integrated).
+      const Vec3 delta = load3(xs + 6 * q) * aq - load3(xs + 6 * p) * ap + cross(nrm, tp * ri[k] + tq * rj[k]);
+      const double dn = dot(delta, nrm);
+      const Vec3 f = nrm * ((kn[k] - ks[k]) * dn) + delta * ks[k];
+      const Vec3 fxn = cross(f, nrm);
+      Vec3 mp = fxn * ri[k], mq = fxn * rj[k];
+      if (rolling) {  // the rolling spring on the relative rotation in the contact plane
+        Vec3 wr = tq - tp;
+        wr -= nrm * dot(wr, nrm);
+        const Vec3 m = wr * k_roll[k];
+        mq += m;
+        mp -= m;
+      }
+      force[k] = f;
+      moment_i[k] = mp;
+      moment_j[k] = mq;
     }
-    add3(ys + 6 * q + 3, mq * cq);
-    add3(ys + 6 * p + 3, mp * cp);
+    // Grain g's terms in pair order: the pairs where it is j (all before its row), then its row.
+#pragma omp for schedule(static)
+    for (std::int64_t g = 0; g < n; ++g) {
+      const double ag = a[g], cg = c[g];
+      Vec3 f{}, m{};
+      for (std::uint32_t s = incident_start[g]; s < incident_start[g + 1]; ++s) {
+        const std::uint32_t k = incident[s];
+        f += force[k] * ag;
+        m += moment_j[k] * cg;
+      }
+      for (std::uint32_t k = row_start[g]; k < row_start[g + 1]; ++k) {
+        f += force[k] * -ag;
+        m += moment_i[k] * cg;
+      }
+      double* yg = ys + 6 * g;
+      yg[0] = f.x;
+      yg[1] = f.y;
+      yg[2] = f.z;
+      yg[3] = m.x;
+      yg[4] = m.y;
+      yg[5] = m.z;
+    }
   }
   for (const WallSpring& w : walls) {
     const double ak = a[w.grain];

@@ -23,13 +23,20 @@ struct WallSpring {
 // M^-1/2 K M^-1/2 as arrays, built once per neighbour build: every pair of the list counts as
 // touching (the bound must hold until the next build), its normal from the positions at the
 // build. 6 values per grain (translation, then rotation); a fixed grain's rows are zero.
+// apply() runs on every thread: the pairs' terms in one pass, then each grain sums its own in
+// pair order (the pair list's incidence, then its row), as one thread's scatter adds them: the
+// same bits for any thread count.
 struct ScaledStiffness {
   std::vector<std::uint32_t> i, j;
+  std::vector<std::uint32_t> row_start, incident_start, incident;  // the pair list's
   std::vector<Vec3> normal;
   std::vector<double> kn, ks, ri, rj, k_roll;  // k_roll: k^s r_eff^2 (rolling resistance only)
   std::vector<double> a, c;                    // per grain: 1 / sqrt(m), 1 / sqrt(I)
   std::vector<double> diagonal;                // per grain: (wall-free) extra stiffness / m
   std::vector<WallSpring> walls;
+  // apply()'s per-pair terms: the spring force, and the moments on i and on j.
+  mutable std::vector<Vec3> force, moment_i, moment_j;
+  bool parallel = true;  // false: build and apply on the calling thread only (small scenes)
 
   // `extra`: added to each grain's translational stiffness (the pore fluid's), empty: none.
   void build(const Grains& g, const ContactLaw& law, const PairList& pairs, std::vector<WallSpring> wall_springs,
