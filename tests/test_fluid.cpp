@@ -589,8 +589,10 @@ TEST_CASE("Terzaghi's consolidation through run_triaxial: a load step drained th
   // c_v = k / (mu (1/M + n / K_f)), M the lab's own drained measurement under the same step.
   // Two grids within model.md's cells of 3 to 6 mean diameters (d = 7.8 mm): 2 x 2 x 4 (2.5 cm cubes)
   // and 2 x 2 x 3 (2.5 x 2.5 x 3.3 cm). Measured 2026-12-16: t50 +0.2% and +6.1%, t90 -2.0% and -5.4%.
-  // Finer grids run ahead (3 x 3 x 6, 2.1 d: t50 -22%, t90 -13%; 4 x 4 x 8, 1.6 d: -22%, -16%): the
-  // lab notes cells below 3 diameters (docs/model.md section 4, docs/validation.md).
+  // Finer grids run ahead (3 x 3 x 6, 2.1 d: t50 -22%, t90 -13%; 4 x 4 x 8, 1.6 d: -22%, -16%): they
+  // resolve the soft grain layers at the drained platens, which a layered continuum puts 26% / 15%
+  // ahead of the uniform series (bench/layered_consolidation.py); the lab notes cells below 3
+  // diameters (docs/model.md section 4, docs/validation.md).
   for (const double cell_size : {0.025, 0.031}) {
     const auto r = load_step(SpecimenShape::cuboid, DrainageBoundary::platens, 2e-12, 0.12, cell_size);
     const auto& fl = r.summary["fluid"];
