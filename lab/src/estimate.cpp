@@ -20,23 +20,23 @@ struct CostPoint {
 // The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
-// Fitted 2026-12-16 by bench/whole_test --fit from 18 runs (vgl of ceb4757); the preparation's steps
-// refitted 2026-12-16 from 16 runs (8 presets, the grid at 1%) with every specimen's steps (vgl of c870e0c);
-// the 100,000-grain two-thread point from bench/requests/drained-100k-fast.json (idle machine, vgl of ef05210).
-constexpr double kStiffnessPerGrain = 14.76;          // k^n multiples in the critical step (shearing's steps)
-constexpr double kFluidStepFactor = 1.012;           // shearing steps with the pore fluid over dry ones
-constexpr double kSearchSpecimens = 1.8;             // trial specimens a search for the state makes
-constexpr double kStepsPerSpecimen = 4295.0;         // a trial grown and consolidated, at 10,000 grains
-constexpr double kStepsPerSpecimenSlope = -0.03376;       // ... times (N / 10,000)^slope
-constexpr double kDensestSteps = 66960.0;            // the range's densest end (no friction), at 10,000 grains
-constexpr double kLoosestSteps = 22420.0;            // the range's loosest end, at 10,000 grains
-constexpr double kRangeEndSlope = 0.2512;               // ... both times (N / 10,000)^slope
+// Fitted 2026-12-18 by bench/whole_test --fit from 16 runs of the grid and 28 preset runs (vgl of 795f177,
+// the machine quiet); the 100,000-grain two-thread point from bench/requests/drained-100k-fast.json
+// (the same vgl and day: 352 s, shearing 286.6 s for 57,065 steps).
+constexpr double kStiffnessPerGrain = 15.49;          // k^n multiples in the critical step (shearing's steps)
+constexpr double kFluidStepFactor = 1.0;           // shearing steps with the pore fluid over dry ones
+constexpr double kSearchSpecimens = 1.857;             // trial specimens a search for the state makes
+constexpr double kStepsPerSpecimen = 4282.0;         // a trial grown and consolidated, at 10,000 grains
+constexpr double kStepsPerSpecimenSlope = -0.03494;       // ... times (N / 10,000)^slope
+constexpr double kDensestSteps = 3.625e+04;            // the range's densest end (no friction), at 10,000 grains
+constexpr double kLoosestSteps = 9564.0;            // the range's loosest end, at 10,000 grains
+constexpr double kRangeEndSlope = -0.06481;               // ... both times (N / 10,000)^slope
 constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
-constexpr double kFluidSetupSteps = 2013.0;          // K_skel, M and the B check, as steps of the specimen
-constexpr double kPreparationCostFactor = 0.9954;    // a preparation particle-step over a dry shearing one
-constexpr double kFluidCostFactor = 1.192;          // a coupled shearing particle-step over a dry one
-constexpr CostPoint kCostOneThread[] = {{1000, 7.648e-08}, {2000, 7.002e-08}, {5000, 6.279e-08}, {10000, 7.977e-08}};
-constexpr CostPoint kCostTwoThreads[] = {{1000, 5.723e-08}, {2000, 5.948e-08}, {5000, 6.096e-08}, {10000, 5.549e-08}, {100000, 7.158e-08}};
+constexpr double kFluidSetupSteps = 1277.0;          // K_skel, M and the B check, as steps of the specimen
+constexpr double kPreparationCostFactor = 0.9625;    // a preparation particle-step over a dry shearing one
+constexpr double kFluidCostFactor = 1.174;          // a coupled shearing particle-step over a dry one
+constexpr CostPoint kCostOneThread[] = {{1000, 5.441e-08}, {2000, 5.475e-08}, {5000, 5.730e-08}, {10000, 6.095e-08}};
+constexpr CostPoint kCostTwoThreads[] = {{1000, 5.372e-08}, {2000, 5.350e-08}, {5000, 4.345e-08}, {10000, 4.019e-08}, {100000, 5.021e-08}};
 // END fitted constants
 // The eigenvalue bound's critical step over the grain bound's (result.json's critical_time_step_s
 // over grain_time_step_bound_s: 1.75 on bench/time_step_bound's 2,000-grain cuboid, 1.76 in a
