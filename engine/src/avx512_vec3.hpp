@@ -9,7 +9,9 @@
 
 // GCC 12's AVX-512 intrinsics start from _mm512_undefined_pd(), which it then reports as
 // "may be used uninitialized" wherever they are inlined: a known false positive.
+#if !defined(__clang__)  // clang has no such warning (and warns of the unknown name)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 #define VGL_AVX512 __attribute__((target("avx512f,avx512vl,avx512bw,avx512dq")))
 

@@ -84,8 +84,8 @@ void ScaledStiffness::apply(const std::vector<double>& x, std::vector<double>& y
   const std::int64_t n = static_cast<std::int64_t>(a.size()), np = static_cast<std::int64_t>(i.size());
   y.resize(static_cast<std::size_t>(6 * n));
   force.resize(static_cast<std::size_t>(np));
-  moment_i.resize(static_cast<std::size_t>(np));
-  moment_j.resize(static_cast<std::size_t>(np));
+  f_cross_n.resize(static_cast<std::size_t>(np));
+  rolling_moment.resize(k_roll.empty() ? 0 : static_cast<std::size_t>(np));
   const double* __restrict xs = x.data();
   double* __restrict ys = y.data();
   const bool rolling = !k_roll.empty();
@@ -101,18 +101,13 @@ void ScaledStiffness::apply(const std::vector<double>& x, std::vector<double>& y
       const Vec3 delta = load3(xs + 6 * q) * aq - load3(xs + 6 * p) * ap + cross(nrm, tp * ri[k] + tq * rj[k]);
       const double dn = dot(delta, nrm);
       const Vec3 f = nrm * ((kn[k] - ks[k]) * dn) + delta * ks[k];
-      const Vec3 fxn = cross(f, nrm);
-      Vec3 mp = fxn * ri[k], mq = fxn * rj[k];
+      force[k] = f;
+      f_cross_n[k] = cross(f, nrm);
       if (rolling) {  // the rolling spring on the relative rotation in the contact plane
         Vec3 wr = tq - tp;
         wr -= nrm * dot(wr, nrm);
-        const Vec3 m = wr * k_roll[k];
-        mq += m;
-        mp -= m;
+        rolling_moment[k] = wr * k_roll[k];
       }
-      force[k] = f;
-      moment_i[k] = mp;
-      moment_j[k] = mq;
     }
     // Grain g's terms in pair order: the pairs where it is j (all before its row), then its row.
 #pragma omp for schedule(static)
@@ -122,11 +117,15 @@ void ScaledStiffness::apply(const std::vector<double>& x, std::vector<double>& y
       for (std::uint32_t s = incident_start[g]; s < incident_start[g + 1]; ++s) {
         const std::uint32_t k = incident[s];
         f += force[k] * ag;
-        m += moment_j[k] * cg;
+        Vec3 mq = f_cross_n[k] * rj[k];
+        if (rolling) mq += rolling_moment[k];
+        m += mq * cg;
       }
       for (std::uint32_t k = row_start[g]; k < row_start[g + 1]; ++k) {
         f += force[k] * -ag;
-        m += moment_i[k] * cg;
+        Vec3 mp = f_cross_n[k] * ri[k];
+        if (rolling) mp -= rolling_moment[k];
+        m += mp * cg;
       }
       double* yg = ys + 6 * g;
       yg[0] = f.x;

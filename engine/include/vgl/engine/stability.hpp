@@ -34,8 +34,9 @@ struct ScaledStiffness {
   std::vector<double> a, c;                    // per grain: 1 / sqrt(m), 1 / sqrt(I)
   std::vector<double> diagonal;                // per grain: (wall-free) extra stiffness / m
   std::vector<WallSpring> walls;
-  // apply()'s per-pair terms: the spring force, and the moments on i and on j.
-  mutable std::vector<Vec3> force, moment_i, moment_j;
+  // apply()'s per-pair terms: the spring force, f x n, and the rolling moment (rolling only);
+  // each grain's moment is made from them as the scatter made it.
+  mutable std::vector<Vec3> force, f_cross_n, rolling_moment;
   bool parallel = true;  // false: build and apply on the calling thread only (small scenes)
 
   // `extra`: added to each grain's translational stiffness (the pore fluid's), empty: none.
