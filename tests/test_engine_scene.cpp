@@ -33,6 +33,14 @@ Scene box_scene(int n, double L, double H, double rmin, double rmax, std::uint64
   return s;
 }
 
+// Two runs' per-grain vectors (positions, spins) equal to the last bit.
+bool same_bits(const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t k = 0; k < a.size(); ++k)
+    if (!(a[k].x == b[k].x && a[k].y == b[k].y && a[k].z == b[k].z)) return false;
+  return true;
+}
+
 }  // namespace
 
 TEST_CASE("a packing settled under gravity presses on the floor with its weight", "[engine][walls]") {
@@ -136,13 +144,8 @@ TEST_CASE("the same scene gives bitwise the same run, on one thread and on two",
   const auto a = run(1), b = run(1), c = run(2);
   omp_set_num_threads(1);
   REQUIRE(a.size() == b.size());
-  bool same_ab = true, same_ac = true;
-  for (std::size_t k = 0; k < a.size(); ++k) {
-    same_ab = same_ab && a[k].x == b[k].x && a[k].y == b[k].y && a[k].z == b[k].z;
-    same_ac = same_ac && a[k].x == c[k].x && a[k].y == c[k].y && a[k].z == c[k].z;
-  }
-  CHECK(same_ab);
-  CHECK(same_ac);
+  CHECK(same_bits(a, b));
+  CHECK(same_bits(a, c));
 }
 
 TEST_CASE("bonds, rolling, viscous damping and per-particle stiffness: the same run on one, two and three threads",
@@ -174,19 +177,10 @@ TEST_CASE("bonds, rolling, viscous damping and per-particle stiffness: the same 
   INFO("bonds left " << a.bond_count() << " of " << a.pairs.bonded.size() << ", contacts " << a.contact_count());
   CHECK(a.bond_count() > 0);
   CHECK(a.stats.steps == 2500);
-  bool same_b = true, same_c = true;
-  for (std::size_t k = 0; k < a.grains.size(); ++k) {
-    const auto same = [&](const Scene& o) {
-      return a.grains.position[k].x == o.grains.position[k].x && a.grains.position[k].y == o.grains.position[k].y &&
-             a.grains.position[k].z == o.grains.position[k].z &&
-             a.grains.angular_velocity[k].x == o.grains.angular_velocity[k].x &&
-             a.grains.angular_velocity[k].z == o.grains.angular_velocity[k].z;
-    };
-    same_b = same_b && same(b);
-    same_c = same_c && same(c);
+  for (const Scene* o : {&b, &c}) {
+    CHECK(same_bits(a.grains.position, o->grains.position));
+    CHECK(same_bits(a.grains.angular_velocity, o->grains.angular_velocity));
   }
-  CHECK(same_b);
-  CHECK(same_c);
   CHECK(a.bond_count() == b.bond_count());
   CHECK(a.bond_count() == c.bond_count());
 }
@@ -244,11 +238,7 @@ TEST_CASE("held forces, walls and several chunks of the grain pass: the same run
   };
   const Scene a = run(1), b = run(2);
   omp_set_num_threads(1);
-  bool same = true;
-  for (std::size_t k = 0; k < a.grains.size(); ++k)
-    same = same && a.grains.position[k].x == b.grains.position[k].x && a.grains.position[k].y == b.grains.position[k].y &&
-           a.grains.position[k].z == b.grains.position[k].z;
-  CHECK(same);
+  CHECK(same_bits(a.grains.position, b.grains.position));
   for (std::size_t w = 0; w < a.walls.size(); ++w) {
     CHECK(a.walls[w].normal_force == b.walls[w].normal_force);
     CHECK(a.walls[w].contacts == b.walls[w].contacts);
@@ -307,15 +297,9 @@ TEST_CASE("the AVX-512 kernels (pairs, integration) give bitwise the scalar kern
   INFO("contacts " << scalar.contact_count() << ", sliding " << sliding << ", pairs " << scalar.pairs.size());
   CHECK(sliding > 0);
   CHECK(sliding < scalar.contact_count());
-  bool same1 = true, same2 = true;
-  for (std::size_t k = 0; k < scalar.grains.size(); ++k) {
-    const Vec3 a = scalar.grains.position[k], b = vector1.grains.position[k], c = vector2.grains.position[k];
-    const Vec3 wa = scalar.grains.angular_velocity[k], wb = vector1.grains.angular_velocity[k];
-    same1 = same1 && a.x == b.x && a.y == b.y && a.z == b.z && wa.x == wb.x && wa.y == wb.y && wa.z == wb.z;
-    same2 = same2 && a.x == c.x && a.y == c.y && a.z == c.z;
-  }
-  CHECK(same1);
-  CHECK(same2);
+  CHECK(same_bits(scalar.grains.position, vector1.grains.position));
+  CHECK(same_bits(scalar.grains.angular_velocity, vector1.grains.angular_velocity));
+  CHECK(same_bits(scalar.grains.position, vector2.grains.position));
 }
 
 TEST_CASE("a time step far above the critical one stops with an error naming the time step", "[engine][guards]") {
