@@ -537,6 +537,10 @@ void Scene::initialise() {
   rebuild_neighbours();
 }
 
+bool Scene::runs_parallel() const {
+  return grains.size() >= settings.parallel_min_grains && omp_get_max_threads() > 1;
+}
+
 bool Scene::needs_rebuild() const {
   if (force_rebuild_) return true;
   double wall_moved = 0;
@@ -648,7 +652,7 @@ double Scene::estimate_stability_limit() {
       extra_k_[a] = extra_stiffness_per_grain + extra_stiffness_per_volume * (4.0 / 3.0) * std::numbers::pi * r * r * r;
     }
   }
-  stiffness_operator_.parallel = grains.size() >= settings.parallel_min_grains && omp_get_max_threads() > 1;
+  stiffness_operator_.parallel = runs_parallel();
   stiffness_operator_.build(grains, law, pairs, std::move(springs), extra_k_);
   const bool warm = eigen_vector_.size() == 6 * n;
   if (warm) {
@@ -675,7 +679,7 @@ double seconds_between(StageClock::time_point a, StageClock::time_point b) {
 }  // namespace
 
 void Scene::step() {
-  const bool parallel = grains.size() >= settings.parallel_min_grains && omp_get_max_threads() > 1;
+  const bool parallel = runs_parallel();
   const StageClock::time_point t_start = StageClock::now();
   if (needs_rebuild()) rebuild_neighbours();
   const StageClock::time_point t_pairs = StageClock::now();

@@ -48,11 +48,9 @@ void ScaledStiffness::build(const Grains& g, const ContactLaw& law, const PairLi
   for (std::size_t k = 0; k < diagonal.size(); ++k) diagonal[k] = a[k] * a[k] * extra[k];
   walls = std::move(wall_springs);
   const bool pp = law.stiffness == StiffnessMode::per_particle, rolling = law.rolling();
-  i = pairs.i;
-  j = pairs.j;
-  row_start = pairs.row_start;
-  incident_start = pairs.incident_start;
-  incident = pairs.incident;
+  this->pairs = &pairs;
+  const std::uint32_t* i = pairs.i.data();
+  const std::uint32_t* j = pairs.j.data();
   const std::size_t m = static_cast<std::size_t>(np);
   normal.resize(m);
   kn.resize(m);
@@ -81,7 +79,12 @@ void ScaledStiffness::build(const Grains& g, const ContactLaw& law, const PairLi
 }
 
 void ScaledStiffness::apply(const std::vector<double>& x, std::vector<double>& y) const {
-  const std::int64_t n = static_cast<std::int64_t>(a.size()), np = static_cast<std::int64_t>(i.size());
+  const std::int64_t n = static_cast<std::int64_t>(a.size()), np = static_cast<std::int64_t>(pairs->size());
+  const std::uint32_t* i = pairs->i.data();
+  const std::uint32_t* j = pairs->j.data();
+  const std::uint32_t* row_start = pairs->row_start.data();
+  const std::uint32_t* incident_start = pairs->incident_start.data();
+  const std::uint32_t* incident = pairs->incident.data();
   y.resize(static_cast<std::size_t>(6 * n));
   force.resize(static_cast<std::size_t>(np));
   f_cross_n.resize(static_cast<std::size_t>(np));

@@ -158,6 +158,8 @@ class Scene {
  private:
   void rebuild_neighbours();
   bool needs_rebuild() const;
+  // Whether a step opens parallel regions: enough grains (parallel_min_grains) and threads.
+  bool runs_parallel() const;
   [[noreturn]] void throw_escape(std::size_t wall, std::size_t grain) const;
   void check_energy();
   void check_fastest_mode();

@@ -25,10 +25,10 @@ struct WallSpring {
 // build. 6 values per grain (translation, then rotation); a fixed grain's rows are zero.
 // apply() runs on every thread: the pairs' terms in one pass, then each grain sums its own in
 // pair order (the pair list's incidence, then its row), as one thread's scatter adds them: the
-// same bits for any thread count.
+// same bits for any thread count. The pair list it was built from is read, not copied: it must
+// stay as it was until the last apply().
 struct ScaledStiffness {
-  std::vector<std::uint32_t> i, j;
-  std::vector<std::uint32_t> row_start, incident_start, incident;  // the pair list's
+  const PairList* pairs = nullptr;
   std::vector<Vec3> normal;
   std::vector<double> kn, ks, ri, rj, k_roll;  // k_roll: k^s r_eff^2 (rolling resistance only)
   std::vector<double> a, c;                    // per grain: 1 / sqrt(m), 1 / sqrt(I)
