@@ -461,6 +461,7 @@ TEST_CASE("logs are JSON lines: one per request, one per test state change; leve
     pos = eol == std::string::npos ? text.size() : eol + 1;
   }
   auto find = [&](auto pred) { return std::find_if(lines.begin(), lines.end(), pred) != lines.end(); };
+  INFO("the log:\n" << text);
   CHECK(find([](const auto& l) {
     return l.value("msg", "") == "request" && l.value("method", "") == "POST" && l.value("path", "") == "/api/tests" &&
            l.value("status", 0) == 201 && l.contains("bytes") && l.contains("duration_ms") && l.contains("test_id") &&

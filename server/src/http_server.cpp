@@ -288,7 +288,7 @@ class Session : public std::enable_shared_from_this<Session> {
         return refuse(error_response(req, http::status::bad_request, "test must be a positive test id", "test"));
       only = id;
     }
-    finish(200, 0, only);
+    finish(200, 0, only, log_enabled(level_of(200)));
     std::optional<std::int64_t> last_event_id;
     if (const auto h = req.find("Last-Event-ID"); h != req.end()) {
       const std::string_view text(h->value().data(), h->value().size());
@@ -300,13 +300,19 @@ class Session : public std::enable_shared_from_this<Session> {
   }
 
   // The request log line and the counters, once per answered request.
-  void finish(int status, std::size_t bytes, std::optional<std::int64_t> test_id) {
+  static LogLevel level_of(int status) {
+    return status == 503 ? LogLevel::warn : status >= 500 ? LogLevel::error : LogLevel::info;
+  }
+
+  // logged: whether the level was on when the answer was sent (a client that has read it and
+  // then changes the level does not race the write's completion).
+  void finish(int status, std::size_t bytes, std::optional<std::int64_t> test_id, bool logged) {
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
     auto& stats = shared_.router.stats();
     stats.record(status, seconds, bytes);
     --stats.in_flight;
-    const LogLevel level = status == 503 ? LogLevel::warn : status >= 500 ? LogLevel::error : LogLevel::info;
-    if (!log_enabled(level)) return;
+    const LogLevel level = level_of(status);
+    if (!logged) return;
     nlohmann::json fields = {{"method", method_},
                              {"path", path_},
                              {"status", status},
@@ -316,13 +322,14 @@ class Session : public std::enable_shared_from_this<Session> {
     beast::error_code ec;
     const auto remote = stream_.socket().remote_endpoint(ec);
     if (!ec) fields["remote"] = remote.address().to_string();
-    log(level, "request", std::move(fields));
+    log_checked(level, "request", std::move(fields));
   }
 
   void write(std::shared_ptr<Response> res) {
     if (shared_.draining.load()) res->keep_alive(false);
-    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
-      self->finish(static_cast<int>(res->result_int()), res->body().size(), test_id_of(self->path_, *res));
+    const bool logged = log_enabled(level_of(static_cast<int>(res->result_int())));
+    http::async_write(stream_, *res, [self = shared_from_this(), res, logged](beast::error_code ec, std::size_t) {
+      self->finish(static_cast<int>(res->result_int()), res->body().size(), test_id_of(self->path_, *res), logged);
       if (!ec && self->lingering_) return self->linger();
       if (ec || !res->keep_alive()) return self->close();
       self->read();

@@ -24,7 +24,10 @@ bool log_enabled(LogLevel level) { return level != LogLevel::off && level >= g_l
 void set_log_stream(std::FILE* stream) { g_stream = stream; }
 
 void log(LogLevel level, std::string_view msg, nlohmann::json fields) {
-  if (!log_enabled(level)) return;
+  if (log_enabled(level)) log_checked(level, msg, std::move(fields));
+}
+
+void log_checked(LogLevel level, std::string_view msg, nlohmann::json fields) {
   nlohmann::json line = {
       {"ts", std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()},
       {"level", kNames[static_cast<int>(level)]},

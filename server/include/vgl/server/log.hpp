@@ -17,5 +17,7 @@ bool log_enabled(LogLevel level);
 // Where lines go (stderr unless a test redirects them).
 void set_log_stream(std::FILE* stream);
 void log(LogLevel level, std::string_view msg, nlohmann::json fields = nlohmann::json::object());
+// The same, its level checked by the caller (log_enabled) when the event happened.
+void log_checked(LogLevel level, std::string_view msg, nlohmann::json fields);
 
 }  // namespace vgl::server
