@@ -237,6 +237,45 @@ TEST_CASE("shearing's time-step bound: a safety given alone keeps the grain boun
   CHECK(unknown.errors[0].message.find("eigenvalue") != std::string::npos);
 }
 
+TEST_CASE("the quality level brings a slow monotonic test up to its inertial number by density scaling",
+          "[request][quality]") {
+  const char* kSlow = R"({"quality": "fast", "specimen": {"shape": "cylinder", "diameter_m": 0.05, "height_m": 0.1,
+      "particles": 10000, "radius_min_m": 0.0011, "radius_max_m": 0.00165, "porosity": 0.42},
+      "test": {"confining_pressure_pa": 200e3, "loading": {"axial_strain_rate_per_s": 0.5}}})";
+  // By hand: radii scaled to fill the cylinder at porosity 0.42, d = scale (r_min + r_max),
+  // I = rate d sqrt(rho / p'), the scaling (3e-4 / I)^2.
+  const double a = 1.1e-3, b = 1.65e-3, mean_r3 = (b * b * b * b - a * a * a * a) / (4 * (b - a));
+  const double volume = std::numbers::pi / 4 * 0.05 * 0.05 * 0.1;
+  const double scale = std::cbrt(0.58 * volume / (10000 * 4.0 / 3.0 * std::numbers::pi * mean_r3));
+  const double inertial = 0.5 * scale * (a + b) * std::sqrt(2650 / 200e3);
+  const auto slow = parse(kSlow);
+  REQUIRE(slow.ok());
+  CHECK(starting_inertial_number(slow.tests[0]) == Approx(inertial).epsilon(1e-9));
+  CHECK(slow.tests[0].numerics.density_scaling == Approx(std::pow(3e-4 / inertial, 2)).epsilon(1e-9));
+  CHECK(slow.tests[0].numerics.density_scaling == Approx(3.58).margin(0.01));
+  // balanced's inertial number is about that of this test: (1.5e-4 / 1.586e-4)^2 < 1.
+  std::string text = kSlow;
+  text.replace(text.find("fast"), 4, "balanced");
+  CHECK(parse(text).tests[0].numerics.density_scaling == 1.0);
+  text.replace(text.find("balanced"), 8, "accurate");
+  CHECK(parse(text).tests[0].numerics.density_scaling == 1.0);
+  // A scaling given is kept, and a fast rate needs none.
+  const auto given = parse(R"({"quality": "fast", "numerics": {"density_scaling": 1}, "test": {"loading":
+      {"axial_strain_rate_per_s": 0.01}}})");
+  REQUIRE(given.ok());
+  CHECK(given.tests[0].numerics.density_scaling == 1.0);
+  const auto quick = parse(R"({"quality": "fast", "test": {"loading": {"axial_strain_rate_per_s": 0.01}}})");
+  REQUIRE(quick.ok());
+  CHECK(quick.tests[0].numerics.density_scaling == 100.0);  // the cap
+  CHECK(parse(R"({"quality": "fast"})").tests[0].numerics.density_scaling == 1.0);
+  // Cyclic loading keeps the real masses (its rate is not a monotonic level's).
+  const auto cyclic = parse(R"({"quality": "fast", "test": {"drainage": "constant_volume", "loading": {"type": "cyclic",
+      "deviator_amplitude_pa": 20e3, "frequency_hz": 0.1}}})");
+  INFO(paths_of(cyclic.errors));
+  REQUIRE(cyclic.ok());
+  CHECK(cyclic.tests[0].numerics.density_scaling == 1.0);
+}
+
 TEST_CASE("a list of confining pressures makes a series", "[request][series]") {
   const auto parsed = parse(R"({"name": "CD", "test": {"confining_pressure_pa": [100e3, 200e3, 300e3, 400e3]}})");
   INFO(paths_of(parsed.errors));
@@ -248,10 +287,13 @@ TEST_CASE("a list of confining pressures makes a series", "[request][series]") {
   for (std::size_t i = 0; i < 4; ++i) {
     CHECK(parsed.tests[i].test.confining_pressure_pa == pressures[i]);
     CHECK(parsed.tests[i].name == names[i]);
-    // Everything but the pressure and the name is shared.
+    // Everything but the pressure, the name and the density scaling (the quality level's, from
+    // each pressure's inertial number) is shared.
     TestRequest same = parsed.tests[i];
+    CHECK(same.numerics.density_scaling == quality_density_scaling(same));
     same.test.confining_pressure_pa = parsed.tests[0].test.confining_pressure_pa;
     same.name = parsed.tests[0].name;
+    same.numerics.density_scaling = parsed.tests[0].numerics.density_scaling;
     CHECK(same == parsed.tests[0]);
   }
 
@@ -693,17 +735,19 @@ TEST_CASE("docs/request.md documents every field and the code's quality table", 
     INFO(row_start);
     REQUIRE(at != std::string::npos);
     std::istringstream row(doc.substr(at + row_start.size(), doc.find('\n', at) - at - row_start.size()));
-    std::string particles, rate, safety, bound, eigen;
+    std::string particles, rate, safety, bound, eigen, inertial;
     std::getline(row, particles, '|');
     std::getline(row, rate, '|');
     std::getline(row, safety, '|');
     std::getline(row, bound, '|');
     std::getline(row, eigen, '|');
+    std::getline(row, inertial, '|');
     CHECK(std::stoi(particles) == s.particles);
     CHECK(std::stod(rate) == s.axial_strain_rate_per_s);
     CHECK(std::stod(safety) == s.time_step_safety);
     CHECK(bound.find(std::string(name_of(s.time_step_bound))) != std::string::npos);
     CHECK(std::stod(eigen) == s.eigenvalue_safety);
+    CHECK((inertial.find("none") != std::string::npos ? 0.0 : std::stod(inertial)) == s.max_inertial_number);
   }
 }
 

@@ -226,3 +226,55 @@ TEST_CASE("numerics.skin_fraction sets the Verlet skin: a thinner skin rebuilds 
   // It changes when pairs are found, not the contacts: the same curve within the stick-slip noise.
   CHECK(std::abs(q[0] - q[1]) < 0.1 * q[1]);
 }
+
+// Dimensional analysis: with masses x s the grains' dynamics run sqrt(s) times slower, so a
+// quasi-static shearing at rate r has the inertia of one at sqrt(s) r with real masses, at
+// 1/sqrt(s) of the steps; the preparation keeps the real masses (the same specimen).
+TEST_CASE("density scaling x4 in shearing: the same specimen, half the steps, the curve of twice the rate",
+          "[triaxial][numerics]") {
+  const auto run = [](double rate, double scaling) {
+    auto req = small_test(0.40, 0.2, Drainage::drained);
+    req.test.loading.axial_strain_rate_per_s = rate;
+    req.test.loading.max_axial_strain = 0.03;
+    req.numerics.density_scaling = scaling;
+    CollectingSink sink;
+    const auto res = run_triaxial(req, sink, 1);
+    return std::pair{sink.records, res.cost["phases"]["shearing"]["steps"].get<double>()};
+  };
+  const auto [slow, slow_steps] = run(0.25, 1);
+  const auto [scaled, scaled_steps] = run(0.25, 4);
+  const auto [fast, fast_steps] = run(0.5, 1);
+  REQUIRE(scaled.size() == fast.size());
+  REQUIRE(slow.size() == fast.size());
+  // The specimen does not depend on the shearing's masses.
+  CHECK(scaled.front().porosity == slow.front().porosity);
+  CHECK(scaled.front().q_pa == slow.front().q_pa);
+  CHECK(scaled_steps / slow_steps == Approx(0.5).margin(0.02));
+  CHECK(scaled_steps / fast_steps == Approx(1).margin(0.02));
+  double scaled_fast = 0, slow_fast = 0, norm = 0;
+  for (std::size_t k = 1; k < fast.size(); ++k) {
+    scaled_fast += std::pow(scaled[k].q_pa - fast[k].q_pa, 2);
+    slow_fast += std::pow(slow[k].q_pa - fast[k].q_pa, 2);
+    norm += std::pow(fast[k].q_pa, 2);
+  }
+  scaled_fast = std::sqrt(scaled_fast / norm);
+  slow_fast = std::sqrt(slow_fast / norm);
+  INFO("q curve, relative L2 from the rate 0.5 /s run: scaled x4 at 0.25 /s " << scaled_fast << ", real masses at 0.25 /s "
+                                                                           << slow_fast);
+  CHECK(scaled_fast < 0.03);
+  CHECK(scaled_fast < slow_fast);  // 1.0% against 2.5% (measured): the inertia, not the real rate, moved it
+}
+
+TEST_CASE("a slow monotonic test at fast quality shears at the level's inertial number", "[triaxial][numerics]") {
+  auto req = small_test(0.40, 0.2, Drainage::drained);
+  req.quality = Quality::fast;
+  req.test.loading.axial_strain_rate_per_s = 0.1;  // I ~ 1.3e-4 with the real masses
+  req.test.loading.max_axial_strain = 0.005;
+  req.numerics.density_scaling = quality_density_scaling(req);
+  CHECK(req.numerics.density_scaling > 4);
+  CollectingSink sink;
+  run_triaxial(req, sink, 1);
+  REQUIRE(sink.records.size() > 1);
+  // The lab's own measure (its grains' mean diameter, the stress it holds) at the first record.
+  CHECK(sink.records.front().inertial_number == Approx(settings_of(Quality::fast).max_inertial_number).epsilon(0.03));
+}

@@ -24,11 +24,16 @@ struct QualityRow {
   Quality quality;
   QualitySettings settings;
 };
+// The last column is the inertial number a monotonic shearing is brought up to by density
+// scaling where the request's rate gives less (0: none): about 5% in peak q at fast's, 1% at
+// balanced's ("Density scaling in shearing").
 constexpr QualityRow kQualityTable[] = {
-    {Quality::fast, {1500, 1.0, 0.9, TimeStepBound::eigenvalue, 0.75}},
-    {Quality::balanced, {5000, 0.5, 0.8, TimeStepBound::eigenvalue, 0.65}},
-    {Quality::accurate, {15000, 0.2, 0.5, TimeStepBound::grain, 0.5}},
+    {Quality::fast, {1500, 1.0, 0.9, TimeStepBound::eigenvalue, 0.75, 3e-4}},
+    {Quality::balanced, {5000, 0.5, 0.8, TimeStepBound::eigenvalue, 0.65, 1.5e-4}},
+    {Quality::accurate, {15000, 0.2, 0.5, TimeStepBound::grain, 0.5, 0}},
 };
+// The most a quality level scales the grains' density (the time step grows by its square root).
+constexpr double kMaxQualityDensityScaling = 100;
 
 // Growth factors within this of 1 are 1 (so that a resolved request parses to itself).
 constexpr double kSizeTolerance = 1e-9;
@@ -298,7 +303,8 @@ constexpr Field kFields[] = {
      "shearing's fraction of the estimated stability limit (time_step_bound eigenvalue)", {}, 1, nullptr, false,
      "quality"},
     {"numerics.density_scaling", Kind::number, closed(1, 1e10), "", "Density scaling",
-     "mass multiplier for quasi-static runs"},
+     "shearing's grain-mass multiplier (preparation keeps the real masses); left out, a slow monotonic test is "
+     "brought up to the quality level's inertial number", {}, 1, nullptr, false, "quality"},
     {"numerics.skin_fraction", Kind::number, above(0, 2), "", "Verlet skin", "fraction of the mean radius"},
     {"numerics.fluid_coupling_interval", Kind::integer, closed(0, 1000), "", "Fluid coupling interval",
      "DEM steps per fluid step (0: the longest stable one, chosen from the fluid's time scale)"},
@@ -484,7 +490,7 @@ struct Given {
   bool kozeny = false, permeability = false;
   bool rate = false, deviator_amplitude = false, strain_amplitude = false;
   bool stress_increment = false;
-  bool safety = false, bound = false, eigen_safety = false, snapshots = false;
+  bool safety = false, bound = false, eigen_safety = false, density_scaling = false, snapshots = false;
   bool porosity = false, void_ratio = false, relative_density = false;
   bool sizes() const { return radius_min || radius_max || gradation; }
 };
@@ -662,7 +668,7 @@ void read_numerics(Issues& issues, const json* object, NumericsSpec& n, Given& g
   g.safety = f.number("time_step_safety", n.time_step_safety);
   g.bound = f.choice("time_step_bound", n.time_step_bound);
   g.eigen_safety = f.number("eigenvalue_safety", n.eigenvalue_safety);
-  f.number("density_scaling", n.density_scaling);
+  g.density_scaling = f.number("density_scaling", n.density_scaling);
   f.number("skin_fraction", n.skin_fraction);
   f.integer("fluid_coupling_interval", n.fluid_coupling_interval);
   f.finish();
@@ -941,6 +947,35 @@ double mean_grain_volume(const SpecimenSpec& s) {
 
 // ---------------------------------------------------------------------------------------------
 
+double mean_grain_diameter(const SpecimenSpec& s) {
+  const double solid = static_cast<double>(std::max(s.particles, 1)) * mean_grain_volume(s);
+  const double scale = solid > 0 ? std::cbrt((1 - s.porosity) * specimen_volume(s) / solid) : 1;
+  if (s.gradation.empty()) return scale * (s.radius_min_m + s.radius_max_m);
+  double grains = 0, sizes = 0;  // by number, as mean_grain_volume draws them
+  for (std::size_t i = 1; i < s.gradation.size(); ++i) {
+    const auto& [d0, p0] = s.gradation[i - 1];
+    const auto& [d1, p1] = s.gradation[i];
+    const double d = s.gradation_scale * (d0 + d1) / 2, n = (p1 - p0) / sphere_volume(d);
+    grains += n;
+    sizes += n * d;
+  }
+  return grains > 0 ? scale * sizes / grains : 0;
+}
+
+double starting_inertial_number(const TestRequest& r) {
+  const double p_eff = r.test.confining_pressure_pa - r.test.back_pressure_pa;
+  if (p_eff <= 0) return 0;
+  return r.test.loading.axial_strain_rate_per_s * mean_grain_diameter(r.specimen) *
+         std::sqrt(r.material.density_kg_m3 / p_eff);
+}
+
+double quality_density_scaling(const TestRequest& r) {
+  const double target = settings_of(r.quality).max_inertial_number;
+  const double inertial = starting_inertial_number(r);
+  if (target <= 0 || inertial <= 0 || r.test.loading.type != LoadingType::monotonic) return 1;
+  return std::clamp((target / inertial) * (target / inertial), 1.0, kMaxQualityDensityScaling);
+}
+
 QualitySettings settings_of(Quality quality) {
   for (const auto& row : kQualityTable)
     if (row.quality == quality) return row.settings;
@@ -1005,6 +1040,7 @@ ParsedRequest parse_request(const json& body) {
     TestRequest t = r;
     t.test.confining_pressure_pa = p;
     if (out.is_series) t.name += " @ " + pressure_label(p);
+    if (!g.density_scaling) t.numerics.density_scaling = quality_density_scaling(t);
     out.tests.push_back(std::move(t));
   }
   return out;

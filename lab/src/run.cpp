@@ -131,7 +131,7 @@ class Run {
   void settle_isotropic(TriaxialCell& cell, engine::PoreFluid* fluid, double target_pa, double tolerance_pa,
                         const std::string& what, bool axial_only = false, std::optional<double> lateral_pa = {},
                         const std::function<double()>& measured = {});
-  double grain_density() const { return req_.material.density_kg_m3 * req_.numerics.density_scaling; }
+  double grain_density() const { return req_.material.density_kg_m3 * cell_.mass_scaling(); }
   std::string fluid_description() const;
   nlohmann::json fluid_stage_summary();
   nlohmann::json consolidation_summary() const;
@@ -708,10 +708,11 @@ std::vector<int> bonds_per_grain(const engine::Scene& scene) {
 
 // Positions, layers and bonds when shearing begins: displacements, the layer colouring and
 // broken bonds are measured from them. Taken once; snapshots only read them.
-// Shearing's time step: the request's bound. Preparation, consolidation and the probes keep the
+// Shearing's time step: the request's bound and density scaling. Preparation, consolidation and the probes keep the
 // grain bound, so the specimen (and the specimen cache) does not depend on it: the densest
 // packing a preparation finds moved with the larger step (docs/benchmarks.md).
 void Run::use_shearing_time_step() {
+  cell_.set_mass_scaling(req_.numerics.density_scaling);
   if (req_.numerics.time_step_bound == TimeStepBound::eigenvalue)
     cell_.scene.set_time_step(engine::TimeStepBound::eigenvalue, req_.numerics.eigenvalue_safety);
 }
@@ -1258,8 +1259,11 @@ TestResult Run::execute() {
                      " times in shearing: the fastest mode grew at the eigenvalue bound's step (to " + fmt(scene.dt) +
                      " s; lower numerics.eigenvalue_safety or use time_step_bound \"grain\")");
   if (req_.numerics.density_scaling != 1.0)
-    notes_.push_back("density scaling x" + fmt(req_.numerics.density_scaling) +
-                     " applied to grain masses (quasi-static assumption; check the inertial number)");
+    notes_.push_back("grain masses x" + fmt(req_.numerics.density_scaling) +
+                     " in shearing (density scaling; the specimen was prepared with the real ones): the inertia of a " +
+                     fmt(std::sqrt(req_.numerics.density_scaling)) +
+                     "x faster rate, the pore fluid's time of the rate asked (numerics.density_scaling 1 shears with "
+                     "the real masses)");
   if (cell_.radius_scale() < 0.98 || cell_.radius_scale() > 1.02)
     notes_.push_back("grain radii scaled by " + fmt(cell_.radius_scale()) +
                      " so that the requested particle count fills the specimen at the target porosity");

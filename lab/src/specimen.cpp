@@ -302,7 +302,6 @@ json grain_set_json(const TestRequest& r) {
           {"effective_stress_pa", effective_stress(r)},
           {"consolidation", full["test"]["consolidation"]},
           {"time_step_safety", r.numerics.time_step_safety},
-          {"density_scaling", r.numerics.density_scaling},
           {"wall_layout", sizeof(engine::Wall)}};
 }
 }  // namespace

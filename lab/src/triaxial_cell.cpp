@@ -77,7 +77,17 @@ TriaxialCell::TriaxialCell(const TestRequest& request)
   scene.settings.time_step_safety = request.numerics.time_step_safety;
   scene.settings.skin_fraction = request.numerics.skin_fraction;
   scene.settings.gravity = {0, 0, 0};  // a triaxial cell's stresses dwarf the grains' weight
-  mass_scaling_ = request.numerics.density_scaling;
+}
+
+// Shearing's density scaling: preparation and consolidation keep the real masses, so the specimen
+// (and the specimen cache) does not depend on it (the scaled preparation made another packing:
+// docs/benchmarks.md, "Density scaling in shearing").
+void TriaxialCell::set_mass_scaling(double scaling) {
+  if (scaling == mass_scaling_) return;
+  mass_scaling_ = scaling;
+  auto& g = scene.grains;
+  for (std::size_t k = 0; k < g.size(); ++k) g.update_mass(k, request_.material.density_kg_m3, mass_scaling_);
+  scene.initialise();  // the time step follows the masses; the contact history is carried over
 }
 
 double TriaxialCell::height_m() const { return scene.walls[top()].point.z - scene.walls[bottom()].point.z; }

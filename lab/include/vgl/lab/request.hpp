@@ -147,7 +147,7 @@ struct NumericsSpec {
   double time_step_safety = 0.5;     // fraction of the grain bound sqrt(m / k_sum)
   TimeStepBound time_step_bound = TimeStepBound::grain;  // shearing's
   double eigenvalue_safety = 0.5;    // shearing's fraction of the eigenvalue bound, where it is used
-  double density_scaling = 1.0;      // mass multiplier for quasi-static runs; reported
+  double density_scaling = 1.0;      // shearing's mass multiplier (quasi-static); the quality fills it
   double skin_fraction = 0.3;        // Verlet skin as a fraction of the mean radius
   // DEM steps per fluid step (the fluid forces are held between); 0: chosen from the fluid's time
   // scale (the longest stable, at most 10). A request beyond the stable limit is refused.
@@ -203,8 +203,18 @@ struct QualitySettings {
   double time_step_safety = 0;
   TimeStepBound time_step_bound = TimeStepBound::grain;
   double eigenvalue_safety = 0;
+  double max_inertial_number = 0;  // monotonic shearing's, reached by density scaling (0: none)
 };
 QualitySettings settings_of(Quality quality);
+
+// The number-mean grain diameter once the radii are scaled to fill the specimen (m), and the
+// inertial number rate d sqrt(rho / p') a monotonic shearing starts at (unscaled density).
+double mean_grain_diameter(const SpecimenSpec& specimen);
+double starting_inertial_number(const TestRequest& request);
+// The density scaling the request's quality level gives its shearing where the request names
+// none: the level's inertial number over the starting one, squared, within [1, 100]; 1 for
+// cyclic and load-step tests (their rates are not the monotonic levels').
+double quality_density_scaling(const TestRequest& request);
 
 // The porosity that sizes the grains of a specimen given by its relative density (its porosity
 // is known only once e_min and e_max are measured).

@@ -60,6 +60,8 @@ class TriaxialCell {
 
   double radius_scale() const { return radius_scale_; }
   double mass_scaling() const { return mass_scaling_; }
+  // Every grain's mass times scaling (1 until shearing: the lab applies numerics.density_scaling there).
+  void set_mass_scaling(double scaling);
 
   // Preparation by radius expansion with a preparation friction; each returns the porosity.
   // To the sizing porosity in the request's cell (then relaxed): the expert's fixed friction.
