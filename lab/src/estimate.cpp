@@ -126,9 +126,7 @@ double fluid_time_step(const TestRequest& r, double dt_contacts, double mean_dia
 double time_step(const TestRequest& r) {
   const auto& sp = r.specimen;
   double r_min = sp.gradation.size() >= 2 ? 0.5 * sp.gradation.front().first * sp.gradation_scale : sp.radius_min_m;
-  const double solid = static_cast<double>(std::max(sp.particles, 1)) * mean_grain_volume(sp);
-  if (solid > 0) r_min *= std::cbrt((1 - sp.porosity) * specimen_volume(sp) / solid);
-  r_min = std::max(r_min, 1e-6);
+  r_min = std::max(r_min * fill_scale(sp), 1e-6);
   const double mass =
       r.material.density_kg_m3 * r.numerics.density_scaling * 4.0 / 3.0 * std::numbers::pi * r_min * r_min * r_min;
   const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m

@@ -947,9 +947,13 @@ double mean_grain_volume(const SpecimenSpec& s) {
 
 // ---------------------------------------------------------------------------------------------
 
-double mean_grain_diameter(const SpecimenSpec& s) {
+double fill_scale(const SpecimenSpec& s) {
   const double solid = static_cast<double>(std::max(s.particles, 1)) * mean_grain_volume(s);
-  const double scale = solid > 0 ? std::cbrt((1 - s.porosity) * specimen_volume(s) / solid) : 1;
+  return solid > 0 ? std::cbrt((1 - s.porosity) * specimen_volume(s) / solid) : 1;
+}
+
+double mean_grain_diameter(const SpecimenSpec& s) {
+  const double scale = fill_scale(s);
   if (s.gradation.empty()) return scale * (s.radius_min_m + s.radius_max_m);
   double grains = 0, sizes = 0;  // by number, as mean_grain_volume draws them
   for (std::size_t i = 1; i < s.gradation.size(); ++i) {

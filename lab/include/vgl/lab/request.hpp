@@ -207,6 +207,9 @@ struct QualitySettings {
 };
 QualitySettings settings_of(Quality quality);
 
+// The factor the lab scales the drawn radii by so that the grains fill the specimen at its
+// porosity (about 1 once the request is resolved: resolution grows the sizes to fit).
+double fill_scale(const SpecimenSpec& specimen);
 // The number-mean grain diameter once the radii are scaled to fill the specimen (m), and the
 // inertial number rate d sqrt(rho / p') a monotonic shearing starts at (unscaled density).
 double mean_grain_diameter(const SpecimenSpec& specimen);
