@@ -3,7 +3,7 @@
 //
 //   engine_throughput [--n 1000,5000] [--threads 1,2] [--particle-steps 1e7] [--repeats 3]
 //                     [--max-seconds 6] [--prepare-threads 1] [--write-packing DIR]
-//                     [--kernel vector|scalar] [--parallel-min-grains N]
+//                     [--kernel vector|avx2|scalar] [--parallel-min-grains N]
 //
 // --write-packing writes DIR/packing_<N>.data (a LAMMPS/LIGGGHTS data file, atom_style
 // granular) and DIR/packing_<N>.vars (the walls, the mean contact stiffness, our time step and
@@ -13,8 +13,9 @@
 // cuboid to porosity 0.38 at a preparation friction of 0.1), then relaxed with the walls fixed.
 // Every timed repeat starts from a copy of the same settled scene, so 1 and 2 threads do the
 // same work, and the final positions must agree bit for bit (reported as "bitwise_same").
-// --kernel scalar times the scalar pair kernel where the CPU would run the AVX-512 one (the two
-// give the same bits, so the packing and the final hash are the same).
+// --kernel scalar times the scalar pair kernel where the CPU would run a vector one, --kernel
+// avx2 the AVX2 kernels where it would run the AVX-512 ones (all give the same bits, so the
+// packing and the final hash are the same).
 // It also reports the time per stage of the step (the engine's stage clock, StageSeconds).
 #include <omp.h>
 #include <time.h>
@@ -188,6 +189,8 @@ int main(int argc, char** argv) {
       parallel_min_grains = std::max(0L, std::stol(v));
     else if (k == "--kernel" && (v == "vector" || v == "scalar"))
       kernel = v;
+    else if (k == "--kernel" && v == "avx2")
+      vgl::engine::limit_vector_isa(vgl::engine::VectorIsa::avx2);
     else {
       std::cerr << "unknown option " << k << "\n";
       return 2;
@@ -235,7 +238,7 @@ int main(int argc, char** argv) {
           {"bench", "engine_throughput"},
           {"n", n},
           {"threads", t},
-          {"kernel", kernel == "vector" && vgl::engine::vector_kernel_available() ? "avx512" : "scalar"},
+          {"kernel", kernel == "vector" ? vgl::engine::name_of(vgl::engine::vector_isa()) : "scalar"},
           {"steps", steps},
           {"parallel_min_grains", last.settings.parallel_min_grains},
           {"repeats", rates.size()},

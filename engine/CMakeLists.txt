@@ -9,6 +9,8 @@ function(vgl_add_engine_library name)
     ${PROJECT_SOURCE_DIR}/engine/src/stability.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/pair_kernel_avx512.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/integrate_avx512.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/pair_kernel_avx2.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/integrate_avx2.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/packing.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/pore_fluid.cpp)
   target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/engine/include)

@@ -3,8 +3,10 @@
 
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 #include "vgl/engine/scene.hpp"
+#include "support/vector_isas.hpp"
 
 using namespace vgl::engine;
 
@@ -235,7 +237,7 @@ TEST_CASE("per-particle stiffness combines in series (PFC), the modulus scales w
   CHECK(c.ks == Approx(1e4));
 }
 
-TEST_CASE("the AVX-512 pair kernel takes the contact law's rare branches with the scalar kernel's bits",
+TEST_CASE("the vector pair kernels (AVX2, AVX-512) take the contact law's rare branches with the scalar kernel's bits",
           "[engine][contact]") {
   // 43 isolated pairs (5 blocks of eight and a scalar tail of three): each pair slides until
   // its shear force has history, then every other pair's contact plane turns by 5 degrees in
@@ -279,37 +281,41 @@ TEST_CASE("the AVX-512 pair kernel takes the contact law's rare branches with th
     }
     s.request_rebuild();
   };
-  Scene scalar = make(false), vector = make(true);
-  for (int n = 0; n < 40; ++n) {
-    step(scalar);
-    step(vector);
-  }
-  std::size_t sliding = 0;
-  for (std::size_t k = 0; k < scalar.pairs.size(); ++k)
-    sliding += norm(scalar.pairs.shear_force[k]) >= 0.999999 * 0.3 * scalar.pairs.normal_force[k] ? 1 : 0;
-  disturb(scalar);
-  disturb(vector);
-  for (int n = 0; n < 3; ++n) {
-    step(scalar);
-    step(vector);
-  }
-  if (!vector_kernel_available()) WARN("this CPU has no AVX-512: both scenes use the scalar kernel");
+  const auto play = [&](bool vector) {  // 40 steps, the disturbance, 3 steps
+    Scene s = make(vector);
+    for (int n = 0; n < 40; ++n) step(s);
+    std::size_t sliding = 0;
+    for (std::size_t k = 0; k < s.pairs.size(); ++k)
+      sliding += norm(s.pairs.shear_force[k]) >= 0.999999 * 0.3 * s.pairs.normal_force[k] ? 1 : 0;
+    disturb(s);
+    for (int n = 0; n < 3; ++n) step(s);
+    return std::pair{s, sliding};
+  };
+  const auto [scalar, sliding] = play(false);
   INFO("pairs " << scalar.pairs.size() << ", sliding before the disturbance " << sliding << ", contacts after "
                 << scalar.contact_count());
   REQUIRE(scalar.pairs.size() == 43);
   CHECK(sliding > 0);
   CHECK(sliding < 43);
   CHECK(scalar.contact_count() == 43 - 9 - 8 + 1);  // k % 5 == 0 (9 pairs) and block 32-39 (8), 35 in both
-  bool same = true;
-  for (std::size_t k = 0; k < scalar.pairs.size(); ++k) {
-    const Vec3 a = scalar.pairs.force[k], b = vector.pairs.force[k];
-    const Vec3 sa = scalar.pairs.shear_force[k], sb = vector.pairs.shear_force[k];
-    same = same && a.x == b.x && a.y == b.y && a.z == b.z && sa.x == sb.x && sa.y == sb.y && sa.z == sb.z &&
-           scalar.pairs.active[k] == vector.pairs.active[k];
+  const auto isas = vgl::test::vector_isas_here();
+  if (isas.empty()) WARN("this CPU has neither AVX2 nor AVX-512: only the scalar kernel runs");
+  for (const auto isa : isas) {
+    const vgl::test::VectorIsaLimit limit(isa);
+    INFO("kernel " << vgl::engine::name_of(isa));
+    const Scene vector = play(true).first;
+    CHECK(vector.vector_pair_kernel_used());
+    bool same = true;
+    for (std::size_t k = 0; k < scalar.pairs.size(); ++k) {
+      const Vec3 a = scalar.pairs.force[k], b = vector.pairs.force[k];
+      const Vec3 sa = scalar.pairs.shear_force[k], sb = vector.pairs.shear_force[k];
+      same = same && a.x == b.x && a.y == b.y && a.z == b.z && sa.x == sb.x && sa.y == sb.y && sa.z == sb.z &&
+             scalar.pairs.active[k] == vector.pairs.active[k];
+    }
+    for (std::size_t g = 0; g < scalar.grains.size(); ++g) {
+      const Vec3 a = scalar.grains.position[g], b = vector.grains.position[g];
+      same = same && a.x == b.x && a.y == b.y && a.z == b.z;
+    }
+    CHECK(same);
   }
-  for (std::size_t g = 0; g < scalar.grains.size(); ++g) {
-    const Vec3 a = scalar.grains.position[g], b = vector.grains.position[g];
-    same = same && a.x == b.x && a.y == b.y && a.z == b.z;
-  }
-  CHECK(same);
 }

@@ -9,6 +9,7 @@
 #include "vgl/engine/packing.hpp"
 #include "vgl/engine/scene.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
+#include "support/vector_isas.hpp"
 
 using namespace vgl::engine;
 
@@ -263,7 +264,8 @@ TEST_CASE("held forces, walls and several chunks of the grain pass: the same run
   CHECK(dz_low / n_low < 0);
 }
 
-TEST_CASE("the AVX-512 kernels (pairs, integration) give bitwise the scalar kernels' run", "[engine][reproducible]") {
+TEST_CASE("the vector kernels (AVX2, AVX-512: pairs, integration) give bitwise the scalar kernels' run",
+          "[engine][reproducible]") {
   // A dense specimen made by the laboratory, then squeezed by its top platen: contacts stick,
   // slide, open and close, so every branch of the contact law is taken.
   vgl::lab::TestRequest request;
@@ -285,9 +287,9 @@ TEST_CASE("the AVX-512 kernels (pairs, integration) give bitwise the scalar kern
     for (int k = 0; k < 1500; ++k) s.step();
     return s;
   };
-  if (!vector_kernel_available()) WARN("this CPU has no AVX-512: both runs use the scalar kernel");
-  const Scene scalar = run(1, false), vector1 = run(1, true), vector2 = run(2, true);
-  omp_set_num_threads(1);
+  const auto isas = vgl::test::vector_isas_here();
+  if (isas.empty()) WARN("this CPU has neither AVX2 nor AVX-512: only the scalar kernel runs");
+  const Scene scalar = run(1, false);
   REQUIRE(scalar.pairs.size() % 8 != 0);  // the last few pairs go through the scalar tail
   std::size_t sliding = 0;
   for (std::size_t k = 0; k < scalar.pairs.size(); ++k)
@@ -297,9 +299,16 @@ TEST_CASE("the AVX-512 kernels (pairs, integration) give bitwise the scalar kern
   INFO("contacts " << scalar.contact_count() << ", sliding " << sliding << ", pairs " << scalar.pairs.size());
   CHECK(sliding > 0);
   CHECK(sliding < scalar.contact_count());
-  CHECK(same_bits(scalar.grains.position, vector1.grains.position));
-  CHECK(same_bits(scalar.grains.angular_velocity, vector1.grains.angular_velocity));
-  CHECK(same_bits(scalar.grains.position, vector2.grains.position));
+  for (const auto isa : isas) {
+    const vgl::test::VectorIsaLimit limit(isa);
+    INFO("kernel " << vgl::engine::name_of(isa));
+    const Scene vector1 = run(1, true), vector2 = run(2, true);
+    omp_set_num_threads(1);
+    CHECK(vector1.vector_pair_kernel_used());
+    CHECK(same_bits(scalar.grains.position, vector1.grains.position));
+    CHECK(same_bits(scalar.grains.angular_velocity, vector1.grains.angular_velocity));
+    CHECK(same_bits(scalar.grains.position, vector2.grains.position));
+  }
 }
 
 TEST_CASE("a time step far above the critical one stops with an error naming the time step", "[engine][guards]") {

@@ -59,7 +59,7 @@ TEST_CASE("drained: a dense specimen peaks, softens and dilates; a loose one con
   for (const auto& r : dense.records) CHECK(r.sigma3_pa == Approx(100e3).epsilon(0.05));
   // The cost and the error indicators are reported.
   CHECK(rd.cost["particle_steps_per_s"].get<double>() > 0);
-  CHECK(rd.cost["pair_kernel"] == (vgl::engine::vector_kernel_available() ? "avx512" : "scalar"));
+  CHECK(rd.cost["pair_kernel"] == (vgl::engine::vector_kernel_available() ? vgl::engine::name_of(vgl::engine::vector_isa()) : "scalar"));
   // Where the time went, per stage of each phase (docs/request.md, "Cost"): a dry test has no
   // fluid seconds.
   const auto& shearing = rd.cost["phases"]["shearing"];

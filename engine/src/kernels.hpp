@@ -1,6 +1,7 @@
 #pragma once
 // Internal to the engine: what the step's scalar stages (scene.cpp) share with their AVX-512
-// versions (pair_kernel_avx512.cpp, integrate_avx512.cpp).
+// versions (pair_kernel_avx512.cpp, integrate_avx512.cpp) and AVX2 versions (pair_kernel_avx2.cpp,
+// integrate_avx2.cpp).
 #include <cstdint>
 #include <vector>
 
@@ -20,8 +21,9 @@ struct PairKernelArgs {
   bool parallel;
 };
 
-// True where this CPU runs the AVX-512 kernel (F, VL, BW, DQ); checked once.
+// True where this CPU runs the AVX-512 kernel (F, VL, BW, DQ), the AVX2 one; checked once.
 bool cpu_has_avx512();
+bool cpu_has_avx2();
 
 // The pair kernel gathers grain data at 3 i as a 32-bit index: beyond this, the scalar kernel.
 constexpr std::size_t kMaxVectorGrains = 700'000'000;
@@ -32,6 +34,8 @@ constexpr std::size_t kMaxVectorGrains = 700'000'000;
 // exact in both, and neither contracts to a fused multiply-add). With scatter it also adds
 // each touching pair's force and n x F^s into the grains, in pair order as the scalar kernel.
 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter);
+// The same, four pairs at a time with AVX2 (each block of eight as two halves): the same bits.
+void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter);
 
 // Sums the integration stage returns (its guards' inputs).
 struct IntegrateSums {
@@ -44,5 +48,12 @@ struct IntegrateSums {
 // bitwise the scalar loop's (scene.cpp, integrate); its sums are added to `sums` in grain order.
 void integrate_blocks_avx512(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
                              std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
+void integrate_blocks_avx2(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
+                           std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
+
+// The widest of the two this CPU has (VectorIsa, scene.hpp), on blocks of eight.
+void linear_pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter);
+void integrate_blocks(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
+                      std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
 
 }  // namespace vgl::engine::detail

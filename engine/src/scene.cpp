@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <numbers>
@@ -234,8 +235,8 @@ std::uint64_t pair_forces(PairKernelArgs a) {
 }
 
 // The common case (linear contact, slip; no bond, rolling or viscous term) on a CPU with
-// AVX-512: eight pairs at a time, then the last few pairs by the scalar kernel. The same bits
-// as pair_forces<kScatter, false, false, false, false>.
+// AVX-512 or AVX2: blocks of eight pairs, then the last few pairs by the scalar kernel. The
+// same bits as pair_forces<kScatter, false, false, false, false>.
 template <bool kScatter>
 std::uint64_t linear_pair_forces_vector(PairKernelArgs a) {
   if constexpr (kScatter) start_scatter<false>(a);
@@ -244,10 +245,10 @@ std::uint64_t linear_pair_forces_vector(PairKernelArgs a) {
 #pragma omp parallel
     {
       const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
-      detail::linear_pair_blocks_avx512(a, blocks * t / nt, blocks * (t + 1) / nt, false);
+      detail::linear_pair_blocks(a, blocks * t / nt, blocks * (t + 1) / nt, false);
     }
   } else {
-    detail::linear_pair_blocks_avx512(a, 0, blocks, kScatter);
+    detail::linear_pair_blocks(a, 0, blocks, kScatter);
   }
   PairKernelArgs tail = a;
   tail.parallel = false;
@@ -276,7 +277,7 @@ PairKernel pick_stiffness(bool per_particle, bool bonds, bool rolling, bool visc
 }
 PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool rolling, bool viscous, bool vector) {
   const StiffnessMode mode = per_particle ? StiffnessMode::per_particle : StiffnessMode::contact_modulus;
-  if (vector && vector_kernel_covers(mode, bonds, rolling, viscous) && detail::cpu_has_avx512())
+  if (vector && vector_kernel_covers(mode, bonds, rolling, viscous) && vector_kernel_available())
     return scatter ? &linear_pair_forces_vector<true> : &linear_pair_forces_vector<false>;
   return scatter ? pick_stiffness<true>(per_particle, bonds, rolling, viscous)
                  : pick_stiffness<false>(per_particle, bonds, rolling, viscous);
@@ -441,8 +442,7 @@ void grain_stage_range(Grains& g, const GrainStageArgs& a, std::int64_t begin, s
       }
     std::int64_t rest = c0;
     if (a.simd) {
-      detail::integrate_blocks_avx512(g, a.position_at_build, a.alpha, a.dt, a.gravity, c0 / 8, c1 / 8,
-                                      sums.integrate);
+      detail::integrate_blocks(g, a.position_at_build, a.alpha, a.dt, a.gravity, c0 / 8, c1 / 8, sums.integrate);
       rest = 8 * (c1 / 8);
     }
     integrate_range(g, a.position_at_build, a.alpha, a.dt, a.gravity, rest, c1, sums.integrate);
@@ -482,7 +482,7 @@ GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel) {
 }
 
 // The common case on several threads in one parallel region (one fork and join less per step):
-// the AVX-512 pair kernel's share of the blocks (the last thread also the last few pairs), a
+// the vector pair kernel's share of the blocks (the last thread also the last few pairs), a
 // barrier, then the grain pass's share. The same work and bits as linear_pair_forces_vector<false>
 // followed by grain_stage.
 // `pairs_done` is when the barrier released (the pair stage's end, for the stage clock).
@@ -497,7 +497,7 @@ GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const Gr
 #pragma omp parallel num_threads(static_cast <int>(part.size()))
   {
     const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
-    detail::linear_pair_blocks_avx512(pa, blocks * t / nt, blocks * (t + 1) / nt, false);
+    detail::linear_pair_blocks(pa, blocks * t / nt, blocks * (t + 1) / nt, false);
     if (t == nt - 1) pair_forces_range<false, false, false, false, false>(tail, 8 * blocks, np);
 #pragma omp barrier
     if (t == 0) pairs_done = std::chrono::steady_clock::now();
@@ -518,7 +518,36 @@ std::string describe(double v) {
 
 // ---- The step ----
 
-bool vector_kernel_available() { return detail::cpu_has_avx512(); }
+namespace {
+std::atomic<VectorIsa> isa_limit{VectorIsa::avx512};
+}
+
+VectorIsa vector_isa() {
+  static const VectorIsa cpu = detail::cpu_has_avx512() ? VectorIsa::avx512
+                               : detail::cpu_has_avx2() ? VectorIsa::avx2
+                                                        : VectorIsa::scalar;
+  return std::min(cpu, isa_limit.load(std::memory_order_relaxed));
+}
+const char* name_of(VectorIsa isa) {
+  return isa == VectorIsa::avx512 ? "avx512" : isa == VectorIsa::avx2 ? "avx2" : "scalar";
+}
+void limit_vector_isa(VectorIsa widest) { isa_limit.store(widest, std::memory_order_relaxed); }
+bool vector_kernel_available() { return vector_isa() != VectorIsa::scalar; }
+
+void detail::linear_pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
+                                bool scatter) {
+  if (vector_isa() == VectorIsa::avx512)
+    linear_pair_blocks_avx512(a, block_begin, block_end, scatter);
+  else
+    linear_pair_blocks_avx2(a, block_begin, block_end, scatter);
+}
+void detail::integrate_blocks(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
+                              std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums) {
+  if (vector_isa() == VectorIsa::avx512)
+    integrate_blocks_avx512(g, position_at_build, alpha, dt, gravity, block_begin, block_end, sums);
+  else
+    integrate_blocks_avx2(g, position_at_build, alpha, dt, gravity, block_begin, block_end, sums);
+}
 
 void Scene::initialise() {
   if (law.stiffness == StiffnessMode::per_particle &&
@@ -709,7 +738,7 @@ void Scene::step() {
                             dt,
                             !scatter,
                             law.rolling(),
-                            settings.vector_kernel && detail::cpu_has_avx512()};
+                            settings.vector_kernel && vector_kernel_available()};
   GrainSums r;
   StageClock::time_point t_grains;
   if (kernel == &linear_pair_forces_vector<false>) {

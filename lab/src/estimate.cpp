@@ -47,6 +47,10 @@ constexpr double kEigenvalueOverGrain = 1.75;
 // viscous damping, per-particle stiffness, no AVX-512) cost this much more per particle-step
 // (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains).
 constexpr double kScalarKernelFactor = 2.0;
+// The AVX2 kernels (a CPU without AVX-512) against the AVX-512 ones: inferred, not measured on
+// one machine. The AVX2 step is 1.48x the scalar one on a Zen 3 core (engine_throughput, 10,000
+// grains, one thread), the AVX-512 step 2.0x on the Zen 4 core the table was fitted on: 2.0 / 1.48.
+constexpr double kAvx2KernelFactor = 1.35;
 // K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
@@ -63,7 +67,7 @@ double seconds_per_particle_step(std::span<const CostPoint> table, double grains
   return a.seconds_per_particle_step * std::pow(grains / a.grains, slope);
 }
 
-// The engine runs the AVX-512 kernels for the common law only (engine/src/scene.cpp).
+// The engine runs the vector kernels (AVX-512 or AVX2) for the common law only (engine/src/scene.cpp).
 bool runs_vector_kernels(const TestRequest& r) {
   const auto& m = r.material;
   return engine::vector_kernel_available() &&
@@ -79,7 +83,10 @@ double dry_cost(const TestRequest& r, int threads) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   const double one = seconds_per_particle_step(kCostOneThread, n);
   double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(kCostTwoThreads, n)) * 2.0 / threads;
-  if (!runs_vector_kernels(r)) c *= kScalarKernelFactor;
+  if (!runs_vector_kernels(r))
+    c *= kScalarKernelFactor;
+  else if (engine::vector_isa() == engine::VectorIsa::avx2)
+    c *= kAvx2KernelFactor;
   return c;
 }
 

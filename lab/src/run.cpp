@@ -1251,7 +1251,7 @@ TestResult Run::execute() {
                  {"eigen_s", scene.stats.eigen_seconds},
                  {"step_cuts", scene.stats.step_cuts},
                  {"threads", omp_get_max_threads()},
-                 {"pair_kernel", scene.vector_pair_kernel_used() ? "avx512" : "scalar"},  // in shearing
+                 {"pair_kernel", scene.vector_pair_kernel_used() ? vgl::engine::name_of(vgl::engine::vector_isa()) : "scalar"},  // in shearing
                  {"phases", cost_phases_},
                  {"estimate", to_json(estimate_run(req_, omp_get_max_threads()))}};  // the up-front one, beside
   if (scene.stats.step_cuts > 0)

@@ -41,14 +41,22 @@ struct SceneSettings {
   // Fewer grains run on one thread whatever OpenMP offers: a step's parallel regions cost more
   // than they save (the threshold's measurement: docs/benchmarks.md, "Two threads").
   std::size_t parallel_min_grains = 4000;
-  // The AVX-512 pair kernel where the CPU has it and the law is the common case (no bond,
-  // rolling or viscous term). Same bits as the scalar kernel; off only to compare the two.
+  // The vector pair and integration kernels (AVX-512, else AVX2) where the CPU has them and the
+  // law is the common case (no bond, rolling or viscous term). Same bits as the scalar kernel;
+  // off only to compare the two.
   bool vector_kernel = true;
 };
 
-// Whether this CPU runs the AVX-512 pair kernel (SceneSettings::vector_kernel).
+// The vector kernels this CPU runs: the widest it has, or no wider than limit_vector_isa() set.
+enum class VectorIsa { scalar, avx2, avx512 };
+VectorIsa vector_isa();
+const char* name_of(VectorIsa isa);  // "scalar", "avx2", "avx512" (result.json's pair_kernel)
+// Tests and benches: run kernels no wider than `widest` (an AVX-512 CPU's AVX2 kernel, say). Set
+// it before scenes step, not while they do.
+void limit_vector_isa(VectorIsa widest);
+// Whether this CPU runs a vector pair kernel (SceneSettings::vector_kernel): vector_isa() != scalar.
 bool vector_kernel_available();
-// Whether the AVX-512 pair kernel covers a law: the linear contact with slip, contact modulus,
+// Whether the vector pair kernels cover a law: the linear contact with slip, contact modulus,
 // no bond, rolling resistance or viscous damping. Every other law runs the scalar kernel.
 inline bool vector_kernel_covers(StiffnessMode stiffness, bool bonds, bool rolling, bool viscous) {
   return stiffness == StiffnessMode::contact_modulus && !bonds && !rolling && !viscous;
