@@ -6,6 +6,8 @@
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
 
+#include <cstdint>
+
 #include "vgl/engine/vec3.hpp"
 
 // GCC 12's gathers start from _mm256_undefined_pd(), which it then reports as "may be used
@@ -44,10 +46,16 @@ VGL_AVX2 inline void store_vec3s(Vec3* p, const V3& v) {
   _mm256_storeu_pd(d + 8, _mm256_permute2f128_pd(b, c, 0x31));
 }
 
-// The grains' Vec3 at four indices (idx3 = 3 * index).
-VGL_AVX2 inline V3 gather_vec3s(const Vec3* base, __m128i idx3) {
-  const double* d = &base->x;
-  return {_mm256_i32gather_pd(d, idx3, 8), _mm256_i32gather_pd(d + 1, idx3, 8), _mm256_i32gather_pd(d + 2, idx3, 8)};
+// The grains' Vec3 at four indices: each one's x y z in one masked load (the fourth lane is
+// not read, so the last grain does not read past its array), then a 4x3 transpose. On Zen 3
+// this beats three gathers.
+VGL_AVX2 inline V3 gather_vec3s(const Vec3* base, const std::uint32_t* index) {
+  const __m256i xyz = _mm256_setr_epi64x(-1, -1, -1, 0);
+  const __m256d r0 = _mm256_maskload_pd(&base[index[0]].x, xyz), r1 = _mm256_maskload_pd(&base[index[1]].x, xyz);
+  const __m256d r2 = _mm256_maskload_pd(&base[index[2]].x, xyz), r3 = _mm256_maskload_pd(&base[index[3]].x, xyz);
+  const __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);  // x0 x1 | z0 z1, y0 y1 | 0 0
+  const __m256d t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
+  return {_mm256_permute2f128_pd(t0, t2, 0x20), _mm256_permute2f128_pd(t1, t3, 0x20), _mm256_permute2f128_pd(t0, t2, 0x31)};
 }
 
 // A mask is a register of all-ones or all-zero lanes (a comparison's result); bits() packs it.
