@@ -47,10 +47,9 @@ constexpr double kEigenvalueOverGrain = 1.75;
 // viscous damping, per-particle stiffness, no AVX-512) cost this much more per particle-step
 // (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains).
 constexpr double kScalarKernelFactor = 2.0;
-// The AVX2 kernels (a CPU without AVX-512) against the AVX-512 ones: inferred, not measured on
-// one machine. The AVX2 step is 1.48x the scalar one on a Zen 3 core (engine_throughput, 10,000
-// grains, one thread), the AVX-512 step 2.0x on the Zen 4 core the table was fitted on: 2.0 / 1.48.
-constexpr double kAvx2KernelFactor = 1.35;
+// The AVX2 kernels (a CPU without AVX-512) cost as the AVX-512 ones: each runs the step ~2x
+// the scalar kernel on its CPU (AVX2 2.1x on a Zen 3 core, engine_throughput at 10,000 grains
+// on one thread). No one machine has measured the two side by side.
 // K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
@@ -83,10 +82,7 @@ double dry_cost(const TestRequest& r, int threads) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   const double one = seconds_per_particle_step(kCostOneThread, n);
   double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(kCostTwoThreads, n)) * 2.0 / threads;
-  if (!runs_vector_kernels(r))
-    c *= kScalarKernelFactor;
-  else if (engine::vector_isa() == engine::VectorIsa::avx2)
-    c *= kAvx2KernelFactor;
+  if (!runs_vector_kernels(r)) c *= kScalarKernelFactor;
   return c;
 }
 
