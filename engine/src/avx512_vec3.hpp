@@ -1,9 +1,11 @@
 #pragma once
 // Internal to the engine's AVX-512 kernels: eight Vec3 at a time in three registers (x, y, z),
-// loaded and stored whole or gathered by index, and the Vec3 operations in vec3.hpp's order.
+// loaded and stored whole or read by index, and the Vec3 operations in vec3.hpp's order.
 // Include only from files whose functions carry VGL_AVX512.
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
+
+#include <cstdint>
 
 #include "vgl/engine/vec3.hpp"
 
@@ -51,10 +53,24 @@ VGL_AVX512 inline void store_vec3s(Vec3* p, const V3& v) {
                                                        table(kStoreZ[o]), v.z));
 }
 
-// The grains' Vec3 at eight indices (idx3 = 3 * index).
-VGL_AVX512 inline V3 gather_vec3s(const Vec3* base, __m256i idx3) {
-  const double* d = &base->x;
-  return {_mm512_i32gather_pd(idx3, d, 8), _mm512_i32gather_pd(idx3, d + 1, 8), _mm512_i32gather_pd(idx3, d + 2, 8)};
+// The grains' Vec3 at eight indices: each one's x y z by a masked load (the fourth lane is not
+// read, so the last grain does not read past its array), then an 8x3 transpose. Zen 5: 11-22%
+// faster than three gathers (docs/benchmarks.md).
+alignas(64) constexpr long long kPairLanes[2][8] = {{0, 1, 8, 9, 4, 5, 12, 13}, {2, 3, 10, 11, 6, 7, 14, 15}};
+VGL_AVX512 inline __m512d load_two_vec3s(const Vec3* a, const Vec3* b) {  // x y z _ | x y z _
+  return _mm512_insertf64x4(_mm512_zextpd256_pd512(_mm256_maskz_loadu_pd(0x7, &a->x)),
+                            _mm256_maskz_loadu_pd(0x7, &b->x), 1);
+}
+VGL_AVX512 inline V3 load_vec3s_at(const Vec3* base, const std::uint32_t* index) {
+  const __m512d r04 = load_two_vec3s(base + index[0], base + index[4]);
+  const __m512d r15 = load_two_vec3s(base + index[1], base + index[5]);
+  const __m512d r26 = load_two_vec3s(base + index[2], base + index[6]);
+  const __m512d r37 = load_two_vec3s(base + index[3], base + index[7]);
+  const __m512d xz01 = _mm512_unpacklo_pd(r04, r15), y01 = _mm512_unpackhi_pd(r04, r15);  // x0 x1 z0 z1 x4 x5 z4 z5
+  const __m512d xz23 = _mm512_unpacklo_pd(r26, r37), y23 = _mm512_unpackhi_pd(r26, r37);
+  return {_mm512_permutex2var_pd(xz01, table(kPairLanes[0]), xz23),
+          _mm512_permutex2var_pd(y01, table(kPairLanes[0]), y23),
+          _mm512_permutex2var_pd(xz01, table(kPairLanes[1]), xz23)};
 }
 
 VGL_AVX512 inline __m512d add(__m512d a, __m512d b) { return _mm512_add_pd(a, b); }

@@ -1,8 +1,10 @@
 // The common case of the pair stage (linear contact, Coulomb slip; no bond, rolling or viscous
 // term) eight pairs at a time with AVX-512. Each lane does exactly the scalar kernel's
 // operations in its order (scene.cpp, pair_forces), so both give the same bits; branches become
-// masks. The grains are read with gathers (their arrays stay as they are for every other
-// stage); the pairs' Vec3 arrays are read and written whole and (de)interleaved in registers.
+// masks. Each grain's x y z is read by one masked load and eight are transposed in registers
+// (the arrays stay as they are for every other stage; on Zen 5 this beat three gathers by 11%
+// on one thread, 22% on two); the pairs' Vec3 arrays are read and written whole and
+// (de)interleaved in registers.
 #include "kernels.hpp"
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -45,9 +47,7 @@ VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t 
     const std::int64_t k = 8 * b;
     const __m256i ii = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pi_ + k));
     const __m256i jj = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pj_ + k));
-    const __m256i ii3 = _mm256_add_epi32(ii, _mm256_add_epi32(ii, ii));
-    const __m256i jj3 = _mm256_add_epi32(jj, _mm256_add_epi32(jj, jj));
-    const V3 d = sub(gather_vec3s(pos, jj3), gather_vec3s(pos, ii3));
+    const V3 d = sub(load_vec3s_at(pos, pj_ + k), load_vec3s_at(pos, pi_ + k));
     const __m512d ri = _mm512_i32gather_pd(ii, rad, 8), rj = _mm512_i32gather_pd(jj, rad, 8);
     const __m512d rsum = add(ri, rj);
     const __m512d dist2 = dot(d, d);
@@ -79,8 +79,8 @@ VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t 
     const __m512d ks = mul(ratio, kn);
     __m512d fn = mul(kn, overlap);
 
-    const V3 vi = gather_vec3s(vel, ii3), vj = gather_vec3s(vel, jj3);
-    const V3 wi = gather_vec3s(spin, ii3), wj = gather_vec3s(spin, jj3);
+    const V3 vi = load_vec3s_at(vel, pi_ + k), vj = load_vec3s_at(vel, pj_ + k);
+    const V3 wi = load_vec3s_at(spin, pi_ + k), wj = load_vec3s_at(spin, pj_ + k);
     const V3 vrel = sub(sub(vj, vi), cross(add(mul(wi, ri), mul(wj, rj)), n));
     const __m512d vn = dot(vrel, n);
     const V3 vt = sub(vrel, mul(n, vn));
