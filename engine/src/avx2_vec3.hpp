@@ -1,6 +1,6 @@
 #pragma once
 // Internal to the engine's AVX2 kernels: four Vec3 at a time in three registers (x, y, z),
-// loaded and stored whole or gathered by index, and the Vec3 operations in vec3.hpp's order.
+// loaded and stored whole or read by index, and the Vec3 operations in vec3.hpp's order.
 // The AVX-512 kernels' twin (avx512_vec3.hpp) for CPUs without AVX-512 (AMD before Zen 4, most
 // Intel desktops). Include only from files whose functions carry VGL_AVX2.
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -49,13 +49,14 @@ VGL_AVX2 inline void store_vec3s(Vec3* p, const V3& v) {
 // The grains' Vec3 at four indices: each one's x y z in one masked load (the fourth lane is
 // not read, so the last grain does not read past its array), then a 4x3 transpose. On Zen 3
 // this beats three gathers.
-VGL_AVX2 inline V3 gather_vec3s(const Vec3* base, const std::uint32_t* index) {
+VGL_AVX2 inline V3 load_vec3s_at(const Vec3* base, const std::uint32_t* index) {
   const __m256i xyz = _mm256_setr_epi64x(-1, -1, -1, 0);
   const __m256d r0 = _mm256_maskload_pd(&base[index[0]].x, xyz), r1 = _mm256_maskload_pd(&base[index[1]].x, xyz);
   const __m256d r2 = _mm256_maskload_pd(&base[index[2]].x, xyz), r3 = _mm256_maskload_pd(&base[index[3]].x, xyz);
   const __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);  // x0 x1 | z0 z1, y0 y1 | 0 0
   const __m256d t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
-  return {_mm256_permute2f128_pd(t0, t2, 0x20), _mm256_permute2f128_pd(t1, t3, 0x20), _mm256_permute2f128_pd(t0, t2, 0x31)};
+  return {_mm256_permute2f128_pd(t0, t2, 0x20), _mm256_permute2f128_pd(t1, t3, 0x20),
+          _mm256_permute2f128_pd(t0, t2, 0x31)};
 }
 
 // A mask is a register of all-ones or all-zero lanes (a comparison's result); bits() packs it.
@@ -63,7 +64,7 @@ VGL_AVX2 inline int bits(__m256d m) { return _mm256_movemask_pd(m); }
 VGL_AVX2 inline __m256d cmp_lt(__m256d a, __m256d b) { return _mm256_cmp_pd(a, b, _CMP_LT_OQ); }
 VGL_AVX2 inline __m256d cmp_gt(__m256d a, __m256d b) { return _mm256_cmp_pd(a, b, _CMP_GT_OQ); }
 VGL_AVX2 inline __m256d blend(__m256d m, __m256d a, __m256d b) { return _mm256_blendv_pd(b, a, m); }  // m ? a : b
-VGL_AVX2 inline __m256d keep(__m256d m, __m256d a) { return _mm256_and_pd(m, a); }                   // m ? a : +0
+VGL_AVX2 inline __m256d keep(__m256d m, __m256d a) { return _mm256_and_pd(m, a); }                    // m ? a : +0
 
 VGL_AVX2 inline __m256d add(__m256d a, __m256d b) { return _mm256_add_pd(a, b); }
 VGL_AVX2 inline __m256d sub(__m256d a, __m256d b) { return _mm256_sub_pd(a, b); }

@@ -25,7 +25,8 @@ struct PairKernelArgs {
 bool cpu_has_avx512();
 bool cpu_has_avx2();
 
-// The pair kernel gathers grain data at 3 i as a 32-bit index: beyond this, the scalar kernel.
+// The vector pair kernels gather the radius by a signed 32-bit grain index: beyond this (well
+// under 2^31), the scalar kernel.
 constexpr std::size_t kMaxVectorGrains = 700'000'000;
 
 // The linear contact with Coulomb slip and no bond, rolling or viscous term, eight pairs at a

@@ -51,7 +51,7 @@ VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t bloc
   Vec3* __restrict gtorque = a.torque.data();
 
   for (std::int64_t k = 8 * block_begin; k < 8 * block_end; k += 4) {
-    const V3 d = sub(gather_vec3s(pos, pj_ + k), gather_vec3s(pos, pi_ + k));
+    const V3 d = sub(load_vec3s_at(pos, pj_ + k), load_vec3s_at(pos, pi_ + k));
     const __m128i ii = _mm_loadu_si128(reinterpret_cast<const __m128i*>(pi_ + k));
     const __m128i jj = _mm_loadu_si128(reinterpret_cast<const __m128i*>(pj_ + k));
     const __m256d ri = _mm256_i32gather_pd(rad, ii, 8), rj = _mm256_i32gather_pd(rad, jj, 8);
@@ -85,8 +85,8 @@ VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t bloc
     const __m256d ks = mul(ratio, kn);
     __m256d fn = mul(kn, overlap);
 
-    const V3 vi = gather_vec3s(vel, pi_ + k), vj = gather_vec3s(vel, pj_ + k);
-    const V3 wi = gather_vec3s(spin, pi_ + k), wj = gather_vec3s(spin, pj_ + k);
+    const V3 vi = load_vec3s_at(vel, pi_ + k), vj = load_vec3s_at(vel, pj_ + k);
+    const V3 wi = load_vec3s_at(spin, pi_ + k), wj = load_vec3s_at(spin, pj_ + k);
     const V3 vrel = sub(sub(vj, vi), cross(add(mul(wi, ri), mul(wj, rj)), n));
     const __m256d vn = dot(vrel, n);
     const V3 vt = sub(vrel, mul(n, vn));

@@ -47,9 +47,9 @@ constexpr double kEigenvalueOverGrain = 1.75;
 // viscous damping, per-particle stiffness, no AVX-512) cost this much more per particle-step
 // (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains).
 constexpr double kScalarKernelFactor = 2.0;
-// The AVX2 kernels (a CPU without AVX-512) cost as the AVX-512 ones: each runs the step ~2x
-// the scalar kernel on its CPU (AVX2 2.1x on a Zen 3 core, engine_throughput at 10,000 grains
-// on one thread). No one machine has measured the two side by side.
+// The AVX2 kernels (a CPU without AVX-512) cost as the AVX-512 ones: a CPU runs one or the
+// other, and each runs the step about 2x the scalar kernel there (engine_throughput, 10,000
+// grains, one thread: AVX2 1.85x on a Zen 3; on one Zen 5, AVX2 2.0x and AVX-512 2.7x).
 // K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
