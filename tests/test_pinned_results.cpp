@@ -90,8 +90,10 @@ nlohmann::json short_test(const char* drainage) {
 
 TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
   // Re-pinned when `fast` sheared at the eigenvalue bound (issue 17); with time_step_bound "grain"
-  // it still gives the hashes before it (0x023d50a03a0661e6, 0x437e865e58f71078).
-  check_pinned(short_test("drained"), "0x3c92c8d06067dd15", "0x63c9a05ee1d9a676");
+  // it still gives the hashes before it (0x023d50a03a0661e6, 0x437e865e58f71078). Re-pinned when
+  // `fast` took 0.85 of the eigenvalue bound (issue 17, bench/fast_knobs.py); with
+  // "eigenvalue_safety": 0.75 it gives the hashes before (0x3c92c8d06067dd15, 0x63c9a05ee1d9a676).
+  check_pinned(short_test("drained"), "0x476d6e513eebb2a7", "0x428f983ca4886a14");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -102,6 +104,9 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   // And when `fast` sheared at the eigenvalue bound (before: 0xa5059e7de5e54314, 0xa65fdf92bb130df1,
   // then with time_step_bound "grain"). And when the fluid's spreading summed into the cells per
   // block of grains (summation order only: the first record's q, u and volumetric strain agree to
-  // 1e-9 with the grain-order sums; before: 0xd2bf72ce3cd49fb2, 0x2e6ab1b13930683a).
-  check_pinned(r, "0x5c48578ad1eb7c25", "0x0fe697520937c00c");
+  // 1e-9 with the grain-order sums; before: 0xd2bf72ce3cd49fb2, 0x2e6ab1b13930683a). And when
+  // `fast` took 0.85 of the eigenvalue bound and a fluid step every 25 DEM steps at most; with
+  // "eigenvalue_safety": 0.75 and "fluid_coupling_interval": 10 it gives the hashes before
+  // (0x5c48578ad1eb7c25, 0x0fe697520937c00c).
+  check_pinned(r, "0x90a9ed982246c259", "0x49ba7e3afadb9007");
 }

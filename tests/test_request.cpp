@@ -185,7 +185,9 @@ TEST_CASE("the quality level fills only the knobs the request leaves out", "[req
   CHECK(fast.test.loading.axial_strain_rate_per_s == 1.0);
   CHECK(fast.numerics.time_step_safety == 0.9);
   CHECK(fast.numerics.time_step_bound == TimeStepBound::eigenvalue);
-  CHECK(fast.numerics.eigenvalue_safety == 0.75);
+  CHECK(fast.numerics.eigenvalue_safety == 0.85);
+  CHECK(settings_of(Quality::fast).max_fluid_coupling_interval == 25);
+  CHECK(settings_of(Quality::balanced).max_fluid_coupling_interval == 10);
   const TestRequest accurate = parse_one(R"({"quality": "accurate"})");
   CHECK(accurate.specimen.particles == 15000);
   CHECK(accurate.test.loading.axial_strain_rate_per_s == 0.2);
@@ -735,19 +737,21 @@ TEST_CASE("docs/request.md documents every field and the code's quality table", 
     INFO(row_start);
     REQUIRE(at != std::string::npos);
     std::istringstream row(doc.substr(at + row_start.size(), doc.find('\n', at) - at - row_start.size()));
-    std::string particles, rate, safety, bound, eigen, inertial;
+    std::string particles, rate, safety, bound, eigen, inertial, interval;
     std::getline(row, particles, '|');
     std::getline(row, rate, '|');
     std::getline(row, safety, '|');
     std::getline(row, bound, '|');
     std::getline(row, eigen, '|');
     std::getline(row, inertial, '|');
+    std::getline(row, interval, '|');
     CHECK(std::stoi(particles) == s.particles);
     CHECK(std::stod(rate) == s.axial_strain_rate_per_s);
     CHECK(std::stod(safety) == s.time_step_safety);
     CHECK(bound.find(std::string(name_of(s.time_step_bound))) != std::string::npos);
     CHECK(std::stod(eigen) == s.eigenvalue_safety);
     CHECK((inertial.find("none") != std::string::npos ? 0.0 : std::stod(inertial)) == s.max_inertial_number);
+    CHECK(std::stoi(interval) == s.max_fluid_coupling_interval);
   }
 }
 

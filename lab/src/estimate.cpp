@@ -34,7 +34,7 @@ constexpr double kRangeEndSlope = -0.06481;               // ... both times (N /
 constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
 constexpr double kFluidSetupSteps = 1277.0;          // K_skel, M and the B check, as steps of the specimen
 constexpr double kPreparationCostFactor = 0.9625;    // a preparation particle-step over a dry shearing one
-constexpr double kFluidCostFactor = 1.174;          // a coupled shearing particle-step over a dry one
+constexpr double kFluidCostFactor = 1.174;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
 constexpr CostPoint kCostOneThread[] = {{1000, 5.441e-08}, {2000, 5.475e-08}, {5000, 5.730e-08}, {10000, 6.095e-08}};
 constexpr CostPoint kCostTwoThreads[] = {{1000, 5.372e-08}, {2000, 5.350e-08}, {5000, 4.345e-08}, {10000, 4.019e-08}, {100000, 5.021e-08}};
 // END fitted constants
@@ -50,6 +50,10 @@ constexpr double kScalarKernelFactor = 2.0;
 // The AVX2 kernels (a CPU without AVX-512) cost as the AVX-512 ones: a CPU runs one or the
 // other, and each runs the step about 2x the scalar kernel there (engine_throughput, 10,000
 // grains, one thread: AVX2 1.85x on a Zen 3; on one Zen 5, AVX2 2.0x and AVX-512 2.7x).
+// The fluid's share of a coupled step (kFluidCostFactor - 1) is its fluid step's, one every
+// 10 DEM steps where fitted; it falls with the coupling interval (a fluid step every 25: the
+// fluid stage 1.5 s -> 0.6 s in the 10,000-grain coupled test, bench/fast_knobs.py).
+constexpr double kFittedCouplingInterval = 10;
 // K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
@@ -178,7 +182,13 @@ RunEstimate estimate_run(const TestRequest& r, int threads) {
                               : ld.type == LoadingType::load_step ? ld.duration_s
                                                                   : ld.max_axial_strain / std::max(ld.axial_strain_rate_per_s, 1e-12);
   e.shearing.steps = std::min(shear_time_s / e.time_step_s, 1e15);
-  e.shearing.seconds = n * e.shearing.steps * dry * (r.models_pore_fluid() ? kFluidCostFactor : 1.0);
+  double fluid_factor = 1.0;
+  if (r.models_pore_fluid()) {
+    const int requested = r.numerics.fluid_coupling_interval;
+    const double interval = requested > 0 ? requested : settings_of(r.quality).max_fluid_coupling_interval;
+    fluid_factor = 1 + (kFluidCostFactor - 1) * kFittedCouplingInterval / interval;
+  }
+  e.shearing.seconds = n * e.shearing.steps * dry * fluid_factor;
   const double steps = e.preparation.steps + e.b_check.steps + e.shearing.steps;
   e.steps = static_cast<std::int64_t>(std::min(steps, 1e15));
   e.particle_steps = n * steps;

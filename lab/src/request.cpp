@@ -24,13 +24,15 @@ struct QualityRow {
   Quality quality;
   QualitySettings settings;
 };
-// The last column is the inertial number a monotonic shearing is brought up to by density
-// scaling where the request's rate gives less (0: none): about 5% in peak q at fast's, 1% at
-// balanced's ("Density scaling in shearing").
+// The inertial number column is what a monotonic shearing is brought up to by density scaling
+// where the request's rate gives less (0: none): about 5% in peak q at fast's, 1% at
+// balanced's ("Density scaling in shearing"). The last column caps the chosen fluid coupling
+// interval: fast's 25 and 0.85 cost nothing measurable beside its rate ("The fast level's step
+// knobs").
 constexpr QualityRow kQualityTable[] = {
-    {Quality::fast, {1500, 1.0, 0.9, TimeStepBound::eigenvalue, 0.75, 3e-4}},
-    {Quality::balanced, {5000, 0.5, 0.8, TimeStepBound::eigenvalue, 0.65, 1.5e-4}},
-    {Quality::accurate, {15000, 0.2, 0.5, TimeStepBound::grain, 0.5, 0}},
+    {Quality::fast, {1500, 1.0, 0.9, TimeStepBound::eigenvalue, 0.85, 3e-4, 25}},
+    {Quality::balanced, {5000, 0.5, 0.8, TimeStepBound::eigenvalue, 0.65, 1.5e-4, 10}},
+    {Quality::accurate, {15000, 0.2, 0.5, TimeStepBound::grain, 0.5, 0, 10}},
 };
 // The most a quality level scales the grains' density (the time step grows by its square root).
 constexpr double kMaxQualityDensityScaling = 100;

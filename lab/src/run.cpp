@@ -195,8 +195,6 @@ class Run {
 
 // Absolute pressures for cavitation (model.md section 7): water at 20 C, the sea-level atmosphere.
 constexpr double kVapourPressurePa = 2.3e3, kAtmosphericPa = 101.325e3;
-// The default coupling interval's cap: beyond it the held drainage lags the grains visibly.
-constexpr int kDefaultMaxCouplingInterval = 10;
 
 void Run::report(const std::string& phase, double phase_start, double phase_share, double phase_fraction) {
   Progress p;
@@ -230,12 +228,12 @@ void Run::record() {
 }
 
 // DEM steps per fluid step: the request's, or the longest within the held-force limit (at most
-// kDefaultMaxCouplingInterval). A request beyond the limit is refused when the fluid is attached;
+// the quality level's cap). A request beyond the limit is refused when the fluid is attached;
 // later, as the time step or the drainage changes, the interval is kept within it.
 int Run::coupling_interval(const engine::PoreFluid& fluid, double dt) const {
   const int limit = std::max(1, static_cast<int>(fluid.max_held_time_s(grain_density()) / dt));
   const int requested = req_.numerics.fluid_coupling_interval;
-  return std::min(requested > 0 ? requested : kDefaultMaxCouplingInterval, limit);
+  return std::min(requested > 0 ? requested : settings_of(req_.quality).max_fluid_coupling_interval, limit);
 }
 
 // The fluid step where one is due, before a DEM step; the fluid's stiffness follows into the time step.
@@ -340,7 +338,7 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
   // measured by one fluid step of a coupling interval on a fresh copy of the fluid (sealed: all
   // of K_f / V_v; drained: what the drainage leaves of it). The pressure answers only at the next
   // fluid step, so the servo sees it as stiffer by the interval, or it would overshoot by that.
-  const int m = std::min(requested > 0 ? requested : kDefaultMaxCouplingInterval, limit);
+  const int m = std::min(requested > 0 ? requested : settings_of(req_.quality).max_fluid_coupling_interval, limit);
   engine::PoreFluid probe(fluid_settings(sealed), cell.fluid_domain(), scene.grains);
   engine::FluidDomain squeezed = cell.fluid_domain();
   constexpr double kSqueeze = 1e-6;

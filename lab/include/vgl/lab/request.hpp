@@ -204,6 +204,7 @@ struct QualitySettings {
   TimeStepBound time_step_bound = TimeStepBound::grain;
   double eigenvalue_safety = 0;
   double max_inertial_number = 0;  // monotonic shearing's, reached by density scaling (0: none)
+  int max_fluid_coupling_interval = 10;  // the chosen coupling interval's cap (DEM steps per fluid step)
 };
 QualitySettings settings_of(Quality quality);
 
