@@ -161,16 +161,19 @@ int main(int argc, char** argv) {
     report("drained", "eigenvalue bound safety " + std::to_string(safety).substr(0, 4), r, 1, &ref, strain);
   }
   // The quality levels' steps at their strain rates: the grain bound they had, the eigenvalue
-  // bound they have.
-  for (const auto& [rate, grain, eigen] : {std::tuple{1.0, 0.9, 0.75}, std::tuple{0.5, 0.8, 0.65}}) {
+  // bound they have (fast: 0.75 until 2026-12-22, 0.85 since).
+  for (const auto& [rate, grain, eigens] :
+       {std::tuple{1.0, 0.9, std::vector<double>{0.75, 0.85}}, std::tuple{0.5, 0.8, std::vector<double>{0.65}}}) {
     auto r = ref_req;
     r.test.loading.axial_strain_rate_per_s = rate;
     r.numerics.time_step_safety = grain;
     const std::string at = "rate " + std::to_string(rate).substr(0, 3) + " /s, ";
     report("drained", at + "grain bound safety " + std::to_string(grain).substr(0, 3), r, 1, &ref, strain);
     r.numerics.time_step_bound = TimeStepBound::eigenvalue;
-    r.numerics.eigenvalue_safety = eigen;
-    report("drained", at + "eigenvalue bound safety " + std::to_string(eigen).substr(0, 4), r, 1, &ref, strain);
+    for (const double eigen : eigens) {
+      r.numerics.eigenvalue_safety = eigen;
+      report("drained", at + "eigenvalue bound safety " + std::to_string(eigen).substr(0, 4), r, 1, &ref, strain);
+    }
   }
   for (double scaling : {10.0, 100.0}) {
     auto r = ref_req;
@@ -193,7 +196,7 @@ int main(int argc, char** argv) {
         "2.2e9\",\"grains\":%d,\"wall_s\":%.2f,\"cpu_s\":%.2f,\"steps\":%llu,\"peak_q_pa\":%.0f}\n",
         particles, uref.wall_s, uref.cpu_s, uref.steps, uref.peak_q);
     std::fflush(stdout);
-    for (int interval : {1, 50}) {
+    for (int interval : {1, 25, 50}) {
       auto r = uref_req;
       r.numerics.fluid_coupling_interval = interval;
       report("undrained", "coupling interval " + std::to_string(interval), r, 1, &uref, strain);
@@ -213,7 +216,7 @@ int main(int argc, char** argv) {
       r.fluid->cell_size_m = cell * (a + b) * scale;
       report("undrained", "cell size " + std::to_string(static_cast<int>(cell)) + " d", r, 1, &uref, strain);
     }
-    for (double safety : {0.75}) {
+    for (double safety : {0.75, 0.85}) {
       auto r = uref_req;
       r.numerics.time_step_bound = TimeStepBound::eigenvalue;
       r.numerics.eigenvalue_safety = safety;

@@ -93,7 +93,9 @@ TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
   // it still gives the hashes before it (0x023d50a03a0661e6, 0x437e865e58f71078). Re-pinned when
   // `fast` took 0.85 of the eigenvalue bound (issue 17, bench/fast_knobs.py); with
   // "eigenvalue_safety": 0.75 it gives the hashes before (0x3c92c8d06067dd15, 0x63c9a05ee1d9a676).
-  check_pinned(short_test("drained"), "0x476d6e513eebb2a7", "0x428f983ca4886a14");
+  // And when the state search's first guess read the walls and the stress (another preparation
+  // friction, so another specimen; with the offset at 0: 0x476d6e513eebb2a7, 0x428f983ca4886a14).
+  check_pinned(short_test("drained"), "0x54ea678db46c1f89", "0xeff28018fe2a9865");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -107,6 +109,7 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   // 1e-9 with the grain-order sums; before: 0xd2bf72ce3cd49fb2, 0x2e6ab1b13930683a). And when
   // `fast` took 0.85 of the eigenvalue bound and a fluid step every 25 DEM steps at most; with
   // "eigenvalue_safety": 0.75 and "fluid_coupling_interval": 10 it gives the hashes before
-  // (0x5c48578ad1eb7c25, 0x0fe697520937c00c).
-  check_pinned(r, "0x90a9ed982246c259", "0x49ba7e3afadb9007");
+  // (0x5c48578ad1eb7c25, 0x0fe697520937c00c). And when the first guess read the walls and the
+  // stress (with the offset at 0: 0x90a9ed982246c259, 0x49ba7e3afadb9007).
+  check_pinned(r, "0x19b3ebe1bfc435c6", "0x2059af0de59e41f9");
 }

@@ -25,7 +25,7 @@ using nlohmann::json;
 namespace {
 
 // Bumped whenever the procedure changes what a key's specimen is (a cached one is then stale).
-constexpr int kProcedureVersion = 2;
+constexpr int kProcedureVersion = 3;  // 3: the search's first guess reads the walls and the stress
 // Growth stops when the grains press on the walls with the consolidation stress (times this).
 constexpr double kJamStressFraction = 1.0;
 // Specimens the search may make beyond the two of the range.
@@ -473,6 +473,24 @@ double target_porosity(const SpecimenSpec& s, const PorosityRange& range) {
   return e / (1 + e);
 }
 
+// How far this specimen's porosity lies from the typical curve's at the same preparation
+// friction: the zone along the walls packs looser, by its share of the volume (the walls' area
+// times a grain diameter over the volume), and a higher stress over the contact modulus presses
+// the packing denser. Least squares over 73 trial specimens (600-100,000 grains, cylinders and
+// cuboids, 100-400 kPa; `bench/first_guess.py`): the first guess lands within the search's
+// tolerance for 68% of them, against 12% from the typical curve alone.
+constexpr double kOffsetAt0 = -0.00405, kOffsetPerWallShare = 0.0596, kOffsetPerStressOverModulus = -4.49;
+double typical_offset(const TestRequest& r) {
+  const auto& sp = r.specimen;
+  const double side = sp.shape == SpecimenShape::cylinder ? sp.diameter_m : sp.width_m;
+  const double area_over_volume = 4 / side + 2 / sp.height_m;  // the sides' and the platens'
+  double offset = kOffsetAt0 + kOffsetPerWallShare * area_over_volume * mean_grain_diameter(sp);
+  // Per-particle stiffness has no modulus: the stress term is then left at its typical value.
+  const double stress_over_modulus =
+      r.material.per_particle_stiffness ? 0.004 : effective_stress(r) / r.material.contact_modulus_pa;
+  return offset + kOffsetPerStressOverModulus * stress_over_modulus;
+}
+
 }  // namespace
 
 // The preparation friction that reaches the target: regula falsi (Illinois) on the friction
@@ -533,12 +551,16 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   // 0.73, 0.4435 at 0.83, 0.439-0.445 at the loosest). In a series, the curve these grains
   // gave at another stress is the typical one, where it has two points or more.
   std::vector<std::pair<double, double>> typical = {{0.0, 0.385}, {0.45, 0.395}, {0.83, 0.44}, {1.0 / 1.1, 0.45}};
+  double first_offset = typical_offset(request);  // for the generic curve's first guess only
   if (curve.points.empty() && cache) {
     std::vector<std::pair<double, double>> other;
     for (const auto& [mu, n] : cache->find_curve(grains_key(request)).points) other.emplace_back(axis_of(mu), n);
     bool rising = other.size() >= 2;
     for (std::size_t k = 1; k < other.size(); ++k) rising = rising && other[k].second > other[k - 1].second;
-    if (rising) typical = other;
+    if (rising) {
+      typical = other;
+      first_offset = 0;
+    }
   }
   // Piecewise linear through the points, extended along the end segments.
   const auto segment = [&](double v, bool by_porosity) {
@@ -591,7 +613,7 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
       if (curve.at(kDensestFriction)) throw refuse(as_porosity + " is denser than the densest packing: ");
       x = std::max(x_lo, step_from(hi->first, hi->second));
     } else {
-      x = std::clamp(typical_axis(target), x_lo + 0.05, x_hi - 0.05);
+      x = std::clamp(typical_axis(target - first_offset), x_lo + 0.05, x_hi - 0.05);
     }
     // The ends are the frictions themselves, not their round trip through the axis.
     const double mu = x >= x_hi - 1e-9 ? kLoosestFriction : x <= x_lo + 1e-9 ? kDensestFriction : friction_of(x);
