@@ -358,6 +358,27 @@ TEST_CASE("real water at k = 1e-14: coupled undrained matches constant volume; a
                     Catch::Contains("numerics.fluid_coupling_interval 10 is unstable") && Catch::Contains("stable limit is"));
 }
 
+TEST_CASE("a long coupling interval keeps the lateral servo on the cell pressure", "[fluid][servo]") {
+  // The pressure behind the lateral wall answers only every interval: the servo's integral term,
+  // summing the same error for 50 steps, swung sigma_3 from -5 to 326 kPa (and the run reported
+  // a peak q) until its gain was held per fluid step.
+  const auto parsed = parse_request(nlohmann::json::parse(R"({"quality": "fast",
+      "specimen": {"shape": "cuboid", "particles": 1500, "porosity": 0.40, "preparation_friction": 0.2, "seed": 1},
+      "fluid": {}, "numerics": {"fluid_coupling_interval": 50},
+      "test": {"drainage": "undrained", "confining_pressure_pa": 100000,
+               "loading": {"type": "monotonic", "axial_strain_rate_per_s": 0.2, "max_axial_strain": 0.05}},
+      "output": {"record_every_axial_strain": 0.0025, "snapshot_axial_strains": []}})"));
+  REQUIRE(parsed.ok());
+  CollectingSink sink;
+  const auto rc = run_triaxial(parsed.tests.front(), sink, 1);
+  REQUIRE(rc.summary["fluid"]["coupling_interval"]["max"].get<int>() == 50);
+  REQUIRE(sink.records.size() > 10);
+  const auto [s3_lo, s3_hi] = range_of(sink.records, &TriaxialRecord::sigma3_pa);
+  INFO("sigma_3 " << s3_lo << " .. " << s3_hi << " Pa");
+  CHECK(s3_lo > 0.98 * 100e3);
+  CHECK(s3_hi < 1.02 * 100e3);
+}
+
 TEST_CASE("partial drainage: from k = 1e-10 (drained) to sealed, u and the volume change move between the answers",
           "[fluid][permeability][drained]") {
   // A loose, contractive specimen with real water, drained through both platens, sheared at 1 /s

@@ -110,6 +110,8 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   // `fast` took 0.85 of the eigenvalue bound and a fluid step every 25 DEM steps at most; with
   // "eigenvalue_safety": 0.75 and "fluid_coupling_interval": 10 it gives the hashes before
   // (0x5c48578ad1eb7c25, 0x0fe697520937c00c). And when the first guess read the walls and the
-  // stress (with the offset at 0: 0x90a9ed982246c259, 0x49ba7e3afadb9007).
-  check_pinned(r, "0x19b3ebe1bfc435c6", "0x2059af0de59e41f9");
+  // stress (with the offset at 0: 0x90a9ed982246c259, 0x49ba7e3afadb9007). And when the servos'
+  // integral gain was held at 0.5 per fluid step (0.02 at fast's interval 25; before, 0.05 per
+  // DEM step: 0x19b3ebe1bfc435c6, 0x2059af0de59e41f9).
+  check_pinned(r, "0xa4e3d14a660652cb", "0x0e86a8b6eb13426c");
 }

@@ -208,6 +208,17 @@ TEST_CASE("an undrained request without a pore fluid is refused with a clear err
   CHECK_THROWS_WITH(run_triaxial(req, sink, 1), Catch::Contains("fluid"));
 }
 
+TEST_CASE("a strain rate the lateral servo cannot follow stops with an error that says so", "[triaxial]") {
+  // At 50 /s the specimen pushes on the lateral wall faster than the servo opens it (sigma_3
+  // reached 133 kPa of 100): a test at another confinement, not a result.
+  auto req = small_test(0.43, 0.2, Drainage::drained);
+  req.test.loading.axial_strain_rate_per_s = 50;
+  req.test.loading.max_axial_strain = 0.1;
+  CollectingSink sink;
+  CHECK_THROWS_WITH(run_triaxial(req, sink, 1),
+                    Catch::Contains("lateral servo lost the confining pressure") && Catch::Contains("strain rate"));
+}
+
 TEST_CASE("numerics.skin_fraction sets the Verlet skin: a thinner skin rebuilds the neighbours more often",
           "[triaxial][numerics]") {
   std::vector<double> builds, q;

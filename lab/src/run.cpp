@@ -351,6 +351,7 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
     squeezed.y1 *= 1 - kSqueeze;
   }
   const double dv = cell.fluid_domain().volume() - squeezed.volume();
+  cell.fluid_coupling_interval = m;
   probe.update(scene.grains, squeezed, m * dt);
   cell.fluid_volume_stiffness = std::max(probe.lateral_pressure(), 0.0) / dv * m;
   // The same behind the platens (sealed where only the lateral wall drains): the lateral wall's term
@@ -581,6 +582,21 @@ void Run::check_specimen() const {
   const double s1 = cell_.axial_stress_pa(), s3 = cell_.lateral_stress_pa();
   if (!std::isfinite(s1) || !std::isfinite(s3))
     throw SimulationError("wall stresses became non-finite: the time step is too large for the stiffness");
+  // A lateral servo that lost its stress would go on reporting a test at another confinement
+  // (it holds sigma_3 within 0.1% where it works). Beyond a fifth of the cell pressure: stop.
+  const auto& t = req_.test;
+  const bool servoed = t.drainage != Drainage::constant_volume &&
+                       (t.loading.type != LoadingType::load_step || t.loading.lateral != LateralWall::held);
+  const double s3_total = cell_.total_lateral_stress_pa();
+  if (servoed && std::abs(s3_total - confining_) > 0.2 * confining_ + 2e3) {
+    std::string why = "the specimen deformed faster than the servo could follow (a slower strain rate lets it)";
+    if (fluid_)
+      why = "with a pore fluid its pressure answers the wall only every " +
+            std::to_string(fluid_clock_.interval) + " steps (numerics.fluid_coupling_interval): a shorter one keeps the servo in step";
+    throw SimulationError("the lateral servo lost the confining pressure: sigma_3 is " + fmt(s3_total / 1e3) +
+                          " kPa against " + fmt(confining_ / 1e3) + " kPa at axial strain " +
+                          fmt((h0_ - cell_.height_m()) / h0_) + "; " + why);
+  }
 }
 
 // Linear contacts under a high pressure overlap so deeply that the porosity is no longer that

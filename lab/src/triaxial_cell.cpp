@@ -161,10 +161,16 @@ double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_
   // alone would lag by the whole load, so an integral term learns the drainage rate. The lateral
   // wall learns faster (0.02 let sigma_3 dip 1.1% as drained shearing began at k = 1e-10; 0.05
   // holds it within 0.3%); a drained platen under a load step is unstable at 0.05.
+  // The pressure behind the wall answers only at the next fluid step, so for a fluid step's m
+  // DEM steps the integral sums the same error: its gain over a fluid step is m times its
+  // gain per step, and past about 2 the loop swings (interval 50 at 0.05: sigma_3 from -16 to
+  // 154 kPa). Held at kIntegralPerFluidStep per fluid step (no change up to interval 10).
+  constexpr double kIntegralPerFluidStep = 0.5;
   const bool platen = w == bottom() || w == top();
-  const double kIntegral = platen ? 0.02 : 0.05;
   const double area = wall_area_m2(w);
   const double fluid = platen ? platen_fluid_volume_stiffness : fluid_volume_stiffness;
+  double kIntegral = platen ? 0.02 : 0.05;
+  if (fluid > 0) kIntegral = std::min(kIntegral, kIntegralPerFluidStep / std::max(fluid_coupling_interval, 1));
   const double k = scene.walls[w].stiffness_sum + fluid * area * moving_area;
   const double error_pa = total_stress_pa(w) - target_pa;  // > 0: too much stress, open up
   double speed = k > 0 ? kRelaxation * error_pa * area / (k * scene.dt) : (error_pa > 0 ? max_speed : -max_speed);

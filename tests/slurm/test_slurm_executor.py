@@ -147,7 +147,9 @@ try:
     check(True, "scancel ended the job and the test is cancelled")
 
     # 3. A restart while a job runs: re-attached, finished once.
-    status, reply = server.call("POST", "/api/tests", quick(1500, 0.06, "slurm restart"))
+    # Long enough to be seen running (1,500 grains to 6% came to done between two polls once the
+    # state search's first guess made one specimen instead of two).
+    status, reply = server.call("POST", "/api/tests", quick(3000, 0.15, "slurm restart"))
     rid = reply["id"]
     wait_for(lambda: server.test(rid)["status"] == "running", 60, "the job to follow across a restart runs")
     server.stop(signal.SIGKILL)

@@ -45,6 +45,9 @@ class TriaxialCell {
   std::function<double(std::size_t wall)> pore_pressure;
   double fluid_volume_stiffness = 0;
   double platen_fluid_volume_stiffness = 0;
+  // DEM steps per fluid step where a fluid stands behind the walls: the servos' integral terms
+  // learn over a fluid step's worth of steps, not more (servo_speed).
+  int fluid_coupling_interval = 1;
 
   // Wall controls for the next step (set velocities).
   void servo_axial(double target_pa, double max_speed_m_s);
