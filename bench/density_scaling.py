@@ -13,6 +13,7 @@ line per run to --out.
 """
 import argparse
 import copy
+import csv
 import json
 import os
 import subprocess
@@ -49,7 +50,8 @@ def request_for(base, drainage, rate, scaling):
     return r
 
 
-def run(vgl, request, threads, lock):
+def run(vgl, request, threads, lock, with_curve=False):
+    """One `vgl run`: its result.json, and with `with_curve` also curve.csv's rows."""
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "request.json")
         with open(path, "w") as f:
@@ -60,16 +62,26 @@ def run(vgl, request, threads, lock):
         env = dict(os.environ, OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "passive"))
         subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
         with open(os.path.join(tmp, "out", "result.json")) as f:
-            return json.load(f)
+            res = json.load(f)
+        if not with_curve:
+            return res
+        with open(os.path.join(tmp, "out", "curve.csv")) as f:
+            return res, list(csv.DictReader(f))
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def arguments(doc):
+    """The options both benchmarks of issue 17's test take."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--vgl", default=os.path.join(HERE, "..", "build", "bin", "vgl"))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=None)
     ap.add_argument("--lock", action="store_true", help="each run in the exclusive timing lock")
     ap.add_argument("--drainage", default="undrained,drained")
+    return ap
+
+
+def main():
+    ap = arguments(__doc__)
     args = ap.parse_args()
     with open(REQUEST) as f:
         base = json.load(f)

@@ -11,17 +11,13 @@ table, writes one JSON line per run to --out.
 
     bench/fast_knobs.py [--vgl build/bin/vgl] [--threads 2] [--out FILE] [--lock] [--repeat N]
 """
-import argparse
-import csv
 import json
 import os
 import sys
-import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from density_scaling import HERE, REQUEST, request_for, LOCK  # noqa: E402
-import subprocess  # noqa: E402
+from density_scaling import REQUEST, arguments, request_for, run  # noqa: E402
 
 # (label, rate 1/s, density scaling or None for the level's, numerics overrides)
 # `fast` before 2026-12-22's change took 0.75 of the eigenvalue bound and a fluid step every 10.
@@ -33,22 +29,6 @@ RUNS = [
     ("fluid coupling interval 25", 0.5, None, dict(BEFORE, fluid_coupling_interval=25)),
     ("fast as filled (0.85, 25)", 0.5, None, {}),
 ]
-
-
-def run(vgl, request, threads, lock):
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "request.json")
-        with open(path, "w") as f:
-            json.dump(request, f)
-        cmd = [vgl, "run", path, "--out", os.path.join(tmp, "out"), "--threads", str(threads), "--quiet"]
-        if lock:
-            cmd = ["flock", "-x", LOCK] + cmd
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-        with open(os.path.join(tmp, "out", "result.json")) as f:
-            res = json.load(f)
-        with open(os.path.join(tmp, "out", "curve.csv")) as f:
-            rows = [r for r in csv.DictReader(f) if r.get("phase", "shearing") == "shearing"]
-        return res, rows
 
 
 def curve(rows, column):
@@ -75,12 +55,7 @@ def l2_distance(a, b):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--vgl", default=os.path.join(HERE, "..", "build", "bin", "vgl"))
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--out", default=None)
-    ap.add_argument("--lock", action="store_true", help="each run in the exclusive timing lock")
-    ap.add_argument("--drainage", default="undrained,drained")
+    ap = arguments(__doc__)
     ap.add_argument("--repeat", type=int, default=1, help="runs of each knob after the reference (timing noise)")
     args = ap.parse_args()
     with open(REQUEST) as f:
@@ -100,7 +75,7 @@ def main():
                 req = request_for(base, drainage, rate, scaling)
                 req.setdefault("numerics", {}).update(numerics)
                 t0 = time.time()
-                res, rows = run(args.vgl, req, args.threads, args.lock)
+                res, rows = run(args.vgl, req, args.threads, args.lock, with_curve=True)
                 s, c = res["summary"], res["cost"]
                 q = s["peak_q_pa"]
                 qc, uc = curve(rows, "q_pa"), curve(rows, "pore_pressure_pa")
