@@ -20,21 +20,27 @@ struct CostPoint {
 // The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
+// The step counts and cost ratios refitted 2026-12-22 by bench/whole_test --fit from the grid, the
+// presets and the 100,000-grain runs of bench/results/whole-test-2026-12-22-s11/ (vgl of 6a6635c:
+// the first guess that makes one trial specimen where it lands, fast's 0.85 and interval 25); the
+// cost tables (seconds per particle-step) kept from 2026-12-18: a table fitted to one day's single
+// runs follows that day's noise (docs/benchmarks.md, "The run-time estimate").
 // Fitted 2026-12-18 by bench/whole_test --fit from 16 runs of the grid and 28 preset runs (vgl of 795f177,
 // the machine quiet); the 100,000-grain two-thread point from bench/requests/drained-100k-fast.json
 // (the same vgl and day: 352 s, shearing 286.6 s for 57,065 steps).
-constexpr double kStiffnessPerGrain = 15.49;          // k^n multiples in the critical step (shearing's steps)
-constexpr double kFluidStepFactor = 1.0;           // shearing steps with the pore fluid over dry ones
-constexpr double kSearchSpecimens = 1.857;             // trial specimens a search for the state makes
-constexpr double kStepsPerSpecimen = 4282.0;         // a trial grown and consolidated, at 10,000 grains
-constexpr double kStepsPerSpecimenSlope = -0.03494;       // ... times (N / 10,000)^slope
-constexpr double kDensestSteps = 3.625e+04;            // the range's densest end (no friction), at 10,000 grains
-constexpr double kLoosestSteps = 9564.0;            // the range's loosest end, at 10,000 grains
-constexpr double kRangeEndSlope = -0.06481;               // ... both times (N / 10,000)^slope
+constexpr double kStiffnessPerGrain = 15.07;          // k^n multiples in the critical step (shearing's steps)
+constexpr double kFluidStepFactor = 1.007;           // shearing steps with the pore fluid over dry ones
+constexpr double kSearchExtraSpecimens = 0.7166;       // a porosity target's trials: 1 + this x (1,000 / N)^0.5
+constexpr double kRangeSearchSpecimens = 1.727;       // trials between the range's ends (a relative density)
+constexpr double kStepsPerSpecimen = 4614.0;         // a trial grown and consolidated, at 10,000 grains
+constexpr double kStepsPerSpecimenSlope = 0.007305;       // ... times (N / 10,000)^slope
+constexpr double kDensestSteps = 3.736e+04;            // the range's densest end (no friction), at 10,000 grains
+constexpr double kLoosestSteps = 9706.0;            // the range's loosest end, at 10,000 grains
+constexpr double kRangeEndSlope = -0.03232;               // ... both times (N / 10,000)^slope
 constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
-constexpr double kFluidSetupSteps = 1277.0;          // K_skel, M and the B check, as steps of the specimen
-constexpr double kPreparationCostFactor = 0.9625;    // a preparation particle-step over a dry shearing one
-constexpr double kFluidCostFactor = 1.174;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
+constexpr double kFluidSetupSteps = 1893.0;          // K_skel, M and the B check, as steps of the specimen
+constexpr double kPreparationCostFactor = 0.9829;    // a preparation particle-step over a dry shearing one
+constexpr double kFluidCostFactor = 1.181;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
 constexpr CostPoint kCostOneThread[] = {{1000, 5.441e-08}, {2000, 5.475e-08}, {5000, 5.730e-08}, {10000, 6.095e-08}};
 constexpr CostPoint kCostTwoThreads[] = {{1000, 5.372e-08}, {2000, 5.350e-08}, {5000, 4.345e-08}, {10000, 4.019e-08}, {100000, 5.021e-08}};
 // END fitted constants
@@ -44,9 +50,11 @@ constexpr CostPoint kCostTwoThreads[] = {{1000, 5.372e-08}, {2000, 5.350e-08}, {
 constexpr double kEigenvalueOverGrain = 1.75;
 
 // Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
-// viscous damping, per-particle stiffness, no AVX-512) cost this much more per particle-step
-// (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains).
-constexpr double kScalarKernelFactor = 2.0;
+// viscous damping, per-particle stiffness) cost this much more per particle-step: 2.0 on the
+// Zen 4 (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains);
+// on the Zen 5 of 2026-12-22 the plain scalar kernel 2.7x (10,000 grains) and the bonded clay
+// preset's shearing 2.6x on one thread, 2.3x on two, over the grid's dry steps that hour.
+constexpr double kScalarKernelFactor = 2.4;
 // The AVX2 kernels (a CPU without AVX-512) cost as the AVX-512 ones: a CPU runs one or the
 // other, and each runs the step about 2x the scalar kernel there (engine_throughput, 10,000
 // grains, one thread: AVX2 1.85x on a Zen 3; on one Zen 5, AVX2 2.0x and AVX-512 2.7x).
@@ -71,22 +79,23 @@ double seconds_per_particle_step(std::span<const CostPoint> table, double grains
 }
 
 // The engine runs the vector kernels (AVX-512 or AVX2) for the common law only (engine/src/scene.cpp).
-bool runs_vector_kernels(const TestRequest& r) {
+// Bonds are installed once the specimen is consolidated: the preparation runs without them.
+bool runs_vector_kernels(const TestRequest& r, bool with_bonds) {
   const auto& m = r.material;
   return engine::vector_kernel_available() &&
          engine::vector_kernel_covers(
              m.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus,
-             m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
+             with_bonds && m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
 }
 
 // A dry shearing particle-step, in seconds. Two threads never cost more than one (the engine
 // runs one below parallel_min_grains); beyond two: the two-thread cost shared out evenly (not
 // measured on the project's two-core machine; the server's calibration corrects it).
-double dry_cost(const TestRequest& r, int threads) {
+double dry_cost(const TestRequest& r, int threads, bool with_bonds = true) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   const double one = seconds_per_particle_step(kCostOneThread, n);
   double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(kCostTwoThreads, n)) * 2.0 / threads;
-  if (!runs_vector_kernels(r)) c *= kScalarKernelFactor;
+  if (!runs_vector_kernels(r, with_bonds)) c *= kScalarKernelFactor;
   return c;
 }
 
@@ -147,15 +156,22 @@ double time_step(const TestRequest& r) {
 // compacts slowly, and the loosest, both consolidated in full (lab/src/specimen.cpp).
 bool needs_range(const SpecimenSpec& sp) { return !sp.preparation_friction && sp.state == StateMeasure::relative_density; }
 
+// The trials of a search: from the first guess, one where it lands and more on few grains
+// (their porosity scatters about the guess as N^-1/2); between the range's ends, a bracket's.
+double search_trials(const SpecimenSpec& sp) {
+  if (needs_range(sp)) return kRangeSearchSpecimens;
+  return 1 + kSearchExtraSpecimens * std::sqrt(1000.0 / std::max(sp.particles, 1));
+}
+
 double specimens_made(const SpecimenSpec& sp) {
   if (sp.preparation_friction) return 1;
-  return kSearchSpecimens + (needs_range(sp) ? 2 : 0);
+  return search_trials(sp) + (needs_range(sp) ? 2 : 0);
 }
 
 double preparation_steps(const SpecimenSpec& sp) {
   if (sp.preparation_friction) return kFixedFrictionSteps;
   const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000;
-  double steps = kSearchSpecimens * kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope);
+  double steps = search_trials(sp) * kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope);
   if (needs_range(sp)) steps += (kDensestSteps + kLoosestSteps) * std::pow(n, kRangeEndSlope);
   return steps;
 }
@@ -172,7 +188,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads) {
   e.time_step_s = time_step(r);
   e.specimens_made = specimens_made(r.specimen);
   e.preparation.steps = preparation_steps(r.specimen);
-  e.preparation.seconds = n * e.preparation.steps * dry * kPreparationCostFactor;
+  e.preparation.seconds = n * e.preparation.steps * dry_cost(r, threads, false) * kPreparationCostFactor;
   if (r.models_pore_fluid()) {
     e.b_check.steps = kFluidSetupSteps;
     e.b_check.seconds = n * e.b_check.steps * dry;
