@@ -395,6 +395,11 @@ TEST_CASE("a full disk fails the running test with its reason, answers 503, and 
   INFO(failed.dump());
   REQUIRE(has_status(failed, "failed"));
   CHECK(failed.value("error", "").find("full") != std::string::npos);
+  // The worker leaves the test just after saving its failure (job_queue.cpp): the count follows
+  // within moments (once it was still 1 when read right after the status).
+  for (const auto until = std::chrono::steady_clock::now() + 2s;
+       metrics_json(port).at("busy_workers") != 0 && std::chrono::steady_clock::now() < until;)
+    std::this_thread::sleep_for(5ms);
   CHECK(metrics_json(port).at("busy_workers") == 0);
   CHECK(metrics_json(port).at("store_writable") == false);
 
