@@ -199,11 +199,8 @@ RunEstimate estimate_run(const TestRequest& r, int threads) {
                                                                   : ld.max_axial_strain / std::max(ld.axial_strain_rate_per_s, 1e-12);
   e.shearing.steps = std::min(shear_time_s / e.time_step_s, 1e15);
   double fluid_factor = 1.0;
-  if (r.models_pore_fluid()) {
-    const int requested = r.numerics.fluid_coupling_interval;
-    const double interval = requested > 0 ? requested : settings_of(r.quality).max_fluid_coupling_interval;
-    fluid_factor = 1 + (kFluidCostFactor - 1) * kFittedCouplingInterval / interval;
-  }
+  if (r.models_pore_fluid())
+    fluid_factor = 1 + (kFluidCostFactor - 1) * kFittedCouplingInterval / coupling_interval_asked(r);
   e.shearing.seconds = n * e.shearing.steps * dry * fluid_factor;
   const double steps = e.preparation.steps + e.b_check.steps + e.shearing.steps;
   e.steps = static_cast<std::int64_t>(std::min(steps, 1e15));

@@ -988,6 +988,11 @@ QualitySettings settings_of(Quality quality) {
   throw std::invalid_argument("unknown quality");
 }
 
+int coupling_interval_asked(const TestRequest& r) {
+  const int requested = r.numerics.fluid_coupling_interval;
+  return requested > 0 ? requested : settings_of(r.quality).max_fluid_coupling_interval;
+}
+
 std::string_view name_of(Quality v) { return name_in(v); }
 std::string_view name_of(TimeStepBound v) { return name_in(v); }
 std::string_view name_of(SpecimenShape v) { return name_in(v); }

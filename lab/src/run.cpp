@@ -232,8 +232,7 @@ void Run::record() {
 // later, as the time step or the drainage changes, the interval is kept within it.
 int Run::coupling_interval(const engine::PoreFluid& fluid, double dt) const {
   const int limit = std::max(1, static_cast<int>(fluid.max_held_time_s(grain_density()) / dt));
-  const int requested = req_.numerics.fluid_coupling_interval;
-  return std::min(requested > 0 ? requested : settings_of(req_.quality).max_fluid_coupling_interval, limit);
+  return std::min(coupling_interval_asked(req_), limit);
 }
 
 // The fluid step where one is due, before a DEM step; the fluid's stiffness follows into the time step.
@@ -338,7 +337,7 @@ void Run::attach_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, bool sealed
   // measured by one fluid step of a coupling interval on a fresh copy of the fluid (sealed: all
   // of K_f / V_v; drained: what the drainage leaves of it). The pressure answers only at the next
   // fluid step, so the servo sees it as stiffer by the interval, or it would overshoot by that.
-  const int m = std::min(requested > 0 ? requested : settings_of(req_.quality).max_fluid_coupling_interval, limit);
+  const int m = std::min(coupling_interval_asked(req_), limit);
   engine::PoreFluid probe(fluid_settings(sealed), cell.fluid_domain(), scene.grains);
   engine::FluidDomain squeezed = cell.fluid_domain();
   constexpr double kSqueeze = 1e-6;

@@ -207,6 +207,9 @@ struct QualitySettings {
   int max_fluid_coupling_interval = 10;  // the chosen coupling interval's cap (DEM steps per fluid step)
 };
 QualitySettings settings_of(Quality quality);
+// DEM steps per fluid step before the held-force limit: the request's interval, or where it
+// leaves it to be chosen (0) its quality level's cap.
+int coupling_interval_asked(const TestRequest& request);
 
 // The factor the lab scales the drawn radii by so that the grains fill the specimen at its
 // porosity (about 1 once the request is resolved: resolution grows the sizes to fit).
