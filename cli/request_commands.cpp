@@ -21,12 +21,13 @@ namespace {
 // One line: the up-front estimate of a test's run time, per phase.
 std::string estimate_line(const lab::TestRequest& t, int threads) {
   const auto e = lab::estimate_run(t, threads);
-  char buf[256];
+  char buf[320];
   std::snprintf(buf, sizeof buf,
-                "estimated %.0f s on %d thread%s: preparation %.0f s, fluid setup %.0f s, shearing %.0f s "
-                "(%.3g steps at dt %.3g s)",
-                e.seconds, threads, threads == 1 ? "" : "s", e.preparation.seconds, e.b_check.seconds,
-                e.shearing.seconds, e.shearing.steps, e.time_step_s);
+                "estimated %s%.0f s on %d thread%s: preparation %.0f s, fluid setup %.0f s, shearing %.0f s "
+                "(%.3g steps at dt %.3g s)%s",
+                e.upper_bound ? "at most " : "", e.seconds, threads, threads == 1 ? "" : "s", e.preparation.seconds,
+                e.b_check.seconds, e.shearing.seconds, e.shearing.steps, e.time_step_s,
+                e.upper_bound ? "; it stops earlier where the specimen liquefies" : "");
   return buf;
 }
 

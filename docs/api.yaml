@@ -166,7 +166,9 @@ paths:
           in: query
           description: 'true: validate and estimate only; answers 200 with the parsed tests and
             their estimates ({"dry_run", "series", "tests": [{"name", "request", "estimate"}],
-            "notes", "estimate"}) and queues nothing; errors answer as without it'
+            "notes", "estimate"}) and queues nothing; errors answer as without it. Each estimate
+            has upper_bound: true for a cyclic test, which stops at liquefaction: the estimate is
+            then all its cycles, the longest it may run'
           schema: {type: boolean, default: false}
       requestBody:
         required: true
@@ -192,8 +194,10 @@ paths:
                       one engine thread, times the calibration
                     properties:
                       seconds: {type: number}
-                      calibration: {type: number, description: 'median of measured / estimated wall time
-                          over the last 20 finished tests on this server (1 below 3 of them)'}
+                      calibration: {type: number, description: 'median of measured wall time over each
+                          run''s own uncalibrated estimate of the work it did (a cyclic test stopped at
+                          liquefaction: the cycles it ran), over the last 20 finished tests on this
+                          server (1 below 3 of them)'}
                       calibration_samples: {type: integer}
         '400':
           description: every validation error of the request (or a bad ?priority); or a JSON limit

@@ -530,6 +530,17 @@ TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and
   CHECK(d.at("estimate").at("seconds").get<double>() ==
         Approx(d["tests"][0]["estimate"]["seconds"].get<double>() + d["tests"][1]["estimate"]["seconds"].get<double>()));
   CHECK(get(server.port, "/api/tests").json().at("total") == 0);
+  CHECK(d.at("estimate").at("upper_bound") == false);
+
+  // A cyclic test stops at liquefaction: its estimate (all the cycles) is the longest it may run.
+  auto cyclic = vgl::test::quick_request();
+  cyclic["test"]["drainage"] = "constant_volume";
+  cyclic["test"]["loading"] = {{"type", "cyclic"}, {"deviator_amplitude_pa", 30e3}, {"cycles", 10}, {"frequency_hz", 5}};
+  const auto cy = request(server.port, http::verb::post, "/api/tests?dry_run=true", cyclic.dump(), "application/json");
+  INFO(cy.body);
+  REQUIRE(cy.status == 200);
+  CHECK(cy.json().at("estimate").at("upper_bound") == true);
+  CHECK(cy.json().at("tests")[0].at("estimate").at("upper_bound") == true);
 
   body["specimen"]["porosity"] = 0.9;
   const auto bad = request(server.port, http::verb::post, "/api/tests?dry_run=true", body.dump(), "application/json");

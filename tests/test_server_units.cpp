@@ -1,4 +1,5 @@
 // Pieces of the lab service without a socket: output module, store, router, estimate, SSE frames.
+#include <algorithm>
 #include <catch2/catch.hpp>
 
 #include <sqlite3.h>
@@ -235,6 +236,20 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   CHECK(estimate_run(dense, 1).specimens_made > base.specimens_made);
   CHECK(estimate_run(dense, 1).preparation.seconds > base.preparation.seconds);
 
+  // A cyclic test stops at liquefaction, which no request foretells: its estimate (all the
+  // cycles) is an upper bound, and the work a finished one did is the share it ran.
+  CHECK_FALSE(base.upper_bound);
+  auto cyclic = r;
+  cyclic.test.loading.type = vgl::lab::LoadingType::cyclic;
+  cyclic.test.loading.deviator_amplitude_pa = 40e3;
+  const auto cy = estimate_run(cyclic, 1);
+  CHECK(cy.upper_bound);
+  CHECK(vgl::lab::seconds_for_work_done(cy, 1) == Approx(cy.seconds));
+  CHECK(vgl::lab::seconds_for_work_done(cy, 0.25) ==
+        Approx(cy.preparation.seconds + cy.b_check.seconds + 0.25 * cy.shearing.seconds));
+  CHECK(vgl::lab::to_json(cy, 0.25).at("seconds_for_work_done").get<double>() ==
+        Approx(vgl::lab::seconds_for_work_done(cy, 0.25)));
+
   const auto j = vgl::lab::to_json(wet);
   CHECK(j.at("phases").at("b_check").at("seconds").get<double>() == Approx(wet.b_check.seconds));
   CHECK(j.at("seconds").get<double>() == Approx(wet.seconds));
@@ -262,6 +277,24 @@ TEST_CASE("estimate calibration: the median of measured over estimated, from fin
   const auto ratios = store.recent_estimate_ratios();
   REQUIRE(ratios.size() == 1);  // b is not done
   CHECK(ratios[0] == Approx(3.0));
+
+  // A run's own estimate, where its cost holds one, not the queued (calibrated) figure: else a
+  // machine twice as slow as the model reads 2, then 1 once calibrated, then 2 again. A cyclic
+  // test stopped at liquefaction is compared with the estimate of the cycles it ran.
+  const auto more = store.insert_tests({{"c", {{"name", "c"}}, 0, 40.0, 10}, {"d", {{"name", "d"}}, 0, 40.0, 10}}, false);
+  vgl::lab::TestResult calibrated, cyclic;
+  calibrated.cost = {{"wall_s", 40.0}, {"estimate", {{"seconds", 20.0}}}};
+  cyclic.cost = {{"wall_s", 6.0}, {"estimate", {{"seconds", 10.0}, {"seconds_for_work_done", 3.0}}}};
+  store.mark_running(more[0]);
+  store.mark_done(more[0], calibrated);
+  store.mark_running(more[1]);
+  store.mark_done(more[1], cyclic);
+  auto own = store.recent_estimate_ratios();
+  REQUIRE(own.size() == 3);
+  std::sort(own.begin(), own.end());
+  CHECK(own[0] == Approx(2.0));  // 6 s for the 3 s of cycles run (not 6 / 10)
+  CHECK(own[1] == Approx(2.0));  // 40 s over its own 20 s (not over the queued 40)
+  CHECK(own[2] == Approx(3.0));
 }
 
 TEST_CASE("SSE frames are single-line JSON events", "[sse]") {

@@ -173,6 +173,12 @@ TEST_CASE("cyclic loading of a loose specimen builds pore pressure cycle by cycl
   CHECK(u_cycle.back() > u_cycle.front() + 10e3);
   REQUIRE(!res.summary["cycles_to_liquefaction"].is_null());
   CHECK(res.summary["cycles_to_liquefaction"].get<double>() < 15);
+  // The up-front estimate was all 15 cycles, an upper bound; the work done is the cycles run.
+  const auto& est = res.cost.at("estimate");
+  CHECK(est.at("upper_bound").get<bool>());
+  CHECK(est.at("shearing_fraction_done").get<double>() ==
+        Approx(res.summary["cycles_to_liquefaction"].get<double>() / 15).epsilon(0.02));
+  CHECK(est.at("seconds_for_work_done").get<double>() < est.at("seconds").get<double>());
   const auto& last = sink.records.back();
   const bool ru_reached = last.pore_pressure_pa >= 0.9 * sink.records.front().p_eff_pa * 0.99;
   double emin = 1, emax = -1;

@@ -206,7 +206,12 @@ RunEstimate estimate_run(const TestRequest& r, int threads) {
   e.steps = static_cast<std::int64_t>(std::min(steps, 1e15));
   e.particle_steps = n * steps;
   e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
+  e.upper_bound = ld.type == LoadingType::cyclic;  // its stop criteria always apply (request.cpp)
   return e;
+}
+
+double seconds_for_work_done(const RunEstimate& e, double shearing_fraction_done) {
+  return e.preparation.seconds + e.b_check.seconds + e.shearing.seconds * std::clamp(shearing_fraction_done, 0.0, 1.0);
 }
 
 nlohmann::json to_json(const RunEstimate& e) {
@@ -218,7 +223,15 @@ nlohmann::json to_json(const RunEstimate& e) {
           {"steps", e.steps},
           {"particle_steps", e.particle_steps},
           {"seconds", e.seconds},
+          {"upper_bound", e.upper_bound},
           {"phases", {{"preparation", phase(e.preparation)}, {"b_check", phase(e.b_check)}, {"shearing", phase(e.shearing)}}}};
+}
+
+nlohmann::json to_json(const RunEstimate& e, double shearing_fraction_done) {
+  nlohmann::json j = to_json(e);
+  j["shearing_fraction_done"] = std::clamp(shearing_fraction_done, 0.0, 1.0);
+  j["seconds_for_work_done"] = seconds_for_work_done(e, shearing_fraction_done);
+  return j;
 }
 
 }  // namespace vgl::lab

@@ -158,6 +158,7 @@ class Run {
   double overlap_consolidated_ = 0;  // mean overlap / (r_i + r_j) at the end of consolidation
   std::size_t bonds_installed_ = 0;
   int cycles_done_ = 0;
+  double shearing_fraction_done_ = 1;  // of the shearing time asked (a cyclic test may stop early)
   std::optional<double> cycles_to_liquefaction_;
   double max_volume_error_ = 0;
   // When shearing began (mark_shearing_start), per grain.
@@ -942,6 +943,7 @@ void Run::shear_cyclic() {
     if (req_.test.drainage == Drainage::constant_volume)
       max_volume_error_ = std::max(max_volume_error_, std::abs(cell_.volume_m3() - v0_) / v0_);
   }
+  shearing_fraction_done_ = std::min(1.0, (scene.time - time0_) / (period * L.cycles));
   cell_.stop_walls();
 }
 
@@ -1266,7 +1268,8 @@ TestResult Run::execute() {
                  {"threads", omp_get_max_threads()},
                  {"pair_kernel", scene.vector_pair_kernel_used() ? vgl::engine::name_of(vgl::engine::vector_isa()) : "scalar"},  // in shearing
                  {"phases", cost_phases_},
-                 {"estimate", to_json(estimate_run(req_, omp_get_max_threads()))}};  // the up-front one, beside
+                 // the up-front one, beside, and its share for the work this test did
+                 {"estimate", to_json(estimate_run(req_, omp_get_max_threads()), shearing_fraction_done_)}};
   if (scene.stats.step_cuts > 0)
     notes_.push_back("the time step was cut " + std::to_string(scene.stats.step_cuts) +
                      " times in shearing: the fastest mode grew at the eigenvalue bound's step (to " + fmt(scene.dt) +

@@ -725,10 +725,17 @@ std::vector<double> Store::recent_estimate_ratios(int limit) {
   s.bind(1, static_cast<std::int64_t>(limit));
   std::vector<double> out;
   while (s.step()) {
-    const double estimated = s.real(0);
+    // Over the run's own up-front estimate for the work it did, not the queued estimate: that
+    // one carries the calibration of its day (dividing by it would undo the calibration every
+    // other round) and all of a cyclic test's cycles (one stopped at liquefaction ran fewer).
+    double estimated = s.real(0);
     const auto cost = s.json(1);
-    if (cost.is_object() && cost.contains("wall_s") && cost["wall_s"].is_number())
-      out.push_back(cost["wall_s"].get<double>() / estimated);
+    if (!cost.is_object() || !cost.contains("wall_s") || !cost["wall_s"].is_number()) continue;
+    if (const auto e = cost.find("estimate"); e != cost.end() && e->is_object()) {
+      const auto own = e->contains("seconds_for_work_done") ? e->find("seconds_for_work_done") : e->find("seconds");
+      if (own != e->end() && own->is_number()) estimated = own->get<double>();
+    }
+    if (estimated > 0) out.push_back(cost["wall_s"].get<double>() / estimated);
   }
   return out;
 }

@@ -343,3 +343,11 @@ test('the first teaching step runs loose and dense side by side; high contrast',
   await shot('teach-contrast');
   await page.click('#contrast');
 });
+
+test('a cyclic preset\'s estimate says it is the longest the test may run', async () => {
+  await open('#/');
+  await page.selectOption('#preset', 'cyclic-liquefaction');
+  await page.waitForFunction(() => /at most .* \(it stops earlier where the specimen liquefies\)/.test(document.querySelector('#estimate').textContent), null, WAIT);
+  await page.selectOption('#preset', 'quick');
+  await page.waitForFunction(() => { const e = document.querySelector('#estimate'); return e.dataset.state === 'ok' && !/at most/.test(e.textContent); }, null, WAIT);
+});

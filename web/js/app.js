@@ -91,7 +91,10 @@ async function labView() {
     try {
       const d = await api('/api/tests?dry_run=true', { method: 'POST', body: r.request });
       if (n !== asked) return;
-      estimate.textContent = `Estimate: ${seconds(d.estimate.seconds)}` + (d.tests.length > 1 ? ` for ${d.tests.length} tests (a series)` : '');
+      // A cyclic test stops at liquefaction, which no request foretells: its estimate is the longest it may run.
+      const most = d.estimate.upper_bound ? 'at most ' : '';
+      const why = d.estimate.upper_bound ? ' (it stops earlier where the specimen liquefies)' : '';
+      estimate.textContent = `Estimate: ${most}${seconds(d.estimate.seconds)}` + (d.tests.length > 1 ? ` for ${d.tests.length} tests (a series)` : '') + why;
       estimate.dataset.state = 'ok';
       estimate.dataset.seconds = d.estimate.seconds;
     } catch (e) {

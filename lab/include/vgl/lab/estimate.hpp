@@ -28,11 +28,23 @@ struct RunEstimate {
   std::int64_t steps = 0;     // the whole test
   double particle_steps = 0;  // the whole test
   double seconds = 0;         // the whole test, on `threads` engine threads of an idle machine
+  // A cyclic test that stops at liquefaction (r_u or a double amplitude) ends where no request
+  // foretells: the cycles to it scatter 15 to more than 60 between seeds at the same CSR and
+  // D_r (bench/liquefaction_cycles.py). Its estimate is then all the cycles: an upper bound.
+  bool upper_bound = false;
 };
+
+// The estimate of the work a finished test did: its shearing cut to the share of the shearing
+// time it ran (a cyclic test stopped at liquefaction), the rest as estimated. What a run's
+// measured time is compared with (result.json's cost.estimate.seconds_for_work_done, the
+// server's calibration).
+double seconds_for_work_done(const RunEstimate& estimate, double shearing_fraction_done);
 
 // threads: the engine threads the test runs on (vgl run --threads); at least 1.
 RunEstimate estimate_run(const TestRequest& request, int threads = 1);
 
 nlohmann::json to_json(const RunEstimate& estimate);
+// With the work a finished test did (seconds_for_work_done).
+nlohmann::json to_json(const RunEstimate& estimate, double shearing_fraction_done);
 
 }  // namespace vgl::lab

@@ -159,7 +159,8 @@ class Store {
   std::int64_t count_with_status(TestStatus status);
   // Mean particle-steps per second of the last finished tests (from their cost), 0 if none.
   double recent_particle_steps_per_s();
-  // Measured wall time over the estimate, for the last `limit` finished tests.
+  // Measured wall time over the estimate, for the last `limit` finished tests: the run's own
+  // uncalibrated estimate of the work it did (cost.estimate), where its cost holds one.
   std::vector<double> recent_estimate_ratios(int limit = 20);
 
   // Why the store cannot write now ("" when it can). Set by a write that failed for a storage
