@@ -1,0 +1,91 @@
+#!/usr/bin/python3
+"""How many trial specimens the state search makes, against the run-time estimate's model.
+
+The estimate counts 1 + 0.7166 (1,000 / N)^0.5 trials for a porosity target (lab/src/estimate.cpp,
+search_trials). This benchmark runs the search on the quick preset's material (100 kPa, E 50 MPa)
+for cuboids (5 x 5 x 10 cm) and cylinders (5 x 10 cm) of 600, 1,000 and 2,000 grains, porosity
+targets 0.40-0.44 and two seeds, and a 5,000-grain cylinder at 0.395-0.42 (`vgl run` to 0.05%
+strain, so that the preparation is nearly all of it). Prints each search's trials and porosities
+and the mean by N beside the model; one JSON line per run to --out.
+
+    /usr/bin/python3 bench/search_trials.py [--vgl build/bin/vgl] [--jobs 2] [--out FILE]
+"""
+import argparse
+import collections
+import concurrent.futures
+import copy
+import json
+import math
+import os
+import subprocess
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def cases():
+    out = [(n, shape, target, seed) for n in (600, 1000, 2000) for shape in ("cuboid", "cylinder")
+           for target in (0.40, 0.42, 0.43, 0.44) for seed in (1, 2)]
+    return out + [(5000, "cylinder", target, 1) for target in (0.395, 0.40, 0.42)]
+
+
+def one(vgl, base, case):
+    n, shape, target, seed = case
+    r = copy.deepcopy(base)
+    sp = r["specimen"]
+    sp.update({"particles": n, "porosity": target, "seed": seed, "shape": shape})
+    if shape == "cylinder":
+        sp.pop("width_m")
+        sp["diameter_m"] = 0.05
+    r["test"]["loading"]["max_axial_strain"] = 0.0005
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "r.json")
+        with open(path, "w") as f:
+            json.dump(r, f)
+        env = dict(os.environ, OMP_WAIT_POLICY="passive")
+        subprocess.run([vgl, "run", path, "--out", tmp + "/o", "--quiet"], env=env, capture_output=True, text=True)
+        with open(tmp + "/o/result.json") as f:
+            res = json.load(f)
+    if "cost" not in res:  # refused (beyond the densest packing) or not reached
+        return {"case": case, "error": str(res.get("error", res.get("status")))[:200]}
+    prep = res["cost"]["phases"]["preparation"]
+    made = prep["specimens"]
+    return {"case": case, "trials": len([s for s in made if not s["range_end"]]),
+            "porosities": [round(s["porosity"], 4) for s in made],
+            "frictions": [round(s["preparation_friction"], 4) for s in made],
+            "preparation_s": prep["wall_s"] + res["cost"]["phases"]["consolidation"]["wall_s"]}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vgl", default=os.path.join(HERE, "..", "build", "bin", "vgl"))
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    with open(os.path.join(HERE, "..", "presets", "quick.json")) as f:
+        base = json.load(f)["request"]
+    with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+        rows = list(pool.map(lambda c: one(args.vgl, base, c), cases()))
+    if args.out:
+        with open(args.out, "w") as f:
+            for r in rows:
+                f.write(json.dumps(r) + "\n")
+    print("| grains | shape | target | seed | trials | porosity of each specimen |")
+    print("|---:|---|---:|---:|---:|---|")
+    by_n = collections.defaultdict(list)
+    for r in rows:
+        n, shape, target, seed = r["case"]
+        if "error" in r:
+            print(f"| {n} | {shape} | {target} | {seed} | | {r['error'][:90]} |")
+            continue
+        by_n[n].append(r["trials"])
+        print(f"| {n} | {shape} | {target} | {seed} | {r['trials']} | {', '.join(map(str, r['porosities']))} |")
+    print("\n| grains | searches | trials: mean | min-max | the estimate's model |")
+    print("|---:|---:|---:|---|---:|")
+    for n in sorted(by_n):
+        t = by_n[n]
+        print(f"| {n} | {len(t)} | {sum(t) / len(t):.2f} | {min(t)}-{max(t)} | {1 + 0.7166 * math.sqrt(1000 / n):.2f} |")
+
+
+if __name__ == "__main__":
+    main()
