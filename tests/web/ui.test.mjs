@@ -351,3 +351,23 @@ test('a cyclic preset\'s estimate says it is the longest the test may run', asyn
   await page.selectOption('#preset', 'quick');
   await page.waitForFunction(() => { const e = document.querySelector('#estimate'); return e.dataset.state === 'ok' && !/at most/.test(e.textContent); }, null, WAIT);
 });
+
+test('the second teaching step: the cyclic specimen liquefies, its r_u ratchets up to the criterion', async () => {
+  await open('#/teach');
+  await page.click('#run-cyclic');
+  await page.waitForSelector('#step-cyclic[data-state="done"]', { timeout: 120_000 });
+  await page.waitForFunction(() => [...document.querySelectorAll('#step-cyclic figure')].every((f) => +f.dataset.points > 10), null, WAIT);
+  assert.equal(await page.locator('#step-cyclic figure[data-plot="ru"]').count(), 1);
+  // What the lesson says happens: the test stops at liquefaction, r_u near 1, after several cycles.
+  const t = (await api('/api/tests?limit=10')).tests.find((x) => /cyclic/i.test(x.name));
+  assert.ok(t, 'the cyclic test is in the queue');
+  const view = await api(`/api/tests/${t.id}`);
+  assert.equal(view.status, 'done');
+  assert.ok(view.summary.cycles_to_liquefaction > 2, `liquefied after ${view.summary.cycles_to_liquefaction} cycles`);
+  const u = (await api(`/api/tests/${t.id}/curve`)).data.pore_pressure_pa;
+  const p0 = view.request.test.confining_pressure_pa - view.request.test.back_pressure_pa;
+  assert.ok(u.at(-1) / p0 >= 0.9, `r_u at the end ${u.at(-1) / p0}`);
+  assert.ok(Math.max(...u.slice(0, Math.floor(u.length / 3))) < 0.9 * p0, 'r_u builds up over the cycles, not at once');
+  await accessible('teach, cyclic step');
+  await shot('teach-cyclic');
+});
