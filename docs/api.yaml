@@ -168,7 +168,8 @@ paths:
             their estimates ({"dry_run", "series", "tests": [{"name", "request", "estimate"}],
             "notes", "estimate"}) and queues nothing; errors answer as without it. Each estimate
             has upper_bound: true for a cyclic test, which stops at liquefaction: the estimate is
-            then all its cycles, the longest it may run'
+            then all its cycles, the longest it may run. The total also has machine_factor, the
+            speed probe of this server''s CPU over the estimate''s cost tables'
           schema: {type: boolean, default: false}
       requestBody:
         required: true

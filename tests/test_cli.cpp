@@ -89,3 +89,19 @@ TEST_CASE("vgl run off a terminal draws no progress bar, and exits 0 when done",
   CHECK(result.at("status") == "done");
   fs::remove_all(dir);
 }
+
+TEST_CASE("vgl validate --estimate carries the speed probe's factor; VGL_ESTIMATE_PROBE=off sets it to 1", "[cli]") {
+  int status = -1;
+  const auto probed = nlohmann::json::parse(run_command(vgl_bin + " validate " + quick + " --estimate 2>/dev/null", status));
+  REQUIRE(exit_code(status) == 0);
+  const double factor = probed.at("machine_factor").get<double>();
+  CHECK(factor >= 0.25);
+  CHECK(factor <= 4);
+  const auto off = nlohmann::json::parse(
+      run_command("VGL_ESTIMATE_PROBE=off " + vgl_bin + " validate " + quick + " --estimate 2>/dev/null", status));
+  REQUIRE(exit_code(status) == 0);
+  CHECK(off.at("machine_factor").get<double>() == 1.0);
+  // The estimate's seconds are the tables' times the factor; the steps do not depend on it.
+  CHECK(probed.at("steps") == off.at("steps"));
+  CHECK(probed.at("seconds").get<double>() == Approx(factor * off.at("seconds").get<double>()).epsilon(1e-9));
+}

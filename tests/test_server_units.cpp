@@ -236,6 +236,15 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   CHECK(estimate_run(dense, 1).specimens_made > base.specimens_made);
   CHECK(estimate_run(dense, 1).preparation.seconds > base.preparation.seconds);
 
+  // The speed probe: a positive time per particle-step, the same twice within the machine's
+  // noise, its factor (held in [0.25, 4]) on every estimate of this process.
+  const double p1 = vgl::lab::probe_seconds_per_particle_step(), p2 = vgl::lab::probe_seconds_per_particle_step();
+  CHECK(p1 > 0);
+  CHECK(p2 / p1 == Approx(1).margin(0.5));
+  CHECK(base.machine_factor == vgl::lab::speed_probe().factor);
+  CHECK(base.machine_factor >= 0.25);
+  CHECK(base.machine_factor <= 4);
+
   // A cyclic test stops at liquefaction, which no request foretells: its estimate (all the
   // cycles) is an upper bound, and the work a finished one did is the share it ran.
   CHECK_FALSE(base.upper_bound);

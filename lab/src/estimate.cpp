@@ -1,6 +1,9 @@
 #include "vgl/lab/estimate.hpp"
 
 #include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <string>
 #include <cmath>
 #include <iterator>
 #include <numbers>
@@ -66,6 +69,62 @@ constexpr double kFittedCouplingInterval = 10;
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
 
+// The speed probe: what a particle-step of a fixed scene costs on this CPU, over what it cost on
+// the machine whose seconds the cost tables hold. A lattice of 3,136 equal grains (14 x 14 x 16,
+// 1 mm, overlapping by 0.1% of a diameter) pressed by six walls into equilibrium, on one thread
+// with the kernels of this CPU: 15 ms to warm up, then the best of eight runs of 20 steps; about
+// 35 ms, once a process.
+// The tables' machine stands at the Zen 5 of 2026-12-22, on which the tables (fitted on a Zen 4
+// on 2026-12-18) read 0.81-1.36 of the grid's whole tests, 1.08 on average; there the probe read
+// 3.42-3.49e-8 s in six `vgl run`s (docs/benchmarks.md, "The run-time estimate"). Not refitted
+// by bench/whole_test: it is the unit the tables are in (the fit divides each run's seconds by
+// its factor).
+constexpr double kProbeReferenceSecondsPerParticleStep = 3.467e-8;
+constexpr int kProbeSteps = 20, kProbeRepeats = 8;
+
+}  // namespace
+
+double probe_seconds_per_particle_step() {
+  engine::Scene s;
+  constexpr int nx = 14, ny = 14, nz = 16;
+  constexpr double r = 1e-3, spacing = 2 * r * 0.999;
+  for (int z = 0; z < nz; ++z)
+    for (int y = 0; y < ny; ++y)
+      for (int x = 0; x < nx; ++x) s.grains.add({(x + 0.5) * spacing, (y + 0.5) * spacing, (z + 0.5) * spacing}, r, 2650);
+  // Each wall overlaps its grains by half a pair's overlap at twice its stiffness: in balance.
+  const engine::Vec3 top{nx * spacing, ny * spacing, nz * spacing};
+  s.walls = {engine::make_plane({0, 0, 0}, {0, 0, 1}), engine::make_plane(top, {0, 0, -1}),
+             engine::make_plane({0, 0, 0}, {1, 0, 0}), engine::make_plane(top, {-1, 0, 0}),
+             engine::make_plane({0, 0, 0}, {0, 1, 0}), engine::make_plane(top, {0, -1, 0})};
+  s.law.contact_modulus_pa = 5e7;
+  s.law.friction = 0.5;
+  s.settings.energy_check_interval = 0;
+  s.initialise();
+  // 15 ms first: the first steps pay for the pair list's memory, and an idle core speeds up.
+  const auto start = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - start < std::chrono::milliseconds(15)) s.run(10);
+  double best = 1e300;
+  for (int k = 0; k < kProbeRepeats; ++k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    s.run(kProbeSteps);
+    best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return best / (static_cast<double>(kProbeSteps) * static_cast<double>(s.grains.size()));
+}
+
+const SpeedProbe& speed_probe() {
+  static const SpeedProbe probe = [] {
+    SpeedProbe p;
+    if (const char* v = std::getenv("VGL_ESTIMATE_PROBE"); v && std::string(v) == "off") return p;
+    p.seconds_per_particle_step = probe_seconds_per_particle_step();
+    p.factor = std::clamp(p.seconds_per_particle_step / kProbeReferenceSecondsPerParticleStep, 0.25, 4.0);
+    return p;
+  }();
+  return probe;
+}
+
+namespace {
+
 // Log-log interpolation in a table sorted by grains; beyond its ends, the nearest segment's
 // slope above (never falling with N) and the first point's cost below.
 double seconds_per_particle_step(std::span<const CostPoint> table, double grains) {
@@ -96,7 +155,7 @@ double dry_cost(const TestRequest& r, int threads, bool with_bonds = true) {
   const double one = seconds_per_particle_step(kCostOneThread, n);
   double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(kCostTwoThreads, n)) * 2.0 / threads;
   if (!runs_vector_kernels(r, with_bonds)) c *= kScalarKernelFactor;
-  return c;
+  return c * speed_probe().factor;
 }
 
 // Shearing's step as a fraction of the grain bound.
@@ -207,6 +266,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads) {
   e.particle_steps = n * steps;
   e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
   e.upper_bound = ld.type == LoadingType::cyclic;  // its stop criteria always apply (request.cpp)
+  e.machine_factor = speed_probe().factor;
   return e;
 }
 
@@ -224,6 +284,7 @@ nlohmann::json to_json(const RunEstimate& e) {
           {"particle_steps", e.particle_steps},
           {"seconds", e.seconds},
           {"upper_bound", e.upper_bound},
+          {"machine_factor", e.machine_factor},
           {"phases", {{"preparation", phase(e.preparation)}, {"b_check", phase(e.b_check)}, {"shearing", phase(e.shearing)}}}};
 }
 

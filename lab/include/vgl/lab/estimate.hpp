@@ -32,6 +32,7 @@ struct RunEstimate {
   // foretells: the cycles to it scatter 15 to more than 60 between seeds at the same CSR and
   // D_r (bench/liquefaction_cycles.py). Its estimate is then all the cycles: an upper bound.
   bool upper_bound = false;
+  double machine_factor = 1;  // this CPU's speed probe over the cost tables' machine (in seconds)
 };
 
 // The estimate of the work a finished test did: its shearing cut to the share of the shearing
@@ -39,6 +40,17 @@ struct RunEstimate {
 // measured time is compared with (result.json's cost.estimate.seconds_for_work_done, the
 // server's calibration).
 double seconds_for_work_done(const RunEstimate& estimate, double shearing_fraction_done);
+
+// The speed probe: seconds per particle-step of a fixed 3,136-grain scene on this CPU, one
+// thread (about 30 ms), and its ratio to the cost tables' machine, held in [0.25, 4]. Taken once
+// a process (speed_probe()); every estimate's seconds carry the factor. VGL_ESTIMATE_PROBE=off
+// skips it (factor 1: the tables as they are).
+struct SpeedProbe {
+  double seconds_per_particle_step = 0;  // 0: not probed
+  double factor = 1;
+};
+double probe_seconds_per_particle_step();
+const SpeedProbe& speed_probe();
 
 // threads: the engine threads the test runs on (vgl run --threads); at least 1.
 RunEstimate estimate_run(const TestRequest& request, int threads = 1);
