@@ -77,6 +77,15 @@ else
   $py bench/whole_test --yade "$(command -v yade >/dev/null && echo 1000,2000,5000)"
 fi
 
+log "the estimate's limits: cycles to liquefaction, the search's trials (#17)"
+mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-trials-$day$tag"
+/usr/bin/python3 bench/liquefaction_cycles.py $([[ $quick == 1 ]] && echo --csr 0.21,0.3 --dr 0.1,0.3) \
+  --out "bench/results/liquefaction-cycles-$day$tag/grid.jsonl" > "bench/results/liquefaction-cycles-$day$tag/grid.md"
+[[ $quick == 1 ]] || /usr/bin/python3 bench/liquefaction_cycles.py --csr 0.21 --dr 0.3 --seeds 1,2,3,4,5,6,7,8,9,10 \
+  --out "bench/results/liquefaction-cycles-$day$tag/seeds.jsonl" > "bench/results/liquefaction-cycles-$day$tag/seeds.md"
+/usr/bin/python3 bench/search_trials.py --out "bench/results/search-trials-$day$tag/runs.jsonl" \
+  > "bench/results/search-trials-$day$tag/table.md"
+
 log "the server under load (#5)"
 if command -v wrk >/dev/null; then bench/server_load.sh 10 64 > "bench/results/server-load-$day$tag.txt"; fi
 
