@@ -1,10 +1,14 @@
 // vgl: the virtual geotechnical laboratory's one program.
 #include <CLI/CLI.hpp>
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <iostream>
+#include <string>
 
 #include "render_command.hpp"
 #include "request_commands.hpp"
@@ -16,19 +20,61 @@
 #include "vgl/version.hpp"
 
 namespace {
-// OpenMP threads that spin at a barrier while the other thread is descheduled lose its whole
-// time slice: on this shared 2-core machine a two-thread test ran 10x slower spinning than
-// sleeping (docs/benchmarks.md, "Two threads"). libgomp reads its wait policy once, before
-// main, so where the caller chose none: choose passive waits and start again.
-void wait_passively(char** argv) {
+// The engine threads' wait at OpenMP barriers. Passive (sleep at once) everywhere but one case:
+// a spinning thread whose partner has been descheduled loses its time slice (on this shared
+// 2-core machine a two-thread test once ran 10x slower spinning), while on free cores a short
+// spin saves the wake-up at each of a step's barriers. Measured (docs/benchmarks.md, "Two
+// threads"): 3,000 spins ran the 10,000-grain step 8% faster alone, and 24% slower beside another
+// busy two-thread process (which it slowed by 0-3%). So `vgl run --threads N` (N > 1) spins that
+// briefly where, at its start, N cores are free: no other task runnable beyond N fewer than the
+// CPUs, over five looks 10 ms apart. Everything else (serve, sweep, one thread) waits passively.
+// libgomp reads its policy once, before main: choose it where the caller chose none, and start
+// again. Two vgl runs started together: the first to take a lock file may spin.
+
+int threads_asked(int argc, char** argv) {
+  for (int k = 2; k < argc; ++k) {
+    const std::string a = argv[k];
+    if (a == "--threads" && k + 1 < argc) return std::atoi(argv[k + 1]);
+    if (a.rfind("--threads=", 0) == 0) return std::atoi(a.c_str() + 10);
+  }
+  return 1;
+}
+
+// Whether `threads` cores are free now: the runnable tasks other than this one (/proc/loadavg's
+// fourth field, "running/total") leave them, at each of five looks 10 ms apart.
+bool cores_free(int threads) {
+  const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+  for (int look = 0; look < 5; ++look) {
+    if (look > 0) usleep(10000);
+    std::FILE* f = std::fopen("/proc/loadavg", "r");
+    if (!f) return false;
+    double l1, l5, l15;
+    int running = 0, total = 0;
+    const int got = std::fscanf(f, "%lf %lf %lf %d/%d", &l1, &l5, &l15, &running, &total);
+    std::fclose(f);
+    if (got != 5 || (running - 1) + threads > cpus) return false;
+  }
+  return true;
+}
+
+// One spinning vgl at a time: two started together would each look while the other sleeps
+// between its looks. The lock stays held across the exec and until this process ends.
+bool first_to_spin() {
+  const int fd = open("/tmp/vgl-spinning-waits.lock", O_CREAT | O_RDWR, 0666);
+  return fd >= 0 && flock(fd, LOCK_EX | LOCK_NB) == 0;
+}
+
+void choose_wait_policy(int argc, char** argv) {
   if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return;
-  if (setenv("OMP_WAIT_POLICY", "passive", 1) != 0) return;
+  const int threads = argc > 1 && std::string(argv[1]) == "run" ? threads_asked(argc, argv) : 1;
+  const bool spin = threads > 1 && first_to_spin() && cores_free(threads);
+  if ((spin ? setenv("GOMP_SPINCOUNT", "3000", 1) : setenv("OMP_WAIT_POLICY", "passive", 1)) != 0) return;
   execv("/proc/self/exe", argv);  // returns only on failure: carry on with the default policy
 }
 }  // namespace
 
 int main(int argc, char** argv) {
-  wait_passively(argv);
+  choose_wait_policy(argc, argv);
   CLI::App app{"vgl - virtual geotechnical laboratory: fluid-coupled DEM triaxial tests"};
   app.set_version_flag("--version", std::string("vgl ") + vgl::kVersion);
   app.require_subcommand(1);

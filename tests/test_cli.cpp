@@ -1,6 +1,9 @@
 // The vgl program as a user meets it: exit codes (0 done, 1 failed, 2 bad usage or request),
 // a clear error for an --out that is a file, and no progress bar where no terminal watches.
+#include <fcntl.h>
+#include <sys/file.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
@@ -104,4 +107,27 @@ TEST_CASE("vgl validate --estimate carries the speed probe's factor; VGL_ESTIMAT
   // The estimate's seconds are the tables' times the factor; the steps do not depend on it.
   CHECK(probed.at("steps") == off.at("steps"));
   CHECK(probed.at("seconds").get<double>() == Approx(factor * off.at("seconds").get<double>()).epsilon(1e-9));
+}
+
+TEST_CASE("vgl run chooses how its threads wait: the caller's policy, else passive where another vgl spins", "[cli]") {
+  const auto dir = fresh_dir("wait");
+  const auto policy = [&](const std::string& env, int threads) {
+    int status = -1;
+    run_command(env + " " + vgl_bin + " run " + quick + " --quiet --threads " + std::to_string(threads) + " --out " +
+                    (dir / "out").string() + " 2>&1",
+                status);
+    REQUIRE(exit_code(status) == 0);
+    std::ifstream in(dir / "out" / "result.json");
+    return nlohmann::json::parse(in).at("cost").at("wait_policy").get<std::string>();
+  };
+  CHECK(policy("", 1) == "passive");  // one thread never spins
+  CHECK(policy("OMP_WAIT_POLICY=active", 2) == "active");
+  CHECK(policy("GOMP_SPINCOUNT=77", 2) == "spin 77");
+  // Another vgl spinning (it holds the lock): this one waits passively, whatever the load.
+  const int fd = ::open("/tmp/vgl-spinning-waits.lock", O_CREAT | O_RDWR, 0666);
+  REQUIRE(fd >= 0);
+  REQUIRE(::flock(fd, LOCK_EX) == 0);
+  CHECK(policy("", 2) == "passive");
+  ::close(fd);
+  fs::remove_all(dir);
 }

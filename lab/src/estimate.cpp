@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <string>
+#include <thread>
 #include <cmath>
 #include <iterator>
 #include <numbers>
@@ -72,15 +73,16 @@ constexpr double kSkeletonModulusPerStress = 34;
 // The speed probe: what a particle-step of a fixed scene costs on this CPU, over what it cost on
 // the machine whose seconds the cost tables hold. A lattice of 3,136 equal grains (14 x 14 x 16,
 // 1 mm, overlapping by 0.1% of a diameter) pressed by six walls into equilibrium, on one thread
-// with the kernels of this CPU: 15 ms to warm up, then the best of eight runs of 20 steps; about
-// 35 ms, once a process.
+// with the kernels of this CPU: 15 ms to warm up, then the best of sixteen runs of 20 steps, 5 ms
+// apart (the host's short slow spells read up to 1.4x in one run; spread out, within 1.1x):
+// about 50 ms of CPU and 130 ms of wall time, once a process.
 // The tables' machine stands at the Zen 5 of 2026-12-22, on which the tables (fitted on a Zen 4
 // on 2026-12-18) read 0.81-1.36 of the grid's whole tests, 1.08 on average; there the probe read
 // 3.42-3.49e-8 s in six `vgl run`s (docs/benchmarks.md, "The run-time estimate"). Not refitted
 // by bench/whole_test: it is the unit the tables are in (the fit divides each run's seconds by
 // its factor).
 constexpr double kProbeReferenceSecondsPerParticleStep = 3.467e-8;
-constexpr int kProbeSteps = 20, kProbeRepeats = 8;
+constexpr int kProbeSteps = 20, kProbeRepeats = 16;
 
 }  // namespace
 
@@ -105,6 +107,7 @@ double probe_seconds_per_particle_step() {
   while (std::chrono::steady_clock::now() - start < std::chrono::milliseconds(15)) s.run(10);
   double best = 1e300;
   for (int k = 0; k < kProbeRepeats; ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));  // spread past a short slow spell
     const auto t0 = std::chrono::steady_clock::now();
     s.run(kProbeSteps);
     best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
@@ -124,6 +127,16 @@ const SpeedProbe& speed_probe() {
 }
 
 namespace {
+
+// Where the engine threads spin briefly at barriers (`vgl run --threads N` on free cores, which
+// sets GOMP_SPINCOUNT: cli/main.cpp), a step on several threads costs this much of one with
+// passive waits, whose cost the tables hold: the 10,000-grain coupled tests 11.3-11.6 s against
+// 12.1-12.6 s minutes apart, engine_throughput's 10,000-grain step 33.3 against 36.0 ns.
+constexpr double kSpinningWaitsFactor = 0.93;
+bool threads_spin() {
+  const char* n = std::getenv("GOMP_SPINCOUNT");
+  return n && std::atof(n) > 0;
+}
 
 // Log-log interpolation in a table sorted by grains; beyond its ends, the nearest segment's
 // slope above (never falling with N) and the first point's cost below.
@@ -154,8 +167,9 @@ double dry_cost(const TestRequest& r, int threads, bool with_bonds = true) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   const double one = seconds_per_particle_step(kCostOneThread, n);
   double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(kCostTwoThreads, n)) * 2.0 / threads;
+  if (threads > 1 && c < one && threads_spin()) c *= kSpinningWaitsFactor;
   if (!runs_vector_kernels(r, with_bonds)) c *= kScalarKernelFactor;
-  return c * speed_probe().factor;
+  return c;
 }
 
 // Shearing's step as a fraction of the grain bound.
@@ -237,17 +251,18 @@ double preparation_steps(const SpecimenSpec& sp) {
 
 }  // namespace
 
-RunEstimate estimate_run(const TestRequest& r, int threads) {
+RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_probe) {
   threads = std::max(threads, 1);
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
-  const double dry = dry_cost(r, threads);
+  const double machine = with_speed_probe ? speed_probe().factor : 1.0;
+  const double dry = dry_cost(r, threads) * machine;
   RunEstimate e;
   e.particles = r.specimen.particles;
   e.threads = threads;
   e.time_step_s = time_step(r);
   e.specimens_made = specimens_made(r.specimen);
   e.preparation.steps = preparation_steps(r.specimen);
-  e.preparation.seconds = n * e.preparation.steps * dry_cost(r, threads, false) * kPreparationCostFactor;
+  e.preparation.seconds = n * e.preparation.steps * dry_cost(r, threads, false) * machine * kPreparationCostFactor;
   if (r.models_pore_fluid()) {
     e.b_check.steps = kFluidSetupSteps;
     e.b_check.seconds = n * e.b_check.steps * dry;
@@ -266,7 +281,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads) {
   e.particle_steps = n * steps;
   e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
   e.upper_bound = ld.type == LoadingType::cyclic;  // its stop criteria always apply (request.cpp)
-  e.machine_factor = speed_probe().factor;
+  e.machine_factor = machine;
   return e;
 }
 

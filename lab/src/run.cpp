@@ -4,6 +4,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -55,6 +56,14 @@ nlohmann::json stages_json(const engine::StageSeconds& e, const LabSeconds& lab,
           {"records", lab.records},     {"other", std::max(0.0, wall_s - counted)}};
 }
 
+// How the engine threads wait at barriers (vgl chooses it at start, cli/main.cpp): "spin N"
+// (GOMP_SPINCOUNT), or OMP_WAIT_POLICY's value, or "default".
+std::string wait_policy() {
+  if (const char* n = std::getenv("GOMP_SPINCOUNT")) return std::string("spin ") + n;
+  if (const char* p = std::getenv("OMP_WAIT_POLICY")) return p;
+  return "default";
+}
+
 std::string fmt(double v) {
   std::ostringstream s;
   s.precision(4);
@@ -71,7 +80,7 @@ class Run {
  public:
   Run(const TestRequest& r, TestSink& sink, SpecimenCache* cache) : req_(r), sink_(sink), cell_(r), cache_(cache) {
     // The shares from the up-front estimate (for the threads this run has), so the ETA is right early.
-    const RunEstimate e = estimate_run(r, omp_get_max_threads());
+    const RunEstimate e = estimate_run(r, omp_get_max_threads(), false);  // shares: the probe's factor cancels
     if (e.seconds > 0 && e.shearing.seconds > 0) {
       plan_.shearing = std::clamp(e.shearing.seconds / e.seconds, 0.05, 0.95);
       plan_.preparation = plan_.consolidation = 0.5 * (1 - plan_.shearing);
@@ -1266,6 +1275,7 @@ TestResult Run::execute() {
                  {"eigen_s", scene.stats.eigen_seconds},
                  {"step_cuts", scene.stats.step_cuts},
                  {"threads", omp_get_max_threads()},
+                 {"wait_policy", wait_policy()},
                  {"pair_kernel", scene.vector_pair_kernel_used() ? vgl::engine::name_of(vgl::engine::vector_isa()) : "scalar"},  // in shearing
                  {"phases", cost_phases_},
                  // the up-front one, beside, and its share for the work this test did

@@ -42,7 +42,7 @@ struct RunEstimate {
 double seconds_for_work_done(const RunEstimate& estimate, double shearing_fraction_done);
 
 // The speed probe: seconds per particle-step of a fixed 3,136-grain scene on this CPU, one
-// thread (about 30 ms), and its ratio to the cost tables' machine, held in [0.25, 4]. Taken once
+// thread (about 50 ms of CPU, 130 ms of wall time), and its ratio to the cost tables' machine, held in [0.25, 4]. Taken once
 // a process (speed_probe()); every estimate's seconds carry the factor. VGL_ESTIMATE_PROBE=off
 // skips it (factor 1: the tables as they are).
 struct SpeedProbe {
@@ -53,7 +53,9 @@ double probe_seconds_per_particle_step();
 const SpeedProbe& speed_probe();
 
 // threads: the engine threads the test runs on (vgl run --threads); at least 1.
-RunEstimate estimate_run(const TestRequest& request, int threads = 1);
+// with_speed_probe false: the tables' seconds as they are (machine_factor 1), for shares of the
+// whole that the factor would not change (a run's progress), without waiting for the probe.
+RunEstimate estimate_run(const TestRequest& request, int threads = 1, bool with_speed_probe = true);
 
 nlohmann::json to_json(const RunEstimate& estimate);
 // With the work a finished test did (seconds_for_work_done).
