@@ -47,6 +47,12 @@ constexpr double kPreparationCostFactor = 0.9829;    // a preparation particle-s
 constexpr double kFluidCostFactor = 1.181;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
 constexpr CostPoint kCostOneThread[] = {{1000, 5.441e-08}, {2000, 5.475e-08}, {5000, 5.730e-08}, {10000, 6.095e-08}};
 constexpr CostPoint kCostTwoThreads[] = {{1000, 5.372e-08}, {2000, 5.350e-08}, {5000, 4.345e-08}, {10000, 4.019e-08}, {100000, 5.021e-08}};
+// Spinning waits (added 2026-12-22, later, not by the fit): bench/whole_test's drained grid on two
+// threads with vgl's own choice ("spin 3000"; bench/results/whole-test-2026-12-22-s12/grid-2t, 100k),
+// each over its probe's factor, then times the one-thread table over that hour's one-thread runs
+// (1.10 at 5,000 and 10,000 grains, 1.175 at 20,000; grid-1t), so that two threads over one stand
+// as measured. Below parallel_min_grains (4,000) the engine runs one thread: the one-thread costs.
+constexpr CostPoint kCostTwoThreadsSpinning[] = {{1000, 5.441e-08}, {2000, 5.475e-08}, {5000, 3.601e-08}, {10000, 3.491e-08}, {20000, 4.287e-08}, {100000, 4.964e-08}};
 // END fitted constants
 // The eigenvalue bound's critical step over the grain bound's (result.json's critical_time_step_s
 // over grain_time_step_bound_s: 1.75 on bench/time_step_bound's 2,000-grain cuboid, 1.76 in a
@@ -129,10 +135,9 @@ const SpeedProbe& speed_probe() {
 namespace {
 
 // Where the engine threads spin briefly at barriers (`vgl run --threads N` on free cores, which
-// sets GOMP_SPINCOUNT: cli/main.cpp), a step on several threads costs this much of one with
-// passive waits, whose cost the tables hold: the 10,000-grain coupled tests 11.3-11.6 s against
-// 12.1-12.6 s minutes apart, engine_throughput's 10,000-grain step 33.3 against 36.0 ns.
-constexpr double kSpinningWaitsFactor = 0.93;
+// sets GOMP_SPINCOUNT: cli/main.cpp), two threads cost kCostTwoThreadsSpinning, else
+// kCostTwoThreads (passive waits: the server, sweeps). The wait-up at each barrier costs about the
+// same time per step at any size, so spinning saves most on small specimens.
 bool threads_spin() {
   const char* n = std::getenv("GOMP_SPINCOUNT");
   return n && std::atof(n) > 0;
@@ -166,8 +171,9 @@ bool runs_vector_kernels(const TestRequest& r, bool with_bonds) {
 double dry_cost(const TestRequest& r, int threads, bool with_bonds = true) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   const double one = seconds_per_particle_step(kCostOneThread, n);
-  double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(kCostTwoThreads, n)) * 2.0 / threads;
-  if (threads > 1 && c < one && threads_spin()) c *= kSpinningWaitsFactor;
+  const std::span<const CostPoint> two = threads_spin() ? std::span<const CostPoint>(kCostTwoThreadsSpinning)
+                                                        : std::span<const CostPoint>(kCostTwoThreads);
+  double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(two, n)) * 2.0 / threads;
   if (!runs_vector_kernels(r, with_bonds)) c *= kScalarKernelFactor;
   return c;
 }
