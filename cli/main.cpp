@@ -27,7 +27,8 @@ namespace {
 // threads"): 3,000 spins ran the 10,000-grain step 8% faster alone, and 24% slower beside another
 // busy two-thread process (which it slowed by 0-3%). So `vgl run --threads N` (N > 1) spins that
 // briefly where, at its start, N cores are free: no other task runnable beyond N fewer than the
-// CPUs, over five looks 10 ms apart. Everything else (serve, sweep, one thread) waits passively.
+// CPUs, over five looks 10 ms apart (and `vgl validate --threads N` likewise, so that its
+// estimate is that run's). Everything else (serve, sweep, one thread) waits passively.
 // libgomp reads its policy once, before main: choose it where the caller chose none, and start
 // again. Two vgl runs started together: the first to take a lock file may spin.
 
@@ -66,7 +67,9 @@ bool first_to_spin() {
 
 void choose_wait_policy(int argc, char** argv) {
   if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return;
-  const int threads = argc > 1 && std::string(argv[1]) == "run" ? threads_asked(argc, argv) : 1;
+  // validate as run: its estimate for --threads N is then that of the waits such a run would have.
+  const std::string command = argc > 1 ? argv[1] : "";
+  const int threads = command == "run" || command == "validate" ? threads_asked(argc, argv) : 1;
   const bool spin = threads > 1 && first_to_spin() && cores_free(threads);
   if ((spin ? setenv("GOMP_SPINCOUNT", "3000", 1) : setenv("OMP_WAIT_POLICY", "passive", 1)) != 0) return;
   execv("/proc/self/exe", argv);  // returns only on failure: carry on with the default policy
