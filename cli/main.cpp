@@ -26,11 +26,11 @@ namespace {
 // spin saves the wake-up at each of a step's barriers. Measured (docs/benchmarks.md, "Two
 // threads"): 3,000 spins ran the 10,000-grain step 8% faster alone, and 24% slower beside another
 // busy two-thread process (which it slowed by 0-3%). So `vgl run --threads N` (N > 1) spins that
-// briefly where, at its start, N cores are free: no other task runnable beyond N fewer than the
-// CPUs, over five looks 10 ms apart (and `vgl validate --threads N` likewise, so that its
-// estimate is that run's). Everything else (serve, sweep, one thread) waits passively.
-// libgomp reads its policy once, before main: choose it where the caller chose none, and start
-// again. Two vgl runs started together: the first to take a lock file may spin.
+// briefly where, at its start, N cores are free: the tasks runnable besides this one leave N CPUs,
+// at each of five looks 10 ms apart, and no other vgl spins (a lock file, held while it runs).
+// `vgl validate --threads N` chooses alike, so that its estimate is that run's, and holds no lock.
+// Everything else (serve, sweep, one thread) waits passively. libgomp reads its policy once,
+// before main: choose it where the caller chose none, and start again.
 
 int threads_asked(int argc, char** argv) {
   for (int k = 2; k < argc; ++k) {
@@ -59,18 +59,23 @@ bool cores_free(int threads) {
 }
 
 // One spinning vgl at a time: two started together would each look while the other sleeps
-// between its looks. The lock stays held across the exec and until this process ends.
-bool first_to_spin() {
+// between its looks. The lock file's descriptor, locked, or -1 where another vgl holds it. A run
+// keeps it open across the exec, so the lock lasts until the run ends.
+int take_spin_lock() {
   const int fd = open("/tmp/vgl-spinning-waits.lock", O_CREAT | O_RDWR, 0666);
-  return fd >= 0 && flock(fd, LOCK_EX | LOCK_NB) == 0;
+  if (fd < 0) return -1;
+  if (flock(fd, LOCK_EX | LOCK_NB) == 0) return fd;
+  close(fd);
+  return -1;
 }
 
 void choose_wait_policy(int argc, char** argv) {
   if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return;
-  // validate as run: its estimate for --threads N is then that of the waits such a run would have.
   const std::string command = argc > 1 ? argv[1] : "";
   const int threads = command == "run" || command == "validate" ? threads_asked(argc, argv) : 1;
-  const bool spin = threads > 1 && first_to_spin() && cores_free(threads);
+  int lock = -1;
+  const bool spin = threads > 1 && cores_free(threads) && (lock = take_spin_lock()) >= 0;
+  if (spin && command != "run") close(lock);  // validate: such a run would spin; it holds nothing
   if ((spin ? setenv("GOMP_SPINCOUNT", "3000", 1) : setenv("OMP_WAIT_POLICY", "passive", 1)) != 0) return;
   execv("/proc/self/exe", argv);  // returns only on failure: carry on with the default policy
 }
