@@ -241,7 +241,7 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   const double p1 = vgl::lab::probe_seconds_per_particle_step(), p2 = vgl::lab::probe_seconds_per_particle_step();
   CHECK(p1 > 0);
   CHECK(p2 / p1 == Approx(1).margin(0.5));
-  CHECK(base.machine_factor == vgl::lab::speed_probe().factor);
+  CHECK(base.machine_factor == vgl::lab::machine_speed_factor());
   CHECK(base.machine_factor >= 0.25);
   CHECK(base.machine_factor <= 4);
 

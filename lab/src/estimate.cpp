@@ -2,13 +2,13 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
-#include <string>
-#include <thread>
 #include <cmath>
+#include <cstdlib>
 #include <iterator>
 #include <numbers>
 #include <span>
+#include <string>
+#include <thread>
 
 #include "vgl/engine/scene.hpp"
 
@@ -121,15 +121,12 @@ double probe_seconds_per_particle_step() {
   return best / (static_cast<double>(kProbeSteps) * static_cast<double>(s.grains.size()));
 }
 
-const SpeedProbe& speed_probe() {
-  static const SpeedProbe probe = [] {
-    SpeedProbe p;
-    if (const char* v = std::getenv("VGL_ESTIMATE_PROBE"); v && std::string(v) == "off") return p;
-    p.seconds_per_particle_step = probe_seconds_per_particle_step();
-    p.factor = std::clamp(p.seconds_per_particle_step / kProbeReferenceSecondsPerParticleStep, 0.25, 4.0);
-    return p;
+double machine_speed_factor() {
+  static const double factor = [] {
+    if (const char* v = std::getenv("VGL_ESTIMATE_PROBE"); v && std::string(v) == "off") return 1.0;
+    return std::clamp(probe_seconds_per_particle_step() / kProbeReferenceSecondsPerParticleStep, 0.25, 4.0);
   }();
-  return probe;
+  return factor;
 }
 
 namespace {
@@ -260,7 +257,7 @@ double preparation_steps(const SpecimenSpec& sp) {
 RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_probe) {
   threads = std::max(threads, 1);
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
-  const double machine = with_speed_probe ? speed_probe().factor : 1.0;
+  const double machine = with_speed_probe ? machine_speed_factor() : 1.0;
   const double dry = dry_cost(r, threads) * machine;
   RunEstimate e;
   e.particles = r.specimen.particles;

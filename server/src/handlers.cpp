@@ -110,7 +110,7 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
                         {"estimate",
                          {{"seconds", total_s},
                           {"upper_bound", any_upper},
-                          {"machine_factor", lab::speed_probe().factor},
+                          {"machine_factor", lab::machine_speed_factor()},
                           {"calibration", calibration.factor},
                           {"calibration_samples", calibration.samples}}}});
 }

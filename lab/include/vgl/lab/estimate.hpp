@@ -41,16 +41,12 @@ struct RunEstimate {
 // server's calibration).
 double seconds_for_work_done(const RunEstimate& estimate, double shearing_fraction_done);
 
-// The speed probe: seconds per particle-step of a fixed 3,136-grain scene on this CPU, one
-// thread (about 50 ms of CPU, 130 ms of wall time), and its ratio to the cost tables' machine, held in [0.25, 4]. Taken once
-// a process (speed_probe()); every estimate's seconds carry the factor. VGL_ESTIMATE_PROBE=off
-// skips it (factor 1: the tables as they are).
-struct SpeedProbe {
-  double seconds_per_particle_step = 0;  // 0: not probed
-  double factor = 1;
-};
+// The speed probe: seconds per particle-step of a fixed 3,136-grain scene on this CPU, on one
+// thread (about 50 ms of CPU, 130 ms of wall time). machine_speed_factor() is its ratio to the
+// cost tables' machine, held in [0.25, 4] and taken once a process; every estimate's seconds
+// carry it. VGL_ESTIMATE_PROBE=off skips the probe (factor 1: the tables as they are).
 double probe_seconds_per_particle_step();
-const SpeedProbe& speed_probe();
+double machine_speed_factor();
 
 // threads: the engine threads the test runs on (vgl run --threads); at least 1.
 // with_speed_probe false: the tables' seconds as they are (machine_factor 1), for shares of the
