@@ -33,3 +33,7 @@ target_link_libraries(fluid_permeability PRIVATE vgl_lab vgl_warnings nlohmann_j
 # Preparation and consolidation to a state: steps, seconds and the landing error per size.
 add_executable(preparation_cost preparation_cost.cpp)
 target_link_libraries(preparation_cost PRIVATE vgl_lab vgl_warnings)
+
+# The run-time estimate's speed probe on each kernel of this CPU.
+add_executable(speed_probe speed_probe.cpp)
+target_link_libraries(speed_probe PRIVATE vgl_lab vgl_warnings)
