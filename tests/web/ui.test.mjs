@@ -348,6 +348,7 @@ test('a cyclic preset\'s estimate says it is the longest the test may run', asyn
   await open('#/');
   await page.selectOption('#preset', 'cyclic-liquefaction');
   await page.waitForFunction(() => /at most .* \(it stops earlier where the specimen liquefies\)/.test(document.querySelector('#estimate').textContent), null, WAIT);
+  await shot('lab-cyclic-estimate');
   await page.selectOption('#preset', 'quick');
   await page.waitForFunction(() => { const e = document.querySelector('#estimate'); return e.dataset.state === 'ok' && !/at most/.test(e.textContent); }, null, WAIT);
 });
