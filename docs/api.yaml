@@ -168,8 +168,9 @@ paths:
             their estimates ({"dry_run", "series", "tests": [{"name", "request", "estimate"}],
             "notes", "estimate"}) and queues nothing; errors answer as without it. Each estimate
             has upper_bound: true for a cyclic test, which stops at liquefaction: the estimate is
-            then all its cycles, the longest it may run. The total also has machine_factor, the
-            speed probe of this server''s CPU over the estimate''s cost tables'
+            then all its cycles, the longest it may run, and machine_factor: the speed probe of this
+            server''s CPU over the estimate''s cost tables, on the threads the test''s steps run
+            on (one below 4,000 grains). The total has the first test''s machine_factor'
           schema: {type: boolean, default: false}
       requestBody:
         required: true

@@ -180,9 +180,11 @@ TEST_CASE("estimate: particles x steps; refusals name the reason", "[estimate]")
 // The estimate's structure (lab/estimate.hpp), never its seconds: bench/whole_test measures those.
 TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads no slower", "[estimate]") {
   using vgl::lab::estimate_run;
+  // The tables as they are (no probe): the structure must not move with the machine's minute.
+  const auto tables = [](const vgl::lab::TestRequest& q, int threads) { return estimate_run(q, threads, false); };
   vgl::lab::TestRequest r;
   r.specimen.particles = 10000;
-  const auto base = estimate_run(r, 1);
+  const auto base = tables(r, 1);
   CHECK(base.threads == 1);
   CHECK(base.seconds == Approx(base.preparation.seconds + base.b_check.seconds + base.shearing.seconds));
   CHECK(static_cast<double>(base.steps) ==
@@ -196,34 +198,34 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
     auto bigger = r;
     bigger.specimen.particles = n;
     const bool more = n > r.specimen.particles;
-    CHECK((estimate_run(bigger, 1).seconds > base.seconds) == more);
-    CHECK((estimate_run(bigger, 2).seconds > estimate_run(r, 2).seconds) == more);
+    CHECK((tables(bigger, 1).seconds > base.seconds) == more);
+    CHECK((tables(bigger, 2).seconds > tables(r, 2).seconds) == more);
   }
   auto longer = r;
   longer.test.loading.max_axial_strain *= 2;
-  CHECK(estimate_run(longer, 1).shearing.steps == Approx(2 * base.shearing.steps));
-  CHECK(estimate_run(longer, 1).preparation.seconds == Approx(base.preparation.seconds));
+  CHECK(tables(longer, 1).shearing.steps == Approx(2 * base.shearing.steps));
+  CHECK(tables(longer, 1).preparation.seconds == Approx(base.preparation.seconds));
   auto slower = r;
   slower.test.loading.axial_strain_rate_per_s /= 4;
-  CHECK(estimate_run(slower, 1).seconds > estimate_run(longer, 1).seconds);
+  CHECK(tables(slower, 1).seconds > tables(longer, 1).seconds);
   // Eight times the grains in the same cylinder: the lab halves the radii, so the step halves.
   auto finer = r;
   finer.specimen.particles *= 8;
-  CHECK(estimate_run(finer, 1).time_step_s == Approx(base.time_step_s / 2));
+  CHECK(tables(finer, 1).time_step_s == Approx(base.time_step_s / 2));
 
   for (const int n : {1000, 10000, 100000}) {
     auto t = r;
     t.specimen.particles = n;
-    CHECK(estimate_run(t, 2).seconds <= estimate_run(t, 1).seconds);
-    CHECK(estimate_run(t, 4).seconds < estimate_run(t, 2).seconds);
-    CHECK(estimate_run(t, 2).shearing.steps == estimate_run(t, 1).shearing.steps);
+    CHECK(tables(t, 2).seconds <= tables(t, 1).seconds);
+    if (n >= 4000) CHECK(tables(t, 4).seconds < tables(t, 2).seconds);  // below: one thread runs
+    CHECK(tables(t, 2).shearing.steps == tables(t, 1).shearing.steps);
   }
 
   // The coupled fluid: its setup (K_skel, B check) and a dearer shearing step.
   auto coupled = r;
   coupled.fluid = vgl::lab::FluidSpec{};
   coupled.test.drainage = vgl::lab::Drainage::undrained;
-  const auto wet = estimate_run(coupled, 1);
+  const auto wet = tables(coupled, 1);
   CHECK(wet.b_check.seconds > 0);
   CHECK(wet.shearing.seconds > base.shearing.seconds);
   // Preparation: a fixed friction makes one specimen, a search several, a relative density more.
@@ -231,19 +233,33 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   fixed.specimen.preparation_friction = 0.1;
   auto dense = r;
   dense.specimen.state = vgl::lab::StateMeasure::relative_density;
-  CHECK(estimate_run(fixed, 1).specimens_made == 1);
+  CHECK(tables(fixed, 1).specimens_made == 1);
   CHECK(base.specimens_made >= 1);
-  CHECK(estimate_run(dense, 1).specimens_made > base.specimens_made);
-  CHECK(estimate_run(dense, 1).preparation.seconds > base.preparation.seconds);
+  CHECK(tables(dense, 1).specimens_made > base.specimens_made);
+  CHECK(tables(dense, 1).preparation.seconds > base.preparation.seconds);
 
   // The speed probe: a positive time per particle-step, the same twice within the machine's
   // noise, its factor (held in [0.25, 4]) on every estimate of this process.
   const double p1 = vgl::lab::probe_seconds_per_particle_step(), p2 = vgl::lab::probe_seconds_per_particle_step();
   CHECK(p1 > 0);
   CHECK(p2 / p1 == Approx(1).margin(0.5));
-  CHECK(base.machine_factor == vgl::lab::machine_speed_factor());
-  CHECK(base.machine_factor >= 0.25);
-  CHECK(base.machine_factor <= 4);
+  CHECK(vgl::lab::probe_seconds_per_particle_step(2) > 0);
+  const auto probed = estimate_run(r, 1);
+  CHECK(probed.machine_factor == vgl::lab::machine_speed_factor());
+  CHECK(probed.machine_factor >= 0.25);
+  CHECK(probed.machine_factor <= 4);
+  CHECK(probed.seconds == Approx(probed.machine_factor * base.seconds));
+  CHECK(base.machine_factor == 1);
+  // Two threads carry the two-thread probe's factor where the engine runs two (from
+  // parallel_min_grains, 4,000 grains); below it, one thread's steps and factor.
+  CHECK(estimate_run(r, 2).machine_factor == vgl::lab::machine_speed_factor(2));
+  CHECK(vgl::lab::machine_speed_factor(2) >= 0.25);
+  CHECK(vgl::lab::machine_speed_factor(2) <= 4);
+  auto few = r;
+  few.specimen.particles = 2000;
+  CHECK(estimate_run(few, 2).machine_factor == vgl::lab::machine_speed_factor(1));
+  CHECK(tables(few, 2).seconds == Approx(tables(few, 1).seconds));
+  CHECK(tables(few, 4).seconds == Approx(tables(few, 1).seconds));
 
   // A cyclic test stops at liquefaction, which no request foretells: its estimate (all the
   // cycles) is an upper bound, and the work a finished one did is the share it ran.
@@ -251,7 +267,7 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   auto cyclic = r;
   cyclic.test.loading.type = vgl::lab::LoadingType::cyclic;
   cyclic.test.loading.deviator_amplitude_pa = 40e3;
-  const auto cy = estimate_run(cyclic, 1);
+  const auto cy = tables(cyclic, 1);
   CHECK(cy.upper_bound);
   CHECK(vgl::lab::seconds_for_work_done(cy, 1) == Approx(cy.seconds));
   CHECK(vgl::lab::seconds_for_work_done(cy, 0.25) ==

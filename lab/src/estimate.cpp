@@ -5,10 +5,14 @@
 #include <cmath>
 #include <cstdlib>
 #include <iterator>
+#include <map>
+#include <mutex>
 #include <numbers>
 #include <span>
 #include <string>
 #include <thread>
+
+#include <omp.h>
 
 #include "vgl/engine/scene.hpp"
 
@@ -77,24 +81,43 @@ constexpr double kFittedCouplingInterval = 10;
 constexpr double kSkeletonModulusPerStress = 34;
 
 // The speed probe: what a particle-step of a fixed scene costs on this CPU, over what it cost on
-// the machine whose seconds the cost tables hold. A lattice of 3,136 equal grains (14 x 14 x 16,
-// 1 mm, overlapping by 0.1% of a diameter) pressed by six walls into equilibrium, on one thread
-// with the kernels of this CPU: 15 ms to warm up, then the best of sixteen runs of 20 steps, 5 ms
-// apart (the host's short slow spells read up to 1.4x in one run; spread out, within 1.1x):
-// about 50 ms of CPU and 130 ms of wall time, once a process.
+// the machine whose seconds the cost tables hold. A lattice of equal grains (14 x 14 in plan, 1
+// mm, overlapping by 0.1% of a diameter) pressed by six walls into equilibrium, with the kernels
+// of this CPU: 15 ms to warm up, then the best of sixteen runs of 20 steps.
+// - One thread: 16 layers (3,136 grains), the runs 5 ms apart (the host's short slow spells read
+//   up to 1.4x in one run; spread out, within 1.1x): about 50 ms of CPU and 130 ms of wall time.
+// - Several threads: 51 layers (9,996 grains, above parallel_min_grains) on the run's threads,
+//   with its waits (spinning or passive: GOMP_SPINCOUNT), its runs back to back: about 100 ms
+//   of wall time. The same
+//   CPU's two threads run from x1.8 to x2.2 over one from one hour to the next (the host's
+//   placement of its two cores), which a one-thread probe cannot see.
 // The tables' machine stands at the Zen 5 of 2026-12-22, on which the tables (fitted on a Zen 4
 // on 2026-12-18) read 0.81-1.36 of the grid's whole tests, 1.08 on average; there the probe read
 // 3.42-3.49e-8 s in six `vgl run`s (docs/benchmarks.md, "The run-time estimate"). Not refitted
 // by bench/whole_test: it is the unit the tables are in (the fit divides each run's seconds by
 // its factor).
 constexpr double kProbeReferenceSecondsPerParticleStep = 3.467e-8;
+// The several-thread probe on two threads, where the two-thread tables were fitted (PLACEHOLDER).
+constexpr double kProbeReferenceTwoThreadsSpinning = 1.60e-8;
+constexpr double kProbeReferenceTwoThreadsPassive = 1.76e-8;
 constexpr int kProbeSteps = 20, kProbeRepeats = 16;
+
+// Where the engine threads spin briefly at barriers (`vgl run --threads N` on free cores, which
+// sets GOMP_SPINCOUNT: cli/main.cpp), two threads cost kCostTwoThreadsSpinning, else
+// kCostTwoThreads (passive waits: the server, sweeps). The wait-up at each barrier costs about the
+// same time per step at any size, so spinning saves most on small specimens.
+bool threads_spin() {
+  const char* n = std::getenv("GOMP_SPINCOUNT");
+  return n && std::atof(n) > 0;
+}
 
 }  // namespace
 
-double probe_seconds_per_particle_step() {
+double probe_seconds_per_particle_step(int threads) {
+  threads = std::max(threads, 1);
   engine::Scene s;
-  constexpr int nx = 14, ny = 14, nz = 16;
+  constexpr int nx = 14, ny = 14;
+  const int nz = threads == 1 ? 16 : 51;
   constexpr double r = 1e-3, spacing = 2 * r * 0.999;
   for (int z = 0; z < nz; ++z)
     for (int y = 0; y < ny; ++y)
@@ -107,38 +130,43 @@ double probe_seconds_per_particle_step() {
   s.law.contact_modulus_pa = 5e7;
   s.law.friction = 0.5;
   s.settings.energy_check_interval = 0;
+  const int threads_before = omp_get_max_threads();
+  omp_set_num_threads(threads);
   s.initialise();
   // 15 ms first: the first steps pay for the pair list's memory, and an idle core speeds up.
   const auto start = std::chrono::steady_clock::now();
   while (std::chrono::steady_clock::now() - start < std::chrono::milliseconds(15)) s.run(10);
   double best = 1e300;
   for (int k = 0; k < kProbeRepeats; ++k) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));  // spread past a short slow spell
+    // One thread: spread past a short slow spell. Several: back to back, as a run steps (a
+    // sleeping partner thread and its idle core cost the next steps 20-40%).
+    if (threads == 1) std::this_thread::sleep_for(std::chrono::milliseconds(5));
     const auto t0 = std::chrono::steady_clock::now();
     s.run(kProbeSteps);
     best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
+  omp_set_num_threads(threads_before);
   return best / (static_cast<double>(kProbeSteps) * static_cast<double>(s.grains.size()));
 }
 
-double machine_speed_factor() {
-  static const double factor = [] {
-    if (const char* v = std::getenv("VGL_ESTIMATE_PROBE"); v && std::string(v) == "off") return 1.0;
-    return std::clamp(probe_seconds_per_particle_step() / kProbeReferenceSecondsPerParticleStep, 0.25, 4.0);
-  }();
-  return factor;
+double machine_speed_factor(int threads) {
+  threads = std::max(threads, 1);
+  static std::mutex mutex;
+  static std::map<int, double> taken;  // once a process for each thread count
+  const std::lock_guard lock(mutex);
+  if (const auto it = taken.find(threads); it != taken.end()) return it->second;
+  double f = 1;
+  if (const char* v = std::getenv("VGL_ESTIMATE_PROBE"); !v || std::string(v) != "off") {
+    const double probe = probe_seconds_per_particle_step(threads);
+    // Several threads: the two-thread table shared out evenly, so the probe's seconds times
+    // threads / 2 over the two-thread reference of the same waits.
+    f = threads == 1 ? probe / kProbeReferenceSecondsPerParticleStep
+                     : probe * threads / 2 / (threads_spin() ? kProbeReferenceTwoThreadsSpinning : kProbeReferenceTwoThreadsPassive);
+  }
+  return taken[threads] = std::clamp(f, 0.25, 4.0);
 }
 
 namespace {
-
-// Where the engine threads spin briefly at barriers (`vgl run --threads N` on free cores, which
-// sets GOMP_SPINCOUNT: cli/main.cpp), two threads cost kCostTwoThreadsSpinning, else
-// kCostTwoThreads (passive waits: the server, sweeps). The wait-up at each barrier costs about the
-// same time per step at any size, so spinning saves most on small specimens.
-bool threads_spin() {
-  const char* n = std::getenv("GOMP_SPINCOUNT");
-  return n && std::atof(n) > 0;
-}
 
 // Log-log interpolation in a table sorted by grains; beyond its ends, the nearest segment's
 // slope above (never falling with N) and the first point's cost below.
@@ -162,15 +190,21 @@ bool runs_vector_kernels(const TestRequest& r, bool with_bonds) {
              with_bonds && m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
 }
 
-// A dry shearing particle-step, in seconds. Two threads never cost more than one (the engine
-// runs one below parallel_min_grains); beyond two: the two-thread cost shared out evenly (not
-// measured on the project's two-core machine; the server's calibration corrects it).
+// Whether the engine runs the test's steps on several threads: below parallel_min_grains it
+// runs one, whatever the thread count (engine/src/scene.cpp).
+bool runs_parallel(const TestRequest& r, int threads) {
+  return threads > 1 && r.specimen.particles >= static_cast<std::int64_t>(engine::SceneSettings{}.parallel_min_grains);
+}
+
+// A dry shearing particle-step, in seconds, on the tables' machine. Two threads never cost more
+// than one; beyond two: the two-thread cost shared out evenly (not measured on the project's
+// two-core machine; the probe on the run's threads and the server's calibration correct it).
 double dry_cost(const TestRequest& r, int threads, bool with_bonds = true) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   const double one = seconds_per_particle_step(kCostOneThread, n);
   const std::span<const CostPoint> two = threads_spin() ? std::span<const CostPoint>(kCostTwoThreadsSpinning)
                                                         : std::span<const CostPoint>(kCostTwoThreads);
-  double c = threads <= 1 ? one : std::min(one, seconds_per_particle_step(two, n)) * 2.0 / threads;
+  double c = !runs_parallel(r, threads) ? one : std::min(one, seconds_per_particle_step(two, n)) * 2.0 / threads;
   if (!runs_vector_kernels(r, with_bonds)) c *= kScalarKernelFactor;
   return c;
 }
@@ -257,7 +291,8 @@ double preparation_steps(const SpecimenSpec& sp) {
 RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_probe) {
   threads = std::max(threads, 1);
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
-  const double machine = with_speed_probe ? machine_speed_factor() : 1.0;
+  // The probe of the threads the steps run on (one below parallel_min_grains).
+  const double machine = with_speed_probe ? machine_speed_factor(runs_parallel(r, threads) ? threads : 1) : 1.0;
   const double dry = dry_cost(r, threads) * machine;
   RunEstimate e;
   e.particles = r.specimen.particles;

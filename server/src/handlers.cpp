@@ -88,9 +88,10 @@ bool is_json_content_type(std::string_view ct) {
 
 // POST /api/tests?dry_run=true: what would be queued, with the estimates; nothing is stored.
 // `upper_bound[k]`: test k's estimate is the longest it may run (a cyclic test, which stops at
-// liquefaction).
+// liquefaction); `machine_factor[k]`: the speed probe of the threads its steps run on.
 Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, const std::vector<NewTest>& tests,
-                        const std::vector<bool>& upper_bound, const EstimateCalibration& calibration) {
+                        const std::vector<bool>& upper_bound, const std::vector<double>& machine_factor,
+                        const EstimateCalibration& calibration) {
   auto list = nlohmann::json::array();
   double total_s = 0;
   for (std::size_t k = 0; k < tests.size(); ++k) {
@@ -98,7 +99,10 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
     list.push_back({{"name", t.name},
                     {"request", t.request},
                     {"estimate",
-                     {{"seconds", t.estimated_s}, {"particle_steps", t.particle_steps}, {"upper_bound", upper_bound[k]}}}});
+                     {{"seconds", t.estimated_s},
+                      {"particle_steps", t.particle_steps},
+                      {"upper_bound", upper_bound[k]},
+                      {"machine_factor", machine_factor[k]}}}});
     total_s += t.estimated_s;
   }
   const bool any_upper = std::find(upper_bound.begin(), upper_bound.end(), true) != upper_bound.end();
@@ -110,7 +114,7 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
                         {"estimate",
                          {{"seconds", total_s},
                           {"upper_bound", any_upper},
-                          {"machine_factor", lab::machine_speed_factor()},
+                          {"machine_factor", machine_factor.empty() ? lab::machine_speed_factor() : machine_factor.front()},
                           {"calibration", calibration.factor},
                           {"calibration_samples", calibration.samples}}}});
 }
@@ -229,11 +233,13 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   }
   std::vector<NewTest> tests;
   std::vector<bool> upper_bound;
+  std::vector<double> machine_factor;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   for (const auto& t : parsed.tests) {
     auto estimate = estimate_run(t, ctx.engine_threads);
     estimate.seconds *= calibration.factor;
     upper_bound.push_back(estimate.upper_bound);
+    machine_factor.push_back(estimate.machine_factor);
     if (auto reason = refusal(estimate, ctx.limits))
       return json_response(req, status::unprocessable_entity,
                            {{"error", *reason},
@@ -250,7 +256,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
         {t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
   }
   if (auto refused = check_request_total(req, tests, ctx.limits, parsed.is_series)) return std::move(*refused);
-  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, calibration);
+  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, calibration);
   if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   announce_queued(ctx, ids, priority);

@@ -540,7 +540,10 @@ void HttpServer::run(const std::function<void(std::uint16_t)>& on_listening) {
   });
   // Tests that were running when the server last died go back to the queue first.
   for (const auto& t : s.store.recover_queue()) s.queue->enqueue(t.id, t.priority);
-  lab::machine_speed_factor();  // the estimates' CPU speed, taken once before any test loads the cores
+  // The estimates' CPU speed on one thread and on each test's threads, taken once before any
+  // test loads the cores.
+  lab::machine_speed_factor();
+  lab::machine_speed_factor(s.context.engine_threads);
   s.queue->start();
   s.accept();
   if (on_listening) on_listening(s.acceptor.local_endpoint().port());

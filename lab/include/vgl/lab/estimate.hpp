@@ -41,12 +41,16 @@ struct RunEstimate {
 // server's calibration).
 double seconds_for_work_done(const RunEstimate& estimate, double shearing_fraction_done);
 
-// The speed probe: seconds per particle-step of a fixed 3,136-grain scene on this CPU, on one
-// thread (about 50 ms of CPU, 130 ms of wall time). machine_speed_factor() is its ratio to the
-// cost tables' machine, held in [0.25, 4] and taken once a process; every estimate's seconds
-// carry it. VGL_ESTIMATE_PROBE=off skips the probe (factor 1: the tables as they are).
-double probe_seconds_per_particle_step();
-double machine_speed_factor();
+// The speed probe: seconds per particle-step of a fixed scene on this CPU: on one thread a
+// 3,136-grain lattice (about 50 ms of CPU, 130 ms of wall time); on several, a 9,996-grain one
+// on that many threads with the process's waits (about 150 ms of wall time).
+// machine_speed_factor(threads) is its ratio to the cost tables' machine (for several threads:
+// times threads / 2, over the two-thread reference of the same waits), held in [0.25, 4] and
+// taken once a process for each thread count; every estimate's seconds carry the factor of the
+// threads its steps run on. VGL_ESTIMATE_PROBE=off skips the probe (factor 1: the tables as
+// they are).
+double probe_seconds_per_particle_step(int threads = 1);
+double machine_speed_factor(int threads = 1);
 
 // threads: the engine threads the test runs on (vgl run --threads); at least 1.
 // with_speed_probe false: the tables' seconds as they are (machine_factor 1), for shares of the
