@@ -855,12 +855,16 @@ void Scene::check_fastest_mode() {
 // ---- Operations used by the laboratory procedure ----
 
 void Scene::scale_radii(double factor, double density_kg_m3, double mass_scaling) {
+  // Every step of a preparation's growth: on the step's threads (each grain on its own, the
+  // maximum exact in any order).
+  const std::int64_t n = static_cast<std::int64_t>(grains.size());
   double growth = 0;
-  for (std::size_t k = 0; k < grains.size(); ++k) {
+#pragma omp parallel for schedule(static) reduction(max : growth) if (runs_parallel())
+  for (std::int64_t k = 0; k < n; ++k) {
     const double r0 = grains.radius[k];
     grains.radius[k] = r0 * factor;
     growth = std::max(growth, grains.radius[k] - r0);
-    grains.update_mass(k, density_kg_m3, mass_scaling);
+    grains.update_mass(static_cast<std::size_t>(k), density_kg_m3, mass_scaling);
   }
   radius_growth_ += growth;
   skin_ *= factor;
