@@ -28,35 +28,30 @@ struct CostPoint {
 // The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
-// The step counts and cost ratios refitted 2026-12-22 by bench/whole_test --fit from the grid, the
-// presets and the 100,000-grain runs of bench/results/whole-test-2026-12-22-s11/ (vgl of 6a6635c:
-// the first guess that makes one trial specimen where it lands, fast's 0.85 and interval 25); the
-// cost tables (seconds per particle-step) kept from 2026-12-18: a table fitted to one day's single
-// runs follows that day's noise (docs/benchmarks.md, "The run-time estimate").
-// Fitted 2026-12-18 by bench/whole_test --fit from 16 runs of the grid and 28 preset runs (vgl of 795f177,
-// the machine quiet); the 100,000-grain two-thread point from bench/requests/drained-100k-fast.json
-// (the same vgl and day: 352 s, shearing 286.6 s for 57,065 steps).
+// Fitted 2026-12-22 (session 13) by bench/whole_test --fit from the grid (1,000-20,000 grains, dry and
+// coupled, one thread, two spinning and two passive), the 100,000-grain runs and the presets of
+// bench/results/whole-test-2026-12-22-s13/ (vgl of 5224488 with the several-thread probe), every
+// run's seconds over its own probe's factor. Step counts are the lab's, the same on any machine.
 constexpr double kStiffnessPerGrain = 15.07;          // k^n multiples in the critical step (shearing's steps)
 constexpr double kFluidStepFactor = 1.007;           // shearing steps with the pore fluid over dry ones
-constexpr double kSearchExtraSpecimens = 0.7166;       // a porosity target's trials: 1 + this x (1,000 / N)^0.5
+constexpr double kSearchExtraSpecimens = 0.6329;       // a porosity target's trials: 1 + this x (1,000 / N)^0.5
 constexpr double kRangeSearchSpecimens = 1.727;       // trials between the range's ends (a relative density)
-constexpr double kStepsPerSpecimen = 4614.0;         // a trial grown and consolidated, at 10,000 grains
-constexpr double kStepsPerSpecimenSlope = 0.007305;       // ... times (N / 10,000)^slope
-constexpr double kDensestSteps = 3.736e+04;            // the range's densest end (no friction), at 10,000 grains
-constexpr double kLoosestSteps = 9706.0;            // the range's loosest end, at 10,000 grains
-constexpr double kRangeEndSlope = -0.03232;               // ... both times (N / 10,000)^slope
+constexpr double kStepsPerSpecimen = 4674.0;         // a trial grown and consolidated, at 10,000 grains
+constexpr double kStepsPerSpecimenSlope = 0.03822;       // ... times (N / 10,000)^slope
+constexpr double kStepsPerSpecimenPressureSlope = -0.1843;  // ... and (p' / 200 kPa)^slope
+constexpr double kDensestSteps = 4.827e+04;            // the range's densest end (no friction), at 10,000 grains
+constexpr double kLoosestSteps = 1.254e+04;            // the range's loosest end, at 10,000 grains
+constexpr double kRangeEndSlope = 0.2528;               // ... both times (N / 10,000)^slope
+constexpr double kRangeEndPressureSlope = -0.5775;        // ... and (p' / 200 kPa)^slope
 constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
-constexpr double kFluidSetupSteps = 1893.0;          // K_skel, M and the B check, as steps of the specimen
-constexpr double kPreparationCostFactor = 0.9829;    // a preparation particle-step over a dry shearing one
-constexpr double kFluidCostFactor = 1.181;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
-constexpr CostPoint kCostOneThread[] = {{1000, 5.441e-08}, {2000, 5.475e-08}, {5000, 5.730e-08}, {10000, 6.095e-08}};
-constexpr CostPoint kCostTwoThreads[] = {{1000, 5.372e-08}, {2000, 5.350e-08}, {5000, 4.345e-08}, {10000, 4.019e-08}, {100000, 5.021e-08}};
-// Spinning waits (added 2026-12-22, later, not by the fit): bench/whole_test's drained grid on two
-// threads with vgl's own choice ("spin 3000"; bench/results/whole-test-2026-12-22-s12/grid-2t, 100k),
-// each over its probe's factor, then times the one-thread table over that hour's one-thread runs
-// (1.10 at 5,000 and 10,000 grains, 1.175 at 20,000; grid-1t), so that two threads over one stand
-// as measured. Below parallel_min_grains (4,000) the engine runs one thread: the one-thread costs.
-constexpr CostPoint kCostTwoThreadsSpinning[] = {{1000, 5.441e-08}, {2000, 5.475e-08}, {5000, 3.601e-08}, {10000, 3.491e-08}, {20000, 4.287e-08}, {100000, 4.964e-08}};
+constexpr double kFluidSetupSteps = 1825.0;          // K_skel, M and the B check, as steps of the specimen
+constexpr double kPreparationCostFactor = 0.9903;    // a preparation particle-step over a dry shearing one
+constexpr double kFluidCostFactor = 1.208;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
+constexpr CostPoint kCostOneThread[] = {{1000, 4.707e-08}, {2000, 4.836e-08}, {5000, 5.231e-08}, {10000, 5.468e-08}, {20000, 5.611e-08}};
+constexpr CostPoint kCostTwoThreads[] = {{1000, 4.723e-08}, {2000, 4.789e-08}, {5000, 3.127e-08}, {10000, 2.883e-08}, {20000, 3.135e-08}, {100000, 4.246e-08}};
+// kCostTwoThreads: passive waits (the server, sweeps); kCostTwoThreadsSpinning: vgl run's spinning
+// waits where the cores are free. Below parallel_min_grains (4,000) the engine runs one thread.
+constexpr CostPoint kCostTwoThreadsSpinning[] = {{1000, 4.652e-08}, {2000, 4.766e-08}, {5000, 2.466e-08}, {10000, 2.607e-08}, {20000, 3.183e-08}, {100000, 3.804e-08}};
 // END fitted constants
 // The eigenvalue bound's critical step over the grain bound's (result.json's critical_time_step_s
 // over grain_time_step_bound_s: 1.75 on bench/time_step_bound's 2,000-grain cuboid, 1.76 in a
@@ -97,7 +92,9 @@ constexpr double kSkeletonModulusPerStress = 34;
 // by bench/whole_test: it is the unit the tables are in (the fit divides each run's seconds by
 // its factor).
 constexpr double kProbeReferenceSecondsPerParticleStep = 3.467e-8;
-// The several-thread probe on two threads, where the two-thread tables were fitted (PLACEHOLDER).
+// The several-thread probe on two threads, taken on the same Zen 5 minutes before the two-thread
+// tables' runs (2026-12-22 13:55 UTC, six processes each: spinning 1.52-1.68e-8 s, passive
+// 1.74-1.81e-8). Not refitted: the tables are in its units.
 constexpr double kProbeReferenceTwoThreadsSpinning = 1.60e-8;
 constexpr double kProbeReferenceTwoThreadsPassive = 1.76e-8;
 constexpr int kProbeSteps = 20, kProbeRepeats = 16;
@@ -278,11 +275,21 @@ double specimens_made(const SpecimenSpec& sp) {
   return search_trials(sp) + (needs_range(sp) ? 2 : 0);
 }
 
-double preparation_steps(const SpecimenSpec& sp) {
+// A specimen is consolidated to the test's effective confining pressure: the lower it is, the
+// slower the grains are pushed together (their acceleration goes as p'), and the more steps its
+// consolidation takes. Relative to 200 kPa, at least 1 kPa.
+double pressure_ratio(const TestRequest& r) {
+  return std::max(r.test.confining_pressure_pa - r.test.back_pressure_pa, 1e3) / 200e3;
+}
+
+double preparation_steps(const TestRequest& r) {
+  const SpecimenSpec& sp = r.specimen;
   if (sp.preparation_friction) return kFixedFrictionSteps;
-  const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000;
-  double steps = search_trials(sp) * kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope);
-  if (needs_range(sp)) steps += (kDensestSteps + kLoosestSteps) * std::pow(n, kRangeEndSlope);
+  const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = pressure_ratio(r);
+  double steps = search_trials(sp) * kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope) *
+                 std::pow(p, kStepsPerSpecimenPressureSlope);
+  if (needs_range(sp))
+    steps += (kDensestSteps + kLoosestSteps) * std::pow(n, kRangeEndSlope) * std::pow(p, kRangeEndPressureSlope);
   return steps;
 }
 
@@ -299,7 +306,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.threads = threads;
   e.time_step_s = time_step(r);
   e.specimens_made = specimens_made(r.specimen);
-  e.preparation.steps = preparation_steps(r.specimen);
+  e.preparation.steps = preparation_steps(r);
   e.preparation.seconds = n * e.preparation.steps * dry_cost(r, threads, false) * machine * kPreparationCostFactor;
   if (r.models_pore_fluid()) {
     e.b_check.steps = kFluidSetupSteps;
