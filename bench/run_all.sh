@@ -77,8 +77,9 @@ else
   $py bench/whole_test --yade "$(command -v yade >/dev/null && echo 1000,2000,5000)"
 fi
 
-log "the estimate's speed probe on each kernel (#17)"
-"$build/bin/speed_probe" 3 > "bench/results/speed-probe-$day$tag.txt"
+log "the estimate's speed probe on each kernel, one thread and two, both waits (#17)"
+{ GOMP_SPINCOUNT=3000 "$build/bin/speed_probe" 3 2 | sed 's/^/spinning /'
+  OMP_WAIT_POLICY=passive "$build/bin/speed_probe" 3 2 | sed 's/^/passive /'; } > "bench/results/speed-probe-$day$tag.txt"
 
 log "the estimate's limits: cycles to liquefaction, the search's trials (#17)"
 mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-trials-$day$tag"
