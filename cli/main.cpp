@@ -138,6 +138,9 @@ int main(int argc, char** argv) {
                   "Allow listening beyond loopback without --token-file (anyone who reaches it can delete tests)");
   serve->add_option("--public-url", serve_opts.public_url,
                     "The URL clients use (e.g. https://lab.example.org): its host is accepted in Host and Origin");
+  serve->add_option("--cors-origin", serve_opts.cors_origins,
+                    "A web page's origin allowed to call the API from a browser, e.g. http://localhost:8888 (a "
+                    "notebook); repeat for more. Its answers carry CORS headers; a token is still needed where set");
   serve->add_option("--drain-seconds", serve_opts.drain_s, "On SIGTERM, how long answers in progress may take")
       ->check(CLI::Range(0.0, 300.0))
       ->capture_default_str();

@@ -15,8 +15,12 @@ info:
     - 400: an HTTP/1.1 request without a Host header, a malformed request line, header,
       percent-escape or query string; the connection is closed after it.
     - 403: the Host header names neither an IP address, `localhost` nor the host of
-      `--public-url` (DNS rebinding); or a POST/DELETE carries an Origin that is not this
-      server's own (a cross-site page). CORS headers are never sent.
+      `--public-url` (DNS rebinding); or a POST/DELETE carries an Origin that is neither this
+      server's own nor one `--cors-origin` allows (a cross-site page); or a CORS preflight
+      (OPTIONS with Access-Control-Request-Method) comes from an origin `--cors-origin` does
+      not allow. CORS headers go only to those origins: their preflight answers 204
+      (GET, HEAD, POST, DELETE; Authorization, Content-Type, Last-Event-ID), and every answer
+      to them, the event stream included, carries Access-Control-Allow-Origin.
     - 413: a body over 1 MiB; 431: a header over 16 KiB (the connection is closed after).
     - 500: a fault in the server; the body names a reference to the server log, never the
       cause.

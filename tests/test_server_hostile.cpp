@@ -274,6 +274,70 @@ TEST_CASE("Host and Origin name this server; beyond loopback needs a token; a fa
   CHECK_FALSE(std::filesystem::exists(busy.db_path));
 }
 
+TEST_CASE("--cors-origin: a notebook's page may call the API; other pages may not; a bad origin refuses to start",
+          "[server][hostile][security]") {
+  vgl::test::TempDir dir;
+  FakeLab lab;
+  auto o = options_for(dir, &lab);
+  const std::string notebook = "http://localhost:8888";
+  o.cors_origins = {"HTTP://LocalHost:8888/"};  // as a user may write it: case and a trailing slash
+  vgl::test::InProcessServer server(o);
+  const auto port = server.port;
+  const auto body = named("quick").dump();
+  // A read from the allowed page carries the CORS headers; from another page, none.
+  auto read = request(port, http::verb::get, "/api/tests", "", "", {{"Origin", notebook}});
+  CHECK(read.status == 200);
+  CHECK(read.headers["Access-Control-Allow-Origin"] == notebook);
+  CHECK(read.headers["Vary"] == "Origin");
+  read = request(port, http::verb::get, "/api/tests", "", "", {{"Origin", "http://localhost:9999"}});
+  CHECK(read.status == 200);
+  CHECK(read.headers.count("Access-Control-Allow-Origin") == 0);
+  // The browser's preflight before a JSON POST: allowed methods and headers, or a refusal.
+  const std::map<std::string, std::string> preflight = {{"Origin", notebook},
+                                                        {"Access-Control-Request-Method", "POST"},
+                                                        {"Access-Control-Request-Headers", "content-type"}};
+  auto ok = request(port, http::verb::options, "/api/tests", "", "", preflight);
+  CHECK(ok.status == 204);
+  CHECK(ok.headers["Access-Control-Allow-Origin"] == notebook);
+  CHECK(ok.headers["Access-Control-Allow-Methods"].find("POST") != std::string::npos);
+  CHECK(ok.headers["Access-Control-Allow-Headers"].find("Content-Type") != std::string::npos);
+  CHECK(ok.headers["Access-Control-Allow-Headers"].find("Authorization") != std::string::npos);
+  auto evil = preflight;
+  evil["Origin"] = "http://evil.example";
+  auto refused = request(port, http::verb::options, "/api/tests", "", "", evil);
+  CHECK(refused.status == 403);
+  CHECK(refused.headers.count("Access-Control-Allow-Origin") == 0);
+  CHECK(nlohmann::json::parse(refused.body).at("errors").at(0).at("path") == "Origin");
+  // State changes: the allowed page's are accepted (and it may read the answer), others' not.
+  auto made = request(port, http::verb::post, "/api/tests", body, "application/json", {{"Origin", notebook}});
+  CHECK(made.status == 201);
+  CHECK(made.headers["Access-Control-Allow-Origin"] == notebook);
+  CHECK(made.headers["Access-Control-Expose-Headers"].find("Location") != std::string::npos);
+  CHECK(request(port, http::verb::post, "/api/tests", body, "application/json", {{"Origin", "http://evil.example"}})
+            .status == 403);
+  CHECK(request(port, http::verb::post, "/api/tests", body, "application/json", {{"Origin", "https://localhost:8888"}})
+            .status == 403);  // another scheme is another origin
+  // The event stream names the allowed origin too.
+  vgl::test::EventReader events(port, "/api/events", "Origin: " + notebook + "\r\n");
+  events.next(std::chrono::steady_clock::now() + std::chrono::seconds(2));
+  CHECK(events.header().find("Access-Control-Allow-Origin: " + notebook) != std::string::npos);
+
+  // Not an origin: refused at start, naming the option, before anything is created.
+  for (const std::string bad : {"*", "localhost:8888", "http://localhost:8888/lab", "file:///tmp", "http://"}) {
+    vgl::test::TempDir other;
+    auto wrong = options_for(other);
+    wrong.port = 0;
+    wrong.cors_origins = {bad};
+    try {
+      vgl::server::HttpServer s(wrong);
+      FAIL("started with --cors-origin " + bad);
+    } catch (const std::runtime_error& e) {
+      CHECK(std::string(e.what()).find("--cors-origin") != std::string::npos);
+    }
+    CHECK_FALSE(std::filesystem::exists(wrong.db_path));
+  }
+}
+
 TEST_CASE("HEAD, Expect: 100-continue, absolute-form targets, event filters and decoded paths",
           "[server][hostile][http]") {
   vgl::test::TempDir dir;

@@ -45,12 +45,16 @@ class EventStream : public EventSubscriber, public std::enable_shared_from_this<
   // last_event_id: the client's Last-Event-ID (a reconnect): the stored events after it and the
   // running tests' progress go first. Subscribing before reading the store loses nothing; live
   // frames run after start() on this executor, and those already replayed are dropped.
-  void start(EventHub& hub, Store& store, std::optional<std::int64_t> last_event_id) {
+  // cors_origin: the page's origin where --cors-origin allows it (the stream's header names it).
+  void start(EventHub& hub, Store& store, std::optional<std::int64_t> last_event_id,
+             const std::optional<std::string>& cors_origin) {
     stream_.expires_never();
     hub.subscribe(weak_from_this());
+    const std::string cors =
+        cors_origin ? "Access-Control-Allow-Origin: " + *cors_origin + "\r\nVary: Origin\r\n" : std::string();
     queue_.push_back(std::make_shared<const std::string>(
         "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
-        "Connection: close\r\nX-Accel-Buffering: no\r\n\r\n: vgl events\n\n"));
+        "Connection: close\r\nX-Accel-Buffering: no\r\n" + cors + "\r\n: vgl events\n\n"));
     if (last_event_id) {
       for (const auto& e : store.events_after(*last_event_id, only_test_)) {
         queue_.push_back(std::make_shared<const std::string>(sse_frame(static_cast<std::uint64_t>(e.row), e.kind, e.data)));
@@ -297,7 +301,8 @@ class Session : public std::enable_shared_from_this<Session> {
       const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), n);
       if (ec == std::errc() && end == text.data() + text.size() && n >= 0) last_event_id = n;
     }
-    std::make_shared<EventStream>(std::move(stream_), only)->start(shared_.hub, shared_.store, last_event_id);
+    std::make_shared<EventStream>(std::move(stream_), only)
+        ->start(shared_.hub, shared_.store, last_event_id, shared_.router.cors_origin(req));
   }
 
   // The request log line and the counters, once per answered request.
@@ -413,6 +418,13 @@ HostPolicy host_policy(const ServerOptions& o) {
     else if (const auto colon = host.rfind(':'); colon != std::string::npos)
       host = host.substr(0, colon);
     p.names.push_back(lower(host));
+  }
+  for (const auto& origin : o.cors_origins) {
+    const auto normal = normalised_origin(origin);
+    if (!normal)
+      throw std::runtime_error("--cors-origin must be a page's origin, http(s)://host[:port] without a path or '*', got '" +
+                               origin.substr(0, 200) + "'");
+    p.cors_origins.push_back(*normal);
   }
   return p;
 }

@@ -2,6 +2,8 @@
 
 #include <boost/asio/ip/address.hpp>
 
+#include <cctype>
+
 #include "vgl/server/log.hpp"
 
 namespace vgl::server {
@@ -197,7 +199,7 @@ std::optional<Response> Router::screen(const Request& req) const {
     const std::string authority = sep == std::string_view::npos ? "" : lower(origin.substr(sep + 3));
     const bool same = !authority.empty() && authority == lower(host_header);
     const bool public_origin = !hosts_.public_origin.empty() && lower(origin) == hosts_.public_origin;
-    if (!same && !public_origin)
+    if (!same && !public_origin && !cors_origin(req))
       return error_response(req, http::status::forbidden,
                             "Origin '" + std::string(origin.substr(0, 100)) +
                                 "' is not this server's; state changes are accepted from its own pages only",
@@ -206,8 +208,61 @@ std::optional<Response> Router::screen(const Request& req) const {
   return std::nullopt;
 }
 
+std::optional<std::string> normalised_origin(std::string_view origin) {
+  std::string o = lower(origin);
+  if (o.ends_with('/')) o.pop_back();
+  const auto sep = o.find("://");
+  if (sep == std::string::npos) return std::nullopt;
+  const std::string scheme = o.substr(0, sep), authority = o.substr(sep + 3);
+  if (scheme != "http" && scheme != "https") return std::nullopt;
+  if (authority.empty() || authority.size() > 253) return std::nullopt;
+  for (const char c : authority)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == ':' || c == '[' || c == ']'))
+      return std::nullopt;  // no path, no query, no "*", no user info
+  return o;
+}
+
+std::optional<std::string> Router::cors_origin(const Request& req) const {
+  if (hosts_.cors_origins.empty()) return std::nullopt;
+  const auto origin = view(req[http::field::origin]);
+  if (origin.empty() || origin.size() > 300) return std::nullopt;
+  const std::string o = lower(origin);
+  for (const auto& allowed : hosts_.cors_origins)
+    if (o == allowed) return std::string(origin);
+  return std::nullopt;
+}
+
 Response Router::handle(const Request& req) const {
   ++handled_;
+  const auto cors = cors_origin(req);
+  // A CORS preflight: what a page on an allowed origin may send; from any other, a refusal
+  // that names the Origin (the browser then sends nothing).
+  if (req.method() == http::verb::options && req.find("Access-Control-Request-Method") != req.end() &&
+      !view(req[http::field::origin]).empty()) {
+    if (!cors)
+      return error_response(req, http::status::forbidden,
+                            "Origin '" + std::string(view(req[http::field::origin]).substr(0, 100)) +
+                                "' may not call this API from a browser (start the server with --cors-origin to allow it)",
+                            "Origin");
+    Response res{http::status::no_content, req.version()};
+    res.set(http::field::access_control_allow_origin, *cors);
+    res.set(http::field::access_control_allow_methods, "GET, HEAD, POST, DELETE");
+    res.set(http::field::access_control_allow_headers, "Authorization, Content-Type, Last-Event-ID");
+    res.set(http::field::access_control_max_age, "600");
+    res.set(http::field::vary, "Origin");
+    res.keep_alive(req.keep_alive());
+    return res;
+  }
+  Response res = route(req);
+  if (cors) {
+    res.set(http::field::access_control_allow_origin, *cors);
+    res.set(http::field::access_control_expose_headers, "Location, Retry-After");
+    res.set(http::field::vary, "Origin");
+  }
+  return res;
+}
+
+Response Router::route(const Request& req) const {
   try {
     if (auto refusal = screen(req)) return std::move(*refusal);
     std::string why;

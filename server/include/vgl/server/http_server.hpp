@@ -3,6 +3,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "vgl/server/estimate.hpp"
 #include "vgl/server/job_queue.hpp"
@@ -20,6 +21,9 @@ struct ServerOptions {
   std::string token_file;  // empty: no token needed (allowed on loopback only, unless insecure)
   bool insecure = false;   // listen beyond loopback without a token (a warning on every start)
   std::string public_url;  // "https://lab.example.org": its host is accepted in Host, its origin in Origin
+  // Origins of other pages allowed to call the API from a browser ("http://localhost:8888", a
+  // notebook): CORS headers on their answers, their state changes accepted. Empty: none.
+  std::vector<std::string> cors_origins;
   std::size_t max_body_bytes = 1 << 20;
   std::size_t max_header_bytes = 16 << 10;
   int handler_threads = 2;  // run the read handlers, off the I/O thread

@@ -3,8 +3,9 @@
 // matches with another method gets 405 and an Allow header; HEAD runs the GET route and drops
 // the body. Mutating routes need the bearer token when one is configured. Every request is
 // first screened: its Host must name this server and a state-changing request from a browser
-// page must come from this server's own origin (DNS rebinding, cross-site forms). Anything
-// else under GET goes to the fallback (static files).
+// page must come from this server's own origin (DNS rebinding, cross-site forms), or from an
+// origin the server was started to allow (--cors-origin: a notebook's page calling the API), whose
+// answers then carry CORS headers. Anything else under GET goes to the fallback (static files).
 #include <boost/beast/http.hpp>
 #include <nlohmann/json.hpp>
 #include <utility>  // Boost 1.74 asio uses std::exchange without including it
@@ -44,7 +45,15 @@ std::optional<Target> parse_target(std::string_view target, std::string* error =
 struct HostPolicy {
   std::vector<std::string> names = {"localhost"};  // lower case, no port
   std::string public_origin;                       // "https://lab.example.org" (--public-url), or empty
+  // Other pages' origins allowed to call the API from a browser (--cors-origin), lower case,
+  // "scheme://host[:port]": their state changes are accepted and every answer to them carries
+  // Access-Control-Allow-Origin; a preflight (OPTIONS) from one answers 204.
+  std::vector<std::string> cors_origins;
 };
+
+// "scheme://host[:port]" in lower case for an http(s) origin as --cors-origin gives it (a
+// trailing "/" dropped); nullopt for anything else ("*", a path, another scheme, no host).
+std::optional<std::string> normalised_origin(std::string_view origin);
 
 // Request counts and latencies for /api/metrics, filled by the sessions.
 struct HttpStats {
@@ -68,6 +77,8 @@ class Router {
   Response handle(const Request& request) const;
   // The refusal of a request whose Host or Origin is not this server's, else nothing.
   std::optional<Response> screen(const Request& request) const;
+  // The request's Origin where --cors-origin allows it (its answer carries CORS headers).
+  std::optional<std::string> cors_origin(const Request& request) const;
   std::uint64_t requests_handled() const { return handled_.load(); }
   HttpStats& stats() const { return stats_; }
 
@@ -79,6 +90,7 @@ class Router {
     bool mutating;
   };
   bool authorized(const Request& request) const;
+  Response route(const Request& request) const;
   std::vector<Route> routes_;
   Handler fallback_;
   std::string token_;
