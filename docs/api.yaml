@@ -19,8 +19,11 @@ info:
       server's own nor one `--cors-origin` allows (a cross-site page); or a CORS preflight
       (OPTIONS with Access-Control-Request-Method) comes from an origin `--cors-origin` does
       not allow. CORS headers go only to those origins: their preflight answers 204
-      (GET, HEAD, POST, DELETE; Authorization, Content-Type, Last-Event-ID), and every answer
-      to them, the event stream included, carries Access-Control-Allow-Origin.
+      (GET, HEAD, POST, DELETE; Authorization, Content-Type, Last-Event-ID; no token needed),
+      and the answers of every route to them, the event stream included, carry
+      Access-Control-Allow-Origin (not those of the connection layer: 400 for a malformed
+      request, 413, 431, 503 while shutting down). With --cors-origin every answer has
+      Vary: Origin.
     - 413: a body over 1 MiB; 431: a header over 16 KiB (the connection is closed after).
     - 500: a fault in the server; the body names a reference to the server log, never the
       cause.

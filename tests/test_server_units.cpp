@@ -159,6 +159,68 @@ TEST_CASE("router: a 500 names no internals; HEAD; absolute-form and decoded tar
   CHECK_FALSE(vgl::server::parse_target("/a?x=%zz").has_value());
 }
 
+TEST_CASE("router: CORS for --cors-origin only; the preflight needs no token but a Host; origins normalised",
+          "[router][security]") {
+  using vgl::server::normalised_origin;
+  CHECK(normalised_origin("HTTP://LocalHost:8888/") == std::optional<std::string>("http://localhost:8888"));
+  CHECK(normalised_origin("http://localhost:80") == std::optional<std::string>("http://localhost"));
+  CHECK(normalised_origin("https://lab.example:443") == std::optional<std::string>("https://lab.example"));
+  CHECK(normalised_origin("http://[::1]:8888") == std::optional<std::string>("http://[::1]:8888"));
+  for (const char* bad : {"*", "null", "localhost:8888", "http://", "http://host:", "http://host:0", "http://host:99999",
+                          "http://[::1", "http://a/b", "http://u@host", "ftp://host", "http://*.example"})
+    CHECK_FALSE(normalised_origin(bad).has_value());
+
+  vgl::server::Router router;
+  router.add(
+      http::verb::post, "/api/x",
+      [](const vgl::server::Request& req, const vgl::server::RouteMatch&) {
+        return vgl::server::json_response(req, http::status::created, nlohmann::json::object());
+      },
+      true);
+  router.set_token("t");
+  vgl::server::HostPolicy hosts;
+  hosts.cors_origins = {"http://localhost:8888"};
+  router.set_host_policy(hosts);
+  vgl::server::Request pre{http::verb::options, "/api/x", 11};
+  pre.set(http::field::host, "127.0.0.1:8080");
+  pre.set(http::field::origin, "http://LOCALHOST:8888");  // an Origin's host is case-blind
+  pre.set("Access-Control-Request-Method", "POST");
+  pre.set("Access-Control-Request-Headers", "authorization, content-type");
+  auto res = router.handle(pre);
+  CHECK(res.result_int() == 204);  // without the token: a browser sends none with a preflight
+  CHECK(res.body().empty());
+  CHECK(res.keep_alive());
+  CHECK(res[http::field::access_control_allow_origin] == "http://LOCALHOST:8888");
+  CHECK(res[http::field::vary] == "Origin");
+  pre.set(http::field::host, "evil.example");  // DNS rebinding: the preflight is screened too
+  CHECK(router.handle(pre).result_int() == 403);
+  pre.set(http::field::host, "127.0.0.1:8080");
+  pre.set(http::field::origin, "http://localhost:8889");
+  res = router.handle(pre);
+  CHECK(res.result_int() == 403);
+  CHECK(res[http::field::access_control_allow_origin].empty());
+  CHECK(res[http::field::vary] == "Origin");  // a cache must not hand this to the allowed page
+
+  // The request itself: the token still applies; the answer names the origin.
+  vgl::server::Request post{http::verb::post, "/api/x", 11};
+  post.set(http::field::host, "127.0.0.1:8080");
+  post.set(http::field::origin, "http://localhost:8888");
+  res = router.handle(post);
+  CHECK(res.result_int() == 401);
+  CHECK(res[http::field::access_control_allow_origin] == "http://localhost:8888");  // the page may read why
+  post.set(http::field::authorization, "Bearer t");
+  CHECK(router.handle(post).result_int() == 201);
+  post.set(http::field::origin, "http://localhost:8889");
+  CHECK(router.handle(post).result_int() == 403);
+
+  // Without --cors-origin nothing changes: no CORS header, no Vary, a preflight refused.
+  vgl::server::Router plain;
+  pre.set(http::field::origin, "http://localhost:8888");
+  res = plain.handle(pre);
+  CHECK(res.result_int() == 403);
+  CHECK(res[http::field::vary].empty());
+}
+
 TEST_CASE("estimate: particles x steps; refusals name the reason", "[estimate]") {
   vgl::lab::TestRequest r;
   const auto e = vgl::server::estimate_run(r);

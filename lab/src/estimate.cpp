@@ -48,10 +48,11 @@ constexpr double kFluidSetupSteps = 1825.0;          // K_skel, M and the B chec
 constexpr double kPreparationCostFactor = 0.9903;    // a preparation particle-step over a dry shearing one
 constexpr double kFluidCostFactor = 1.208;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
 constexpr CostPoint kCostOneThread[] = {{1000, 4.707e-08}, {2000, 4.836e-08}, {5000, 5.231e-08}, {10000, 5.468e-08}, {20000, 5.611e-08}};
-constexpr CostPoint kCostTwoThreads[] = {{1000, 4.723e-08}, {2000, 4.789e-08}, {5000, 3.127e-08}, {10000, 2.883e-08}, {20000, 3.135e-08}, {100000, 4.246e-08}};
+constexpr CostPoint kCostTwoThreads[] = {{5000, 3.127e-08}, {10000, 2.883e-08}, {20000, 3.135e-08}, {100000, 4.246e-08}};
 // kCostTwoThreads: passive waits (the server, sweeps); kCostTwoThreadsSpinning: vgl run's spinning
-// waits where the cores are free. Below parallel_min_grains (4,000) the engine runs one thread.
-constexpr CostPoint kCostTwoThreadsSpinning[] = {{1000, 4.652e-08}, {2000, 4.766e-08}, {5000, 2.466e-08}, {10000, 2.607e-08}, {20000, 3.183e-08}, {100000, 3.804e-08}};
+// waits where the cores are free. Below parallel_min_grains (4,000) the engine runs one thread, so
+// the two-thread tables start at 5,000 grains (from 4,000 to 5,000: their first point).
+constexpr CostPoint kCostTwoThreadsSpinning[] = {{5000, 2.466e-08}, {10000, 2.607e-08}, {20000, 3.183e-08}, {100000, 3.804e-08}};
 // END fitted constants
 // The eigenvalue bound's critical step over the grain bound's (result.json's critical_time_step_s
 // over grain_time_step_bound_s: 1.75 on bench/time_step_bound's 2,000-grain cuboid, 1.76 in a
@@ -127,8 +128,12 @@ double probe_seconds_per_particle_step(int threads) {
   s.law.contact_modulus_pa = 5e7;
   s.law.friction = 0.5;
   s.settings.energy_check_interval = 0;
-  const int threads_before = omp_get_max_threads();
-  omp_set_num_threads(threads);
+  // The calling thread's team size for the probe only (restored however it leaves).
+  struct ThreadCount {
+    int before = omp_get_max_threads();
+    explicit ThreadCount(int n) { omp_set_num_threads(n); }
+    ~ThreadCount() { omp_set_num_threads(before); }
+  } team(threads);
   s.initialise();
   // 15 ms first: the first steps pay for the pair list's memory, and an idle core speeds up.
   const auto start = std::chrono::steady_clock::now();
@@ -142,7 +147,6 @@ double probe_seconds_per_particle_step(int threads) {
     s.run(kProbeSteps);
     best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
-  omp_set_num_threads(threads_before);
   return best / (static_cast<double>(kProbeSteps) * static_cast<double>(s.grains.size()));
 }
 
@@ -156,11 +160,13 @@ double machine_speed_factor(int threads) {
   if (const char* v = std::getenv("VGL_ESTIMATE_PROBE"); !v || std::string(v) != "off") {
     const double probe = probe_seconds_per_particle_step(threads);
     // Several threads: the two-thread table shared out evenly, so the probe's seconds times
-    // threads / 2 over the two-thread reference of the same waits.
+    // threads / 2 over the two-thread reference of the same waits: 1 over the threads' share of
+    // perfect scaling beyond two, which the bounds allow for (a probe of 9,996 grains on 64
+    // threads scales worse than a large test does).
     f = threads == 1 ? probe / kProbeReferenceSecondsPerParticleStep
                      : probe * threads / 2 / (threads_spin() ? kProbeReferenceTwoThreadsSpinning : kProbeReferenceTwoThreadsPassive);
   }
-  return taken[threads] = std::clamp(f, 0.25, 4.0);
+  return taken[threads] = std::clamp(f, 0.25, 4.0 * std::max(1.0, threads / 2.0));
 }
 
 namespace {
@@ -327,6 +333,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
   e.upper_bound = ld.type == LoadingType::cyclic;  // its stop criteria always apply (request.cpp)
   e.machine_factor = machine;
+  e.probe_threads = runs_parallel(r, threads) ? threads : 1;
   return e;
 }
 
@@ -345,6 +352,7 @@ nlohmann::json to_json(const RunEstimate& e) {
           {"seconds", e.seconds},
           {"upper_bound", e.upper_bound},
           {"machine_factor", e.machine_factor},
+          {"probe_threads", e.probe_threads},
           {"phases", {{"preparation", phase(e.preparation)}, {"b_check", phase(e.b_check)}, {"shearing", phase(e.shearing)}}}};
 }
 

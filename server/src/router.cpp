@@ -216,10 +216,37 @@ std::optional<std::string> normalised_origin(std::string_view origin) {
   const std::string scheme = o.substr(0, sep), authority = o.substr(sep + 3);
   if (scheme != "http" && scheme != "https") return std::nullopt;
   if (authority.empty() || authority.size() > 253) return std::nullopt;
-  for (const char c : authority)
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == ':' || c == '[' || c == ']'))
-      return std::nullopt;  // no path, no query, no "*", no user info
-  return o;
+  // host[:port], the host a name or an address ([v6] in brackets); no path, query, "*" or user.
+  std::string host = authority, port;
+  if (authority.front() == '[') {
+    const auto close = authority.find(']');
+    if (close == std::string::npos) return std::nullopt;
+    host = authority.substr(0, close + 1);
+    const std::string rest = authority.substr(close + 1);
+    if (!rest.empty() && (rest.front() != ':' || rest.size() == 1)) return std::nullopt;
+    if (!rest.empty()) port = rest.substr(1);
+    for (const char c : host.substr(1, host.size() - 2))
+      if (!(std::isxdigit(static_cast<unsigned char>(c)) || c == ':' || c == '.')) return std::nullopt;
+  } else {
+    if (const auto colon = authority.find(':'); colon != std::string::npos) {
+      host = authority.substr(0, colon);
+      port = authority.substr(colon + 1);
+      if (port.empty()) return std::nullopt;
+    }
+    if (host.empty()) return std::nullopt;
+    for (const char c : host)
+      if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-')) return std::nullopt;
+  }
+  if (!port.empty()) {
+    if (port.size() > 5) return std::nullopt;
+    for (const char c : port)
+      if (!std::isdigit(static_cast<unsigned char>(c))) return std::nullopt;
+    const int n = std::stoi(port);
+    if (n < 1 || n > 65535) return std::nullopt;
+    // A browser leaves the scheme's own port out of the Origin it sends.
+    if ((scheme == "http" && n == 80) || (scheme == "https" && n == 443)) port.clear();
+  }
+  return scheme + "://" + host + (port.empty() ? "" : ":" + port);
 }
 
 std::optional<std::string> Router::cors_origin(const Request& req) const {
@@ -235,8 +262,24 @@ std::optional<std::string> Router::cors_origin(const Request& req) const {
 Response Router::handle(const Request& req) const {
   ++handled_;
   const auto cors = cors_origin(req);
-  // A CORS preflight: what a page on an allowed origin may send; from any other, a refusal
-  // that names the Origin (the browser then sends nothing).
+  Response res = respond(req, cors);
+  if (!hosts_.cors_origins.empty()) {
+    // An answer that depends on the Origin says so to caches, whichever Origin asked.
+    const auto vary = view(res[http::field::vary]);
+    if (vary.find("Origin") == std::string_view::npos)
+      res.set(http::field::vary, vary.empty() ? std::string("Origin") : std::string(vary) + ", Origin");
+  }
+  if (cors) {
+    res.set(http::field::access_control_allow_origin, *cors);
+    res.set(http::field::access_control_expose_headers, "Location, Retry-After");
+  }
+  return res;
+}
+
+Response Router::respond(const Request& req, const std::optional<std::string>& cors) const {
+  if (auto refusal = screen(req)) return std::move(*refusal);
+  // A CORS preflight (no token: a browser sends none with it): what a page on an allowed origin
+  // may send; from any other, a refusal that names the Origin (the browser then sends nothing).
   if (req.method() == http::verb::options && req.find("Access-Control-Request-Method") != req.end() &&
       !view(req[http::field::origin]).empty()) {
     if (!cors)
@@ -249,22 +292,14 @@ Response Router::handle(const Request& req) const {
     res.set(http::field::access_control_allow_methods, "GET, HEAD, POST, DELETE");
     res.set(http::field::access_control_allow_headers, "Authorization, Content-Type, Last-Event-ID");
     res.set(http::field::access_control_max_age, "600");
-    res.set(http::field::vary, "Origin");
     res.keep_alive(req.keep_alive());
     return res;
   }
-  Response res = route(req);
-  if (cors) {
-    res.set(http::field::access_control_allow_origin, *cors);
-    res.set(http::field::access_control_expose_headers, "Location, Retry-After");
-    res.set(http::field::vary, "Origin");
-  }
-  return res;
+  return route(req);
 }
 
 Response Router::route(const Request& req) const {
   try {
-    if (auto refusal = screen(req)) return std::move(*refusal);
     std::string why;
     auto target = parse_target(view(req.target()), &why);
     if (!target) return error_response(req, http::status::bad_request, why, why == "malformed query string" ? "query" : "");

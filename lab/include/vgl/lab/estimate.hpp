@@ -33,6 +33,7 @@ struct RunEstimate {
   // D_r (bench/liquefaction_cycles.py). Its estimate is then all the cycles: an upper bound.
   bool upper_bound = false;
   double machine_factor = 1;  // this CPU's speed probe over the cost tables' machine (in seconds)
+  int probe_threads = 1;      // the threads of that probe: the test's where its steps run on several
 };
 
 // The estimate of the work a finished test did: its shearing cut to the share of the shearing
@@ -45,8 +46,8 @@ double seconds_for_work_done(const RunEstimate& estimate, double shearing_fracti
 // 3,136-grain lattice (about 50 ms of CPU, 130 ms of wall time); on several, a 9,996-grain one
 // on that many threads with the process's waits (about 150 ms of wall time).
 // machine_speed_factor(threads) is its ratio to the cost tables' machine (for several threads:
-// times threads / 2, over the two-thread reference of the same waits), held in [0.25, 4] and
-// taken once a process for each thread count; every estimate's seconds carry the factor of the
+// times threads / 2, over the two-thread reference of the same waits), held in [0.25, 4] (4 x
+// threads / 2 beyond two threads) and taken once a process for each thread count; every estimate's seconds carry the factor of the
 // threads its steps run on. VGL_ESTIMATE_PROBE=off skips the probe (factor 1: the tables as
 // they are).
 double probe_seconds_per_particle_step(int threads = 1);

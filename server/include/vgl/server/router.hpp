@@ -90,7 +90,8 @@ class Router {
     bool mutating;
   };
   bool authorized(const Request& request) const;
-  Response route(const Request& request) const;
+  Response respond(const Request& request, const std::optional<std::string>& cors) const;  // screened
+  Response route(const Request& request) const;                                           // to a handler
   std::vector<Route> routes_;
   Handler fallback_;
   std::string token_;
