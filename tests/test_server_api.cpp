@@ -390,6 +390,10 @@ TEST_CASE("cancel stops a running test within a second", "[server]") {
   o.workers = 1;
   vgl::test::InProcessServer one(o);
   const auto a = submit(one.port, vgl::test::slow_request());
+  // The worker must hold `a` first (on a loaded machine it may not have claimed it yet).
+  REQUIRE(has_status(vgl::test::wait_for_test(
+                         one.port, a, [](const auto& v) { return has_status(v, "running"); }, 30s),
+                     "running"));
   const auto b = submit(one.port, vgl::test::quick_request());
   const auto r = request(one.port, http::verb::delete_, "/api/tests/" + std::to_string(b));
   CHECK(r.status == 200);
