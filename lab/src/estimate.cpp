@@ -305,7 +305,8 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   threads = std::max(threads, 1);
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   // The probe of the threads the steps run on (one below parallel_min_grains).
-  const double machine = with_speed_probe ? machine_speed_factor(runs_parallel(r, threads) ? threads : 1) : 1.0;
+  const int probe_threads = runs_parallel(r, threads) ? threads : 1;
+  const double machine = with_speed_probe ? machine_speed_factor(probe_threads) : 1.0;
   const double dry = dry_cost(r, threads) * machine;
   RunEstimate e;
   e.particles = r.specimen.particles;
@@ -333,7 +334,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
   e.upper_bound = ld.type == LoadingType::cyclic;  // its stop criteria always apply (request.cpp)
   e.machine_factor = machine;
-  e.probe_threads = runs_parallel(r, threads) ? threads : 1;
+  e.probe_threads = probe_threads;
   return e;
 }
 
