@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <iterator>
@@ -14,26 +15,41 @@
 #include "vgl/lab/presets.hpp"
 #include "exit_codes.hpp"
 #include "vgl/lab/request.hpp"
+#include "vgl/lab/specimen.hpp"
 
 namespace vgl::cli {
 namespace {
 
+// Seconds for a line: whole seconds from 10 s, two figures below (a demo takes 0.3 s).
+std::string seconds_text(double s) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, s >= 10 ? "%.0f s" : "%.2g s", s);
+  return buf;
+}
+
 // One line: the up-front estimate of a test's run time, per phase.
-std::string estimate_line(const lab::TestRequest& t, int threads) {
-  const auto e = lab::estimate_run(t, threads);
-  char buf[320];
+std::string estimate_line(const lab::TestRequest& t, int threads, lab::SpecimenCache* cache) {
+  const auto known = lab::known_preparation(t, cache);
+  const auto e = lab::estimate_run(t, threads, true, known);
+  char buf[400];
   std::snprintf(buf, sizeof buf,
-                "estimated %s%.0f s on %d thread%s: preparation %.0f s, fluid setup %.0f s, shearing %.0f s "
-                "(%.3g steps at dt %.3g s)%s",
-                e.upper_bound ? "at most " : "", e.seconds, threads, threads == 1 ? "" : "s", e.preparation.seconds,
-                e.b_check.seconds, e.shearing.seconds, e.shearing.steps, e.time_step_s,
-                e.upper_bound ? "; it stops earlier where the specimen liquefies" : "");
+                "estimated %s%s on %d thread%s: preparation %s, fluid setup %s, shearing %s "
+                "(%.3g steps at dt %.3g s)%s%s",
+                e.upper_bound ? "at most " : "", seconds_text(e.seconds).c_str(), threads, threads == 1 ? "" : "s",
+                seconds_text(e.preparation.seconds).c_str(), seconds_text(e.b_check.seconds).c_str(),
+                seconds_text(e.shearing.seconds).c_str(), e.shearing.steps, e.time_step_s,
+                e.upper_bound ? "; it stops earlier where the specimen liquefies" : "",
+                known == lab::PreparationKnown::specimen ? "; the specimen is in the cache"
+                : known == lab::PreparationKnown::friction ? "; the cache knows its preparation friction"
+                : known == lab::PreparationKnown::range    ? "; the cache holds its e_min and e_max"
+                                                           : "");
   return buf;
 }
 
 // Reads and checks one request file; prints errors (stderr) or the resolved request (stdout),
 // or with `estimate` each test's estimate (lab/estimate.hpp) as JSON.
-int validate(const std::string& file, int threads, bool estimate) {
+// specimen_cache: a vgl run --specimen-cache folder; the estimates leave out what it holds.
+int validate(const std::string& file, int threads, bool estimate, const std::string& specimen_cache) {
   std::string text;
   if (file == "-") {
     text.assign(std::istreambuf_iterator<char>(std::cin), {});
@@ -60,19 +76,28 @@ int validate(const std::string& file, int threads, bool estimate) {
     std::cerr << file << ": " << parsed.errors.size() << (parsed.errors.size() == 1 ? " error" : " errors") << '\n';
     return kExitBadRequest;
   }
+  std::unique_ptr<lab::SpecimenCache> cache;
+  if (!specimen_cache.empty()) {
+    std::error_code ec;
+    if (std::filesystem::is_directory(specimen_cache, ec))
+      cache = std::make_unique<lab::SpecimenCache>(specimen_cache);
+    else
+      std::cerr << "note: --specimen-cache " << specimen_cache << " is not a folder yet: nothing is reused\n";
+  }
   const auto shown = [&](const lab::TestRequest& t) {
-    return estimate ? lab::to_json(lab::estimate_run(t, threads)) : lab::to_json(t);
+    return estimate ? lab::to_json(lab::estimate_run(t, threads, true, lab::known_preparation(t, cache.get())))
+                    : lab::to_json(t);
   };
   if (parsed.is_series) {
     nlohmann::json all = nlohmann::json::array();
     for (const auto& t : parsed.tests) all.push_back(shown(t));
     std::cout << all.dump(2) << '\n';
     std::cerr << file << ": valid, a series of " << parsed.tests.size() << " tests:";
-    for (const auto& t : parsed.tests) std::cerr << "\n  " << t.name << ": " << estimate_line(t, threads);
+    for (const auto& t : parsed.tests) std::cerr << "\n  " << t.name << ": " << estimate_line(t, threads, cache.get());
     std::cerr << '\n';
   } else {
     std::cout << shown(parsed.tests.front()).dump(2) << '\n';
-    std::cerr << file << ": valid, one test; " << estimate_line(parsed.tests.front(), threads) << '\n';
+    std::cerr << file << ": valid, one test; " << estimate_line(parsed.tests.front(), threads, cache.get()) << '\n';
   }
   return kExitDone;
 }
@@ -113,7 +138,12 @@ void add_request_commands(CLI::App& app, int& exit_code) {
       ->check(CLI::Range(1, 256))
       ->capture_default_str();
   validate_cmd->add_flag("--estimate", *estimate, "Print each test's run-time estimate (JSON, per phase), not the request");
-  validate_cmd->callback([file, threads, estimate, &exit_code] { exit_code = validate(*file, *threads, *estimate); });
+  auto specimen_cache = std::make_shared<std::string>();
+  validate_cmd->add_option("--specimen-cache", *specimen_cache,
+                           "A vgl run --specimen-cache folder: the estimate leaves out the preparation it holds");
+  validate_cmd->callback([file, threads, estimate, specimen_cache, &exit_code] {
+    exit_code = validate(*file, *threads, *estimate, *specimen_cache);
+  });
 
   auto name = std::make_shared<std::string>();
   auto dir = std::make_shared<std::string>();

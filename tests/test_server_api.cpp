@@ -546,13 +546,39 @@ TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and
   CHECK(cy.json().at("estimate").at("upper_bound") == true);
   CHECK(cy.json().at("tests")[0].at("estimate").at("upper_bound") == true);
 
+  // Once a test has run, the workers' cache holds its specimen: the same request's estimate
+  // leaves the preparation out, and says so.
+  const auto quick = vgl::test::quick_request();
+  const auto dry_quick = [&] {
+    const auto r = request(server.port, http::verb::post, "/api/tests?dry_run=true", quick.dump(), "application/json");
+    INFO(r.body);
+    REQUIRE(r.status == 200);
+    return r.json().at("tests")[0].at("estimate");
+  };
+  const auto before = dry_quick();
+  CHECK(before.at("cache_holds") == "nothing");
+  const auto ran = submit(server.port, quick);
+  REQUIRE(has_status(vgl::test::wait_for_test(
+                         server.port, ran, [](const auto& v) { return has_status(v, "done"); }, 120s),
+                     "done"));
+  const auto after = dry_quick();
+  CHECK(after.at("cache_holds") == "specimen");
+  CHECK(after.at("seconds").get<double>() < 0.7 * before.at("seconds").get<double>());  // its preparation is most of it
+  const auto again = submit(server.port, quick);
+  const auto rerun = vgl::test::wait_for_test(
+      server.port, again, [](const auto& v) { return has_status(v, "done"); }, 120s);
+  REQUIRE(has_status(rerun, "done"));
+  INFO(rerun.dump());
+  CHECK(rerun.at("summary").at("state").at("reused") == true);
+  CHECK(rerun.at("cost").at("estimate").at("cache_holds") == "specimen");
+
   body["specimen"]["porosity"] = 0.9;
   const auto bad = request(server.port, http::verb::post, "/api/tests?dry_run=true", body.dump(), "application/json");
   CHECK(bad.status == 400);
   CHECK(bad.json().at("errors")[0].at("path") == "specimen.porosity");
   const auto odd = request(server.port, http::verb::post, "/api/tests?dry_run=yes", "{}", "application/json");
   CHECK(odd.status == 400);
-  CHECK(get(server.port, "/api/tests").json().at("total") == 0);
+  CHECK(get(server.port, "/api/tests").json().at("total") == 2);  // the two runs above, no dry run
 }
 
 TEST_CASE("curves ?since=ROW send only the newer rows; /api/events replays after Last-Event-ID", "[server][events]") {

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "support/small_specimen.hpp"
+#include "vgl/lab/estimate.hpp"
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/run.hpp"
@@ -189,6 +190,65 @@ TEST_CASE("reuse: a cached specimen, in memory or from disk, gives the fresh one
   CHECK(serialise(*back, specimen_key(r)) == bytes);
   CHECK_FALSE(deserialise(bytes.substr(0, bytes.size() - 3), specimen_key(r)).has_value());
   CHECK_FALSE(deserialise(bytes, specimen_key(r) + "x").has_value());
+}
+
+// The estimate leaves out what the cache holds, and the preparation then makes exactly what the
+// estimate counted: nothing for a cached specimen, no range ends where e_min and e_max are known
+// at this stress, one specimen where a measured friction reached the target.
+TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparation skip", "[specimen]") {
+  TestRequest r = state_test(13, 100e3);
+  with_relative_density(r, 0.7);
+  TempDir dir("vgl-specimens-known");
+  const auto ends_made = [](const SpecimenReport& how) {
+    int ends = 0;
+    for (const SpecimenCost& m : how.cost.made) ends += m.range_end;
+    return ends;
+  };
+  const RunEstimate nothing = estimate_run(r, 1, false);
+  CHECK(known_preparation(r, nullptr) == PreparationKnown::nothing);
+  {
+    SpecimenCache cache(dir.path);
+    CHECK(known_preparation(r, &cache) == PreparationKnown::nothing);
+    SpecimenReport how;
+    obtain_specimen(r, &cache, quiet_hooks(), how);
+    CHECK(ends_made(how) == 2);
+    CHECK(known_preparation(r, &cache) == PreparationKnown::specimen);
+    const RunEstimate cached = estimate_run(r, 1, false, PreparationKnown::specimen);
+    CHECK(cached.preparation.steps == 0);
+    CHECK(cached.specimens_made == 0);
+    CHECK(cached.shearing.steps == nothing.shearing.steps);
+    SpecimenReport again;
+    obtain_specimen(r, &cache, quiet_hooks(), again);
+    CHECK(again.reused);
+    CHECK(again.cost.specimens == 0);
+  }
+  // Another relative density of the same grains at the same stress: the range is known.
+  TestRequest other = r;
+  other.specimen.relative_density = 0.3;
+  SpecimenCache reopened(dir.path);  // a later process: only the folder is shared
+  REQUIRE(known_preparation(other, &reopened) == PreparationKnown::range);
+  const RunEstimate with_range = estimate_run(other, 1, false, PreparationKnown::range);
+  CHECK(with_range.preparation.steps < 0.5 * nothing.preparation.steps);  // the ends are most of it
+  CHECK(with_range.specimens_made == Approx(nothing.specimens_made - 2));
+  SpecimenReport how;
+  const auto s = obtain_specimen(other, &reopened, quiet_hooks(), how);
+  CHECK(ends_made(how) == 0);
+  CHECK(how.cost.specimens >= 1);
+  // Its specimen forgotten, the friction that made it is not: one specimen, remade.
+  for (const auto& e : fs::directory_iterator(dir.path))
+    if (e.path().extension() == ".specimen") fs::remove(e.path());
+  SpecimenCache forgetful(dir.path);
+  REQUIRE(known_preparation(other, &forgetful) == PreparationKnown::friction);
+  CHECK(estimate_run(other, 1, false, PreparationKnown::friction).specimens_made == 1);
+  SpecimenReport remade;
+  const auto s2 = obtain_specimen(other, &forgetful, quiet_hooks(), remade);
+  CHECK(remade.cost.specimens == 1);
+  CHECK(ends_made(remade) == 0);
+  CHECK(remade.cost.made.front().friction == s->preparation_friction);
+  CHECK(s2->porosity == s->porosity);  // the same friction makes the same specimen, bit for bit
+  // A different stress knows nothing yet.
+  other.test.confining_pressure_pa = 200e3;
+  CHECK(known_preparation(other, &forgetful) == PreparationKnown::nothing);
 }
 
 TEST_CASE("series: every pressure starts shearing at the same requested state", "[specimen]") {

@@ -288,20 +288,44 @@ double pressure_ratio(const TestRequest& r) {
   return std::max(r.test.confining_pressure_pa - r.test.back_pressure_pa, 1e3) / 200e3;
 }
 
-double preparation_steps(const TestRequest& r) {
+// A trial's steps, grown and consolidated (a porosity search's, or one remade at a known friction).
+double trial_steps(double n, double p) {
+  return kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope) * std::pow(p, kStepsPerSpecimenPressureSlope);
+}
+
+double preparation_steps(const TestRequest& r, PreparationKnown known) {
   const SpecimenSpec& sp = r.specimen;
+  if (known == PreparationKnown::specimen) return 0;
   if (sp.preparation_friction) return kFixedFrictionSteps;
   const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = pressure_ratio(r);
-  double steps = search_trials(sp) * kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope) *
-                 std::pow(p, kStepsPerSpecimenPressureSlope);
-  if (needs_range(sp))
+  if (known == PreparationKnown::friction) return trial_steps(n, p);
+  double steps = search_trials(sp) * trial_steps(n, p);
+  if (needs_range(sp) && known != PreparationKnown::range)
     steps += (kDensestSteps + kLoosestSteps) * std::pow(n, kRangeEndSlope) * std::pow(p, kRangeEndPressureSlope);
   return steps;
 }
 
+double specimens_made(const SpecimenSpec& sp, PreparationKnown known) {
+  switch (known) {
+    case PreparationKnown::specimen: return 0;
+    case PreparationKnown::friction: return 1;
+    case PreparationKnown::range: return search_trials(sp);
+    default: return specimens_made(sp);
+  }
+}
+
 }  // namespace
 
-RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_probe) {
+std::string_view name_of(PreparationKnown known) {
+  switch (known) {
+    case PreparationKnown::range: return "range";
+    case PreparationKnown::friction: return "friction";
+    case PreparationKnown::specimen: return "specimen";
+    default: return "nothing";
+  }
+}
+
+RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_probe, PreparationKnown known) {
   threads = std::max(threads, 1);
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   // The probe of the threads the steps run on (one below parallel_min_grains).
@@ -312,8 +336,9 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.particles = r.specimen.particles;
   e.threads = threads;
   e.time_step_s = time_step(r);
-  e.specimens_made = specimens_made(r.specimen);
-  e.preparation.steps = preparation_steps(r);
+  e.specimens_made = specimens_made(r.specimen, known);
+  e.preparation.steps = preparation_steps(r, known);
+  e.known = known;
   e.preparation.seconds = n * e.preparation.steps * dry_cost(r, threads, false) * machine * kPreparationCostFactor;
   if (r.models_pore_fluid()) {
     e.b_check.steps = kFluidSetupSteps;
@@ -354,6 +379,7 @@ nlohmann::json to_json(const RunEstimate& e) {
           {"upper_bound", e.upper_bound},
           {"machine_factor", e.machine_factor},
           {"probe_threads", e.probe_threads},
+          {"cache_holds", name_of(e.known)},
           {"phases", {{"preparation", phase(e.preparation)}, {"b_check", phase(e.b_check)}, {"shearing", phase(e.shearing)}}}};
 }
 

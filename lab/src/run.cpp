@@ -78,9 +78,10 @@ struct PhasePlan {
 
 class Run {
  public:
-  Run(const TestRequest& r, TestSink& sink, SpecimenCache* cache) : req_(r), sink_(sink), cell_(r), cache_(cache) {
+  Run(const TestRequest& r, TestSink& sink, SpecimenCache* cache)
+      : req_(r), sink_(sink), cell_(r), cache_(cache), known_(known_preparation(r, cache)) {
     // The shares from the up-front estimate (for the threads this run has), so the ETA is right early.
-    const RunEstimate e = estimate_run(r, omp_get_max_threads(), false);  // shares: the probe's factor cancels
+    const RunEstimate e = estimate_run(r, omp_get_max_threads(), false, known_);  // shares: the probe's factor cancels
     if (e.seconds > 0 && e.shearing.seconds > 0) {
       plan_.shearing = std::clamp(e.shearing.seconds / e.seconds, 0.05, 0.95);
       plan_.preparation = plan_.consolidation = 0.5 * (1 - plan_.shearing);
@@ -149,6 +150,7 @@ class Run {
   TestSink& sink_;
   TriaxialCell cell_;
   SpecimenCache* cache_;
+  PreparationKnown known_;  // what the cache held as the run began: the estimate's preparation
   PhasePlan plan_;
   Clock::time_point start_ = Clock::now();
   nlohmann::json cost_phases_ = nlohmann::json::object();
@@ -1279,7 +1281,7 @@ TestResult Run::execute() {
                  {"pair_kernel", scene.vector_pair_kernel_used() ? vgl::engine::name_of(vgl::engine::vector_isa()) : "scalar"},  // in shearing
                  {"phases", cost_phases_},
                  // the up-front one, beside, and its share for the work this test did
-                 {"estimate", to_json(estimate_run(req_, omp_get_max_threads()), shearing_fraction_done_)}};
+                 {"estimate", to_json(estimate_run(req_, omp_get_max_threads(), true, known_), shearing_fraction_done_)}};
   if (scene.stats.step_cuts > 0)
     notes_.push_back("the time step was cut " + std::to_string(scene.stats.step_cuts) +
                      " times in shearing: the fastest mode grew at the eigenvalue bound's step (to " + fmt(scene.dt) +

@@ -377,6 +377,13 @@ std::shared_ptr<const SpecimenState> SpecimenCache::find(const std::string& key)
   return shared;
 }
 
+bool SpecimenCache::holds(const std::string& key) {
+  std::lock_guard lock(mutex_);
+  if (memory_.count(key)) return true;
+  std::error_code ec;
+  return !dir_.empty() && fs::exists(dir_ / (file_stem(key) + ".specimen"), ec);
+}
+
 void SpecimenCache::keep(const std::string& key, std::shared_ptr<const SpecimenState> state) {
   std::lock_guard lock(mutex_);
   memory_[key] = {++tick_, state};
@@ -618,8 +625,12 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     } else {
       x = std::clamp(typical_axis(target - first_offset), x_lo + 0.05, x_hi - 0.05);
     }
-    // The ends are the frictions themselves, not their round trip through the axis.
-    const double mu = x >= x_hi - 1e-9 ? kLoosestFriction : x <= x_lo + 1e-9 ? kDensestFriction : friction_of(x);
+    // The ends and a known hit are the frictions themselves, not their round trip through the
+    // axis (which may move the last bit, and the packing with it).
+    const double mu = known_hit        ? *known_hit
+                      : x >= x_hi - 1e-9 ? kLoosestFriction
+                      : x <= x_lo + 1e-9 ? kDensestFriction
+                                         : friction_of(x);
     const bool end = mu == kLoosestFriction || mu == kDensestFriction;  // the range: made in full
     const double n = make(mu, known_hit || end ? 0.0 : target);
     const int side = n < target ? -1 : 1;
@@ -645,6 +656,21 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   best->preparations = made_count;
   best->steps = cost.growth_steps + cost.consolidation_steps;
   return std::move(*best);
+}
+
+PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache) {
+  if (!cache) return PreparationKnown::nothing;
+  if (cache->holds(specimen_key(request))) return PreparationKnown::specimen;
+  const auto& sp = request.specimen;
+  if (sp.preparation_friction) return PreparationKnown::nothing;
+  const FrictionCurve curve = cache->find_curve(grain_set_key(request));
+  const auto densest = curve.at(kDensestFriction), loosest = curve.at(kLoosestFriction);
+  const bool range_known = densest && loosest;
+  if (sp.state == StateMeasure::relative_density && !range_known) return PreparationKnown::nothing;
+  const double target = range_known ? target_porosity(sp, {*densest, *loosest}) : sp.porosity;
+  for (const auto& [mu, n] : curve.points)  // the search's known hit: that friction, made once
+    if (std::abs(n - target) <= kPorosityTolerance) return PreparationKnown::friction;
+  return sp.state == StateMeasure::relative_density ? PreparationKnown::range : PreparationKnown::nothing;
 }
 
 std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request, SpecimenCache* cache,

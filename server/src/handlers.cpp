@@ -91,7 +91,7 @@ bool is_json_content_type(std::string_view ct) {
 // liquefaction); `machine_factor[k]`: the speed probe of the threads its steps run on.
 Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, const std::vector<NewTest>& tests,
                         const std::vector<bool>& upper_bound, const std::vector<double>& machine_factor,
-                        const EstimateCalibration& calibration) {
+                        const std::vector<lab::PreparationKnown>& known, const EstimateCalibration& calibration) {
   auto list = nlohmann::json::array();
   double total_s = 0;
   for (std::size_t k = 0; k < tests.size(); ++k) {
@@ -102,7 +102,8 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
                      {{"seconds", t.estimated_s},
                       {"particle_steps", t.particle_steps},
                       {"upper_bound", upper_bound[k]},
-                      {"machine_factor", machine_factor[k]}}}});
+                      {"machine_factor", machine_factor[k]},
+                      {"cache_holds", lab::name_of(known[k])}}}});
     total_s += t.estimated_s;
   }
   const bool any_upper = std::find(upper_bound.begin(), upper_bound.end(), true) != upper_bound.end();
@@ -234,9 +235,11 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   std::vector<NewTest> tests;
   std::vector<bool> upper_bound;
   std::vector<double> machine_factor;
+  std::vector<lab::PreparationKnown> known;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   for (const auto& t : parsed.tests) {
-    auto estimate = estimate_run(t, ctx.engine_threads);
+    known.push_back(lab::known_preparation(t, ctx.specimens));
+    auto estimate = estimate_run(t, ctx.engine_threads, true, known.back());
     estimate.seconds *= calibration.factor;
     upper_bound.push_back(estimate.upper_bound);
     machine_factor.push_back(estimate.machine_factor);
@@ -256,7 +259,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
         {t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
   }
   if (auto refused = check_request_total(req, tests, ctx.limits, parsed.is_series)) return std::move(*refused);
-  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, calibration);
+  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, known, calibration);
   if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   announce_queued(ctx, ids, priority);
@@ -320,7 +323,8 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
                                     "giving a list"}});
       continue;
     }
-    auto estimate = estimate_run(parsed.tests.front(), ctx.engine_threads);
+    auto estimate = estimate_run(parsed.tests.front(), ctx.engine_threads, true,
+                                 lab::known_preparation(parsed.tests.front(), ctx.specimens));
     estimate.seconds *= calibration.factor;
     if (auto reason = refusal(estimate, ctx.limits))
       return error_response(req, status::unprocessable_entity, "test " + std::to_string(k) + ": " + *reason, "");

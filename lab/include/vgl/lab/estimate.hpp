@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
+#include <string_view>
 
 #include "vgl/lab/request.hpp"
 
@@ -16,6 +17,17 @@ struct PhaseEstimate {
   double steps = 0;    // for b_check: steps of the specimen's size that cost the same
   double seconds = 0;
 };
+
+// What the specimen cache already holds towards a request's specimen when it is estimated (a
+// repeat, or a series that measured this grain set's range before): what the preparation will
+// not make again. Read from the cache by known_preparation() (lab/specimen.hpp).
+enum class PreparationKnown {
+  nothing,   // every specimen made
+  range,     // the range's ends at this stress (e_min, e_max): not made again
+  friction,  // a preparation friction that reached the target: that one specimen remade
+  specimen,  // the specimen itself: restored, nothing made
+};
+std::string_view name_of(PreparationKnown known);
 
 struct RunEstimate {
   std::int64_t particles = 0;
@@ -34,6 +46,7 @@ struct RunEstimate {
   bool upper_bound = false;
   double machine_factor = 1;  // this CPU's speed probe over the cost tables' machine (in seconds)
   int probe_threads = 1;      // the threads of that probe: the test's where its steps run on several
+  PreparationKnown known = PreparationKnown::nothing;  // what the cache held (the preparation left out)
 };
 
 // The estimate of the work a finished test did: its shearing cut to the share of the shearing
@@ -56,7 +69,9 @@ double machine_speed_factor(int threads = 1);
 // threads: the engine threads the test runs on (vgl run --threads); at least 1.
 // with_speed_probe false: the tables' seconds as they are (machine_factor 1), for shares of the
 // whole that the factor would not change (a run's progress), without waiting for the probe.
-RunEstimate estimate_run(const TestRequest& request, int threads = 1, bool with_speed_probe = true);
+// known: what the specimen cache holds for this request (the preparation it saves).
+RunEstimate estimate_run(const TestRequest& request, int threads = 1, bool with_speed_probe = true,
+                         PreparationKnown known = PreparationKnown::nothing);
 
 nlohmann::json to_json(const RunEstimate& estimate);
 // With the work a finished test did (seconds_for_work_done).

@@ -23,6 +23,7 @@
 #include "vgl/engine/scene.hpp"
 #include "vgl/engine/vec3.hpp"
 #include "vgl/engine/walls.hpp"
+#include "vgl/lab/estimate.hpp"
 #include "vgl/lab/request.hpp"
 
 namespace vgl::lab {
@@ -79,6 +80,8 @@ class SpecimenCache {
   explicit SpecimenCache(std::filesystem::path dir = {}, std::uintmax_t max_bytes = 2ull << 30,
                          std::size_t max_in_memory = 8);
   std::shared_ptr<const SpecimenState> find(const std::string& key);
+  // Whether find(key) would likely find it (in memory, or a file of its name), without reading it.
+  bool holds(const std::string& key);
   void keep(const std::string& key, std::shared_ptr<const SpecimenState> state);
   FrictionCurve find_curve(const std::string& key);
   void keep_curve(const std::string& key, const FrictionCurve& curve);
@@ -143,6 +146,11 @@ struct PreparationHooks {
   std::function<void(double)> progress;  // fraction of the preparation
   std::function<void()> poll;            // throws TestCancelled
 };
+
+// What the cache holds towards the request's specimen, as obtain_specimen() would use it: the
+// specimen itself; a preparation friction the search would remake (a measured point within the
+// tolerance of the target); the range's ends at this stress; or nothing. No cache: nothing.
+PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache);
 
 // The specimen for a request: from the cache, or prepared (searching the preparation friction
 // unless the request fixes it). Unreachable states are a SimulationError naming the range.

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <string>
 
+#include "vgl/lab/specimen.hpp"
 #include "vgl/server/estimate.hpp"
 #include "vgl/server/executor.hpp"
 #include "vgl/server/router.hpp"
@@ -23,6 +24,9 @@ struct ApiContext {
   std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
   const HttpStats* http = nullptr;  // request counters for /api/metrics (the server's router)
   int engine_threads = 1;           // each test's (vgl serve --engine-threads), for the estimates
+  // The local workers' prepared specimens: an estimate leaves out what they hold (a Slurm job
+  // prepares its own: null).
+  lab::SpecimenCache* specimens = nullptr;
 };
 
 void install_routes(Router& router, ApiContext& context);
