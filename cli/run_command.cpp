@@ -136,8 +136,12 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
   return run_body(read.value, out_dir, threads, quiet, progress_file, specimen_cache);
 }
 
-int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
-             const std::string& progress_file, const std::string& specimen_cache) {
+namespace {
+
+// vgl run's body: the request checked, then the cache (shared: the caller's; else one of the
+// folder, made only once the request is good), then every test.
+int run_checked(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
+                const std::string& progress_file, const std::string& specimen_cache, lab::SpecimenCache* shared) {
   const lab::ParsedRequest parsed = lab::parse_request(lab::request_in(body));
   if (!parsed.ok()) {
     for (const auto& e : parsed.errors) std::cerr << e.path << ": " << e.message << '\n';
@@ -149,13 +153,16 @@ int run_body(const nlohmann::json& body, const std::string& out_dir, int threads
     std::cerr << "vgl run: --out " << out_dir << " exists and is not a folder; name a folder (it is created)\n";
     return kExitBadRequest;
   }
-  std::unique_ptr<lab::SpecimenCache> cache;
-  try {
-    cache = std::make_unique<lab::SpecimenCache>(specimen_cache);
-  } catch (const std::exception& e) {
-    std::cerr << "vgl run: --specimen-cache " << specimen_cache << ": " << e.what() << '\n';
-    return kExitBadRequest;
+  std::unique_ptr<lab::SpecimenCache> own;
+  if (!shared) {
+    try {
+      own = std::make_unique<lab::SpecimenCache>(specimen_cache);
+    } catch (const std::exception& e) {
+      std::cerr << "vgl run: --specimen-cache " << specimen_cache << ": " << e.what() << '\n';
+      return kExitBadRequest;
+    }
   }
+  lab::SpecimenCache* const cache = shared ? shared : own.get();
   // A progress bar only where someone watches it: a log file gets none.
   quiet = quiet || !isatty(STDERR_FILENO);
   std::signal(SIGINT, on_interrupt);
@@ -181,7 +188,7 @@ int run_body(const nlohmann::json& body, const std::string& out_dir, int threads
     }
     nlohmann::json result = {{"vgl_version", kVersion}, {"request", lab::to_json(req)}};
     try {
-      const lab::TestResult r = lab::run_triaxial_reusing(req, *sink, threads, cache.get());
+      const lab::TestResult r = lab::run_triaxial_reusing(req, *sink, threads, cache);
       result["status"] = "done";
       result["summary"] = r.summary;
       result["cost"] = r.cost;
@@ -207,6 +214,18 @@ int run_body(const nlohmann::json& body, const std::string& out_dir, int threads
   if (parsed.is_series) write_json(fs::path(out_dir) / "series.json", {{"tests", series}});
   if (!quiet) std::cerr << "vgl run: results in " << out_dir << '\n';
   return failures == 0 ? kExitDone : kExitFailed;
+}
+
+}  // namespace
+
+int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
+             const std::string& progress_file, const std::string& specimen_cache) {
+  return run_checked(body, out_dir, threads, quiet, progress_file, specimen_cache, nullptr);
+}
+
+int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
+             const std::string& progress_file, lab::SpecimenCache& cache) {
+  return run_checked(body, out_dir, threads, quiet, progress_file, {}, &cache);
 }
 
 }  // namespace vgl::cli

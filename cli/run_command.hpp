@@ -4,6 +4,7 @@
 #include <string>
 
 #include "exit_codes.hpp"
+#include "vgl/lab/specimen.hpp"
 
 namespace vgl::cli {
 
@@ -18,5 +19,8 @@ int run_tests(const std::string& spec_path, const std::string& out_dir, int thre
 // The same for a request already read (a preset file's body or the request itself).
 int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
              const std::string& progress_file = {}, const std::string& specimen_cache = {});
+// ... with a cache the caller keeps (vgl sweep: its tests share their specimens); not null.
+int run_body(const nlohmann::json& body, const std::string& out_dir, int threads, bool quiet,
+             const std::string& progress_file, lab::SpecimenCache& cache);
 
 }  // namespace vgl::cli

@@ -38,6 +38,7 @@ struct SweepOptions {
   int slurm_time_limit_min = 60;
   std::string out;  // local runs
   int threads = 1;
+  std::string specimen_cache;  // local runs: a folder for the tests' shared specimens (empty: memory)
 };
 
 // A folder name from a label: letters, digits, '.', '-' and '_' kept, the rest '_'.
@@ -130,11 +131,20 @@ int run_locally(const SweepOptions& o, const std::vector<lab::SweepTest>& tests,
   }
   nlohmann::json index = {{"axes", nlohmann::json::array()}, {"tests", nlohmann::json::array()}};
   for (const auto& a : axes) index["axes"].push_back(lab::to_json(a));
+  // One cache for every test: a sweep over the loading, the drainage or the output shears one
+  // specimen, prepared by the first test and restored by the others.
+  std::unique_ptr<lab::SpecimenCache> cache;
+  try {
+    cache = std::make_unique<lab::SpecimenCache>(o.specimen_cache);
+  } catch (const std::exception& e) {
+    std::cerr << "vgl sweep: --specimen-cache " << o.specimen_cache << ": " << e.what() << '\n';
+    return kExitBadRequest;
+  }
   int failed = 0;
   for (std::size_t k = 0; k < tests.size(); ++k) {
     const std::string folder = folder_name(k, tests[k].label);
     std::cerr << "vgl sweep: test " << k + 1 << "/" << tests.size() << ": " << tests[k].label << '\n';
-    const int code = run_body(tests[k].request, (out / folder).string(), o.threads, true);
+    const int code = run_body(tests[k].request, (out / folder).string(), o.threads, true, {}, *cache);
     if (code != kExitDone) ++failed;
     nlohmann::json row = {{"index", k}, {"label", tests[k].label}, {"values", tests[k].values}, {"folder", folder}};
     std::ifstream in(out / folder / "result.json");
@@ -238,6 +248,9 @@ void add_sweep_command(CLI::App& app, int& exit_code) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_option("--threads", o->threads, "Engine threads per test")->check(CLI::Range(1, 256))->capture_default_str();
+  cmd->add_option("--specimen-cache", o->specimen_cache,
+                  "With --out: a folder that keeps the tests' prepared specimens (without it, in memory, shared by "
+                  "this sweep's tests)");
   cmd->callback([o, &exit_code] { exit_code = sweep(*o); });
 }
 

@@ -9,7 +9,9 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "support/lab_requests.hpp"
 #include "support/run_command.hpp"
@@ -156,6 +158,51 @@ TEST_CASE("vgl sweep --out runs a small sweep here and tables it", "[sweep][cli]
   const auto index = nlohmann::json::parse(vgl::test::read_text(dir.file("out/sweep.json")));
   REQUIRE(index["tests"].size() == 2);
   for (const auto& t : index["tests"]) CHECK(t["status"] == "done");
+  // The friction is the material's: each test prepares its own specimen.
+  for (const auto& t : index["tests"]) CHECK(t["summary"]["state"]["reused"] == false);
+}
+
+TEST_CASE("vgl sweep shares its tests' specimens: a sweep over the loading prepares one", "[sweep][cli]") {
+  vgl::test::TempDir dir;
+  auto request = vgl::test::quick_request();
+  request["specimen"]["particles"] = 300;
+  request["specimen"]["porosity"] = 0.40;
+  request["specimen"]["preparation_friction"] = 0.1;
+  std::ofstream(dir.file("spec.json")) << request.dump();
+  int status = -1;
+  vgl::test::run_command(vgl_bin + " sweep " + dir.file("spec.json") +
+                             " --vary test.loading.max_axial_strain=0.004,0.008 --out " + dir.file("out") + " 2>&1",
+                         status);
+  CHECK(exit_code(status) == 0);
+  const auto index = nlohmann::json::parse(vgl::test::read_text(dir.file("out/sweep.json")));
+  REQUIRE(index["tests"].size() == 2);
+  const auto result = [&](int k) {
+    return nlohmann::json::parse(
+        vgl::test::read_text(dir.file("out/" + index["tests"][k]["folder"].get<std::string>() + "/result.json")));
+  };
+  const auto first = result(0), second = result(1);
+  CHECK(first["summary"]["state"]["reused"] == false);
+  CHECK(first["cost"]["estimate"]["cache_holds"] == "nothing");
+  CHECK(second["summary"]["state"]["reused"] == true);
+  CHECK(second["cost"]["phases"]["preparation"]["steps"] == 0);
+  CHECK(second["cost"]["estimate"]["cache_holds"] == "specimen");
+  CHECK(second["cost"]["estimate"]["phases"]["preparation"]["steps"] == 0);
+  // Reused, the specimen shears as the fresh one did: the longer test's first rows are the
+  // shorter one's (curve.csv's ten figures), the last (where the shorter stopped) aside.
+  const auto rows = [&](int k) {
+    std::istringstream in(
+        vgl::test::read_text(dir.file("out/" + index["tests"][k]["folder"].get<std::string>() + "/curve.csv")));
+    std::vector<std::string> out;
+    for (std::string line; std::getline(in, line);) out.push_back(line);
+    return out;
+  };
+  const auto a = rows(0), b = rows(1);
+  REQUIRE(a.size() > 4);
+  REQUIRE(b.size() > a.size());
+  for (std::size_t k = 0; k + 1 < a.size(); ++k) {
+    INFO("row " << k);
+    CHECK(a[k] == b[k]);
+  }
 }
 
 TEST_CASE("POST /api/sweeps queues the product as one group; GET tables it", "[sweep][server]") {
