@@ -182,6 +182,24 @@ test('the quick preset from the form: the bar moves and the plot fills while it 
   assert.ok(running.s === 'running', `the plot should fill while the test runs; it first had points when the test was ${running.s}`);
 });
 
+test('the same request again: its estimate says the specimen is ready', async () => {
+  await open('#/');
+  await page.waitForSelector('#estimate[data-state="ok"]', WAIT);
+  // The request the lab sent above (its porosity left at 40% by the refusal's test).
+  assert.equal(posts.at(-1).specimen.porosity, 0.4);
+  await page.fill('#f-specimen-porosity', '40');
+  await page.fill('#f-specimen-particles', '1200');
+  await page.fill('#f-test-loading-max_axial_strain', '12');
+  await page.waitForFunction(() => document.querySelector('#estimate').dataset.cached === '1', null, WAIT);
+  assert.match(await page.textContent('#estimate'), /its specimen is ready \(prepared before\)/);
+  await shot('lab-estimate-cached');
+  // Another state of these grains was not prepared: estimated in full.
+  await page.fill('#f-specimen-porosity', '43');
+  await page.waitForFunction(() => { const e = document.querySelector('#estimate'); return e.dataset.state === 'ok' && e.dataset.cached === '0'; }, null, WAIT);
+  assert.doesNotMatch(await page.textContent('#estimate'), /ready/);
+  await open(`#/tests/${first}`);
+});
+
 test('the test page: request, summary, hover readout, downloads; axe', async () => {
   await page.waitForSelector('.summary table.kv tr', WAIT);
   assert.match(await page.textContent('.request pre'), /Quick drained demo/);

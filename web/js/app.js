@@ -94,7 +94,12 @@ async function labView() {
       // A cyclic test stops at liquefaction, which no request foretells: its estimate is the longest it may run.
       const most = d.estimate.upper_bound ? 'at most ' : '';
       const why = d.estimate.upper_bound ? ' (it stops earlier where the specimen liquefies)' : '';
-      estimate.textContent = `Estimate: ${most}${seconds(d.estimate.seconds)}` + (d.tests.length > 1 ? ` for ${d.tests.length} tests (a series)` : '') + why;
+      // A specimen the server has prepared before is restored, not made: the estimate leaves it out.
+      const ready = d.tests.filter((t) => t.estimate.cache_holds === 'specimen').length;
+      const cached = !ready ? '' : d.tests.length === 1 ? '; its specimen is ready (prepared before)'
+        : `; ${ready} of ${d.tests.length} specimens ready (prepared before)`;
+      estimate.textContent = `Estimate: ${most}${seconds(d.estimate.seconds)}` + (d.tests.length > 1 ? ` for ${d.tests.length} tests (a series)` : '') + why + cached;
+      estimate.dataset.cached = ready;
       estimate.dataset.state = 'ok';
       estimate.dataset.seconds = d.estimate.seconds;
     } catch (e) {
