@@ -31,6 +31,7 @@ std::string seconds_text(double s) {
 std::string estimate_line(const lab::TestRequest& t, int threads, lab::SpecimenCache* cache) {
   const auto known = lab::known_preparation(t, cache);
   const auto e = lab::estimate_run(t, threads, true, known);
+  const bool end = known == lab::PreparationKnown::densest_end || known == lab::PreparationKnown::loosest_end;
   char buf[400];
   std::snprintf(buf, sizeof buf,
                 "estimated %s%s on %d thread%s: preparation %s, fluid setup %s, shearing %s "
@@ -40,7 +41,7 @@ std::string estimate_line(const lab::TestRequest& t, int threads, lab::SpecimenC
                 seconds_text(e.shearing.seconds).c_str(), e.shearing.steps, e.time_step_s,
                 e.upper_bound ? "; it stops earlier where the specimen liquefies" : "",
                 known == lab::PreparationKnown::specimen ? "; the specimen is in the cache"
-                : known == lab::PreparationKnown::friction ? "; the cache knows its preparation friction"
+                : known == lab::PreparationKnown::friction || end ? "; the cache knows its preparation friction"
                 : known == lab::PreparationKnown::range    ? "; the cache holds its e_min and e_max"
                                                            : "");
   return buf;
@@ -81,8 +82,10 @@ int validate(const std::string& file, int threads, bool estimate, const std::str
     std::error_code ec;
     if (std::filesystem::is_directory(specimen_cache, ec))
       cache = std::make_unique<lab::SpecimenCache>(specimen_cache);
+    else if (std::filesystem::exists(specimen_cache, ec))
+      std::cerr << "note: --specimen-cache " << specimen_cache << " is not a folder: nothing is reused\n";
     else
-      std::cerr << "note: --specimen-cache " << specimen_cache << " is not a folder yet: nothing is reused\n";
+      std::cerr << "note: --specimen-cache " << specimen_cache << " does not exist yet: nothing is reused\n";
   }
   const auto shown = [&](const lab::TestRequest& t) {
     return estimate ? lab::to_json(lab::estimate_run(t, threads, true, lab::known_preparation(t, cache.get())))

@@ -198,6 +198,10 @@ int sweep(const SweepOptions& o) {
       return kExitBadRequest;
     }
   }
+  if (!o.specimen_cache.empty() && o.out.empty()) {  // a server or a job array keeps its own
+    std::cerr << "vgl sweep: --specimen-cache is for a sweep run here (--out DIR)\n";
+    return kExitBadRequest;
+  }
   if (o.dry_run) {
     for (const auto& t : tests) std::cout << t.request.dump() << '\n';
     return kExitDone;

@@ -178,8 +178,9 @@ paths:
             then all its cycles, the longest it may run, and machine_factor: the speed probe of this
             server''s CPU over the estimate''s cost tables, on the threads the test''s steps run
             on (one below 4,000 grains), and cache_holds: what the workers'' specimen cache
-            holds for the test, which the estimate leaves out (specimen, friction, range or
-            nothing; docs/request.md, cost.estimate). The total has the first test''s machine_factor'
+            holds for the test, which the estimate leaves out (specimen, friction, densest_end,
+            loosest_end, range or nothing; docs/request.md, cost.estimate; the request''s limits
+            apply to the estimate with the whole preparation). The total has the first test''s machine_factor'
           schema: {type: boolean, default: false}
       requestBody:
         required: true

@@ -581,6 +581,26 @@ TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and
   CHECK(get(server.port, "/api/tests").json().at("total") == 2);  // the two runs above, no dry run
 }
 
+TEST_CASE("two workers given one specimen at once prepare it once: the second waits and restores it",
+          "[server]") {
+  vgl::test::TempDir dir;
+  vgl::test::InProcessServer server(options_for(dir));  // two workers
+  auto body = vgl::test::quick_request();
+  body["specimen"]["particles"] = 1500;  // its preparation outlasts the second worker's start
+  const auto a = submit(server.port, body);
+  body["test"]["loading"]["max_axial_strain"] = 0.03;  // another test of the same specimen
+  const auto b = submit(server.port, body);
+  const auto done = [](const auto& v) { return has_status(v, "done"); };
+  const auto va = vgl::test::wait_for_test(server.port, a, done, 120s);
+  const auto vb = vgl::test::wait_for_test(server.port, b, done, 120s);
+  REQUIRE(has_status(va, "done"));
+  REQUIRE(has_status(vb, "done"));
+  const bool ra = va.at("summary").at("state").at("reused"), rb = vb.at("summary").at("state").at("reused");
+  CHECK(ra != rb);
+  CHECK(va.at("summary").at("state").at("porosity") == vb.at("summary").at("state").at("porosity"));
+  CHECK((ra ? va : vb).at("cost").at("phases").at("preparation").at("steps") == 0);
+}
+
 TEST_CASE("curves ?since=ROW send only the newer rows; /api/events replays after Last-Event-ID", "[server][events]") {
   vgl::test::TempDir dir;
   vgl::test::InProcessServer server(options_for(dir));

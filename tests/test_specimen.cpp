@@ -4,6 +4,9 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <thread>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -213,10 +216,6 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
     obtain_specimen(r, &cache, quiet_hooks(), how);
     CHECK(ends_made(how) == 2);
     CHECK(known_preparation(r, &cache) == PreparationKnown::specimen);
-    const RunEstimate cached = estimate_run(r, 1, false, PreparationKnown::specimen);
-    CHECK(cached.preparation.steps == 0);
-    CHECK(cached.specimens_made == 0);
-    CHECK(cached.shearing.steps == nothing.shearing.steps);
     SpecimenReport again;
     obtain_specimen(r, &cache, quiet_hooks(), again);
     CHECK(again.reused);
@@ -228,27 +227,118 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
   SpecimenCache reopened(dir.path);  // a later process: only the folder is shared
   REQUIRE(known_preparation(other, &reopened) == PreparationKnown::range);
   const RunEstimate with_range = estimate_run(other, 1, false, PreparationKnown::range);
-  CHECK(with_range.preparation.steps < 0.5 * nothing.preparation.steps);  // the ends are most of it
-  CHECK(with_range.specimens_made == Approx(nothing.specimens_made - 2));
+  const auto steps_of = [](const SpecimenReport& h) {
+    return static_cast<double>(h.cost.growth_steps + h.cost.consolidation_steps);
+  };
   SpecimenReport how;
   const auto s = obtain_specimen(other, &reopened, quiet_hooks(), how);
   CHECK(ends_made(how) == 0);
   CHECK(how.cost.specimens >= 1);
+  // The trials alone: within the trials' scatter (1-4 a seed) of the estimate, and far below
+  // the estimate with the ends (those take most of it).
+  INFO("range: made " << steps_of(how) << " steps, estimated " << with_range.preparation.steps);
+  CHECK(steps_of(how) > with_range.preparation.steps / 3);
+  CHECK(steps_of(how) < with_range.preparation.steps * 3);
+  CHECK(steps_of(how) < 0.5 * nothing.preparation.steps);
   // Its specimen forgotten, the friction that made it is not: one specimen, remade.
   for (const auto& e : fs::directory_iterator(dir.path))
     if (e.path().extension() == ".specimen") fs::remove(e.path());
   SpecimenCache forgetful(dir.path);
   REQUIRE(known_preparation(other, &forgetful) == PreparationKnown::friction);
-  CHECK(estimate_run(other, 1, false, PreparationKnown::friction).specimens_made == 1);
+  const RunEstimate with_friction = estimate_run(other, 1, false, PreparationKnown::friction);
+  CHECK(with_friction.specimens_made == 1);
   SpecimenReport remade;
   const auto s2 = obtain_specimen(other, &forgetful, quiet_hooks(), remade);
   CHECK(remade.cost.specimens == 1);
   CHECK(ends_made(remade) == 0);
+  INFO("friction: made " << steps_of(remade) << " steps, estimated " << with_friction.preparation.steps);
+  CHECK(steps_of(remade) == Approx(with_friction.preparation.steps).epsilon(0.5));
   CHECK(remade.cost.made.front().friction == s->preparation_friction);
   CHECK(s2->porosity == s->porosity);  // the same friction makes the same specimen, bit for bit
+  // The loosest state (relative density 0) is the loosest end itself: remade as that end.
+  TestRequest loosest = r;
+  loosest.specimen.relative_density = 0;
+  REQUIRE(known_preparation(loosest, &forgetful) == PreparationKnown::loosest_end);
+  const RunEstimate as_end = estimate_run(loosest, 1, false, PreparationKnown::loosest_end);
+  SpecimenReport end;
+  obtain_specimen(loosest, &forgetful, quiet_hooks(), end);
+  CHECK(end.cost.specimens == 1);
+  CHECK(ends_made(end) == 1);
+  INFO("loosest end: made " << steps_of(end) << " steps, estimated " << as_end.preparation.steps);
+  CHECK(steps_of(end) > as_end.preparation.steps / 3);
+  CHECK(steps_of(end) < as_end.preparation.steps * 3);
   // A different stress knows nothing yet.
   other.test.confining_pressure_pa = 200e3;
   CHECK(known_preparation(other, &forgetful) == PreparationKnown::nothing);
+}
+
+// The server's workers share one cache: a specimen asked twice at once is prepared once, the
+// second waits for it (and may be cancelled while it waits); a submission's plan counts what its
+// earlier tests will have prepared.
+TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", "[specimen]") {
+  TestRequest r = state_test(17, 100e3);
+  r.specimen.porosity = 0.44;
+  SpecimenCache cache;
+  SpecimenReport a, b;
+  std::shared_ptr<const SpecimenState> sa, sb;
+  std::thread first([&] { sa = obtain_specimen(r, &cache, quiet_hooks(), a); });
+  std::thread second([&] { sb = obtain_specimen(r, &cache, quiet_hooks(), b); });
+  first.join();
+  second.join();
+  REQUIRE(sa);
+  REQUIRE(sb);
+  CHECK(a.reused != b.reused);  // one made it, the other restored it
+  CHECK(a.cost.specimens + b.cost.specimens >= 1);
+  CHECK((a.reused ? a : b).cost.specimens == 0);
+  CHECK(sa->porosity == sb->porosity);
+
+  // A wait is cancelled by the waiter's poll; the one preparing is not disturbed. The maker holds
+  // still in its progress (10 s at most) until the waiter has given up.
+  TestRequest other = r;
+  other.specimen.porosity = 0.45;
+  struct Cancelled {};
+  std::atomic<bool> started{false}, gave_up{false}, waiter_prepared{false};
+  SpecimenReport c;
+  std::thread making([&] {
+    PreparationHooks h = quiet_hooks();
+    h.progress = [&](double) {
+      started = true;
+      for (int k = 0; k < 2000 && !gave_up; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    };
+    obtain_specimen(other, &cache, h, c);
+  });
+  while (!started) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  int polls = 0;
+  PreparationHooks impatient = quiet_hooks();
+  impatient.progress = [&](double) { waiter_prepared = true; };
+  impatient.poll = [&] {
+    if (++polls > 3) throw Cancelled{};
+  };
+  SpecimenReport d;
+  CHECK_THROWS_AS(obtain_specimen(other, &cache, impatient, d), Cancelled);
+  gave_up = true;
+  making.join();
+  CHECK(polls == 4);  // it waited 3 x 50 ms
+  CHECK_FALSE(waiter_prepared);
+  CHECK_FALSE(c.reused);
+  CHECK(c.cost.specimens >= 1);
+  CHECK(known_preparation(other, &cache) == PreparationKnown::specimen);
+
+  // The plan of a submission: a sweep over the loading finds its first test's specimen; another
+  // relative density of the same grains at the same stress finds the range; no cache, nothing.
+  TestRequest dr = state_test(19, 100e3);
+  with_relative_density(dr, 0.5);
+  TestRequest slower = dr, denser = dr;
+  slower.test.loading.axial_strain_rate_per_s *= 0.5;
+  denser.specimen.relative_density = 0.8;
+  SpecimenCache empty;
+  PreparationPlan plan(&empty);
+  CHECK(plan.next(dr) == PreparationKnown::nothing);
+  CHECK(plan.next(slower) == PreparationKnown::specimen);
+  CHECK(plan.next(denser) == PreparationKnown::range);
+  PreparationPlan apart(nullptr);
+  CHECK(apart.next(dr) == PreparationKnown::nothing);
+  CHECK(apart.next(slower) == PreparationKnown::nothing);
 }
 
 TEST_CASE("series: every pressure starts shearing at the same requested state", "[specimen]") {

@@ -298,17 +298,23 @@ double preparation_steps(const TestRequest& r, PreparationKnown known) {
   if (known == PreparationKnown::specimen) return 0;
   if (sp.preparation_friction) return kFixedFrictionSteps;
   const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = pressure_ratio(r);
+  // A full specimen at a known friction costs a trial's steps: 51 specimens that the presets and
+  // the grid kept (2026-12-22) took 0.85-1.69 of trial_steps, median 1.02.
   if (known == PreparationKnown::friction) return trial_steps(n, p);
+  const double end_scale = std::pow(n, kRangeEndSlope) * std::pow(p, kRangeEndPressureSlope);
+  if (known == PreparationKnown::densest_end) return kDensestSteps * end_scale;
+  if (known == PreparationKnown::loosest_end) return kLoosestSteps * end_scale;
   double steps = search_trials(sp) * trial_steps(n, p);
-  if (needs_range(sp) && known != PreparationKnown::range)
-    steps += (kDensestSteps + kLoosestSteps) * std::pow(n, kRangeEndSlope) * std::pow(p, kRangeEndPressureSlope);
+  if (needs_range(sp) && known != PreparationKnown::range) steps += (kDensestSteps + kLoosestSteps) * end_scale;
   return steps;
 }
 
 double specimens_made(const SpecimenSpec& sp, PreparationKnown known) {
   switch (known) {
     case PreparationKnown::specimen: return 0;
-    case PreparationKnown::friction: return 1;
+    case PreparationKnown::friction:
+    case PreparationKnown::densest_end:
+    case PreparationKnown::loosest_end: return 1;
     case PreparationKnown::range: return search_trials(sp);
     default: return specimens_made(sp);
   }
@@ -320,6 +326,8 @@ std::string_view name_of(PreparationKnown known) {
   switch (known) {
     case PreparationKnown::range: return "range";
     case PreparationKnown::friction: return "friction";
+    case PreparationKnown::densest_end: return "densest_end";
+    case PreparationKnown::loosest_end: return "loosest_end";
     case PreparationKnown::specimen: return "specimen";
     default: return "nothing";
   }

@@ -642,6 +642,9 @@ void Run::obtain_specimen() {
   hooks.poll = [&] { poll_cancel(); };
   SpecimenReport how;
   const auto specimen = lab::obtain_specimen(req_, cache_, hooks, how);
+  // The cache held no usable specimen after all (removed, or written by an older layout): the
+  // estimate result.json keeps is then of the preparation that ran.
+  if (known_ == PreparationKnown::specimen && !how.reused) known_ = PreparationKnown::nothing;
   cell_.restore(*specimen);
   state_ = state_summary(req_, *specimen, how.reused);
   const double wall = seconds_since(t0);

@@ -378,21 +378,34 @@ std::shared_ptr<const SpecimenState> SpecimenCache::find(const std::string& key)
 }
 
 bool SpecimenCache::holds(const std::string& key) {
-  std::lock_guard lock(mutex_);
-  if (memory_.count(key)) return true;
-  std::error_code ec;
-  return !dir_.empty() && fs::exists(dir_ / (file_stem(key) + ".specimen"), ec);
+  {
+    std::lock_guard lock(mutex_);
+    if (memory_.count(key)) return true;
+  }
+  if (dir_.empty()) return false;
+  // The file's header names its key (another key may share the hash); the rest is not read.
+  std::ifstream in(dir_ / (file_stem(key) + ".specimen"), std::ios::binary);
+  const std::size_t m = std::strlen(kMagic);
+  std::string head(m + sizeof(std::uint64_t) + key.size(), '\0');
+  if (!in.read(head.data(), static_cast<std::streamsize>(head.size()))) return false;
+  std::uint64_t n = 0;
+  std::memcpy(&n, head.data() + m, sizeof n);
+  return head.compare(0, m, kMagic) == 0 && n == key.size() && head.compare(m + sizeof n, n, key) == 0;
 }
 
 void SpecimenCache::keep(const std::string& key, std::shared_ptr<const SpecimenState> state) {
-  std::lock_guard lock(mutex_);
-  memory_[key] = {++tick_, state};
-  while (memory_.size() > max_in_memory_) {
-    auto oldest = std::min_element(memory_.begin(), memory_.end(),
-                                   [](const auto& a, const auto& b) { return a.second.first < b.second.first; });
-    memory_.erase(oldest);
+  {
+    std::lock_guard lock(mutex_);
+    memory_[key] = {++tick_, state};
+    while (memory_.size() > max_in_memory_) {
+      auto oldest = std::min_element(memory_.begin(), memory_.end(),
+                                     [](const auto& a, const auto& b) { return a.second.first < b.second.first; });
+      memory_.erase(oldest);
+    }
   }
   if (dir_.empty()) return;
+  // Written outside the lock (megabytes: the server's dry runs look in the cache meanwhile), aside
+  // and renamed, so that a reader sees the whole file or none. One writer a key (Claim).
   const fs::path file = dir_ / (file_stem(key) + ".specimen"), part = file.string() + ".part";
   {
     std::ofstream out(part, std::ios::binary | std::ios::trunc);
@@ -402,6 +415,7 @@ void SpecimenCache::keep(const std::string& key, std::shared_ptr<const SpecimenS
   }
   std::error_code ec;
   fs::rename(part, file, ec);
+  std::lock_guard lock(mutex_);  // one trim at a time
   trim_disk();
 }
 
@@ -438,6 +452,10 @@ std::optional<double> FrictionCurve::at(double friction) const {
 
 FrictionCurve SpecimenCache::find_curve(const std::string& key) {
   std::lock_guard lock(mutex_);
+  return curve_locked(key);
+}
+
+FrictionCurve SpecimenCache::curve_locked(const std::string& key) {
   if (auto it = curves_.find(key); it != curves_.end()) return it->second;
   FrictionCurve curve;
   if (dir_.empty()) return curve;
@@ -456,11 +474,53 @@ FrictionCurve SpecimenCache::find_curve(const std::string& key) {
 
 void SpecimenCache::keep_curve(const std::string& key, const FrictionCurve& curve) {
   std::lock_guard lock(mutex_);
+  keep_curve_locked(key, curve);
+}
+
+FrictionCurve SpecimenCache::add_to_curve(const std::string& key, double friction, double porosity) {
+  std::lock_guard lock(mutex_);
+  FrictionCurve curve = curve_locked(key);
+  curve.add(friction, porosity);
+  keep_curve_locked(key, curve);
+  return curve;
+}
+
+void SpecimenCache::keep_curve_locked(const std::string& key, const FrictionCurve& curve) {
   curves_[key] = curve;
   if (dir_.empty()) return;
   json points = json::array();
   for (const auto& [mu, n] : curve.points) points.push_back({mu, n});
-  std::ofstream(dir_ / (file_stem(key) + ".curve.json")) << json{{"key", key}, {"points", points}}.dump() << '\n';
+  // Written aside and renamed: another process reading it meanwhile sees the old or the new.
+  const fs::path file = dir_ / (file_stem(key) + ".curve.json"), part = file.string() + ".part";
+  {
+    std::ofstream out(part, std::ios::trunc);
+    out << json{{"key", key}, {"points", points}}.dump() << '\n';
+    if (!out) return;
+  }
+  std::error_code ec;
+  fs::rename(part, file, ec);
+}
+
+SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll)
+    : cache_(cache), key_(std::move(key)) {
+  std::unique_lock lock(cache_.mutex_);
+  while (cache_.claimed_.count(key_)) {
+    cache_.released_.wait_for(lock, std::chrono::milliseconds(50));
+    if (poll) {
+      lock.unlock();
+      poll();  // a cancelled wait throws here, holding nothing
+      lock.lock();
+    }
+  }
+  cache_.claimed_.insert(key_);
+}
+
+SpecimenCache::Claim::~Claim() {
+  {
+    std::lock_guard lock(cache_.mutex_);
+    cache_.claimed_.erase(key_);
+  }
+  cache_.released_.notify_all();
 }
 
 // ---- Obtaining a specimen ----
@@ -501,6 +561,15 @@ double typical_offset(const TestRequest& r) {
   return offset + kOffsetPerStressOverModulus * stress_over_modulus;
 }
 
+// A friction measured before that reached the target (the first, by friction): the search
+// remakes it rather than search (the same friction makes the same specimen; a point a trial
+// gave up on holds an estimate, within the tolerance only by chance).
+std::optional<double> known_hit(const FrictionCurve& curve, double target) {
+  for (const auto& [mu, n] : curve.points)
+    if (std::abs(n - target) <= kPorosityTolerance) return mu;
+  return std::nullopt;
+}
+
 }  // namespace
 
 // The preparation friction that reaches the target: regula falsi (Illinois) on the friction
@@ -528,8 +597,8 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     h.progress = [&, slot](double f) { hooks.progress(std::min(0.95, (slot + f) / 4.0)); };
     Made m = make_jammed(request, mu, h, cost, trial_target);
     curve.add(mu, m.porosity);
-    if (cache) {
-      cache->keep_curve(set_key, curve);
+    if (cache) {  // with what other searches on these grains added meanwhile (the server's workers)
+      for (const auto& [f, n] : cache->add_to_curve(set_key, mu, m.porosity).points) curve.add(f, n);
       cache->keep_curve(grains_key(request), curve);  // the latest stress's, for a series
     }
     if (m.state && !target_known) waiting.push_back(std::move(*m.state));
@@ -538,6 +607,15 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   };
   const auto range = [&]() -> PorosityRange {
     auto densest = curve.at(kDensestFriction), loosest = curve.at(kLoosestFriction);
+    // One search at a time makes a grain set's ends: another state of the same grains at the
+    // same stress (a sweep's next test) waits for them rather than making them twice.
+    std::optional<SpecimenCache::Claim> making;
+    if ((!densest || !loosest) && cache) {
+      making.emplace(*cache, set_key + "\n(range)", hooks.poll);
+      for (const auto& [f, n] : cache->find_curve(set_key).points) curve.add(f, n);  // made meanwhile?
+      densest = curve.at(kDensestFriction);
+      loosest = curve.at(kLoosestFriction);
+    }
     if (!densest) densest = make(kDensestFriction);
     if (!loosest) loosest = make(kLoosestFriction);
     return {*densest, *loosest};
@@ -601,16 +679,15 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     if (best && std::abs(best->porosity - target) <= kPorosityTolerance) break;
     // The bracket from every point known: the closest below and above the target.
     std::optional<std::pair<double, double>> lo, hi;  // (x, porosity)
-    std::optional<double> known_hit;
+    const std::optional<double> hit = known_hit(curve, target);
     for (const auto& [mu, n] : curve.points) {
       const double x = axis_of(mu);
-      if (std::abs(n - target) <= kPorosityTolerance && !known_hit) known_hit = mu;
       if (n < target && (!lo || n > lo->second)) lo = {x, n};
       if (n >= target && (!hi || n < hi->second)) hi = {x, n};
     }
     double x;
-    if (known_hit) {
-      x = axis_of(*known_hit);  // measured before: the same friction makes the same specimen
+    if (hit) {
+      x = axis_of(*hit);  // measured before: the same friction makes the same specimen
     } else if (lo && hi) {
       const double flo = (lo->second - target) * weight_lo, fhi = (hi->second - target) * weight_hi;
       x = lo->first - flo * (hi->first - lo->first) / (fhi - flo);
@@ -627,12 +704,12 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     }
     // The ends and a known hit are the frictions themselves, not their round trip through the
     // axis (which may move the last bit, and the packing with it).
-    const double mu = known_hit        ? *known_hit
+    const double mu = hit              ? *hit
                       : x >= x_hi - 1e-9 ? kLoosestFriction
                       : x <= x_lo + 1e-9 ? kDensestFriction
                                          : friction_of(x);
     const bool end = mu == kLoosestFriction || mu == kDensestFriction;  // the range: made in full
-    const double n = make(mu, known_hit || end ? 0.0 : target);
+    const double n = make(mu, hit || end ? 0.0 : target);
     const int side = n < target ? -1 : 1;
     if (side == last_side) (side < 0 ? weight_hi : weight_lo) *= 0.5;
     else weight_lo = weight_hi = 1;
@@ -668,9 +745,26 @@ PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* ca
   const bool range_known = densest && loosest;
   if (sp.state == StateMeasure::relative_density && !range_known) return PreparationKnown::nothing;
   const double target = range_known ? target_porosity(sp, {*densest, *loosest}) : sp.porosity;
-  for (const auto& [mu, n] : curve.points)  // the search's known hit: that friction, made once
-    if (std::abs(n - target) <= kPorosityTolerance) return PreparationKnown::friction;
+  if (const auto hit = known_hit(curve, target))  // that friction, made once (an end: as the end)
+    return *hit == kDensestFriction   ? PreparationKnown::densest_end
+           : *hit == kLoosestFriction ? PreparationKnown::loosest_end
+                                      : PreparationKnown::friction;
   return sp.state == StateMeasure::relative_density ? PreparationKnown::range : PreparationKnown::nothing;
+}
+
+PreparationPlan::PreparationPlan(SpecimenCache* cache) : cache_(cache) {}
+
+PreparationKnown PreparationPlan::next(const TestRequest& request) {
+  if (!cache_) return PreparationKnown::nothing;  // each test prepares its own (a Slurm job)
+  const auto& sp = request.specimen;
+  const bool needs_range = !sp.preparation_friction && sp.state == StateMeasure::relative_density;
+  std::string key = specimen_key(request), set = grain_set_key(request);
+  PreparationKnown known = known_preparation(request, cache_);
+  if (specimens_.count(key)) known = PreparationKnown::specimen;
+  else if (known == PreparationKnown::nothing && needs_range && ranges_.count(set)) known = PreparationKnown::range;
+  specimens_.insert(std::move(key));
+  if (needs_range) ranges_.insert(std::move(set));
+  return known;
 }
 
 std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request, SpecimenCache* cache,
@@ -679,6 +773,15 @@ std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request,
   const auto& sp = request.specimen;
   if (cache) {
     if (auto found = cache->find(key)) {
+      report.reused = true;
+      return found;
+    }
+  }
+  // One worker prepares a specimen; another asking for it meanwhile waits and restores it.
+  std::optional<SpecimenCache::Claim> preparing;
+  if (cache) {
+    preparing.emplace(*cache, key, hooks.poll);
+    if (auto found = cache->find(key)) {  // made while this one waited (or since it looked)
       report.reused = true;
       return found;
     }

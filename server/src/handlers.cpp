@@ -197,6 +197,17 @@ void announce_queued(ApiContext& ctx, const std::vector<std::int64_t>& ids, int 
   }
 }
 
+// The estimate a test is refused on: with its whole preparation, since a specimen the cache
+// holds now may be gone (evicted) when the test runs.
+lab::RunEstimate limit_estimate(const lab::TestRequest& t, const lab::RunEstimate& estimate,
+                                lab::PreparationKnown known, const ApiContext& ctx,
+                                const EstimateCalibration& calibration) {
+  if (known == lab::PreparationKnown::nothing) return estimate;
+  lab::RunEstimate full = estimate_run(t, ctx.engine_threads);
+  full.seconds *= calibration.factor;
+  return full;
+}
+
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto ct = req[http::field::content_type];
   if (!is_json_content_type(std::string_view(ct.data(), ct.size()))) {
@@ -237,22 +248,24 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   std::vector<double> machine_factor;
   std::vector<lab::PreparationKnown> known;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
+  lab::PreparationPlan plan(ctx.specimens);
   for (const auto& t : parsed.tests) {
-    known.push_back(lab::known_preparation(t, ctx.specimens));
+    known.push_back(plan.next(t));
     auto estimate = estimate_run(t, ctx.engine_threads, true, known.back());
     estimate.seconds *= calibration.factor;
     upper_bound.push_back(estimate.upper_bound);
     machine_factor.push_back(estimate.machine_factor);
-    if (auto reason = refusal(estimate, ctx.limits))
+    const auto full = limit_estimate(t, estimate, known.back(), ctx, calibration);
+    if (auto reason = refusal(full, ctx.limits))
       return json_response(req, status::unprocessable_entity,
                            {{"error", *reason},
                             {"errors",
-                             {{{"path", estimate.particles > ctx.limits.max_particles ? "specimen.particles" : ""},
+                             {{{"path", full.particles > ctx.limits.max_particles ? "specimen.particles" : ""},
                                {"message", *reason}}}},
                             {"estimate",
-                             {{"seconds", estimate.seconds},
-                              {"particle_steps", estimate.particle_steps},
-                              {"steps", estimate.steps},
+                             {{"seconds", full.seconds},
+                              {"particle_steps", full.particle_steps},
+                              {"steps", full.steps},
                               {"calibration", calibration.factor},
                               {"calibration_samples", calibration.samples}}}});
     tests.push_back(
@@ -309,6 +322,7 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
                           "vary");
   std::vector<NewTest> tests;
   nlohmann::json labels = nlohmann::json::array(), errors = nlohmann::json::array();
+  lab::PreparationPlan plan(ctx.specimens);  // a sweep over the loading prepares its specimen once
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   double total_estimate_s = 0;
   for (std::size_t k = 0; k < sweep.size(); ++k) {
@@ -323,10 +337,10 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
                                     "giving a list"}});
       continue;
     }
-    auto estimate = estimate_run(parsed.tests.front(), ctx.engine_threads, true,
-                                 lab::known_preparation(parsed.tests.front(), ctx.specimens));
+    const auto known = plan.next(parsed.tests.front());
+    auto estimate = estimate_run(parsed.tests.front(), ctx.engine_threads, true, known);
     estimate.seconds *= calibration.factor;
-    if (auto reason = refusal(estimate, ctx.limits))
+    if (auto reason = refusal(limit_estimate(parsed.tests.front(), estimate, known, ctx, calibration), ctx.limits))
       return error_response(req, status::unprocessable_entity, "test " + std::to_string(k) + ": " + *reason, "");
     total_estimate_s += estimate.seconds;
     tests.push_back({parsed.tests.front().name, lab::to_json(parsed.tests.front()), 0, estimate.seconds,

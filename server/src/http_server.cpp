@@ -511,7 +511,7 @@ struct HttpServer::Impl {
     router.set_host_policy(hosts);
     context.http = &router.stats();
     context.engine_threads = std::max(1, options.engine_threads);
-    if (options.executor != "slurm") context.specimens = &specimens;
+    if (options.executor != "slurm" && !options.run) context.specimens = &specimens;  // the runs that use it
     install_routes(router, context);
   }
 

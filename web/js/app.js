@@ -107,6 +107,7 @@ async function labView() {
       const rest = rf.showErrors(e.errors).map((x) => `${x.path || 'request'}: ${x.message}`);
       estimate.textContent = `Estimate: ${rest.length ? rest.join('; ') : e.message}`;
       estimate.dataset.state = 'invalid';
+      estimate.dataset.cached = '';
     }
   }
 

@@ -22,10 +22,12 @@ struct PhaseEstimate {
 // repeat, or a series that measured this grain set's range before): what the preparation will
 // not make again. Read from the cache by known_preparation() (lab/specimen.hpp).
 enum class PreparationKnown {
-  nothing,   // every specimen made
-  range,     // the range's ends at this stress (e_min, e_max): not made again
-  friction,  // a preparation friction that reached the target: that one specimen remade
-  specimen,  // the specimen itself: restored, nothing made
+  nothing,      // every specimen made
+  range,        // the range's ends at this stress (e_min, e_max): not made again
+  friction,     // a preparation friction that reached the target: that one specimen remade
+  densest_end,  // ... the densest end's (no friction): remade as that end, in full
+  loosest_end,  // ... the loosest end's
+  specimen,     // the specimen itself: restored, nothing made
 };
 std::string_view name_of(PreparationKnown known);
 

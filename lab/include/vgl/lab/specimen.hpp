@@ -8,6 +8,7 @@
 // bitwise the result of a fresh one.
 #include <nlohmann/json.hpp>
 
+#include <condition_variable>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -15,6 +16,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -85,9 +87,29 @@ class SpecimenCache {
   void keep(const std::string& key, std::shared_ptr<const SpecimenState> state);
   FrictionCurve find_curve(const std::string& key);
   void keep_curve(const std::string& key, const FrictionCurve& curve);
+  // One point added to the curve kept under key (others may have added theirs meanwhile);
+  // returns the curve with it.
+  FrictionCurve add_to_curve(const std::string& key, double friction, double porosity);
   const std::filesystem::path& dir() const { return dir_; }
 
+  // One preparation of a key at a time among the threads sharing the cache (the server's
+  // workers): the first claims it, the others wait until it is released, calling poll every
+  // 50 ms (which may throw to cancel the wait), then look in the cache again.
+  class Claim {
+   public:
+    Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll);
+    ~Claim();
+    Claim(const Claim&) = delete;
+    Claim& operator=(const Claim&) = delete;
+
+   private:
+    SpecimenCache& cache_;
+    std::string key_;
+  };
+
  private:
+  FrictionCurve curve_locked(const std::string& key);
+  void keep_curve_locked(const std::string& key, const FrictionCurve& curve);
   void trim_disk();
   std::filesystem::path dir_;
   std::uintmax_t max_bytes_;
@@ -96,6 +118,8 @@ class SpecimenCache {
   std::map<std::string, std::pair<std::uint64_t, std::shared_ptr<const SpecimenState>>> memory_;  // use tick
   std::map<std::string, FrictionCurve> curves_;
   std::uint64_t tick_ = 0;
+  std::set<std::string> claimed_;
+  std::condition_variable released_;
 };
 
 // Byte images of a specimen (exact doubles), for the disk cache.
@@ -152,8 +176,23 @@ struct PreparationHooks {
 // tolerance of the target); the range's ends at this stress; or nothing. No cache: nothing.
 PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache);
 
+// What each test of a submission (a series, a sweep) will find, taken in order: the cache as it
+// is, and what the submission's earlier tests will have prepared by then (their specimens, and
+// the range of a relative density's grains at its stress). Tests that run side by side wait for
+// one another's preparation (SpecimenCache::Claim), so they find it too.
+class PreparationPlan {
+ public:
+  explicit PreparationPlan(SpecimenCache* cache);
+  PreparationKnown next(const TestRequest& request);
+
+ private:
+  SpecimenCache* cache_;
+  std::set<std::string> specimens_, ranges_;
+};
+
 // The specimen for a request: from the cache, or prepared (searching the preparation friction
-// unless the request fixes it). Unreachable states are a SimulationError naming the range.
+// unless the request fixes it); while another thread prepares the same one, after it.
+// Unreachable states are a SimulationError naming the range.
 std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request, SpecimenCache* cache,
                                                      const PreparationHooks& hooks, SpecimenReport& report);
 
