@@ -581,12 +581,11 @@ TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and
   CHECK(get(server.port, "/api/tests").json().at("total") == 2);  // the two runs above, no dry run
 }
 
-TEST_CASE("two workers given one specimen at once prepare it once: the second waits and restores it",
-          "[server]") {
+TEST_CASE("two workers given one specimen together prepare it once: the other restores it", "[server]") {
   vgl::test::TempDir dir;
   vgl::test::InProcessServer server(options_for(dir));  // two workers
   auto body = vgl::test::quick_request();
-  body["specimen"]["particles"] = 1500;  // its preparation outlasts the second worker's start
+  body["specimen"]["particles"] = 1500;  // a preparation of about a second: the second worker starts meanwhile
   const auto a = submit(server.port, body);
   body["test"]["loading"]["max_axial_strain"] = 0.03;  // another test of the same specimen
   const auto b = submit(server.port, body);

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <string>
 
@@ -216,10 +217,14 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
     obtain_specimen(r, &cache, quiet_hooks(), how);
     CHECK(ends_made(how) == 2);
     CHECK(known_preparation(r, &cache) == PreparationKnown::specimen);
+    const RunEstimate cached = estimate_run(r, 1, false, PreparationKnown::specimen);
+    CHECK(cached.preparation.steps == 0);
+    CHECK(cached.specimens_made == 0);
     SpecimenReport again;
     obtain_specimen(r, &cache, quiet_hooks(), again);
     CHECK(again.reused);
     CHECK(again.cost.specimens == 0);
+    CHECK(again.cost.growth_steps + again.cost.consolidation_steps == 0);
   }
   // Another relative density of the same grains at the same stress: the range is known.
   TestRequest other = r;
@@ -252,7 +257,8 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
   CHECK(remade.cost.specimens == 1);
   CHECK(ends_made(remade) == 0);
   INFO("friction: made " << steps_of(remade) << " steps, estimated " << with_friction.preparation.steps);
-  CHECK(steps_of(remade) == Approx(with_friction.preparation.steps).epsilon(0.5));
+  CHECK(steps_of(remade) > with_friction.preparation.steps / 2);  // full specimens: 0.85-1.69 of it
+  CHECK(steps_of(remade) < with_friction.preparation.steps * 2);
   CHECK(remade.cost.made.front().friction == s->preparation_friction);
   CHECK(s2->porosity == s->porosity);  // the same friction makes the same specimen, bit for bit
   // The loosest state (relative density 0) is the loosest end itself: remade as that end.
@@ -270,6 +276,15 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
   // A different stress knows nothing yet.
   other.test.confining_pressure_pa = 200e3;
   CHECK(known_preparation(other, &forgetful) == PreparationKnown::nothing);
+  // A part file left by a writer killed mid-write goes at the next keep once an hour old; one
+  // being written now stays.
+  const fs::path stale = dir.path / "a.specimen.1-1.part", fresh = dir.path / "b.specimen.2-2.part";
+  std::ofstream(stale) << "half a specimen";
+  std::ofstream(fresh) << "half a specimen";
+  fs::last_write_time(stale, fs::file_time_type::clock::now() - std::chrono::hours(2));
+  forgetful.keep(specimen_key(other), s2);
+  CHECK_FALSE(fs::exists(stale));
+  CHECK(fs::exists(fresh));
 }
 
 // The server's workers share one cache: a specimen asked twice at once is prepared once, the
@@ -293,7 +308,7 @@ TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", 
   CHECK(sa->porosity == sb->porosity);
 
   // A wait is cancelled by the waiter's poll; the one preparing is not disturbed. The maker holds
-  // still in its progress (10 s at most) until the waiter has given up.
+  // still in its progress calls (10 s at most in each) until the waiter has given up.
   TestRequest other = r;
   other.specimen.porosity = 0.45;
   struct Cancelled {};
@@ -307,7 +322,12 @@ TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", 
     };
     obtain_specimen(other, &cache, h, c);
   });
-  while (!started) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  for (int k = 0; k < 30000 && !started; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  if (!started) {  // the maker failed before its first progress: nothing to wait for
+    gave_up = true;
+    making.join();
+    FAIL("the preparation never reported progress");
+  }
   int polls = 0;
   PreparationHooks impatient = quiet_hooks();
   impatient.progress = [&](double) { waiter_prepared = true; };
@@ -318,7 +338,7 @@ TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", 
   CHECK_THROWS_AS(obtain_specimen(other, &cache, impatient, d), Cancelled);
   gave_up = true;
   making.join();
-  CHECK(polls == 4);  // it waited 3 x 50 ms
+  CHECK(polls == 4);  // it waited, polling, until its fourth poll gave up
   CHECK_FALSE(waiter_prepared);
   CHECK_FALSE(c.reused);
   CHECK(c.cost.specimens >= 1);

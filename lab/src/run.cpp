@@ -79,7 +79,8 @@ struct PhasePlan {
 class Run {
  public:
   Run(const TestRequest& r, TestSink& sink, SpecimenCache* cache)
-      : req_(r), sink_(sink), cell_(r), cache_(cache), known_(known_preparation(r, cache)) {
+      : req_(r), sink_(sink), cell_(r), cache_(cache), known_(known_preparation(r, cache)),
+        known_besides_specimen_(known_ == PreparationKnown::specimen ? known_preparation(r, cache, false) : known_) {
     // The shares from the up-front estimate (for the threads this run has), so the ETA is right early.
     const RunEstimate e = estimate_run(r, omp_get_max_threads(), false, known_);  // shares: the probe's factor cancels
     if (e.seconds > 0 && e.shearing.seconds > 0) {
@@ -151,6 +152,7 @@ class Run {
   TriaxialCell cell_;
   SpecimenCache* cache_;
   PreparationKnown known_;  // what the cache held as the run began: the estimate's preparation
+  PreparationKnown known_besides_specimen_;  // ... should its specimen prove unreadable
   PhasePlan plan_;
   Clock::time_point start_ = Clock::now();
   nlohmann::json cost_phases_ = nlohmann::json::object();
@@ -642,9 +644,9 @@ void Run::obtain_specimen() {
   hooks.poll = [&] { poll_cancel(); };
   SpecimenReport how;
   const auto specimen = lab::obtain_specimen(req_, cache_, hooks, how);
-  // The cache held no usable specimen after all (removed, or written by an older layout): the
-  // estimate result.json keeps is then of the preparation that ran.
-  if (known_ == PreparationKnown::specimen && !how.reused) known_ = PreparationKnown::nothing;
+  // The cache held no usable specimen after all (evicted, or written by an older layout): the
+  // estimate result.json keeps is then of the preparation that ran (its curve may remain).
+  if (known_ == PreparationKnown::specimen && !how.reused) known_ = known_besides_specimen_;
   cell_.restore(*specimen);
   state_ = state_summary(req_, *specimen, how.reused);
   const double wall = seconds_since(t0);

@@ -3,6 +3,7 @@
 #include "vgl/lab/specimen.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -10,6 +11,10 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
+#include <stdexcept>
+#include <thread>
+
+#include <unistd.h>
 #include <sstream>
 #include <type_traits>
 
@@ -226,6 +231,31 @@ std::uint64_t fnv1a(const std::string& text) {
   return h;
 }
 
+// A file written aside before its rename: a name of this writer's own (the process and a count),
+// so that two processes on one folder, or two caches in one, never write into one part file.
+fs::path part_of(const fs::path& file) {
+  static std::atomic<std::uint64_t> count{0};
+  return file.string() + "." + std::to_string(::getpid()) + "-" + std::to_string(++count) + ".part";
+}
+
+// Writes bytes to file through a part file renamed into place: a reader sees the old or the
+// new file, never a part of one. A failed write (a full disk) leaves the old file and no part.
+void write_whole(const fs::path& file, const std::string& bytes) {
+  const fs::path part = part_of(file);
+  std::error_code ec;
+  {
+    std::ofstream out(part, std::ios::binary | std::ios::trunc);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    if (!out) {
+      out.close();
+      fs::remove(part, ec);
+      return;
+    }
+  }
+  fs::rename(part, file, ec);
+  if (ec) fs::remove(part, ec);
+}
+
 std::string file_stem(const std::string& key) {
   char buf[17];
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(fnv1a(key)));
@@ -404,17 +434,9 @@ void SpecimenCache::keep(const std::string& key, std::shared_ptr<const SpecimenS
     }
   }
   if (dir_.empty()) return;
-  // Written outside the lock (megabytes: the server's dry runs look in the cache meanwhile), aside
-  // and renamed, so that a reader sees the whole file or none. One writer a key (Claim).
-  const fs::path file = dir_ / (file_stem(key) + ".specimen"), part = file.string() + ".part";
-  {
-    std::ofstream out(part, std::ios::binary | std::ios::trunc);
-    const std::string bytes = serialise(*state, key);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!out) return;  // a full disk costs only the reuse
-  }
-  std::error_code ec;
-  fs::rename(part, file, ec);
+  // Written outside the lock (megabytes: the server's dry runs look in the cache meanwhile). A
+  // full disk costs only the reuse.
+  write_whole(dir_ / (file_stem(key) + ".specimen"), serialise(*state, key));
   std::lock_guard lock(mutex_);  // one trim at a time
   trim_disk();
 }
@@ -423,7 +445,13 @@ void SpecimenCache::trim_disk() {
   std::vector<std::pair<fs::file_time_type, fs::path>> files;
   std::uintmax_t total = 0;
   std::error_code ec;
+  const auto now = fs::file_time_type::clock::now();
   for (const auto& e : fs::directory_iterator(dir_, ec)) {
+    // A part file an hour old is a writer's that was killed mid-write: nobody renames it now.
+    if (e.path().extension() == ".part" && now - e.last_write_time(ec) > std::chrono::hours(1)) {
+      fs::remove(e.path(), ec);
+      continue;
+    }
     if (e.path().extension() != ".specimen") continue;
     total += e.file_size(ec);
     files.emplace_back(e.last_write_time(ec), e.path());
@@ -490,20 +518,15 @@ void SpecimenCache::keep_curve_locked(const std::string& key, const FrictionCurv
   if (dir_.empty()) return;
   json points = json::array();
   for (const auto& [mu, n] : curve.points) points.push_back({mu, n});
-  // Written aside and renamed: another process reading it meanwhile sees the old or the new.
-  const fs::path file = dir_ / (file_stem(key) + ".curve.json"), part = file.string() + ".part";
-  {
-    std::ofstream out(part, std::ios::trunc);
-    out << json{{"key", key}, {"points", points}}.dump() << '\n';
-    if (!out) return;
-  }
-  std::error_code ec;
-  fs::rename(part, file, ec);
+  // Across processes on one folder the last writer's curve stands (points merge within one cache).
+  write_whole(dir_ / (file_stem(key) + ".curve.json"), json{{"key", key}, {"points", points}}.dump() + "\n");
 }
 
 SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll)
     : cache_(cache), key_(std::move(key)) {
   std::unique_lock lock(cache_.mutex_);
+  if (const auto it = cache_.claimed_.find(key_); it != cache_.claimed_.end() && it->second == std::this_thread::get_id())
+    throw std::logic_error("a thread claimed a specimen it holds already (it would wait for itself)");
   while (cache_.claimed_.count(key_)) {
     cache_.released_.wait_for(lock, std::chrono::milliseconds(50));
     if (poll) {
@@ -512,7 +535,7 @@ SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::fu
       lock.lock();
     }
   }
-  cache_.claimed_.insert(key_);
+  cache_.claimed_.emplace(key_, std::this_thread::get_id());
 }
 
 SpecimenCache::Claim::~Claim() {
@@ -735,9 +758,9 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   return std::move(*best);
 }
 
-PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache) {
+PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache, bool look_for_specimen) {
   if (!cache) return PreparationKnown::nothing;
-  if (cache->holds(specimen_key(request))) return PreparationKnown::specimen;
+  if (look_for_specimen && cache->holds(specimen_key(request))) return PreparationKnown::specimen;
   const auto& sp = request.specimen;
   if (sp.preparation_friction) return PreparationKnown::nothing;
   const FrictionCurve curve = cache->find_curve(grain_set_key(request));

@@ -17,6 +17,7 @@
 #include <mutex>
 #include <optional>
 #include <set>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -92,9 +93,11 @@ class SpecimenCache {
   FrictionCurve add_to_curve(const std::string& key, double friction, double porosity);
   const std::filesystem::path& dir() const { return dir_; }
 
-  // One preparation of a key at a time among the threads sharing the cache (the server's
-  // workers): the first claims it, the others wait until it is released, calling poll every
-  // 50 ms (which may throw to cancel the wait), then look in the cache again.
+  // One preparation of a key at a time among the threads sharing this cache (the server's
+  // workers; not across processes): the first claims it, the others wait until it is released,
+  // calling poll at least every 50 ms (it may throw to cancel the wait), then look in the cache
+  // again (where the first failed, each then tries for itself). A thread claims a specimen's key
+  // before its grain set's range, never the other way round; claiming a key it holds throws.
   class Claim {
    public:
     Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll);
@@ -118,7 +121,7 @@ class SpecimenCache {
   std::map<std::string, std::pair<std::uint64_t, std::shared_ptr<const SpecimenState>>> memory_;  // use tick
   std::map<std::string, FrictionCurve> curves_;
   std::uint64_t tick_ = 0;
-  std::set<std::string> claimed_;
+  std::map<std::string, std::thread::id> claimed_;  // by whom
   std::condition_variable released_;
 };
 
@@ -174,7 +177,8 @@ struct PreparationHooks {
 // What the cache holds towards the request's specimen, as obtain_specimen() would use it: the
 // specimen itself; a preparation friction the search would remake (a measured point within the
 // tolerance of the target); the range's ends at this stress; or nothing. No cache: nothing.
-PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache);
+// look_for_specimen false: what it holds besides the specimen (should that be unreadable).
+PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache, bool look_for_specimen = true);
 
 // What each test of a submission (a series, a sweep) will find, taken in order: the cache as it
 // is, and what the submission's earlier tests will have prepared by then (their specimens, and
