@@ -141,20 +141,27 @@ TEST_CASE("vgl sweep --slurm-array writes the requests and one array script", "[
   CHECK(index["tests"][5]["values"]["specimen.seed"] == 2);
 }
 
-TEST_CASE("vgl sweep --out runs a small sweep here and tables it", "[sweep][cli]") {
-  vgl::test::TempDir dir;
+namespace {
+// The sweep's mechanics, not a state: 300 grains, a fixed preparation (a state search scatters
+// on so few), written to DIR/spec.json and swept there by vgl sweep --vary VARY --out DIR/out.
+int run_small_sweep(const vgl::test::TempDir& dir, const std::string& vary, double max_axial_strain) {
   auto request = vgl::test::quick_request();
   request["specimen"]["particles"] = 300;
-  // The sweep's mechanics, not a state: a fixed preparation (a state search scatters on 300 grains).
   request["specimen"]["porosity"] = 0.40;
   request["specimen"]["preparation_friction"] = 0.1;
-  request["test"]["loading"]["max_axial_strain"] = 0.01;
+  request["test"]["loading"]["max_axial_strain"] = max_axial_strain;
   std::ofstream(dir.file("spec.json")) << request.dump();
   int status = -1;
-  vgl::test::run_command(vgl_bin + " sweep " + dir.file("spec.json") + " --vary material.friction=0.3,0.6 --out " +
-                             dir.file("out") + " 2>&1",
-                         status);
-  CHECK(exit_code(status) == 0);
+  vgl::test::run_command(
+      vgl_bin + " sweep " + dir.file("spec.json") + " --vary " + vary + " --out " + dir.file("out") + " 2>&1", status);
+  return exit_code(status);
+}
+}  // namespace
+
+TEST_CASE("vgl sweep --out runs a small sweep here and tables it", "[sweep][cli]") {
+  vgl::test::TempDir dir;
+  const int code = run_small_sweep(dir, "material.friction=0.3,0.6", 0.01);
+  CHECK(code == 0);
   const auto index = nlohmann::json::parse(vgl::test::read_text(dir.file("out/sweep.json")));
   REQUIRE(index["tests"].size() == 2);
   for (const auto& t : index["tests"]) CHECK(t["status"] == "done");
@@ -164,16 +171,7 @@ TEST_CASE("vgl sweep --out runs a small sweep here and tables it", "[sweep][cli]
 
 TEST_CASE("vgl sweep shares its tests' specimens: a sweep over the loading prepares one", "[sweep][cli]") {
   vgl::test::TempDir dir;
-  auto request = vgl::test::quick_request();
-  request["specimen"]["particles"] = 300;
-  request["specimen"]["porosity"] = 0.40;
-  request["specimen"]["preparation_friction"] = 0.1;
-  std::ofstream(dir.file("spec.json")) << request.dump();
-  int status = -1;
-  vgl::test::run_command(vgl_bin + " sweep " + dir.file("spec.json") +
-                             " --vary test.loading.max_axial_strain=0.004,0.008 --out " + dir.file("out") + " 2>&1",
-                         status);
-  CHECK(exit_code(status) == 0);
+  CHECK(run_small_sweep(dir, "test.loading.max_axial_strain=0.004,0.008", 0.05) == 0);
   const auto index = nlohmann::json::parse(vgl::test::read_text(dir.file("out/sweep.json")));
   REQUIRE(index["tests"].size() == 2);
   const auto result = [&](int k) {
