@@ -600,6 +600,35 @@ TEST_CASE("two workers given one specimen together prepare it once: the other re
   CHECK((ra ? va : vb).at("cost").at("phases").at("preparation").at("steps") == 0);
 }
 
+TEST_CASE("a test whose specimen is cached is still refused on its whole estimate (the specimen may be evicted)",
+          "[server]") {
+  vgl::test::TempDir dir;
+  const auto quick = vgl::test::quick_request();
+  double fresh = 0, cached = 0;
+  {
+    vgl::test::InProcessServer server(options_for(dir));
+    const auto dry = [&] {
+      const auto r = request(server.port, http::verb::post, "/api/tests?dry_run=true", quick.dump(), "application/json");
+      REQUIRE(r.status == 200);
+      return r.json().at("tests")[0].at("estimate").at("seconds").get<double>();
+    };
+    fresh = dry();
+    const auto id = submit(server.port, quick);
+    REQUIRE(has_status(vgl::test::wait_for_test(
+                           server.port, id, [](const auto& v) { return has_status(v, "done"); }, 120s),
+                       "done"));
+    cached = dry();
+  }
+  REQUIRE(cached < 0.7 * fresh);
+  auto o = options_for(dir);  // the same database and specimen folder, a limit between the two
+  o.limits.max_estimated_s = 0.5 * (fresh + cached);
+  vgl::test::InProcessServer limited(o);
+  const auto r = request(limited.port, http::verb::post, "/api/tests?dry_run=true", quick.dump(), "application/json");
+  INFO(r.body);
+  CHECK(r.status == 422);
+  CHECK(r.json().at("estimate").at("seconds").get<double>() > o.limits.max_estimated_s);
+}
+
 TEST_CASE("curves ?since=ROW send only the newer rows; /api/events replays after Last-Event-ID", "[server][events]") {
   vgl::test::TempDir dir;
   vgl::test::InProcessServer server(options_for(dir));
