@@ -508,4 +508,14 @@ paths:
                   event_streams: {type: integer}
                   store_writable: {type: boolean}
                   uptime_s: {type: number}
+                  specimens:
+                    type: object
+                    nullable: true
+                    description: the local workers' prepared specimens since start (null with
+                      the Slurm executor, whose jobs prepare their own); also
+                      vgl_specimens_total{how} and vgl_specimen_waits_total
+                    properties:
+                      prepared: {type: integer, description: specimens prepared}
+                      restored: {type: integer, description: specimens restored from the cache}
+                      waits: {type: integer, description: preparations a worker waited for, another preparing the same specimen or range}
         '403': {$ref: '#/components/responses/Forbidden'}

@@ -598,6 +598,14 @@ TEST_CASE("two workers given one specimen together prepare it once: the other re
   CHECK(ra != rb);
   CHECK(va.at("summary").at("state").at("porosity") == vb.at("summary").at("state").at("porosity"));
   CHECK((ra ? va : vb).at("cost").at("phases").at("preparation").at("steps") == 0);
+  // The metrics count it: one prepared, one restored.
+  const auto m = vgl::test::metrics(server.port);
+  INFO(m.dump());
+  CHECK(m.at("specimens").at("prepared") == 1);
+  CHECK(m.at("specimens").at("restored") == 1);
+  const auto text = get(server.port, "/api/metrics").body;
+  CHECK(text.find("vgl_specimens_total{how=\"prepared\"} 1\n") != std::string::npos);
+  CHECK(text.find("vgl_specimens_total{how=\"restored\"} 1\n") != std::string::npos);
 }
 
 TEST_CASE("a test whose specimen is cached is still refused on its whole estimate (the specimen may be evicted)",

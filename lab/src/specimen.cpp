@@ -527,6 +527,7 @@ SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::fu
   std::unique_lock lock(cache_.mutex_);
   if (const auto it = cache_.claimed_.find(key_); it != cache_.claimed_.end() && it->second == std::this_thread::get_id())
     throw std::logic_error("a thread claimed a specimen it holds already (it would wait for itself)");
+  if (cache_.claimed_.count(key_)) ++cache_.waits_;
   while (cache_.claimed_.count(key_)) {
     cache_.released_.wait_for(lock, std::chrono::milliseconds(50));
     if (poll) {
@@ -797,6 +798,7 @@ std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request,
   if (cache) {
     if (auto found = cache->find(key)) {
       report.reused = true;
+      cache->count_restored();
       return found;
     }
   }
@@ -806,6 +808,7 @@ std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request,
     preparing.emplace(*cache, key, hooks.poll);
     if (auto found = cache->find(key)) {  // made while this one waited (or since it looked)
       report.reused = true;
+      cache->count_restored();
       return found;
     }
   }
@@ -815,7 +818,10 @@ std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request,
   } else {
     made = std::make_shared<const SpecimenState>(search_friction(request, cache, hooks, report.cost));
   }
-  if (cache) cache->keep(key, made);
+  if (cache) {
+    cache->keep(key, made);
+    cache->count_prepared();
+  }
   return made;
 }
 

@@ -713,7 +713,15 @@ bool wants_json(const Request& req) {
   return std::string_view(accept.data(), accept.size()).find("application/json") != std::string_view::npos;
 }
 
+// The workers' specimen cache since start (null: a Slurm job prepares its own).
+nlohmann::json specimen_counts(const ApiContext& ctx) {
+  if (!ctx.specimens) return nullptr;
+  const auto c = ctx.specimens->counts();
+  return {{"prepared", c.prepared}, {"restored", c.restored}, {"waits", c.waits}};
+}
+
 // Prometheus text exposition (version 0.0.4); the JSON view under Accept: application/json.
+
 Response metrics(ApiContext& ctx, const Request& req, const RouteMatch&) {
   const auto q = ctx.queue.stats();
   const double uptime = std::chrono::duration<double>(std::chrono::steady_clock::now() - ctx.started).count();
@@ -732,7 +740,8 @@ Response metrics(ApiContext& ctx, const Request& req, const RouteMatch&) {
                           {"particle_steps_per_s", pss},
                           {"event_streams", ctx.hub.subscribers()},
                           {"store_writable", fault.empty()},
-                          {"uptime_s", uptime}});
+                          {"uptime_s", uptime},
+                          {"specimens", specimen_counts(ctx)}});
   std::ostringstream out;
   out.precision(10);
   auto family = [&](const char* name, const char* type, const char* help) {
@@ -754,6 +763,14 @@ Response metrics(ApiContext& ctx, const Request& req, const RouteMatch&) {
   out << "vgl_store_writable " << (fault.empty() ? 1 : 0) << '\n';
   family("vgl_uptime_seconds", "gauge", "Seconds since the server started.");
   out << "vgl_uptime_seconds " << uptime << '\n';
+  if (ctx.specimens) {
+    const auto c = ctx.specimens->counts();
+    family("vgl_specimens_total", "counter", "Specimens the workers prepared, or restored from the cache, since start.");
+    out << "vgl_specimens_total{how=\"prepared\"} " << c.prepared << '\n';
+    out << "vgl_specimens_total{how=\"restored\"} " << c.restored << '\n';
+    family("vgl_specimen_waits_total", "counter", "Preparations a worker waited for, another preparing the same.");
+    out << "vgl_specimen_waits_total " << c.waits << '\n';
+  }
   if (ctx.http) {
     const HttpStats& h = *ctx.http;
     family("vgl_http_requests_total", "counter", "HTTP requests answered, by status class.");

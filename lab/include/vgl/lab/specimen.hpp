@@ -8,6 +8,7 @@
 // bitwise the result of a fresh one.
 #include <nlohmann/json.hpp>
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <filesystem>
@@ -93,6 +94,16 @@ class SpecimenCache {
   FrictionCurve add_to_curve(const std::string& key, double friction, double porosity);
   const std::filesystem::path& dir() const { return dir_; }
 
+  // What obtain_specimen did with this cache since it was made (the server's /api/metrics).
+  struct Counts {
+    std::uint64_t prepared = 0;  // specimens prepared (a search's trials not counted)
+    std::uint64_t restored = 0;  // specimens restored from it
+    std::uint64_t waits = 0;     // claims that waited for another thread's preparation
+  };
+  Counts counts() const { return {prepared_.load(), restored_.load(), waits_.load()}; }
+  void count_prepared() { ++prepared_; }
+  void count_restored() { ++restored_; }
+
   // One preparation of a key at a time among the threads sharing this cache (the server's
   // workers; not across processes): the first claims it, the others wait until it is released,
   // calling poll at least every 50 ms (it may throw to cancel the wait), then look in the cache
@@ -123,6 +134,7 @@ class SpecimenCache {
   std::uint64_t tick_ = 0;
   std::map<std::string, std::thread::id> claimed_;  // by whom
   std::condition_variable released_;
+  std::atomic<std::uint64_t> prepared_{0}, restored_{0}, waits_{0};
 };
 
 // Byte images of a specimen (exact doubles), for the disk cache.
