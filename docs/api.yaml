@@ -517,5 +517,5 @@ paths:
                     properties:
                       prepared: {type: integer, description: specimens prepared}
                       restored: {type: integer, description: specimens restored from the cache}
-                      waits: {type: integer, description: preparations a worker waited for, another preparing the same specimen or range}
+                      waits: {type: integer, description: "preparations a worker waited for, another preparing the same specimen or range"}
         '403': {$ref: '#/components/responses/Forbidden'}
