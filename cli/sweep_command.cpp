@@ -100,6 +100,8 @@ int write_slurm_array(const SweepOptions& o, const std::vector<lab::SweepTest>& 
                               {"results", "results/" + std::to_string(k)}});
   }
   std::ofstream(dir / "sweep.json") << index.dump(2) << '\n';
+  // The tasks share prepared specimens: one prepares, the others of the same specimen wait for it.
+  const fs::path specimens = o.specimen_cache.empty() ? dir / "specimens" : fs::absolute(o.specimen_cache);
   std::ofstream script(dir / "sweep.sbatch");
   script << "#!/bin/sh\n"
          << "# A vgl sweep of " << tests.size() << " tests as one Slurm job array: task K runs requests/K.json\n"
@@ -113,7 +115,8 @@ int write_slurm_array(const SweepOptions& o, const std::vector<lab::SweepTest>& 
   if (!o.slurm_account.empty()) script << "#SBATCH --account=" << o.slurm_account << "\n";
   script << "exec " << shell_quote(this_program()) << " run " << shell_quote((dir / "requests").string())
          << "/\"$SLURM_ARRAY_TASK_ID\".json --out " << shell_quote((dir / "results").string())
-         << "/\"$SLURM_ARRAY_TASK_ID\" --threads " << o.threads << " --quiet\n";
+         << "/\"$SLURM_ARRAY_TASK_ID\" --threads " << o.threads << " --quiet --specimen-cache "
+         << shell_quote(specimens.string()) << "\n";
   script.close();
   fs::permissions(dir / "sweep.sbatch", fs::perms::owner_all | fs::perms::group_read | fs::perms::others_read, ec);
   std::cerr << "vgl sweep: " << tests.size() << " tests; submit with: sbatch " << (dir / "sweep.sbatch").string()
@@ -198,8 +201,9 @@ int sweep(const SweepOptions& o) {
       return kExitBadRequest;
     }
   }
-  if (!o.specimen_cache.empty() && o.out.empty()) {  // a server or a job array keeps its own
-    std::cerr << "vgl sweep: --specimen-cache is for a sweep run here (--out DIR)\n";
+  if (!o.specimen_cache.empty() && o.out.empty() && o.slurm_array.empty()) {  // a server keeps its own
+    std::cerr << "vgl sweep: --specimen-cache is for a sweep run here (--out DIR) or as a job array (--slurm-array "
+                 "DIR)\n";
     return kExitBadRequest;
   }
   if (o.dry_run) {
@@ -254,7 +258,8 @@ void add_sweep_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--threads", o->threads, "Engine threads per test")->check(CLI::Range(1, 256))->capture_default_str();
   cmd->add_option("--specimen-cache", o->specimen_cache,
                   "With --out: a folder that keeps the tests' prepared specimens (without it, in memory, shared by "
-                  "this sweep's tests)");
+                  "this sweep's tests); with --slurm-array, the folder the array's tasks share (default DIR/specimens, "
+                  "on a file system the nodes share)");
   cmd->callback([o, &exit_code] { exit_code = sweep(*o); });
 }
 

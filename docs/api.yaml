@@ -512,7 +512,7 @@ paths:
                     type: object
                     nullable: true
                     description: the local workers' prepared specimens since start (null with
-                      the Slurm executor, whose jobs prepare their own); also
+                      the Slurm executor, whose jobs count in their own processes); also
                       vgl_specimens_total{how} and vgl_specimen_waits_total
                     properties:
                       prepared: {type: integer, description: specimens prepared}

@@ -131,3 +131,34 @@ TEST_CASE("vgl run chooses how its threads wait: the caller's policy, else passi
   ::close(fd);
   fs::remove_all(dir);
 }
+
+TEST_CASE("two vgl run processes on one --specimen-cache prepare the specimen once: the other waits and restores it",
+          "[cli]") {
+  const auto dir = fresh_dir("shared-cache");
+  const std::string cache = (dir / "specimens").string();
+  const auto run = [&](const std::string& out) {
+    return vgl_bin + " run " + quick + " --quiet --threads 1 --specimen-cache " + cache + " --out " +
+           (dir / out).string();
+  };
+  int status = -1;
+  // Started together: quick's preparation (three trials) outlasts the second's start.
+  std::string both = "(";
+  both += run("a");
+  both += " & ";
+  both += run("b");
+  both += " & wait) 2>&1";
+  run_command(both, status);
+  REQUIRE(exit_code(status) == 0);
+  const auto result = [&](const std::string& out) {
+    std::ifstream in(dir / out / "result.json");
+    return nlohmann::json::parse(in);
+  };
+  const auto a = result("a"), b = result("b");
+  REQUIRE(a.at("status") == "done");
+  REQUIRE(b.at("status") == "done");
+  const bool reused_a = a.at("summary").at("state").at("reused"), reused_b = b.at("summary").at("state").at("reused");
+  CHECK(reused_a != reused_b);
+  CHECK(a.at("summary").at("state").at("porosity") == b.at("summary").at("state").at("porosity"));
+  CHECK((reused_a ? a : b).at("cost").at("phases").at("preparation").at("steps") == 0);
+  fs::remove_all(dir);
+}

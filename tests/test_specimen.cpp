@@ -361,6 +361,61 @@ TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", 
   CHECK(apart.next(slower) == PreparationKnown::nothing);
 }
 
+TEST_CASE("reuse: two caches on one folder (two processes, a cluster's jobs) prepare a specimen once, and a "
+          "grain set's range once", "[specimen]") {
+  // Two caches share nothing in memory: what one makes, the other finds only on disk, and only
+  // the folder's lock files keep them from preparing side by side.
+  TempDir dir("vgl-specimen-shared");
+  SpecimenCache here(dir.path), there(dir.path);
+  TestRequest r = state_test(23, 100e3);
+  r.specimen.porosity = 0.44;
+  SpecimenReport a, b;
+  std::shared_ptr<const SpecimenState> sa, sb;
+  std::thread first([&] { sa = obtain_specimen(r, &here, quiet_hooks(), a); });
+  std::thread second([&] { sb = obtain_specimen(r, &there, quiet_hooks(), b); });
+  first.join();
+  second.join();
+  REQUIRE(sa);
+  REQUIRE(sb);
+  CHECK(a.reused != b.reused);
+  CHECK((a.reused ? a : b).cost.specimens == 0);
+  CHECK(sa->porosity == sb->porosity);
+  const auto ca = here.counts(), cb = there.counts();
+  CHECK(ca.prepared + cb.prepared == 1);
+  CHECK(ca.restored + cb.restored == 1);
+
+  // Two relative densities of one grain set at one stress, one in each cache: the densest and
+  // the loosest packing are made once between them, and each reaches its own state.
+  TestRequest loose = state_test(29, 100e3), dense = loose;
+  with_relative_density(loose, 0.3);
+  with_relative_density(dense, 0.8);
+  SpecimenReport c, d;
+  std::shared_ptr<const SpecimenState> sc, sd;
+  std::thread third([&] { sc = obtain_specimen(loose, &here, quiet_hooks(), c); });
+  std::thread fourth([&] { sd = obtain_specimen(dense, &there, quiet_hooks(), d); });
+  third.join();
+  fourth.join();
+  REQUIRE(sc);
+  REQUIRE(sd);
+  int ends = 0;
+  for (const auto* report : {&c, &d})
+    for (const auto& m : report->cost.made) ends += m.range_end ? 1 : 0;
+  CHECK(ends == 2);
+  REQUIRE(sc->densest > 0);
+  CHECK(sc->densest == sd->densest);
+  CHECK(sc->loosest == sd->loosest);
+  const auto target = [&](const SpecimenState& s, double dr) {
+    const double e_min = s.densest / (1 - s.densest), e_max = s.loosest / (1 - s.loosest);
+    return porosity_of_e(e_max - dr * (e_max - e_min));
+  };
+  CHECK(std::abs(sc->porosity - target(*sc, 0.3)) <= kPorosityTolerance);
+  CHECK(std::abs(sd->porosity - target(*sd, 0.8)) <= kPorosityTolerance);
+  // Each search's points are on the folder's curve for both caches.
+  const auto curve_here = here.find_curve(grain_set_key(loose)).points, curve_there = there.find_curve(grain_set_key(dense)).points;
+  CHECK(curve_here == curve_there);
+  CHECK(curve_here.size() >= 4);  // the two ends and at least one trial of each
+}
+
 TEST_CASE("series: every pressure starts shearing at the same requested state", "[specimen]") {
   TestRequest r = state_test(5, 50e3);
   with_relative_density(r, 0.5);

@@ -136,6 +136,8 @@ TEST_CASE("vgl sweep --slurm-array writes the requests and one array script", "[
   const auto script = vgl::test::read_text(dir.file("array/sweep.sbatch"));
   CHECK_THAT(script, Catch::Contains("#SBATCH --array=0-5") && Catch::Contains("#SBATCH --partition=vgl") &&
                          Catch::Contains("$SLURM_ARRAY_TASK_ID"));
+  // The tasks share one specimen folder in the array's (one prepares, the others restore).
+  CHECK_THAT(script, Catch::Contains("--specimen-cache '" + fs::absolute(dir.file("array/specimens")).string() + "'"));
   const auto index = nlohmann::json::parse(vgl::test::read_text(dir.file("array/sweep.json")));
   CHECK(index["tests"].size() == 6);
   CHECK(index["tests"][5]["values"]["specimen.seed"] == 2);

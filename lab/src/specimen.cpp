@@ -14,6 +14,11 @@
 #include <stdexcept>
 #include <thread>
 
+#include <cctype>
+#include <cerrno>
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <sstream>
 #include <type_traits>
@@ -231,11 +236,20 @@ std::uint64_t fnv1a(const std::string& text) {
   return h;
 }
 
-// A file written aside before its rename: a name of this writer's own (the process and a count),
-// so that two processes on one folder, or two caches in one, never write into one part file.
+// A file written aside before its rename: a name of this writer's own (the host, the process
+// and a count), so that two processes on one folder (on one machine or a cluster's nodes), or
+// two caches in one, never write into one part file.
 fs::path part_of(const fs::path& file) {
   static std::atomic<std::uint64_t> count{0};
-  return file.string() + "." + std::to_string(::getpid()) + "-" + std::to_string(++count) + ".part";
+  static const std::string host = [] {
+    char name[256] = {};
+    if (::gethostname(name, sizeof name - 1) != 0) return std::string("host");
+    std::string h(name);
+    for (char& c : h)
+      if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+    return h;
+  }();
+  return file.string() + "." + host + "-" + std::to_string(::getpid()) + "-" + std::to_string(++count) + ".part";
 }
 
 // Writes bytes to file through a part file renamed into place: a reader sees the old or the
@@ -261,6 +275,39 @@ std::string file_stem(const std::string& key) {
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(fnv1a(key)));
   return buf;
 }
+
+// A lock file in the cache's folder, shared with other processes: flock(2) locks belong to the
+// open file (so two caches of one process exclude each other too) and die with their holder.
+// -1 where the folder takes no lock file (read-only): the caller then holds nothing.
+int open_lock_file(const fs::path& file) {
+  return ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+}
+
+// Taken without waiting: true where held, or where this file system has no locks (the claim
+// then holds within this process only).
+bool try_lock_file(int fd) {
+  while (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    if (errno == EINTR) continue;
+    return errno != EWOULDBLOCK;
+  }
+  ::futimens(fd, nullptr);  // in use now: trim_disk leaves it alone for an hour
+  return true;
+}
+
+// The curves' read, merge and write, held for milliseconds: one process at a time.
+struct CurveFileLock {
+  int fd = -1;
+  explicit CurveFileLock(const fs::path& file) : fd(open_lock_file(file)) {
+    if (fd >= 0)
+      while (::flock(fd, LOCK_EX) != 0 && errno == EINTR) {
+      }
+  }
+  ~CurveFileLock() {
+    if (fd >= 0) ::close(fd);
+  }
+  CurveFileLock(const CurveFileLock&) = delete;
+  CurveFileLock& operator=(const CurveFileLock&) = delete;
+};
 
 // ---- Byte images ----
 
@@ -452,6 +499,14 @@ void SpecimenCache::trim_disk() {
       fs::remove(e.path(), ec);
       continue;
     }
+    // A lock file nobody took for an hour and nobody holds now. (One opened meanwhile by another
+    // process may then be held beside a new one of the same name: a preparation made twice.)
+    if (e.path().extension() == ".lock" && now - e.last_write_time(ec) > std::chrono::hours(1)) {
+      const int fd = open_lock_file(e.path());
+      if (fd >= 0 && ::flock(fd, LOCK_EX | LOCK_NB) == 0) fs::remove(e.path(), ec);
+      if (fd >= 0) ::close(fd);
+      continue;
+    }
     if (e.path().extension() != ".specimen") continue;
     total += e.file_size(ec);
     files.emplace_back(e.last_write_time(ec), e.path());
@@ -483,18 +538,23 @@ FrictionCurve SpecimenCache::find_curve(const std::string& key) {
   return curve_locked(key);
 }
 
+// The folder's curve where it has one (other processes on the folder add to it), else the one
+// in memory (no folder, or its file unwritable).
 FrictionCurve SpecimenCache::curve_locked(const std::string& key) {
-  if (auto it = curves_.find(key); it != curves_.end()) return it->second;
-  FrictionCurve curve;
-  if (dir_.empty()) return curve;
+  const auto in_memory = [&] {
+    const auto it = curves_.find(key);
+    return it != curves_.end() ? it->second : FrictionCurve{};
+  };
+  if (dir_.empty()) return in_memory();
   std::ifstream in(dir_ / (file_stem(key) + ".curve.json"));
-  if (!in) return curve;
+  if (!in) return in_memory();
+  FrictionCurve curve;
   try {
     const json j = json::parse(in);
-    if (j.at("key").get<std::string>() != key) return curve;
+    if (j.at("key").get<std::string>() != key) return in_memory();  // another key with the same hash
     for (const auto& p : j.at("points")) curve.add(p.at(0).get<double>(), p.at(1).get<double>());
   } catch (const json::exception&) {
-    return {};
+    return in_memory();
   }
   curves_[key] = curve;
   return curve;
@@ -507,6 +567,8 @@ void SpecimenCache::keep_curve(const std::string& key, const FrictionCurve& curv
 
 FrictionCurve SpecimenCache::add_to_curve(const std::string& key, double friction, double porosity) {
   std::lock_guard lock(mutex_);
+  std::optional<CurveFileLock> across;  // another process's point is not overwritten
+  if (!dir_.empty()) across.emplace(dir_ / (file_stem(key) + ".curve.lock"));
   FrictionCurve curve = curve_locked(key);
   curve.add(friction, porosity);
   keep_curve_locked(key, curve);
@@ -518,34 +580,58 @@ void SpecimenCache::keep_curve_locked(const std::string& key, const FrictionCurv
   if (dir_.empty()) return;
   json points = json::array();
   for (const auto& [mu, n] : curve.points) points.push_back({mu, n});
-  // Across processes on one folder the last writer's curve stands (points merge within one cache).
+  // add_to_curve merges under the folder's lock; keep_curve (a series' guide) replaces it.
   write_whole(dir_ / (file_stem(key) + ".curve.json"), json{{"key", key}, {"points", points}}.dump() + "\n");
 }
 
 SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll)
     : cache_(cache), key_(std::move(key)) {
-  std::unique_lock lock(cache_.mutex_);
-  if (const auto it = cache_.claimed_.find(key_); it != cache_.claimed_.end() && it->second == std::this_thread::get_id())
-    throw std::logic_error("a thread claimed a specimen it holds already (it would wait for itself)");
-  if (cache_.claimed_.count(key_)) ++cache_.waits_;
-  while (cache_.claimed_.count(key_)) {
-    cache_.released_.wait_for(lock, std::chrono::milliseconds(50));
-    if (poll) {
-      lock.unlock();
-      poll();  // a cancelled wait throws here, holding nothing
-      lock.lock();
+  bool waited = false;
+  {
+    std::unique_lock lock(cache_.mutex_);
+    if (const auto it = cache_.claimed_.find(key_);
+        it != cache_.claimed_.end() && it->second == std::this_thread::get_id())
+      throw std::logic_error("a thread claimed a specimen it holds already (it would wait for itself)");
+    waited = cache_.claimed_.count(key_) > 0;
+    while (cache_.claimed_.count(key_)) {
+      cache_.released_.wait_for(lock, std::chrono::milliseconds(50));
+      if (poll) {
+        lock.unlock();
+        poll();  // a cancelled wait throws here, holding nothing
+        lock.lock();
+      }
+    }
+    cache_.claimed_.emplace(key_, std::this_thread::get_id());
+  }
+  // Then the folder's, against other processes: held by this thread alone now, so one waiter per
+  // process at most.
+  if (!cache_.dir_.empty()) {
+    lock_fd_ = open_lock_file(cache_.dir_ / (file_stem(key_) + ".lock"));
+    try {
+      while (lock_fd_ >= 0 && !try_lock_file(lock_fd_)) {
+        waited = true;
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        if (poll) poll();
+      }
+    } catch (...) {
+      release_here();
+      throw;
     }
   }
-  cache_.claimed_.emplace(key_, std::this_thread::get_id());
+  if (waited) ++cache_.waits_;
 }
 
-SpecimenCache::Claim::~Claim() {
+void SpecimenCache::Claim::release_here() {
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // the folder's lock with it
+  lock_fd_ = -1;
   {
     std::lock_guard lock(cache_.mutex_);
     cache_.claimed_.erase(key_);
   }
   cache_.released_.notify_all();
 }
+
+SpecimenCache::Claim::~Claim() { release_here(); }
 
 // ---- Obtaining a specimen ----
 

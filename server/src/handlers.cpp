@@ -713,9 +713,9 @@ bool wants_json(const Request& req) {
   return std::string_view(accept.data(), accept.size()).find("application/json") != std::string_view::npos;
 }
 
-// The workers' specimen cache since start (null: a Slurm job prepares its own).
+// The workers' specimen cache since start (null where the runs count in their own processes).
 nlohmann::json specimen_counts(const ApiContext& ctx) {
-  if (!ctx.specimens) return nullptr;
+  if (!ctx.specimens || !ctx.specimens_counted_here) return nullptr;
   const auto c = ctx.specimens->counts();
   return {{"prepared", c.prepared}, {"restored", c.restored}, {"waits", c.waits}};
 }
@@ -763,7 +763,7 @@ Response metrics(ApiContext& ctx, const Request& req, const RouteMatch&) {
   out << "vgl_store_writable " << (fault.empty() ? 1 : 0) << '\n';
   family("vgl_uptime_seconds", "gauge", "Seconds since the server started.");
   out << "vgl_uptime_seconds " << uptime << '\n';
-  if (ctx.specimens) {
+  if (ctx.specimens && ctx.specimens_counted_here) {
     const auto c = ctx.specimens->counts();
     family("vgl_specimens_total", "counter", "Specimens the workers prepared, or restored from the cache, since start.");
     out << "vgl_specimens_total{how=\"prepared\"} " << c.prepared << '\n';

@@ -451,14 +451,30 @@ std::string read_token(const std::string& file) {
   return token;
 }
 
+// Where prepared specimens are kept: beside the store (memory only for ":memory:"); for the
+// Slurm jobs, in the folder they share.
+std::filesystem::path specimen_folder(const ServerOptions& options) {
+  if (options.executor == "slurm") {
+    // Absolute: the jobs run in their own folders. One that cannot be made is left to the
+    // executor, which refuses --shared-dir by name.
+    std::error_code ec;
+    const auto dir = std::filesystem::absolute(options.slurm.shared_dir, ec) / "specimens";
+    if (options.slurm.shared_dir.empty() || ec || (std::filesystem::create_directories(dir, ec), ec)) return {};
+    return dir;
+  }
+  return options.db_path == ":memory:" ? std::filesystem::path() : std::filesystem::path(options.db_path + ".specimens");
+}
+
 }  // namespace
 
-// specimens: the prepared-specimen cache the local workers share (a Slurm job prepares its own).
+// specimens: the prepared-specimen cache the local workers share; the Slurm jobs share its
+// folder (in --shared-dir).
 std::unique_ptr<Executor> make_executor(const ServerOptions& options, Store& store, EventHub& hub,
                                         lab::SpecimenCache& specimens) {
   if (options.executor == "slurm") {
     SlurmOptions slurm = options.slurm;
     slurm.engine_threads = options.engine_threads;
+    slurm.specimen_cache = specimens.dir();
     return std::make_unique<SlurmExecutor>(store, hub, std::move(slurm));
   }
   if (options.executor != "local")
@@ -496,8 +512,7 @@ struct HttpServer::Impl {
         token(options.token_file.empty() ? std::string() : read_token(options.token_file)),
         hosts(host_policy(options)),
         store(with_db_folder(options.db_path)),
-        specimens(options.db_path == ":memory:" ? std::filesystem::path()
-                                                : std::filesystem::path(options.db_path + ".specimens")),
+        specimens(specimen_folder(options)),
         queue(make_executor(options, store, hub, specimens)),
         context{store,
                 *queue,
@@ -511,7 +526,8 @@ struct HttpServer::Impl {
     router.set_host_policy(hosts);
     context.http = &router.stats();
     context.engine_threads = std::max(1, options.engine_threads);
-    if (options.executor != "slurm" && !options.run) context.specimens = &specimens;  // the runs that use it
+    if (!options.run) context.specimens = &specimens;  // the runs use it (a test's own run function: not)
+    context.specimens_counted_here = options.executor != "slurm";
     install_routes(router, context);
   }
 

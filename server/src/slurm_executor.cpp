@@ -257,7 +257,10 @@ void SlurmExecutor::submit(Job& job) {
     script << "#!/bin/sh\n# vgl test " << job.test_id << " (" << row->name << "), submitted by vgl serve\n"
            << "exec " << shell_quote(options_.vgl_binary) << " run " << shell_quote((job.dir / "request.json").string())
            << " --out " << shell_quote((job.dir / "out").string()) << " --threads " << threads << " --quiet"
-           << " --progress-file " << shell_quote((job.dir / "progress.json").string()) << "\n";
+           << " --progress-file " << shell_quote((job.dir / "progress.json").string());
+    if (!options_.specimen_cache.empty())  // the jobs share prepared specimens (and wait for one another's)
+      script << " --specimen-cache " << shell_quote(options_.specimen_cache.string());
+    script << "\n";
   }
   fs::permissions(job.dir / "job.sh", fs::perms::owner_all | fs::perms::group_read | fs::perms::others_read, ec);
   if (!std::ifstream(job.dir / "job.sh")) {

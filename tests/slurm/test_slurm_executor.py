@@ -137,6 +137,24 @@ try:
                 png = r.read()
             check(png[:8] == b"\x89PNG\r\n\x1a\n", f"test {tid}: a snapshot of a Slurm job draws as a PNG")
 
+    # 1b. The jobs share prepared specimens (--shared-dir/specimens): the series' first test again
+    # is estimated without its preparation, and its job restores the specimen the first job made.
+    again = quick(1000, 0.03)
+    again["test"]["confining_pressure_pa"] = 50e3
+    status, dry = server.call("POST", "/api/tests?dry_run=true", again)
+    holds = dry["tests"][0]["estimate"]["cache_holds"] if status == 200 else dry
+    check(holds == "specimen", f"a repeat's dry run finds its specimen in the jobs' shared folder ({status}: {holds})")
+    status, reply = server.call("POST", "/api/tests", again)
+    aid = reply["id"]
+    t = wait_for(lambda: (lambda t: t if t["status"] in ("done", "failed", "cancelled") else None)(server.test(aid)),
+                 120, "the repeat finishes")
+    first = server.test(ids[0])
+    check(t["status"] == "done" and t["summary"]["state"]["reused"] is True
+          and t["cost"]["phases"]["preparation"]["steps"] == 0,
+          f"the repeat's job restored the specimen another job prepared ({t['status']}, {t.get('error')})")
+    check(t["summary"]["state"]["porosity"] == first["summary"]["state"]["porosity"],
+          "the restored specimen is the first job's, bit for bit in its porosity")
+
     # 2. Cancel a running job.
     status, reply = server.call("POST", "/api/tests", quick(3000, 0.15, "slurm cancel"))
     cid = reply["id"]

@@ -78,7 +78,8 @@ std::string grains_key(const TestRequest& request);
 std::string specimen_key(const TestRequest& request);
 
 // Prepared specimens and measured porosity ranges, in memory (bounded) and, given a folder, on
-// disk beside it (bounded in bytes, least recently used removed first). Thread-safe.
+// disk beside it (bounded in bytes, least recently used removed first). Thread-safe; processes
+// may share the folder (files are written whole and renamed; the curves are merged under a lock).
 class SpecimenCache {
  public:
   explicit SpecimenCache(std::filesystem::path dir = {}, std::uintmax_t max_bytes = 2ull << 30,
@@ -98,17 +99,21 @@ class SpecimenCache {
   struct Counts {
     std::uint64_t prepared = 0;  // specimens prepared (a search's trials not counted)
     std::uint64_t restored = 0;  // specimens restored from it
-    std::uint64_t waits = 0;     // claims that waited for another thread's preparation
+    std::uint64_t waits = 0;     // claims that waited for another's preparation (thread or process)
   };
   Counts counts() const { return {prepared_.load(), restored_.load(), waits_.load()}; }
   void count_prepared() { ++prepared_; }
   void count_restored() { ++restored_; }
 
   // One preparation of a key at a time among the threads sharing this cache (the server's
-  // workers; not across processes): the first claims it, the others wait until it is released,
-  // calling poll at least every 50 ms (it may throw to cancel the wait), then look in the cache
-  // again (where the first failed, each then tries for itself). A thread claims a specimen's key
+  // workers) and, given a folder, among the processes sharing the folder (a cluster's jobs, a
+  // job array's tasks: an flock on a lock file beside the specimen, which the kernel releases
+  // when its holder dies). The first claims it, the others wait until it is released, calling
+  // poll at least every 50 ms (it may throw to cancel the wait), then look in the cache again
+  // (where the first failed, each then tries for itself). A thread claims a specimen's key
   // before its grain set's range, never the other way round; claiming a key it holds throws.
+  // Where the folder takes no locks (read-only, or a file system without them) the claim holds
+  // within this process only: other processes may then prepare the same specimen beside it.
   class Claim {
    public:
     Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll);
@@ -117,8 +122,10 @@ class SpecimenCache {
     Claim& operator=(const Claim&) = delete;
 
    private:
+    void release_here();
     SpecimenCache& cache_;
     std::string key_;
+    int lock_fd_ = -1;  // the folder's lock file, held; -1: none
   };
 
  private:

@@ -24,9 +24,12 @@ struct ApiContext {
   std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
   const HttpStats* http = nullptr;  // request counters for /api/metrics (the server's router)
   int engine_threads = 1;           // each test's (vgl serve --engine-threads), for the estimates
-  // The local workers' prepared specimens: an estimate leaves out what they hold (a Slurm job
-  // prepares its own: null).
+  // The prepared specimens the runs share (the local workers', or the Slurm jobs' folder in
+  // --shared-dir): an estimate leaves out what they hold. Null where runs share none.
   lab::SpecimenCache* specimens = nullptr;
+  // Whether the runs obtain their specimens through it here, so that its counts are theirs
+  // (/api/metrics; a Slurm job counts in its own process).
+  bool specimens_counted_here = false;
 };
 
 void install_routes(Router& router, ApiContext& context);

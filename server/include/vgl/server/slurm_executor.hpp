@@ -33,6 +33,7 @@ struct SlurmOptions {
   int time_limit_min = 0;               // every job's --time; 0: from the estimate (3x + 2 min)
   int engine_threads = 1;               // --cpus-per-task and vgl run --threads
   std::string vgl_binary;               // the program the jobs run; empty: this one
+  std::filesystem::path specimen_cache;  // the jobs' vgl run --specimen-cache (shared); empty: none
   int poll_interval_ms = 1000;          // how often squeue is asked
 };
 
