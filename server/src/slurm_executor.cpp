@@ -4,12 +4,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iostream>
 #include <sstream>
 
+#include "vgl/lab/estimate.hpp"
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/snapshot.hpp"
 #include "vgl/server/job_script.hpp"
@@ -232,12 +234,23 @@ void SlurmExecutor::submit_pending() {
   }
 }
 
+// The estimate a job's time limit is taken from: the queued one, or the whole run's with its
+// preparation where that is longer. A test queued without its preparation (its specimen in the
+// shared folder) may find it evicted, or wait for another job preparing it: Slurm would kill it
+// at a limit that counted none.
+double SlurmExecutor::whole_run_s(const nlohmann::json& request, double queued_s) const {
+  const auto parsed = lab::parse_request(request);
+  if (!parsed.ok() || parsed.tests.size() != 1) return queued_s;
+  return std::max(queued_s, lab::estimate_run(parsed.tests.front(), std::max(1, options_.engine_threads)).seconds);
+}
+
 void SlurmExecutor::submit(Job& job) {
   const auto row = store_.test(job.test_id);
   if (!row || row->status != TestStatus::queued) return;  // deleted or cancelled meanwhile
   const auto request_text = row->request.dump(2) + "\n";
-  job.time_limit_min = options_.time_limit_min > 0 ? options_.time_limit_min
-                                                   : static_cast<int>(std::ceil((3 * row->estimated_s + 120) / 60));
+  job.time_limit_min = options_.time_limit_min > 0
+                           ? options_.time_limit_min
+                           : static_cast<int>(std::ceil((3 * whole_run_s(row->request, row->estimated_s) + 120) / 60));
   // Re-attach: this test's folder already names a job for the same request (a restart).
   if (const auto known = read_json(job.dir / "job.json"); known.is_object() && known.contains("job_id")) {
     if (read_file(job.dir / "request.json") == request_text) {

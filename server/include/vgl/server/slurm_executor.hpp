@@ -75,6 +75,7 @@ class SlurmExecutor final : public Executor {
 
   void follow();
   void submit_pending();
+  double whole_run_s(const nlohmann::json& request, double queued_s) const;
   void submit(Job& job);
   void poll();
   void on_state(Job& job, const std::string& state, const std::string& reason);
