@@ -414,6 +414,36 @@ TEST_CASE("reuse: two caches on one folder (two processes, a cluster's jobs) pre
   const auto curve_here = here.find_curve(grain_set_key(loose)).points, curve_there = there.find_curve(grain_set_key(dense)).points;
   CHECK(curve_here == curve_there);
   CHECK(curve_here.size() >= 4);  // the two ends and at least one trial of each
+
+  // A wait on the other's lock file is cancelled by the waiter's poll and leaves no claim
+  // behind: once the maker is done, the same cache restores the specimen.
+  TestRequest other = r;
+  other.specimen.porosity = 0.45;
+  struct Cancelled {};
+  std::atomic<bool> started{false}, gave_up{false};
+  SpecimenReport e, f, g;
+  std::thread making([&] {
+    PreparationHooks h = quiet_hooks();
+    h.progress = [&](double) {
+      started = true;
+      for (int k = 0; k < 2000 && !gave_up; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    };
+    obtain_specimen(other, &here, h, e);
+  });
+  for (int k = 0; k < 30000 && !started; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  int polls = 0;
+  PreparationHooks impatient = quiet_hooks();
+  impatient.poll = [&] {
+    if (++polls > 3) throw Cancelled{};
+  };
+  if (started) CHECK_THROWS_AS(obtain_specimen(other, &there, impatient, f), Cancelled);
+  gave_up = true;
+  making.join();
+  REQUIRE(started);
+  CHECK(polls == 4);
+  CHECK(obtain_specimen(other, &there, quiet_hooks(), g));
+  CHECK(g.reused);
+  CHECK_FALSE(e.reused);
 }
 
 TEST_CASE("series: every pressure starts shearing at the same requested state", "[specimen]") {

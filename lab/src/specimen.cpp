@@ -604,11 +604,14 @@ SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::fu
     cache_.claimed_.emplace(key_, std::this_thread::get_id());
   }
   // Then the folder's, against other processes: held by this thread alone now, so one waiter per
-  // process at most.
+  // process at most. Tried every 50 ms for a second, then every 500 ms (a hundred array tasks
+  // waiting on a network file system ask its lock server 200 times a second, not 2,000).
   if (!cache_.dir_.empty()) {
     lock_fd_ = open_lock_file(cache_.dir_ / (file_stem(key_) + ".lock"));
     try {
-      while (lock_fd_ >= 0 && !try_lock_file(lock_fd_)) {
+      for (int tick = 0; lock_fd_ >= 0; ++tick) {
+        const bool try_now = tick <= 20 || tick % 10 == 0;
+        if (try_now && try_lock_file(lock_fd_)) break;
         waited = true;
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
         if (poll) poll();
