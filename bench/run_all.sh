@@ -90,12 +90,15 @@ mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-tria
 /usr/bin/python3 bench/search_trials.py --out "bench/results/search-trials-$day$tag/runs.jsonl" \
   > "bench/results/search-trials-$day$tag/table.md"
 
-log "reuse: the presets again from their specimen cache; a server sweep's shared preparation (#17)"
+log "reuse: the presets again from their specimen cache; a server sweep's shared preparation; processes sharing a folder (#17)"
 $py bench/whole_test --presets --repeat --threads 1,2 --out "bench/results/whole-test-$day$tag-repeat" \
   $([[ $quick == 1 ]] && echo --only quick,dense-dilation,loose-static-liquefaction)
 mkdir -p "bench/results/sweep-reuse-$day$tag"
 /usr/bin/python3 bench/sweep_reuse.py --out "bench/results/sweep-reuse-$day$tag/runs.jsonl" \
   > "bench/results/sweep-reuse-$day$tag/table.md"
+mkdir -p "bench/results/array-reuse-$day$tag"
+/usr/bin/python3 bench/array_reuse.py --tasks "$([[ $quick == 1 ]] && echo 2,4 || echo 2,4,8)" \
+  --out "bench/results/array-reuse-$day$tag/runs.jsonl" > "bench/results/array-reuse-$day$tag/table.md"
 
 log "the server under load (#5)"
 if command -v wrk >/dev/null; then bench/server_load.sh 10 64 > "bench/results/server-load-$day$tag.txt"; fi
