@@ -1,10 +1,10 @@
 #!/usr/bin/python3
 """How many trial specimens the state search makes, against the run-time estimate's model.
 
-The estimate counts 1 + 0.7166 (1,000 / N)^0.5 trials for a porosity target (lab/src/estimate.cpp,
-search_trials). This benchmark runs the search on the quick preset's material (100 kPa, E 50 MPa)
+The estimate counts 1 + c (1,000 / N)^0.5 trials for a porosity target (lab/src/estimate.cpp,
+search_trials; c is kSearchExtraSpecimens, read from there). This benchmark runs the search on the quick preset's material (100 kPa, E 50 MPa)
 for cuboids (5 x 5 x 10 cm) and cylinders (5 x 10 cm) of 600, 1,000 and 2,000 grains, porosity
-targets 0.40-0.44 and two seeds, and a 5,000-grain cylinder at 0.395-0.42 (`vgl run` to 0.05%
+targets 0.40-0.44 and two seeds (--seeds), and a 5,000-grain cylinder at 0.395-0.42 (`vgl run` to 0.05%
 strain, so that the preparation is nearly all of it). Prints each search's trials and porosities
 and the mean by N beside the model; one JSON line per run to --out.
 
@@ -17,16 +17,22 @@ import copy
 import json
 import math
 import os
+import re
 import subprocess
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def cases():
+def search_extra_specimens():
+    with open(os.path.join(HERE, "..", "lab", "src", "estimate.cpp")) as f:
+        return float(re.search(r"kSearchExtraSpecimens = ([0-9.eE+-]+);", f.read()).group(1))
+
+
+def cases(seeds=(1, 2)):
     out = [(n, shape, target, seed) for n in (600, 1000, 2000) for shape in ("cuboid", "cylinder")
-           for target in (0.40, 0.42, 0.43, 0.44) for seed in (1, 2)]
-    return out + [(5000, "cylinder", target, 1) for target in (0.395, 0.40, 0.42)]
+           for target in (0.40, 0.42, 0.43, 0.44) for seed in seeds]
+    return out + [(5000, "cylinder", target, seeds[0]) for target in (0.395, 0.40, 0.42)]
 
 
 def one(vgl, base, case):
@@ -61,11 +67,13 @@ def main():
     ap.add_argument("--vgl", default=os.path.join(HERE, "..", "build", "bin", "vgl"))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--seeds", default="1,2", help="the grain sets' seeds (a rule tuned on 1,2 is checked on others)")
     args = ap.parse_args()
     with open(os.path.join(HERE, "..", "presets", "quick.json")) as f:
         base = json.load(f)["request"]
     with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
-        rows = list(pool.map(lambda c: one(args.vgl, base, c), cases()))
+        seeds = tuple(int(v) for v in args.seeds.split(","))
+        rows = list(pool.map(lambda c: one(args.vgl, base, c), cases(seeds)))
     if args.out:
         with open(args.out, "w") as f:
             for r in rows:
@@ -82,9 +90,10 @@ def main():
         print(f"| {n} | {shape} | {target} | {seed} | {r['trials']} | {', '.join(map(str, r['porosities']))} |")
     print("\n| grains | searches | trials: mean | min-max | the estimate's model |")
     print("|---:|---:|---:|---|---:|")
+    extra = search_extra_specimens()
     for n in sorted(by_n):
         t = by_n[n]
-        print(f"| {n} | {len(t)} | {sum(t) / len(t):.2f} | {min(t)}-{max(t)} | {1 + 0.7166 * math.sqrt(1000 / n):.2f} |")
+        print(f"| {n} | {len(t)} | {sum(t) / len(t):.2f} | {min(t)}-{max(t)} | {1 + extra * math.sqrt(1000 / n):.2f} |")
 
 
 if __name__ == "__main__":

@@ -674,6 +674,10 @@ double typical_offset(const TestRequest& r) {
   return offset + kOffsetPerStressOverModulus * stress_over_modulus;
 }
 
+// The least slope of porosity over the friction axis that a step from one known point assumes
+// (the search's step_from).
+constexpr double kLeastSearchSlope = 0.08;
+
 // A friction measured before that reached the target (the first, by friction): the search
 // remakes it rather than search (the same friction makes the same specimen; a point a trial
 // gave up on holds an estimate, within the tolerance only by chance).
@@ -781,10 +785,16 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     const auto [x1, n1] = typical[k];
     return n0 + (x - x0) * (n1 - n0) / (x1 - x0);
   };
-  // From one known point towards the target: along the typical curve moved through the point
-  // (a half further, as before, stepped past targets that the typical slope would have hit, and
-  // a trial outside the tolerance costs little now).
-  const auto step_from = [&](double x, double n) { return typical_axis(target + typical_porosity(x) - n); };
+  // From one known point towards the target: along the typical curve moved through the point,
+  // but no further than a slope of kLeastSearchSlope goes. The typical curve is nearly flat below
+  // x 0.45 (0.022 per unit of x), where the trial specimens' own curves rise at 0.06-0.11: in
+  // 24 searches of 600-5,000 grains (bench/search_trials.py, 2026-12-22) the shifted curve's
+  // step into that part went 2-3 times too far, and 15 of them made a third trial (one a range
+  // end in full). Replayed on their measured curves, this step lands within the tolerance in 17.
+  const auto step_from = [&](double x, double n) {
+    const double most = std::abs(target - n) / kLeastSearchSlope;
+    return std::clamp(typical_axis(target + typical_porosity(x) - n), x - most, x + most);
+  };
   const double x_lo = axis_of(kDensestFriction), x_hi = axis_of(kLoosestFriction);
   double weight_lo = 1, weight_hi = 1;
   int last_side = 0;
