@@ -66,6 +66,55 @@ bool same_bits(const std::vector<TriaxialRecord>& a, const std::vector<TriaxialR
 
 double porosity_of_e(double e) { return e / (1 + e); }
 
+// A preparation held still in its progress calls (10 s at most in each) until released, so that
+// another claim on the same specimen waits meanwhile; started says it got that far.
+struct HeldPreparation {
+  std::atomic<bool> started{false}, released{false};
+  SpecimenReport report;
+  std::thread thread;
+  HeldPreparation(const TestRequest& request, SpecimenCache& cache) {
+    thread = std::thread([this, request, &cache] {
+      PreparationHooks h = quiet_hooks();
+      h.progress = [this](double) {
+        started = true;
+        for (int k = 0; k < 2000 && !released; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      };
+      obtain_specimen(request, &cache, h, report);
+    });
+    for (int k = 0; k < 30000 && !started; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  void release() {
+    released = true;
+    if (thread.joinable()) thread.join();
+  }
+  ~HeldPreparation() { release(); }
+};
+
+// Two threads obtaining a specimen at once, each its request through its cache.
+struct Together {
+  SpecimenReport a, b;
+  std::shared_ptr<const SpecimenState> sa, sb;
+};
+Together obtain_together(const TestRequest& ra, SpecimenCache& ca, const TestRequest& rb, SpecimenCache& cb) {
+  Together t;
+  std::thread first([&] { t.sa = obtain_specimen(ra, &ca, quiet_hooks(), t.a); });
+  std::thread second([&] { t.sb = obtain_specimen(rb, &cb, quiet_hooks(), t.b); });
+  first.join();
+  second.join();
+  return t;
+}
+
+// A waiter whose fourth poll gives up (throws Cancelled); polls counts them.
+struct Cancelled {};
+PreparationHooks impatient_hooks(int& polls, std::atomic<bool>& prepared) {
+  PreparationHooks h = quiet_hooks();
+  h.progress = [&prepared](double) { prepared = true; };
+  h.poll = [&polls] {
+    if (++polls > 3) throw Cancelled{};
+  };
+  return h;
+}
+
 }  // namespace
 
 TEST_CASE("request: the state as porosity, void ratio or relative density; the preparation friction optional",
@@ -294,12 +343,7 @@ TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", 
   TestRequest r = state_test(17, 100e3);
   r.specimen.porosity = 0.44;
   SpecimenCache cache;
-  SpecimenReport a, b;
-  std::shared_ptr<const SpecimenState> sa, sb;
-  std::thread first([&] { sa = obtain_specimen(r, &cache, quiet_hooks(), a); });
-  std::thread second([&] { sb = obtain_specimen(r, &cache, quiet_hooks(), b); });
-  first.join();
-  second.join();
+  const auto [a, b, sa, sb] = obtain_together(r, cache, r, cache);
   REQUIRE(sa);
   REQUIRE(sb);
   CHECK(a.reused != b.reused);  // one made it, the other restored it
@@ -308,40 +352,20 @@ TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", 
   CHECK(sa->porosity == sb->porosity);
 
   // A wait is cancelled by the waiter's poll; the one preparing is not disturbed. The maker holds
-  // still in its progress calls (10 s at most in each) until the waiter has given up.
+  // still until the waiter has given up.
   TestRequest other = r;
   other.specimen.porosity = 0.45;
-  struct Cancelled {};
-  std::atomic<bool> started{false}, gave_up{false}, waiter_prepared{false};
-  SpecimenReport c;
-  std::thread making([&] {
-    PreparationHooks h = quiet_hooks();
-    h.progress = [&](double) {
-      started = true;
-      for (int k = 0; k < 2000 && !gave_up; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    };
-    obtain_specimen(other, &cache, h, c);
-  });
-  for (int k = 0; k < 30000 && !started; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  if (!started) {  // the maker failed before its first progress: nothing to wait for
-    gave_up = true;
-    making.join();
-    FAIL("the preparation never reported progress");
-  }
+  HeldPreparation making(other, cache);
+  REQUIRE(making.started);  // else the maker failed before its first progress: nothing to wait for
   int polls = 0;
-  PreparationHooks impatient = quiet_hooks();
-  impatient.progress = [&](double) { waiter_prepared = true; };
-  impatient.poll = [&] {
-    if (++polls > 3) throw Cancelled{};
-  };
+  std::atomic<bool> waiter_prepared{false};
   SpecimenReport d;
-  CHECK_THROWS_AS(obtain_specimen(other, &cache, impatient, d), Cancelled);
-  gave_up = true;
-  making.join();
+  CHECK_THROWS_AS(obtain_specimen(other, &cache, impatient_hooks(polls, waiter_prepared), d), Cancelled);
+  making.release();
   CHECK(polls == 4);  // it waited, polling, until its fourth poll gave up
   CHECK_FALSE(waiter_prepared);
-  CHECK_FALSE(c.reused);
-  CHECK(c.cost.specimens >= 1);
+  CHECK_FALSE(making.report.reused);
+  CHECK(making.report.cost.specimens >= 1);
   CHECK(known_preparation(other, &cache) == PreparationKnown::specimen);
 
   // The plan of a submission: a sweep over the loading finds its first test's specimen; another
@@ -369,12 +393,7 @@ TEST_CASE("reuse: two caches on one folder (two processes, a cluster's jobs) pre
   SpecimenCache here(dir.path), there(dir.path);
   TestRequest r = state_test(23, 100e3);
   r.specimen.porosity = 0.44;
-  SpecimenReport a, b;
-  std::shared_ptr<const SpecimenState> sa, sb;
-  std::thread first([&] { sa = obtain_specimen(r, &here, quiet_hooks(), a); });
-  std::thread second([&] { sb = obtain_specimen(r, &there, quiet_hooks(), b); });
-  first.join();
-  second.join();
+  const auto [a, b, sa, sb] = obtain_together(r, here, r, there);
   REQUIRE(sa);
   REQUIRE(sb);
   CHECK(a.reused != b.reused);
@@ -389,12 +408,7 @@ TEST_CASE("reuse: two caches on one folder (two processes, a cluster's jobs) pre
   TestRequest loose = state_test(29, 100e3), dense = loose;
   with_relative_density(loose, 0.3);
   with_relative_density(dense, 0.8);
-  SpecimenReport c, d;
-  std::shared_ptr<const SpecimenState> sc, sd;
-  std::thread third([&] { sc = obtain_specimen(loose, &here, quiet_hooks(), c); });
-  std::thread fourth([&] { sd = obtain_specimen(dense, &there, quiet_hooks(), d); });
-  third.join();
-  fourth.join();
+  const auto [c, d, sc, sd] = obtain_together(loose, here, dense, there);
   REQUIRE(sc);
   REQUIRE(sd);
   int ends = 0;
@@ -419,31 +433,18 @@ TEST_CASE("reuse: two caches on one folder (two processes, a cluster's jobs) pre
   // behind: once the maker is done, the same cache restores the specimen.
   TestRequest other = r;
   other.specimen.porosity = 0.45;
-  struct Cancelled {};
-  std::atomic<bool> started{false}, gave_up{false};
-  SpecimenReport e, f, g;
-  std::thread making([&] {
-    PreparationHooks h = quiet_hooks();
-    h.progress = [&](double) {
-      started = true;
-      for (int k = 0; k < 2000 && !gave_up; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    };
-    obtain_specimen(other, &here, h, e);
-  });
-  for (int k = 0; k < 30000 && !started; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  HeldPreparation making(other, here);
+  REQUIRE(making.started);
   int polls = 0;
-  PreparationHooks impatient = quiet_hooks();
-  impatient.poll = [&] {
-    if (++polls > 3) throw Cancelled{};
-  };
-  if (started) CHECK_THROWS_AS(obtain_specimen(other, &there, impatient, f), Cancelled);
-  gave_up = true;
-  making.join();
-  REQUIRE(started);
+  std::atomic<bool> waiter_prepared{false};
+  SpecimenReport f, g;
+  CHECK_THROWS_AS(obtain_specimen(other, &there, impatient_hooks(polls, waiter_prepared), f), Cancelled);
+  making.release();
   CHECK(polls == 4);
+  CHECK_FALSE(waiter_prepared);
   CHECK(obtain_specimen(other, &there, quiet_hooks(), g));
   CHECK(g.reused);
-  CHECK_FALSE(e.reused);
+  CHECK_FALSE(making.report.reused);
 }
 
 TEST_CASE("series: every pressure starts shearing at the same requested state", "[specimen]") {
