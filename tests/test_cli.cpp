@@ -141,12 +141,13 @@ TEST_CASE("two vgl run processes on one --specimen-cache prepare the specimen on
            (dir / out).string();
   };
   int status = -1;
-  // Started together: quick's preparation (three trials) outlasts the second's start.
+  // Started together: quick's preparation (four trials) outlasts the second's start. The
+  // status is the worse of the two runs'.
   std::string both = "(";
   both += run("a");
-  both += " & ";
+  both += " & a=$!; ";
   both += run("b");
-  both += " & wait) 2>&1";
+  both += " & b=$!; wait $a; ra=$?; wait $b; rb=$?; exit $((ra > rb ? ra : rb))) 2>&1";
   run_command(both, status);
   REQUIRE(exit_code(status) == 0);
   const auto result = [&](const std::string& out) {

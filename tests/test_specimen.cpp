@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <set>
 #include <string>
 
 #include "support/small_specimen.hpp"
@@ -445,6 +446,41 @@ TEST_CASE("reuse: two caches on one folder (two processes, a cluster's jobs) pre
   CHECK(obtain_specimen(other, &there, quiet_hooks(), g));
   CHECK(g.reused);
   CHECK_FALSE(making.report.reused);
+}
+
+TEST_CASE("reuse: a claim waits for another process's at most its limit; a lock file an hour old goes unless "
+          "held", "[specimen]") {
+  TempDir dir("vgl-specimen-locks");
+  SpecimenCache here(dir.path), there(dir.path);
+  const auto lock_files = [&] {
+    std::set<fs::path> files;
+    for (const auto& e : fs::directory_iterator(dir.path))
+      if (e.path().extension() == ".lock") files.insert(e.path());
+    return files;
+  };
+  {
+    SpecimenCache::Claim held(here, "a key", {});
+    const auto t0 = std::chrono::steady_clock::now();
+    int polls = 0;
+    SpecimenCache::Claim beside(there, "a key", [&] { ++polls; }, std::chrono::seconds(1));
+    const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    CHECK(waited >= 1.0);  // it waited for the holder, then went on beside it
+    CHECK(waited < 10.0);
+    CHECK(polls >= 10);
+  }
+  CHECK(there.counts().waits == 1);
+  CHECK(here.counts().waits == 0);
+  const auto first = lock_files();
+  REQUIRE(first.size() == 1);
+  SpecimenCache::Claim still_held(here, "b key", {});
+  std::set<fs::path> second;
+  for (const auto& f : lock_files())
+    if (!first.count(f)) second.insert(f);
+  REQUIRE(second.size() == 1);
+  for (const auto& f : lock_files()) fs::last_write_time(f, fs::file_time_type::clock::now() - std::chrono::hours(2));
+  here.keep("another key", std::make_shared<const SpecimenState>());  // a keep trims the folder
+  CHECK_FALSE(fs::exists(*first.begin()));
+  CHECK(fs::exists(*second.begin()));
 }
 
 TEST_CASE("series: every pressure starts shearing at the same requested state", "[specimen]") {

@@ -253,8 +253,9 @@ fs::path part_of(const fs::path& file) {
 }
 
 // Writes bytes to file through a part file renamed into place: a reader sees the old or the
-// new file, never a part of one. A failed write (a full disk) leaves the old file and no part.
-void write_whole(const fs::path& file, const std::string& bytes) {
+// new file, never a part of one. A failed write (a full disk) leaves the old file and no part,
+// and answers false.
+bool write_whole(const fs::path& file, const std::string& bytes) {
   const fs::path part = part_of(file);
   std::error_code ec;
   {
@@ -263,11 +264,12 @@ void write_whole(const fs::path& file, const std::string& bytes) {
     if (!out) {
       out.close();
       fs::remove(part, ec);
-      return;
+      return false;
     }
   }
   fs::rename(part, file, ec);
   if (ec) fs::remove(part, ec);
+  return !ec;
 }
 
 std::string file_stem(const std::string& key) {
@@ -276,38 +278,59 @@ std::string file_stem(const std::string& key) {
   return buf;
 }
 
+}  // namespace
+
+namespace detail {
 // A lock file in the cache's folder, shared with other processes: flock(2) locks belong to the
 // open file (so two caches of one process exclude each other too) and die with their holder.
-// -1 where the folder takes no lock file (read-only): the caller then holds nothing.
-int open_lock_file(const fs::path& file) {
-  return ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-}
+class FolderLock {
+ public:
+  enum class Got { held, busy, none };  // none: no lock file here (an unwritable folder, no locks)
 
-// Taken without waiting: true where held, or where this file system has no locks (the claim
-// then holds within this process only).
-bool try_lock_file(int fd) {
-  while (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    if (errno == EINTR) continue;
-    return errno != EWOULDBLOCK;
-  }
-  ::futimens(fd, nullptr);  // in use now: trim_disk leaves it alone for an hour
-  return true;
-}
+  explicit FolderLock(fs::path file) : file_(std::move(file)) {}
+  ~FolderLock() { release(); }
+  FolderLock(const FolderLock&) = delete;
+  FolderLock& operator=(const FolderLock&) = delete;
 
-// The curves' read, merge and write, held for milliseconds: one process at a time.
-struct CurveFileLock {
-  int fd = -1;
-  explicit CurveFileLock(const fs::path& file) : fd(open_lock_file(file)) {
-    if (fd >= 0)
-      while (::flock(fd, LOCK_EX) != 0 && errno == EINTR) {
+  // Takes it, waiting or not. A file removed (trim_disk) between its opening and its lock is
+  // opened again: a lock on a removed file would exclude nobody who opens the name afterwards.
+  Got take(bool wait) {
+    for (int tries = 0; tries < 100; ++tries) {
+      release();
+      fd_ = ::open(file_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+      if (fd_ < 0) fd_ = ::open(file_.c_str(), O_RDONLY | O_CLOEXEC);  // flock needs no write access
+      if (fd_ < 0) return Got::none;
+      int rc;
+      while ((rc = ::flock(fd_, wait ? LOCK_EX : LOCK_EX | LOCK_NB)) != 0 && errno == EINTR) {
       }
+      if (rc != 0) {
+        const bool busy = errno == EWOULDBLOCK;
+        release();
+        return busy ? Got::busy : Got::none;  // ENOLCK, ENOSYS, EOPNOTSUPP: no locks on this file system
+      }
+      struct stat held{}, named{};
+      if (::fstat(fd_, &held) == 0 && ::stat(file_.c_str(), &named) == 0 && held.st_dev == named.st_dev &&
+          held.st_ino == named.st_ino) {
+        ::futimens(fd_, nullptr);  // in use: trim_disk leaves it for an hour
+        return Got::held;
+      }
+    }
+    release();
+    return Got::none;
   }
-  ~CurveFileLock() {
-    if (fd >= 0) ::close(fd);
+  void release() {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
   }
-  CurveFileLock(const CurveFileLock&) = delete;
-  CurveFileLock& operator=(const CurveFileLock&) = delete;
+
+ private:
+  fs::path file_;
+  int fd_ = -1;
 };
+}  // namespace detail
+
+namespace {
+using detail::FolderLock;
 
 // ---- Byte images ----
 
@@ -499,12 +522,10 @@ void SpecimenCache::trim_disk() {
       fs::remove(e.path(), ec);
       continue;
     }
-    // A lock file nobody took for an hour and nobody holds now. (One opened meanwhile by another
-    // process may then be held beside a new one of the same name: a preparation made twice.)
+    // A lock file nobody took for an hour and nobody holds now.
     if (e.path().extension() == ".lock" && now - e.last_write_time(ec) > std::chrono::hours(1)) {
-      const int fd = open_lock_file(e.path());
-      if (fd >= 0 && ::flock(fd, LOCK_EX | LOCK_NB) == 0) fs::remove(e.path(), ec);
-      if (fd >= 0) ::close(fd);
+      FolderLock unused(e.path());  // removed while held: whoever opened it meanwhile opens it anew
+      if (unused.take(false) == FolderLock::Got::held) fs::remove(e.path(), ec);
       continue;
     }
     if (e.path().extension() != ".specimen") continue;
@@ -539,13 +560,14 @@ FrictionCurve SpecimenCache::find_curve(const std::string& key) {
 }
 
 // The folder's curve where it has one (other processes on the folder add to it), else the one
-// in memory (no folder, or its file unwritable).
+// in memory: no folder, or the last write of this key failed (a full disk, a read-only folder),
+// so that the file is older than what this process measured.
 FrictionCurve SpecimenCache::curve_locked(const std::string& key) {
   const auto in_memory = [&] {
     const auto it = curves_.find(key);
     return it != curves_.end() ? it->second : FrictionCurve{};
   };
-  if (dir_.empty()) return in_memory();
+  if (dir_.empty() || unsaved_curves_.count(key)) return in_memory();
   std::ifstream in(dir_ / (file_stem(key) + ".curve.json"));
   if (!in) return in_memory();
   FrictionCurve curve;
@@ -566,9 +588,12 @@ void SpecimenCache::keep_curve(const std::string& key, const FrictionCurve& curv
 }
 
 FrictionCurve SpecimenCache::add_to_curve(const std::string& key, double friction, double porosity) {
+  // Another process's point is not overwritten. Taken before the mutex (a thread of this process
+  // holds it only inside the mutex, so threads exclude each other by both), so that a stalled
+  // peer holds up this process's points, not its every look into the cache.
+  FolderLock across(dir_.empty() ? fs::path() : dir_ / (file_stem(key) + ".curve.lock"));
+  if (!dir_.empty()) across.take(true);
   std::lock_guard lock(mutex_);
-  std::optional<CurveFileLock> across;  // another process's point is not overwritten
-  if (!dir_.empty()) across.emplace(dir_ / (file_stem(key) + ".curve.lock"));
   FrictionCurve curve = curve_locked(key);
   curve.add(friction, porosity);
   keep_curve_locked(key, curve);
@@ -581,10 +606,14 @@ void SpecimenCache::keep_curve_locked(const std::string& key, const FrictionCurv
   json points = json::array();
   for (const auto& [mu, n] : curve.points) points.push_back({mu, n});
   // add_to_curve merges under the folder's lock; keep_curve (a series' guide) replaces it.
-  write_whole(dir_ / (file_stem(key) + ".curve.json"), json{{"key", key}, {"points", points}}.dump() + "\n");
+  if (write_whole(dir_ / (file_stem(key) + ".curve.json"), json{{"key", key}, {"points", points}}.dump() + "\n"))
+    unsaved_curves_.erase(key);
+  else
+    unsaved_curves_.insert(key);
 }
 
-SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll)
+SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll,
+                            std::chrono::seconds max_wait)
     : cache_(cache), key_(std::move(key)) {
   bool waited = false;
   {
@@ -605,28 +634,30 @@ SpecimenCache::Claim::Claim(SpecimenCache& cache, std::string key, const std::fu
   }
   // Then the folder's, against other processes: held by this thread alone now, so one waiter per
   // process at most. Tried every 50 ms for a second, then every 500 ms (a hundred array tasks
-  // waiting on a network file system ask its lock server 200 times a second, not 2,000).
-  if (!cache_.dir_.empty()) {
-    lock_fd_ = open_lock_file(cache_.dir_ / (file_stem(key_) + ".lock"));
-    try {
-      for (int tick = 0; lock_fd_ >= 0; ++tick) {
-        const bool try_now = tick <= 20 || tick % 10 == 0;
-        if (try_now && try_lock_file(lock_fd_)) break;
+  // waiting on a network file system ask its lock server 200 times a second, not 2,000). After
+  // max_wait this one prepares beside the holder: a lock that outlives its holder (NFSv3 after
+  // a node's crash) must not hold every job up to its time limit.
+  try {
+    if (!cache_.dir_.empty()) {
+      folder_ = std::make_unique<detail::FolderLock>(cache_.dir_ / (file_stem(key_) + ".lock"));
+      const auto until = std::chrono::steady_clock::now() + max_wait;
+      for (int tick = 0;; ++tick) {
+        if ((tick <= 20 || tick % 10 == 0) && folder_->take(false) != detail::FolderLock::Got::busy) break;
+        if (std::chrono::steady_clock::now() >= until) break;
         waited = true;
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
         if (poll) poll();
       }
-    } catch (...) {
-      release_here();
-      throw;
     }
+  } catch (...) {
+    release_here();
+    throw;
   }
   if (waited) ++cache_.waits_;
 }
 
 void SpecimenCache::Claim::release_here() {
-  if (lock_fd_ >= 0) ::close(lock_fd_);  // the folder's lock with it
-  lock_fd_ = -1;
+  folder_.reset();  // the folder's lock with it
   {
     std::lock_guard lock(cache_.mutex_);
     cache_.claimed_.erase(key_);
@@ -678,6 +709,14 @@ double typical_offset(const TestRequest& r) {
 // (the search's step_from).
 constexpr double kLeastSearchSlope = 0.08;
 
+// How long a claim waits for another process's preparation of this request's specimen before it
+// prepares beside it: four times the whole preparation's estimate on the tables' machine, and
+// ten minutes more (a slower CPU, a busier one).
+std::chrono::seconds longest_wait(const TestRequest& request) {
+  const double prep_s = estimate_run(request, 1, false).preparation.seconds;
+  return std::chrono::seconds(600 + static_cast<long long>(4 * std::min(prep_s, 1e6)));
+}
+
 // A friction measured before that reached the target (the first, by friction): the search
 // remakes it rather than search (the same friction makes the same specimen; a point a trial
 // gave up on holds an estimate, within the tolerance only by chance).
@@ -728,7 +767,7 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
     // same stress (a sweep's next test) waits for them rather than making them twice.
     std::optional<SpecimenCache::Claim> making;
     if ((!densest || !loosest) && cache) {
-      making.emplace(*cache, set_key + "\n(range)", hooks.poll);
+      making.emplace(*cache, set_key + "\n(range)", hooks.poll, longest_wait(request));
       for (const auto& [f, n] : cache->find_curve(set_key).points) curve.add(f, n);  // made meanwhile?
       densest = curve.at(kDensestFriction);
       loosest = curve.at(kLoosestFriction);
@@ -882,11 +921,18 @@ PreparationKnown PreparationPlan::next(const TestRequest& request) {
   const auto& sp = request.specimen;
   const bool needs_range = !sp.preparation_friction && sp.state == StateMeasure::relative_density;
   std::string key = specimen_key(request), set = grain_set_key(request);
+  const std::size_t index = count_++;
+  provider_.reset();
   PreparationKnown known = known_preparation(request, cache_);
-  if (specimens_.count(key)) known = PreparationKnown::specimen;
-  else if (known == PreparationKnown::nothing && needs_range && ranges_.count(set)) known = PreparationKnown::range;
-  specimens_.insert(std::move(key));
-  if (needs_range) ranges_.insert(std::move(set));
+  if (known != PreparationKnown::specimen && specimens_.count(key)) {
+    known = PreparationKnown::specimen;
+    provider_ = specimens_.at(key);
+  } else if (known == PreparationKnown::nothing && needs_range && ranges_.count(set)) {
+    known = PreparationKnown::range;
+    provider_ = ranges_.at(set);
+  }
+  specimens_.emplace(std::move(key), index);  // the first test of the key prepares it
+  if (needs_range) ranges_.emplace(std::move(set), index);
   return known;
 }
 
@@ -904,7 +950,7 @@ std::shared_ptr<const SpecimenState> obtain_specimen(const TestRequest& request,
   // One worker prepares a specimen; another asking for it meanwhile waits and restores it.
   std::optional<SpecimenCache::Claim> preparing;
   if (cache) {
-    preparing.emplace(*cache, key, hooks.poll);
+    preparing.emplace(*cache, key, hooks.poll, longest_wait(request));
     if (auto found = cache->find(key)) {  // made while this one waited (or since it looked)
       report.reused = true;
       cache->count_restored();

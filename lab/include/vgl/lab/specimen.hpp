@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <filesystem>
@@ -77,6 +78,10 @@ std::string grain_set_key(const TestRequest& request);
 std::string grains_key(const TestRequest& request);
 std::string specimen_key(const TestRequest& request);
 
+namespace detail {
+class FolderLock;  // an flock on a lock file in the cache's folder (specimen.cpp)
+}
+
 // Prepared specimens and measured porosity ranges, in memory (bounded) and, given a folder, on
 // disk beside it (bounded in bytes, least recently used removed first). Thread-safe; processes
 // may share the folder (files are written whole and renamed; the curves are merged under a lock).
@@ -114,9 +119,12 @@ class SpecimenCache {
   // before its grain set's range, never the other way round; claiming a key it holds throws.
   // Where the folder takes no locks (read-only, or a file system without them) the claim holds
   // within this process only: other processes may then prepare the same specimen beside it.
+  // A claim waits for another process's at most max_wait, then goes on beside it (a lock that
+  // outlived its holder: NFSv3 after a node's crash).
   class Claim {
    public:
-    Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll);
+    Claim(SpecimenCache& cache, std::string key, const std::function<void()>& poll,
+          std::chrono::seconds max_wait = std::chrono::hours(2));
     ~Claim();
     Claim(const Claim&) = delete;
     Claim& operator=(const Claim&) = delete;
@@ -125,7 +133,7 @@ class SpecimenCache {
     void release_here();
     SpecimenCache& cache_;
     std::string key_;
-    int lock_fd_ = -1;  // the folder's lock file, held; -1: none
+    std::unique_ptr<detail::FolderLock> folder_;  // the folder's lock file (held, or none there)
   };
 
  private:
@@ -138,6 +146,7 @@ class SpecimenCache {
   std::mutex mutex_;
   std::map<std::string, std::pair<std::uint64_t, std::shared_ptr<const SpecimenState>>> memory_;  // use tick
   std::map<std::string, FrictionCurve> curves_;
+  std::set<std::string> unsaved_curves_;  // whose last write to the folder failed
   std::uint64_t tick_ = 0;
   std::map<std::string, std::thread::id> claimed_;  // by whom
   std::condition_variable released_;
@@ -207,10 +216,16 @@ class PreparationPlan {
  public:
   explicit PreparationPlan(SpecimenCache* cache);
   PreparationKnown next(const TestRequest& request);
+  // Which earlier test (its place in the calls to next) prepares what the last one finds, its
+  // specimen or its grain set's range; none where the cache held it, or nothing is found. A
+  // test run beside that one waits for it.
+  std::optional<std::size_t> provider() const { return provider_; }
 
  private:
   SpecimenCache* cache_;
-  std::set<std::string> specimens_, ranges_;
+  std::map<std::string, std::size_t> specimens_, ranges_;  // key: the first test that needs it
+  std::size_t count_ = 0;
+  std::optional<std::size_t> provider_;
 };
 
 // The specimen for a request: from the cache, or prepared (searching the preparation friction
