@@ -180,7 +180,10 @@ paths:
             on (one below 4,000 grains), and cache_holds: what the workers'' specimen cache
             holds for the test, which the estimate leaves out (specimen, friction, densest_end,
             loosest_end, range or nothing; docs/request.md, cost.estimate; the request''s limits
-            apply to the estimate with the whole preparation). The total has the first test''s machine_factor'
+            apply to the estimate with the whole preparation), and waiting_s: the part of its
+            seconds spent waiting for an earlier test of the same submission that prepares what it
+            finds (its specimen, or its grains'' range), where the workers run the two side by side.
+            The total (the tests one after the other, so without the waits) has the first test''s machine_factor'
           schema: {type: boolean, default: false}
       requestBody:
         required: true

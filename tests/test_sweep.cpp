@@ -205,6 +205,47 @@ TEST_CASE("vgl sweep shares its tests' specimens: a sweep over the loading prepa
   }
 }
 
+TEST_CASE("a sweep's test that runs beside the one preparing its specimen is queued with the wait", "[sweep][server]") {
+  // Three tests of one specimen (only their records differ): the first prepares it. With two
+  // workers the second starts beside it and waits for that preparation, so its queued estimate
+  // is the first's; the third starts once a worker is free and finds the specimen ready. With
+  // one worker neither waits.
+  const auto queued = [](int workers) {
+    vgl::test::TempDir dir;
+    vgl::server::ServerOptions o;
+    o.db_path = dir.file("vgl.sqlite");
+    o.presets_dir = std::string(VGL_SOURCE_DIR) + "/presets";
+    o.workers = workers;
+    vgl::test::InProcessServer server(o);
+    const nlohmann::json body = {
+        {"request", vgl::test::quick_request()},
+        {"vary", {{{"path", "output.record_every_axial_strain"}, {"values", {0.001, 0.002, 0.004}}}}}};
+    const auto r = vgl::test::request(server.port, http::verb::post, "/api/sweeps", body.dump(), "application/json");
+    INFO(r.body);
+    REQUIRE(r.status == 201);
+    std::vector<double> seconds;
+    const auto answer = r.json();
+    for (const auto& id : answer.at("ids"))
+      seconds.push_back(vgl::test::get(server.port, "/api/tests/" + std::to_string(id.get<std::int64_t>()))
+                            .json()
+                            .at("estimate")
+                            .at("seconds")
+                            .get<double>());
+    // The sweep's total is the tests one after the other: nobody waits then.
+    return std::make_pair(seconds, answer.at("estimate").at("seconds").get<double>());
+  };
+  const auto [two, two_total] = queued(2);
+  const auto [one, one_total] = queued(1);
+  REQUIRE(two.size() == 3);
+  REQUIRE(one.size() == 3);
+  CHECK(two[1] == Approx(two[0]).epsilon(0.02));  // its shearing and the first's preparation
+  CHECK(two[2] < 0.6 * two[0]);                    // the specimen is ready by then: shearing only
+  CHECK(one[1] < 0.6 * one[0]);
+  CHECK(one[2] == Approx(one[1]).epsilon(0.02));
+  CHECK(two_total == Approx(two[0] + two[2] + two[2]).epsilon(0.02));
+  CHECK(one_total == Approx(one[0] + one[1] + one[2]).epsilon(0.02));
+}
+
 TEST_CASE("POST /api/sweeps queues the product as one group; GET tables it", "[sweep][server]") {
   vgl::test::TempDir dir;
   vgl::server::ServerOptions o;

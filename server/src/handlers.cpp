@@ -4,6 +4,7 @@
 #include <charconv>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <set>
 #include <sstream>
 
@@ -88,10 +89,12 @@ bool is_json_content_type(std::string_view ct) {
 
 // POST /api/tests?dry_run=true: what would be queued, with the estimates; nothing is stored.
 // `upper_bound[k]`: test k's estimate is the longest it may run (a cyclic test, which stops at
-// liquefaction); `machine_factor[k]`: the speed probe of the threads its steps run on.
+// liquefaction); `machine_factor[k]`: the speed probe of the threads its steps run on;
+// `waits[k]`: the part of its estimate spent waiting for another test's preparation.
 Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, const std::vector<NewTest>& tests,
                         const std::vector<bool>& upper_bound, const std::vector<double>& machine_factor,
-                        const std::vector<lab::PreparationKnown>& known, const EstimateCalibration& calibration) {
+                        const std::vector<lab::PreparationKnown>& known, const std::vector<double>& waits,
+                        const EstimateCalibration& calibration) {
   auto list = nlohmann::json::array();
   double total_s = 0;
   for (std::size_t k = 0; k < tests.size(); ++k) {
@@ -100,11 +103,12 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
                     {"request", t.request},
                     {"estimate",
                      {{"seconds", t.estimated_s},
+                      {"waiting_s", waits[k]},
                       {"particle_steps", t.particle_steps},
                       {"upper_bound", upper_bound[k]},
                       {"machine_factor", machine_factor[k]},
                       {"cache_holds", lab::name_of(known[k])}}}});
-    total_s += t.estimated_s;
+    total_s += t.estimated_s - waits[k];  // one after the other: nobody waits
   }
   const bool any_upper = std::find(upper_bound.begin(), upper_bound.end(), true) != upper_bound.end();
   return json_response(req, status::ok,
@@ -153,12 +157,11 @@ std::optional<Response> check_series_size(const Request& req, const nlohmann::js
 }
 
 // The run-time limit holds for the whole request as well as for each of its tests.
-std::optional<Response> check_request_total(const Request& req, const std::vector<NewTest>& tests,
+// total: the tests' estimates one after the other (no test waits for another's preparation).
+std::optional<Response> check_request_total(const Request& req, double total, std::size_t tests,
                                             const RunLimits& limits, bool series) {
-  double total = 0;
-  for (const auto& t : tests) total += t.estimated_s;
   if (total <= limits.max_request_estimated_s) return std::nullopt;
-  const std::string message = "the estimated run time of the request's " + std::to_string(tests.size()) +
+  const std::string message = "the estimated run time of the request's " + std::to_string(tests) +
                               " tests together, " + std::to_string(static_cast<long long>(total)) +
                               " s, exceeds this server's limit of " +
                               std::to_string(static_cast<long long>(limits.max_request_estimated_s)) +
@@ -208,6 +211,43 @@ lab::RunEstimate limit_estimate(const lab::TestRequest& t, const lab::RunEstimat
   return full;
 }
 
+// Tests of one submission run side by side, as many as the workers (every one on a cluster). A
+// test that finds what an earlier one of the submission prepares (its specimen, its grain set's
+// range) and starts beside it waits for that preparation (lab::SpecimenCache::Claim): its
+// queued estimate counts the wait; the submission's total, one test after the other, does not.
+class SideBySide {
+ public:
+  explicit SideBySide(ApiContext& ctx) : threads_(ctx.engine_threads) {
+    const int workers = ctx.queue.stats().workers;
+    at_once_ = workers > 0 ? static_cast<std::size_t>(workers) : std::numeric_limits<std::size_t>::max();
+  }
+
+  // The next test of the submission, its (calibrated) estimate and what the plan said of it:
+  // the seconds it waits for another's preparation.
+  double add(const lab::TestRequest& t, const lab::RunEstimate& estimate, const lab::PreparationPlan& plan,
+             double factor) {
+    const std::size_t k = specimen_s_.size();
+    // What a later test waiting on this one waits for: its whole preparation (for its
+    // specimen), or the range's ends that it makes (for another state of its grains).
+    specimen_s_.push_back(estimate.preparation.seconds * factor);
+    const bool makes_range = !t.specimen.preparation_friction &&
+                             t.specimen.state == lab::StateMeasure::relative_density &&
+                             estimate.known == lab::PreparationKnown::nothing;
+    range_s_.push_back(makes_range ? (estimate.preparation.seconds -
+                                      lab::estimate_run(t, threads_, true, lab::PreparationKnown::range).preparation.seconds) *
+                                         factor
+                                   : 0.0);
+    const auto from = plan.provider();
+    if (!from || k - *from >= at_once_) return 0;  // it starts once that one is done
+    return estimate.known == lab::PreparationKnown::specimen ? specimen_s_[*from] : range_s_[*from];
+  }
+
+ private:
+  int threads_;
+  std::size_t at_once_;
+  std::vector<double> specimen_s_, range_s_;
+};
+
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   const auto ct = req[http::field::content_type];
   if (!is_json_content_type(std::string_view(ct.data(), ct.size()))) {
@@ -247,11 +287,14 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   std::vector<bool> upper_bound;
   std::vector<double> machine_factor;
   std::vector<lab::PreparationKnown> known;
+  std::vector<double> waits;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   lab::PreparationPlan plan(ctx.specimens);
+  SideBySide side_by_side(ctx);
   for (const auto& t : parsed.tests) {
     known.push_back(plan.next(t));
     auto estimate = estimate_run(t, ctx.engine_threads, true, known.back());
+    waits.push_back(side_by_side.add(t, estimate, plan, calibration.factor));
     estimate.seconds *= calibration.factor;
     upper_bound.push_back(estimate.upper_bound);
     machine_factor.push_back(estimate.machine_factor);
@@ -271,13 +314,15 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     tests.push_back(
         {t.name, lab::to_json(t), priority, estimate.seconds, static_cast<std::int64_t>(estimate.particle_steps)});
   }
-  if (auto refused = check_request_total(req, tests, ctx.limits, parsed.is_series)) return std::move(*refused);
-  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, known, calibration);
+  double total_estimate_s = 0;  // all tests of a series, one after the other on one worker
+  for (const auto& t : tests) total_estimate_s += t.estimated_s;
+  if (auto refused = check_request_total(req, total_estimate_s, tests.size(), ctx.limits, parsed.is_series))
+    return std::move(*refused);
+  for (std::size_t k = 0; k < tests.size(); ++k) tests[k].estimated_s += waits[k];  // each as it will run
+  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, known, waits, calibration);
   if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   announce_queued(ctx, ids, priority);
-  double total_estimate_s = 0;  // all tests of a series, one after the other on one worker
-  for (const auto& t : tests) total_estimate_s += t.estimated_s;
   auto res = json_response(req, status::created,
                            {{"id", ids.front()},
                             {"ids", ids},
@@ -323,6 +368,7 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
   std::vector<NewTest> tests;
   nlohmann::json labels = nlohmann::json::array(), errors = nlohmann::json::array();
   lab::PreparationPlan plan(ctx.specimens);  // a sweep over the loading prepares its specimen once
+  SideBySide side_by_side(ctx);
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   double total_estimate_s = 0;
   for (std::size_t k = 0; k < sweep.size(); ++k) {
@@ -339,18 +385,20 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
     }
     const auto known = plan.next(parsed.tests.front());
     auto estimate = estimate_run(parsed.tests.front(), ctx.engine_threads, true, known);
+    const double wait_s = side_by_side.add(parsed.tests.front(), estimate, plan, calibration.factor);
     estimate.seconds *= calibration.factor;
     if (auto reason = refusal(limit_estimate(parsed.tests.front(), estimate, known, ctx, calibration), ctx.limits))
       return error_response(req, status::unprocessable_entity, "test " + std::to_string(k) + ": " + *reason, "");
     total_estimate_s += estimate.seconds;
-    tests.push_back({parsed.tests.front().name, lab::to_json(parsed.tests.front()), 0, estimate.seconds,
+    tests.push_back({parsed.tests.front().name, lab::to_json(parsed.tests.front()), 0, estimate.seconds + wait_s,
                      static_cast<std::int64_t>(estimate.particle_steps)});
     labels.push_back({{"label", sweep[k].label}, {"values", sweep[k].values}});
   }
   if (!errors.empty())
     return json_response(req, status::bad_request,
                          {{"error", "the sweep has " + std::to_string(errors.size()) + " error(s)"}, {"errors", errors}});
-  if (auto refused = check_request_total(req, tests, ctx.limits, false)) return std::move(*refused);
+  if (auto refused = check_request_total(req, total_estimate_s, tests.size(), ctx.limits, false))
+    return std::move(*refused);
   if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, true);
   nlohmann::json axes_json = nlohmann::json::array();
