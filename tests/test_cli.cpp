@@ -8,8 +8,11 @@
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
+#include <csignal>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "support/run_command.hpp"
 
@@ -161,5 +164,61 @@ TEST_CASE("two vgl run processes on one --specimen-cache prepare the specimen on
   CHECK(reused_a != reused_b);
   CHECK(a.at("summary").at("state").at("porosity") == b.at("summary").at("state").at("porosity"));
   CHECK((reused_a ? a : b).at("cost").at("phases").at("preparation").at("steps") == 0);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a vgl run killed while it prepares a shared specimen holds nobody up: the one waiting prepares it", "[cli]") {
+  const auto dir = fresh_dir("killed-holder");
+  const fs::path cache = dir / "specimens";
+  // A preparation of several seconds (20,000 grains), so that the holder is killed in the middle.
+  auto request = nlohmann::json::parse(std::ifstream(quick)).at("request");
+  request["specimen"]["particles"] = 20000;
+  request["test"]["loading"]["max_axial_strain"] = 0.002;
+  const fs::path spec = dir / "spec.json";
+  std::ofstream(spec) << request.dump();
+  const auto start = [&](const std::string& out) {
+    int status = -1;
+    const auto pid = run_command(vgl_bin + " run " + spec.string() + " --quiet --threads 1 --specimen-cache " +
+                                     cache.string() + " --out " + (dir / out).string() + " >/dev/null 2>&1 & echo $!",
+                                 status);
+    return static_cast<pid_t>(std::stol(pid));
+  };
+  // Whether some process holds a lock file in the cache (an flock this test cannot take).
+  const auto lock_held = [&] {
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(cache, ec)) {
+      if (e.path().extension() != ".lock") continue;
+      const int fd = ::open(e.path().c_str(), O_RDONLY);
+      if (fd < 0) continue;
+      const bool held = ::flock(fd, LOCK_EX | LOCK_NB) != 0;
+      ::close(fd);
+      if (held) return true;
+    }
+    return false;
+  };
+  const pid_t holder = start("a");
+  bool held = false;
+  for (int k = 0; k < 600 && !(held = lock_held()); ++k) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  REQUIRE(held);
+  const pid_t waiter = start("b");
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // it finds the claim taken, and waits
+  REQUIRE(lock_held());                                           // the holder is still preparing
+  ::kill(holder, SIGKILL);
+  // The kernel drops the holder's lock: the waiter prepares the specimen and finishes (its
+  // result.json is written whole at the end).
+  const fs::path result = dir / "b" / "result.json";
+  nlohmann::json b;
+  for (int k = 0; k < 1200 && b.is_null(); ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::ifstream in(result);
+    if (in) b = nlohmann::json::parse(in, nullptr, false);
+    if (b.is_discarded() || (b.is_object() && !b.contains("status"))) b = nullptr;
+  }
+  if (b.is_null()) ::kill(waiter, SIGKILL);
+  REQUIRE(b.is_object());
+  CHECK(b.at("status") == "done");
+  CHECK(b.at("summary").at("state").at("reused") == false);
+  CHECK(b.at("cost").at("phases").at("preparation").at("steps").get<double>() > 0);
+  CHECK_FALSE(fs::exists(dir / "a" / "result.json"));  // the holder never finished
   fs::remove_all(dir);
 }
