@@ -210,16 +210,14 @@ TEST_CASE("a sweep's test that runs beside the one preparing its specimen is que
   // workers the second starts beside it and waits for that preparation, so its queued estimate
   // is the first's; the third starts once a worker is free and finds the specimen ready. With
   // one worker neither waits.
-  const auto queued = [](int workers) {
+  const auto queued = [](int workers, const nlohmann::json& request, const nlohmann::json& vary) {
     vgl::test::TempDir dir;
     vgl::server::ServerOptions o;
     o.db_path = dir.file("vgl.sqlite");
     o.presets_dir = std::string(VGL_SOURCE_DIR) + "/presets";
     o.workers = workers;
     vgl::test::InProcessServer server(o);
-    const nlohmann::json body = {
-        {"request", vgl::test::quick_request()},
-        {"vary", {{{"path", "output.record_every_axial_strain"}, {"values", {0.001, 0.002, 0.004}}}}}};
+    const nlohmann::json body = {{"request", request}, {"vary", vary}};
     const auto r = vgl::test::request(server.port, http::verb::post, "/api/sweeps", body.dump(), "application/json");
     INFO(r.body);
     REQUIRE(r.status == 201);
@@ -234,8 +232,9 @@ TEST_CASE("a sweep's test that runs beside the one preparing its specimen is que
     // The sweep's total is the tests one after the other: nobody waits then.
     return std::make_pair(seconds, answer.at("estimate").at("seconds").get<double>());
   };
-  const auto [two, two_total] = queued(2);
-  const auto [one, one_total] = queued(1);
+  const nlohmann::json records = {{{"path", "output.record_every_axial_strain"}, {"values", {0.001, 0.002, 0.004}}}};
+  const auto [two, two_total] = queued(2, vgl::test::quick_request(), records);
+  const auto [one, one_total] = queued(1, vgl::test::quick_request(), records);
   REQUIRE(two.size() == 3);
   REQUIRE(one.size() == 3);
   CHECK(two[1] == Approx(two[0]).epsilon(0.02));  // its shearing and the first's preparation
@@ -244,6 +243,21 @@ TEST_CASE("a sweep's test that runs beside the one preparing its specimen is que
   CHECK(one[2] == Approx(one[1]).epsilon(0.02));
   CHECK(two_total == Approx(two[0] + two[2] + two[2]).epsilon(0.02));
   CHECK(one_total == Approx(one[0] + one[1] + one[2]).epsilon(0.02));
+
+  // Two relative densities of one grain set: the second waits beside the first for the range's
+  // ends, then makes its own trials; the first makes the ends and its trials: the same time.
+  auto by_density = vgl::test::quick_request();
+  by_density["specimen"].erase("porosity");
+  by_density["specimen"]["relative_density"] = 0.5;
+  const nlohmann::json densities = {{{"path", "specimen.relative_density"}, {"values", {0.3, 0.7}}}};
+  const auto [side, side_total] = queued(2, by_density, densities);
+  const auto [apart, apart_total] = queued(1, by_density, densities);
+  REQUIRE(side.size() == 2);
+  REQUIRE(apart.size() == 2);
+  CHECK(side[0] == Approx(apart[0]).epsilon(0.02));  // the first waits for nobody
+  CHECK(side[1] > 1.5 * apart[1]);                   // the ends' wait: most of a range's cost
+  CHECK(side[1] == Approx(side[0]).epsilon(0.02));
+  CHECK(side_total == Approx(apart_total).epsilon(0.02));
 }
 
 TEST_CASE("POST /api/sweeps queues the product as one group; GET tables it", "[sweep][server]") {
