@@ -265,10 +265,6 @@ double time_step(const TestRequest& r) {
   return std::max(dt, 1e-15);
 }
 
-// A relative density needs the range's ends first: the densest packing (no friction), which
-// compacts slowly, and the loosest, both consolidated in full (lab/src/specimen.cpp).
-bool needs_range(const SpecimenSpec& sp) { return !sp.preparation_friction && sp.state == StateMeasure::relative_density; }
-
 // The trials of a search: from the first guess, one where it lands and more on few grains
 // (their porosity scatters about the guess as N^-1/2); between the range's ends, a bracket's.
 double search_trials(const SpecimenSpec& sp) {
@@ -321,6 +317,8 @@ double specimens_made(const SpecimenSpec& sp, PreparationKnown known) {
 }
 
 }  // namespace
+
+bool needs_range(const SpecimenSpec& sp) { return !sp.preparation_friction && sp.state == StateMeasure::relative_density; }
 
 std::string_view name_of(PreparationKnown known) {
   switch (known) {

@@ -918,21 +918,22 @@ PreparationPlan::PreparationPlan(SpecimenCache* cache) : cache_(cache) {}
 
 PreparationKnown PreparationPlan::next(const TestRequest& request) {
   if (!cache_) return PreparationKnown::nothing;  // each test prepares its own (a Slurm job)
-  const auto& sp = request.specimen;
-  const bool needs_range = !sp.preparation_friction && sp.state == StateMeasure::relative_density;
+  const bool range_first = needs_range(request.specimen);
   std::string key = specimen_key(request), set = grain_set_key(request);
   const std::size_t index = count_++;
   provider_.reset();
   PreparationKnown known = known_preparation(request, cache_);
-  if (known != PreparationKnown::specimen && specimens_.count(key)) {
+  const auto same_specimen = specimens_.find(key);
+  const auto same_range = ranges_.find(set);
+  if (known != PreparationKnown::specimen && same_specimen != specimens_.end()) {
     known = PreparationKnown::specimen;
-    provider_ = specimens_.at(key);
-  } else if (known == PreparationKnown::nothing && needs_range && ranges_.count(set)) {
+    provider_ = same_specimen->second;
+  } else if (known == PreparationKnown::nothing && range_first && same_range != ranges_.end()) {
     known = PreparationKnown::range;
-    provider_ = ranges_.at(set);
+    provider_ = same_range->second;
   }
   specimens_.emplace(std::move(key), index);  // the first test of the key prepares it
-  if (needs_range) ranges_.emplace(std::move(set), index);
+  if (range_first) ranges_.emplace(std::move(set), index);
   return known;
 }
 

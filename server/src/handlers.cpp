@@ -230,9 +230,7 @@ class SideBySide {
     // What a later test waiting on this one waits for: its whole preparation (for its
     // specimen), or the range's ends that it makes (for another state of its grains).
     specimen_s_.push_back(estimate.preparation.seconds * factor);
-    const bool makes_range = !t.specimen.preparation_friction &&
-                             t.specimen.state == lab::StateMeasure::relative_density &&
-                             estimate.known == lab::PreparationKnown::nothing;
+    const bool makes_range = lab::needs_range(t.specimen) && estimate.known == lab::PreparationKnown::nothing;
     range_s_.push_back(makes_range ? (estimate.preparation.seconds -
                                       lab::estimate_run(t, threads_, true, lab::PreparationKnown::range).preparation.seconds) *
                                          factor

@@ -31,6 +31,11 @@ enum class PreparationKnown {
 };
 std::string_view name_of(PreparationKnown known);
 
+// Whether the specimen's state needs the grain set's range first (a relative density, unless a
+// preparation friction is given): the densest packing (no friction), which compacts slowly, and
+// the loosest, both consolidated in full (lab/src/specimen.cpp).
+bool needs_range(const SpecimenSpec& specimen);
+
 struct RunEstimate {
   std::int64_t particles = 0;
   int threads = 1;
