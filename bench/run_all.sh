@@ -89,6 +89,8 @@ mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-tria
   --out "bench/results/liquefaction-cycles-$day$tag/seeds.jsonl" > "bench/results/liquefaction-cycles-$day$tag/seeds.md"
 /usr/bin/python3 bench/search_trials.py --out "bench/results/search-trials-$day$tag/runs.jsonl" \
   > "bench/results/search-trials-$day$tag/table.md"
+/usr/bin/python3 bench/search_step_replay.py "bench/results/search-trials-$day$tag/runs.jsonl" \
+  > "bench/results/search-trials-$day$tag/step-replay.md"
 
 log "reuse: the presets again from their specimen cache; a server sweep's shared preparation; processes sharing a folder (#17)"
 $py bench/whole_test --presets --repeat --threads 1,2 --out "bench/results/whole-test-$day$tag-repeat" \

@@ -4,7 +4,8 @@
 The estimate counts 1 + c (1,000 / N)^0.5 trials for a porosity target (lab/src/estimate.cpp,
 search_trials; c is kSearchExtraSpecimens, read from there). This benchmark runs the search on the quick preset's material (100 kPa, E 50 MPa)
 for cuboids (5 x 5 x 10 cm) and cylinders (5 x 10 cm) of 600, 1,000 and 2,000 grains, porosity
-targets 0.40-0.44 and two seeds (--seeds), and a 5,000-grain cylinder at 0.395-0.42 (`vgl run` to 0.05%
+targets 0.40-0.44 and two seeds (--seeds), and a 5,000-grain cylinder at 0.395-0.42, or with
+--ten-thousand 10,000-grain cylinders at 0.395-0.435 (`vgl run` to 0.05%
 strain, so that the preparation is nearly all of it). Prints each search's trials and porosities
 and the mean by N beside the model; one JSON line per run to --out.
 
@@ -29,7 +30,9 @@ def search_extra_specimens():
         return float(re.search(r"kSearchExtraSpecimens = ([0-9.eE+-]+);", f.read()).group(1))
 
 
-def cases(seeds=(1, 2)):
+def cases(seeds=(1, 2), ten_thousand=False):
+    if ten_thousand:  # the larger specimens, where the first guess was fitted
+        return [(10000, "cylinder", target, seeds[0]) for target in (0.395, 0.405, 0.415, 0.425, 0.435)]
     out = [(n, shape, target, seed) for n in (600, 1000, 2000) for shape in ("cuboid", "cylinder")
            for target in (0.40, 0.42, 0.43, 0.44) for seed in seeds]
     return out + [(5000, "cylinder", target, seeds[0]) for target in (0.395, 0.40, 0.42)]
@@ -68,12 +71,14 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default=None)
     ap.add_argument("--seeds", default="1,2", help="the grain sets' seeds (a rule tuned on 1,2 is checked on others)")
+    ap.add_argument("--ten-thousand", action="store_true",
+                    help="instead: 10,000-grain cylinders at porosity 0.395-0.435, the first seed only")
     args = ap.parse_args()
     with open(os.path.join(HERE, "..", "presets", "quick.json")) as f:
         base = json.load(f)["request"]
     with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
         seeds = tuple(int(v) for v in args.seeds.split(","))
-        rows = list(pool.map(lambda c: one(args.vgl, base, c), cases(seeds)))
+        rows = list(pool.map(lambda c: one(args.vgl, base, c), cases(seeds, args.ten_thousand)))
     if args.out:
         with open(args.out, "w") as f:
             for r in rows:

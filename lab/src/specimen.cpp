@@ -829,7 +829,8 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   // x 0.45 (0.022 per unit of x), where the trial specimens' own curves rise at 0.06-0.11: in
   // 24 searches of 600-5,000 grains (bench/search_trials.py, 2026-12-22) the shifted curve's
   // step into that part went 2-3 times too far, and 15 of them made a third trial (one a range
-  // end in full). Replayed on their measured curves, this step lands within the tolerance in 17.
+  // end in full). Replayed on their measured curves (bench/search_step_replay.py), this step
+  // lands within the tolerance in 17.
   const auto step_from = [&](double x, double n) {
     const double most = std::abs(target - n) / kLeastSearchSlope;
     return std::clamp(typical_axis(target + typical_porosity(x) - n), x - most, x + most);
