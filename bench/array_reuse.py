@@ -25,10 +25,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 VGL = os.path.join(HERE, "..", "build", "bin", "vgl")
 
 
-def request(grains, rate):
+def preset_request():
     preset = json.loads(subprocess.run([VGL, "presets", "dense-dilation"], capture_output=True, text=True,
                                        check=True).stdout)
-    r = preset.get("request", preset)
+    return preset.get("request", preset)
+
+
+def request(base, grains, rate):
+    r = json.loads(json.dumps(base))
     r["specimen"]["particles"] = grains
     r["specimen"]["seed"] = 300 + grains  # grains of its own: no cache of another run holds them
     r["test"]["loading"]["max_axial_strain"] = 0.05
@@ -37,7 +41,7 @@ def request(grains, rate):
     return r
 
 
-def run_way(work, grains, tasks, shared):
+def run_way(work, base, grains, tasks, shared):
     folder = os.path.join(work, f"{'shared' if shared else 'apart'}-{tasks}")
     os.makedirs(folder)
     procs = []
@@ -46,7 +50,7 @@ def run_way(work, grains, tasks, shared):
     for k in range(tasks):
         spec = os.path.join(folder, f"{k}.json")
         with open(spec, "w") as f:
-            json.dump(request(grains, 1.0 / (1 + k)), f)
+            json.dump(request(base, grains, 1.0 / (1 + k)), f)
         cache = os.path.join(folder, "specimens" if shared else f"specimens-{k}")
         procs.append(subprocess.Popen([VGL, "run", spec, "--out", os.path.join(folder, f"out-{k}"), "--threads", "1",
                                        "--quiet", "--specimen-cache", cache]))
@@ -72,10 +76,11 @@ def main():
     ap.add_argument("--out")
     a = ap.parse_args()
     rows = []
+    base = preset_request()
     with tempfile.TemporaryDirectory(prefix="vgl-array-reuse-") as work:
         for tasks in [int(t) for t in a.tasks.split(",")]:
             for shared in (False, True):
-                row = run_way(work, a.grains, tasks, shared)
+                row = run_way(work, base, a.grains, tasks, shared)
                 rows.append(row)
                 print(f"{row['tasks']} tasks, {row['folder']:6s}: wall {row['wall_s']:7.2f} s, CPU {row['cpu_s']:7.2f} s, "
                       f"prepared {row['prepared']}, restored {row['restored']}, specimens made "
