@@ -7,6 +7,7 @@ function(vgl_add_engine_library name)
     ${PROJECT_SOURCE_DIR}/engine/src/neighbour_search.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/scene.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/stability.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/thread_shares.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/pair_kernel_avx512.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/integrate_avx512.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/pair_kernel_avx2.cpp

@@ -96,20 +96,34 @@ void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::ve
       const std::uint32_t c = grid.cell_of[i];
       const int cx = static_cast<int>(c % grid.nx), cy = static_cast<int>((c / grid.nx) % grid.ny),
                 cz = static_cast<int>(c / (grid.nx * grid.ny));
-      const std::size_t row0 = out.size();
+      const int x0 = std::max(cx - 1, 0), x1 = std::min(cx + 1, grid.nx - 1);
+      // Room for every grain of the 27 cells, then each kept without a branch: whether j > i and
+      // whether it is within reach are as likely as not, and a branch on them mispredicted
+      // often enough to take most of the search's time.
+      std::size_t room = 0;
       for (int z = std::max(cz - 1, 0); z <= std::min(cz + 1, grid.nz - 1); ++z)
-        for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.ny - 1); ++y)
-          for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, grid.nx - 1); ++x) {
-            const std::size_t cell = (static_cast<std::size_t>(z) * grid.ny + y) * grid.nx + x;
-            for (std::uint32_t s = grid.start[cell]; s < grid.start[cell + 1]; ++s) {
-              const std::uint32_t j = grid.sorted[s];
-              if (j <= i) continue;
-              const double reach = ri + g.radius[j] + skin;
-              if (norm2(g.position[j] - pi) < reach * reach) out.push_back(j);
-            }
+        for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.ny - 1); ++y) {
+          const std::size_t row = (static_cast<std::size_t>(z) * grid.ny + y) * grid.nx;
+          room += grid.start[row + x1 + 1] - grid.start[row + x0];
+        }
+      const std::size_t row0 = out.size();
+      out.resize(row0 + room);
+      std::uint32_t* kept = out.data() + row0;
+      std::size_t count = 0;
+      for (int z = std::max(cz - 1, 0); z <= std::min(cz + 1, grid.nz - 1); ++z)
+        for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.ny - 1); ++y) {
+          // Cells x0..x1 of a row are contiguous in the grid, so are their grains in `sorted`.
+          const std::size_t row = (static_cast<std::size_t>(z) * grid.ny + y) * grid.nx;
+          for (std::uint32_t s = grid.start[row + x0]; s < grid.start[row + x1 + 1]; ++s) {
+            const std::uint32_t j = grid.sorted[s];
+            const double reach = ri + g.radius[j] + skin;
+            kept[count] = j;
+            count += static_cast<std::size_t>(j > i) & static_cast<std::size_t>(norm2(g.position[j] - pi) < reach * reach);
           }
+        }
+      out.resize(row0 + count);
       std::sort(out.begin() + static_cast<std::ptrdiff_t>(row0), out.end());
-      row_start[i + 1] = static_cast<std::uint32_t>(out.size() - row0);
+      row_start[i + 1] = static_cast<std::uint32_t>(count);
     }
   }
   for (std::size_t i = 0; i < n; ++i) row_start[i + 1] += row_start[i];

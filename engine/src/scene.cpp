@@ -461,49 +461,72 @@ GrainSums sum_in_thread_order(const std::vector<GrainSums>& part) {
   return total;
 }
 
-// Several threads each take a contiguous share (of whole blocks of eight where `simd`, the last
-// thread the remainder); their sums add in thread order.
-GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel) {
+// Several threads each take their share (grain_shares; whole blocks of eight where `simd`);
+// their sums add in thread order.
+GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel, ThreadShares& grain_shares) {
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   GrainSums total;
   if (!parallel) {
     grain_stage_range(g, a, 0, n, total);
     return total;
   }
-  const std::int64_t unit = a.simd ? 8 : 1, units = n / unit;
+  const std::int64_t unit = a.simd ? 8 : 1;
   std::vector<GrainSums> part(static_cast<std::size_t>(omp_get_max_threads()));
+  std::size_t threads = part.size();
+  grain_shares.prepare(part.size());
 #pragma omp parallel num_threads(static_cast <int>(part.size()))
   {
-    const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
-    const std::int64_t begin = unit * (units * t / nt), end = t == nt - 1 ? n : unit * (units * (t + 1) / nt);
-    grain_stage_range(g, a, begin, end, part[static_cast<std::size_t>(t)]);
+    const auto t = static_cast<std::size_t>(omp_get_thread_num()), nt = static_cast<std::size_t>(omp_get_num_threads());
+    if (t == 0) threads = nt;
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::int64_t begin = grain_shares.begin(t, nt, n, unit), end = grain_shares.begin(t + 1, nt, n, unit);
+    grain_stage_range(g, a, begin, end, part[t]);
+    grain_shares.record(t, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), end - begin);
   }
+  grain_shares.rebalance(threads);
+  part.resize(threads);
   return sum_in_thread_order(part);
 }
 
 // The common case on several threads in one parallel region (one fork and join less per step):
-// the vector pair kernel's share of the blocks (the last thread also the last few pairs), a
-// barrier, then the grain pass's share. The same work and bits as linear_pair_forces_vector<false>
-// followed by grain_stage.
+// each thread's share of the vector pair kernel's blocks (the last thread also the last few
+// pairs), a barrier, then its share of the grain pass. The same work and bits as
+// linear_pair_forces_vector<false> followed by grain_stage. Each thread times its part of both
+// passes, by which the shares follow the threads' speeds.
 // `pairs_done` is when the barrier released (the pair stage's end, for the stage clock).
 GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const GrainStageArgs& a,
+                                   ThreadShares& pair_shares, ThreadShares& grain_shares,
                                    std::chrono::steady_clock::time_point& pairs_done) {
+  using Clock = std::chrono::steady_clock;
   const std::int64_t np = static_cast<std::int64_t>(pa.p.size()), blocks = np / 8;
   const std::int64_t n = static_cast<std::int64_t>(g.size());
-  const std::int64_t unit = a.simd ? 8 : 1, units = n / unit;
+  const std::int64_t unit = a.simd ? 8 : 1;
   PairKernelArgs tail = pa;
   tail.parallel = false;
   std::vector<GrainSums> part(static_cast<std::size_t>(omp_get_max_threads()));
+  std::size_t threads = part.size();
+  pair_shares.prepare(part.size());
+  grain_shares.prepare(part.size());
 #pragma omp parallel num_threads(static_cast <int>(part.size()))
   {
-    const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
-    detail::linear_pair_blocks(pa, blocks * t / nt, blocks * (t + 1) / nt, false);
+    const auto t = static_cast<std::size_t>(omp_get_thread_num()), nt = static_cast<std::size_t>(omp_get_num_threads());
+    if (t == 0) threads = nt;
+    const Clock::time_point t0 = Clock::now();
+    const std::int64_t b0 = pair_shares.begin(t, nt, blocks, 1), b1 = pair_shares.begin(t + 1, nt, blocks, 1);
+    detail::linear_pair_blocks(pa, b0, b1, false);
     if (t == nt - 1) pair_forces_range<false, false, false, false, false>(tail, 8 * blocks, np);
+    const Clock::time_point t1 = Clock::now();
+    pair_shares.record(t, std::chrono::duration<double>(t1 - t0).count(), b1 - b0);
 #pragma omp barrier
-    if (t == 0) pairs_done = std::chrono::steady_clock::now();
-    const std::int64_t begin = unit * (units * t / nt), end = t == nt - 1 ? n : unit * (units * (t + 1) / nt);
-    grain_stage_range(g, a, begin, end, part[static_cast<std::size_t>(t)]);
+    const Clock::time_point t2 = Clock::now();
+    if (t == 0) pairs_done = t2;
+    const std::int64_t begin = grain_shares.begin(t, nt, n, unit), end = grain_shares.begin(t + 1, nt, n, unit);
+    grain_stage_range(g, a, begin, end, part[t]);
+    grain_shares.record(t, std::chrono::duration<double>(Clock::now() - t2).count(), end - begin);
   }
+  pair_shares.rebalance(threads);
+  grain_shares.rebalance(threads);
+  part.resize(threads);
   return sum_in_thread_order(part);
 }
 
@@ -742,11 +765,11 @@ void Scene::step() {
   GrainSums r;
   StageClock::time_point t_grains;
   if (kernel == &linear_pair_forces_vector<false>) {
-    r = linear_pairs_then_grains(pair_args, grains, args, t_grains);  // both stages: one parallel region
+    r = linear_pairs_then_grains(pair_args, grains, args, pair_shares_, grain_shares_, t_grains);  // one region
   } else {
     bonds_broken_ += kernel(pair_args);
     t_grains = StageClock::now();
-    r = grain_stage(grains, args, parallel);
+    r = grain_stage(grains, args, parallel, grain_shares_);
   }
   const StageClock::time_point t_walls = StageClock::now();
   stats.seconds.pairs += seconds_between(t_pairs, t_grains);

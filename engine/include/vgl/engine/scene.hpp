@@ -11,6 +11,7 @@
 #include "vgl/engine/neighbour_search.hpp"
 #include "vgl/engine/pair_list.hpp"
 #include "vgl/engine/stability.hpp"
+#include "vgl/engine/thread_shares.hpp"
 #include "vgl/engine/walls.hpp"
 
 namespace vgl::engine {
@@ -182,6 +183,7 @@ class Scene {
   std::vector<double> wall_ref_at_build_;
   std::vector<std::vector<std::uint32_t>> wall_candidates_;
   std::vector<std::vector<WallHit>> wall_hits_;  // per wall, per candidate
+  ThreadShares pair_shares_, grain_shares_;     // the threads' shares of the two passes
   double radius_growth_ = 0;     // max radius increase since the last build, m
   double max_displacement_ = 0;  // max grain displacement since the last build, m
   double skin_ = 0;
