@@ -27,7 +27,7 @@ namespace {
 // threads"): 3,000 spins ran the 10,000-grain step 8% faster alone, and 24% slower beside another
 // busy two-thread process (which it slowed by 0-3%). So `vgl run --threads N` (N > 1) spins that
 // briefly where, at its start, N cores are free: the tasks runnable besides this one leave N CPUs,
-// at each of five looks 10 ms apart, and no other vgl spins (a lock file, held while it runs).
+// at four of five looks 10 ms apart, and no other vgl spins (a lock file, held while it runs).
 // `vgl validate --threads N` chooses alike, so that its estimate is that run's, and holds no lock.
 // Everything else (serve, sweep, one thread) waits passively. libgomp reads its policy once,
 // before main: choose it where the caller chose none, and start again.
@@ -42,9 +42,13 @@ int threads_asked(int argc, char** argv) {
 }
 
 // Whether `threads` cores are free now: the runnable tasks other than this one (/proc/loadavg's
-// fourth field, "running/total") leave them, at each of five looks 10 ms apart.
+// fourth field, "running/total") leave them at four or more of five looks 10 ms apart. A busy
+// process is runnable at every look; a kernel thread or a process just ending shows at one now
+// and then (one look in three runs right after another test, docs/benchmarks.md), and all five
+// had made a third of the runs wait passively for it.
 bool cores_free(int threads) {
   const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+  int free_looks = 0;
   for (int look = 0; look < 5; ++look) {
     if (look > 0) usleep(10000);
     std::FILE* f = std::fopen("/proc/loadavg", "r");
@@ -53,9 +57,10 @@ bool cores_free(int threads) {
     int running = 0, total = 0;
     const int got = std::fscanf(f, "%lf %lf %lf %d/%d", &l1, &l5, &l15, &running, &total);
     std::fclose(f);
-    if (got != 5 || (running - 1) + threads > cpus) return false;
+    if (got != 5) return false;
+    free_looks += (running - 1) + threads <= cpus;
   }
-  return true;
+  return free_looks >= 4;
 }
 
 // One spinning vgl at a time: two started together would each look while the other sleeps
