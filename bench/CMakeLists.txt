@@ -9,6 +9,10 @@ target_link_libraries(stage_cost PRIVATE vgl_lab vgl_warnings)
 add_executable(time_step_bound time_step_bound.cpp)
 target_link_libraries(time_step_bound PRIVATE vgl_lab vgl_warnings)
 
+# One neighbour build (cell grid, candidates, history, incidence) on one and two threads.
+add_executable(neighbour_build neighbour_build.cpp)
+target_link_libraries(neighbour_build PRIVATE vgl_lab vgl_warnings)
+
 # Engine throughput: particle-steps per second of Scene::step() on a settled dense packing.
 add_executable(engine_throughput engine_throughput.cpp)
 target_link_libraries(engine_throughput PRIVATE vgl_lab vgl_warnings nlohmann_json::nlohmann_json)

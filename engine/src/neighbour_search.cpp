@@ -118,7 +118,8 @@ void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::ve
             const std::uint32_t j = grid.sorted[s];
             const double reach = ri + g.radius[j] + skin;
             kept[count] = j;
-            count += static_cast<std::size_t>(j > i) & static_cast<std::size_t>(norm2(g.position[j] - pi) < reach * reach);
+            count +=
+                static_cast<std::size_t>(j > i) & static_cast<std::size_t>(norm2(g.position[j] - pi) < reach * reach);
           }
         }
       out.resize(row0 + count);
@@ -132,33 +133,71 @@ void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::ve
   for (auto& v : local) js.insert(js.end(), v.begin(), v.end());
 }
 
-void carry_history(const PairList& old, PairList& out, PairFeatures features,
-                   std::vector<std::pair<std::uint32_t, std::uint32_t>>& lost_bonds) {
+// Sizes a buffer to n with an eighth to spare, as assign_with_headroom, without writing it: the
+// pass over the rows below writes every element.
+template <class T>
+void resize_with_headroom(std::vector<T>& v, std::size_t n) {
+  if (v.capacity() < n) v.reserve(n + n / 8);
+  v.resize(n);
+}
+
+// Every pair's i, its history from `old` where the pair was there (zero where it is new), and
+// its per-step results zeroed; a bonded pair of `old` that is not in `out` goes to lost_bonds,
+// in row order. Rows are independent: the threads take contiguous rows, their lost bonds are
+// joined in thread order (so in row order).
+void fill_rows(const PairList& old, PairList& out, PairFeatures features,
+               std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>>& lost_per_thread,
+               std::vector<std::pair<std::uint32_t, std::uint32_t>>& lost_bonds) {
   const std::size_t n = out.row_start.size() - 1;
-  const std::size_t np = out.size();
-  assign_with_headroom(out.shear_force, np, Vec3{});
-  assign_with_headroom(out.rolling_moment, features.rolling ? np : 0, Vec3{});
-  assign_with_headroom(out.bonded, features.bonds ? np : 0, std::uint8_t{0});
-  assign_with_headroom(out.active, np, std::uint8_t{0});  // the kernel writes an apart pair only when it was active
-  if (old.row_start.size() != n + 1) return;              // grain count changed: no history to keep
+  const std::size_t np = out.j.size();
+  resize_with_headroom(out.i, np);
+  resize_with_headroom(out.shear_force, np);
+  resize_with_headroom(out.rolling_moment, features.rolling ? np : 0);
+  resize_with_headroom(out.bonded, features.bonds ? np : 0);
+  resize_with_headroom(out.active, np);  // the kernel writes an apart pair only when it was active
+  resize_with_headroom(out.force, np);
+  resize_with_headroom(out.n_cross_fs, np);
+  resize_with_headroom(out.normal_force, np);
+  const bool history = old.row_start.size() == n + 1;  // else the grain count changed: none to keep
   const bool old_rolling = old.rolling_moment.size() == old.size();
   const bool old_bonds = old.bonded.size() == old.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    std::uint32_t a = old.row_start[i], ae = old.row_start[i + 1];
-    std::uint32_t b = out.row_start[i], be = out.row_start[i + 1];
-    while (a < ae) {
-      while (b < be && out.j[b] < old.j[a]) ++b;
-      if (b < be && out.j[b] == old.j[a]) {
-        out.shear_force[b] = old.shear_force[a];
-        out.active[b] = old.active[a];
-        if (features.rolling && old_rolling) out.rolling_moment[b] = old.rolling_moment[a];
-        if (features.bonds && old_bonds) out.bonded[b] = old.bonded[a];
-      } else if (features.bonds && old_bonds && old.bonded[a]) {
-        lost_bonds.emplace_back(static_cast<std::uint32_t>(i), old.j[a]);
+  const int nthreads = omp_get_max_threads();
+  lost_per_thread.resize(static_cast<std::size_t>(nthreads));
+  const std::int64_t rows = static_cast<std::int64_t>(n);
+#pragma omp parallel num_threads(nthreads)
+  {
+    auto& lost = lost_per_thread[static_cast<std::size_t>(omp_get_thread_num())];
+    lost.clear();
+#pragma omp for schedule(static)
+    for (std::int64_t i = 0; i < rows; ++i) {
+      const std::uint32_t b0 = out.row_start[i], be = out.row_start[i + 1];
+      for (std::uint32_t b = b0; b < be; ++b) {
+        out.i[b] = static_cast<std::uint32_t>(i);
+        out.shear_force[b] = {};
+        out.active[b] = 0;
+        out.force[b] = {};
+        out.n_cross_fs[b] = {};
+        out.normal_force[b] = 0;
+        if (features.rolling) out.rolling_moment[b] = {};
+        if (features.bonds) out.bonded[b] = 0;
       }
-      ++a;
+      if (!history) continue;
+      std::uint32_t a = old.row_start[i], ae = old.row_start[i + 1], b = b0;
+      while (a < ae) {
+        while (b < be && out.j[b] < old.j[a]) ++b;
+        if (b < be && out.j[b] == old.j[a]) {
+          out.shear_force[b] = old.shear_force[a];
+          out.active[b] = old.active[a];
+          if (features.rolling && old_rolling) out.rolling_moment[b] = old.rolling_moment[a];
+          if (features.bonds && old_bonds) out.bonded[b] = old.bonded[a];
+        } else if (features.bonds && old_bonds && old.bonded[a]) {
+          lost.emplace_back(static_cast<std::uint32_t>(i), old.j[a]);
+        }
+        ++a;
+      }
     }
   }
+  for (const auto& lost : lost_per_thread) lost_bonds.insert(lost_bonds.end(), lost.begin(), lost.end());
 }
 
 // Per grain, the pairs where it is j, k ascending (where it is i, the pairs are its row).
@@ -186,13 +225,7 @@ void build_pair_list(const Grains& grains, double skin, PairFeatures features, c
   const CellGrid grid = make_grid(grains, skin, scratch);
   find_candidates(grains, grid, skin, out.row_start, out.j, scratch.per_thread);
   std::vector<std::pair<std::uint32_t, std::uint32_t>> lost;
-  const auto fill_i = [&] {
-    assign_with_headroom(out.i, out.j.size(), 0u);
-    for (std::size_t g = 0; g < n; ++g)
-      for (std::uint32_t k = out.row_start[g]; k < out.row_start[g + 1]; ++k) out.i[k] = static_cast<std::uint32_t>(g);
-  };
-  fill_i();
-  carry_history(old, out, features, lost);
+  fill_rows(old, out, features, scratch.lost_per_thread, lost);
   if (!lost.empty()) {
     // Rare path: bonded pairs stretched beyond the skin stay in the list until the bond breaks.
     std::vector<std::pair<std::uint32_t, std::uint32_t>> all;
@@ -207,14 +240,9 @@ void build_pair_list(const Grains& grains, double skin, PairFeatures features, c
       out.j.push_back(b);
     }
     for (std::size_t g = 0; g < n; ++g) out.row_start[g + 1] += out.row_start[g];
-    fill_i();
     lost.clear();
-    carry_history(old, out, features, lost);
+    fill_rows(old, out, features, scratch.lost_per_thread, lost);
   }
-  const std::size_t np = out.size();
-  assign_with_headroom(out.force, np, Vec3{});
-  assign_with_headroom(out.n_cross_fs, np, Vec3{});
-  assign_with_headroom(out.normal_force, np, 0.0);
   build_incidence(n, out, scratch.fill);
 }
 

@@ -1,5 +1,6 @@
 #pragma once
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "vgl/engine/grains.hpp"
@@ -16,7 +17,8 @@ struct PairFeatures {
 // (fresh pages were a visible part of a large step: docs/design.md).
 struct NeighbourScratch {
   std::vector<std::uint32_t> cell_start, cell_sorted, cell_of, fill;
-  std::vector<std::vector<std::uint32_t>> per_thread;  // candidates found by each thread
+  std::vector<std::vector<std::uint32_t>> per_thread;                                 // candidates found by each thread
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> lost_per_thread;  // bonds each thread lost
 };
 
 // Builds the candidate pairs (|x_i - x_j| < r_i + r_j + skin) with a cell grid in O(N), sorted
