@@ -9,7 +9,7 @@ add_dependencies(test_foundation vgl)
 add_test(NAME foundation COMMAND test_foundation)
 
 # Engine: contact law, walls, neighbour search, guards.
-add_executable(test_engine test_engine_contacts.cpp test_engine_scene.cpp test_engine_time_step.cpp $<TARGET_OBJECTS:vgl_test_main>)
+add_executable(test_engine test_engine_contacts.cpp test_engine_scene.cpp test_engine_thread_shares.cpp test_engine_time_step.cpp $<TARGET_OBJECTS:vgl_test_main>)
 target_link_libraries(test_engine PRIVATE vgl_lab vgl_warnings Catch2::Catch2)
 add_test(NAME engine COMMAND test_engine)
 # One engine thread per test process: ctest runs suites side by side on a 2-core machine.

@@ -5,12 +5,6 @@
 
 namespace vgl::engine {
 
-namespace {
-// A share stays within this factor of an equal one either way: one bad window (a thread
-// descheduled for a while) cannot hand a thread all the work.
-constexpr double kMostShareOverEqual = 1.5;
-}  // namespace
-
 double ThreadShares::share(std::size_t t, std::size_t nt) const {
   if (start_.size() != nt + 1) return 1.0 / static_cast<double>(nt);
   return start_[t + 1] - start_[t];
@@ -48,15 +42,24 @@ void ThreadShares::rebalance(std::size_t nt) {
   }
   for (Clock& c : clocks_) c = {};
   if (!(total > 0) || std::any_of(speed.begin(), speed.end(), [](double s) { return !(s > 0); })) return;
-  const double equal = 1.0 / static_cast<double>(nt);
-  std::vector<double> share(nt);
-  double sum = 0;
-  for (std::size_t t = 0; t < nt; ++t) {
-    const double target = speed[t] / total;
-    share[t] = std::clamp(0.5 * (start_[t + 1] - start_[t]) + 0.5 * target, equal / kMostShareOverEqual,
-                          equal * kMostShareOverEqual);
-    sum += share[t];
+  // Halfway from the shares to the speeds' (both sum to 1), then within [equal / k, equal k]:
+  // the nearest such shares that still sum to 1 (the same shift added to each, then clamped;
+  // the shift found by bisection).
+  const double equal = 1.0 / static_cast<double>(nt), lo = equal / kMostShareOverEqual,
+               hi = equal * kMostShareOverEqual;
+  std::vector<double> mixed(nt), share(nt);
+  for (std::size_t t = 0; t < nt; ++t) mixed[t] = 0.5 * (start_[t + 1] - start_[t]) + 0.5 * speed[t] / total;
+  const auto clamped_sum = [&](double shift) {
+    double sum = 0;
+    for (std::size_t t = 0; t < nt; ++t) sum += share[t] = std::clamp(mixed[t] + shift, lo, hi);
+    return sum;
+  };
+  double below = -1, above = 1;  // clamped_sum(below) = nt lo < 1 < nt hi = clamped_sum(above)
+  for (int k = 0; k < 60; ++k) {
+    const double mid = 0.5 * (below + above);
+    (clamped_sum(mid) < 1 ? below : above) = mid;
   }
+  const double sum = clamped_sum(0.5 * (below + above));
   for (std::size_t t = 0; t < nt; ++t) start_[t + 1] = start_[t] + share[t] / sum;
   start_[nt] = 1.0;
 }

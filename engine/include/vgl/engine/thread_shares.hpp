@@ -9,9 +9,9 @@ namespace vgl::engine {
 // How one pass of a step divides its units (pairs, grains) among the threads: contiguous shares,
 // moved every few steps toward what each thread measured itself doing. The shares decide only
 // which thread computes what, never a result (every pass sums in an order the shares do not
-// change). On a shared host one core often runs slower than the other for minutes at a time,
-// and the other would wait at every barrier; equal shares lost 5-8% of the step so
-// (docs/benchmarks.md, "Shares that follow the threads' speed").
+// change). A shared host runs one core slower than the other for minutes at a time, and the
+// halves of a specimen do not cost alike: with equal counts the threads of the 10,000-grain
+// coupled test waited for each other 0.7-1.1 s in 11 (docs/benchmarks.md, "Session 16").
 class ThreadShares {
  public:
   // The first unit of thread t's share of `units` units among nt threads, a multiple of `align`;
@@ -25,12 +25,16 @@ class ThreadShares {
   // Before a region on nt threads (one thread): room for each thread's record.
   void prepare(std::size_t nt);
   // After the region (one thread): every kWindowSteps steps, each share moves halfway to where
-  // the measured speeds say the threads would finish together.
+  // the measured speeds say the threads would finish together, then within kMostShareOverEqual
+  // of an equal share either way.
   void rebalance(std::size_t nt);
   // Thread t's share now (a fraction; equal shares where nothing was measured yet).
   double share(std::size_t t, std::size_t nt) const;
 
   static constexpr int kWindowSteps = 32;
+  // A share stays within this factor of an equal one: one bad window (a thread descheduled for
+  // a while) cannot hand a thread all the work.
+  static constexpr double kMostShareOverEqual = 1.5;
 
  private:
   struct alignas(64) Clock {
