@@ -259,6 +259,9 @@ void Run::couple_fluid(TriaxialCell& cell, engine::PoreFluid& fluid, FluidClock&
   const StageTimer timer{lab_seconds_.fluid};
   fluid.update(scene.grains, cell.fluid_domain(), scene.time - clock.time);
   fluid.move_grain_forces(scene.held_forces);  // held until the next fluid step
+  const int cavitated = fluid.cavitated_cells();
+  cell.liquid_cell_fraction =
+      cavitated > 0 ? 1 - static_cast<double>(cavitated) / static_cast<double>(fluid.cells()) : 1;
   clock.time = scene.time;
   clock.steps_since = 1;
   clock.interval = coupling_interval(fluid, scene.dt);

@@ -168,7 +168,10 @@ double TriaxialCell::servo_speed(std::size_t w, double target_pa, double moving_
   constexpr double kIntegralPerFluidStep = 0.5;
   const bool platen = w == bottom() || w == top();
   const double area = wall_area_m2(w);
-  const double fluid = platen ? platen_fluid_volume_stiffness : fluid_volume_stiffness;
+  // Where cells cavitated, their water no longer answers the wall: with the full stiffness the
+  // servo moved the wall too slowly for the dilating skeleton (sigma_3 at 62-66 kPa against 50 in
+  // dense specimens as they cavitated, at all of seeds 1-8: tests/test_fluid.cpp).
+  const double fluid = (platen ? platen_fluid_volume_stiffness : fluid_volume_stiffness) * liquid_cell_fraction;
   double kIntegral = platen ? 0.02 : 0.05;
   if (fluid > 0) kIntegral = std::min(kIntegral, kIntegralPerFluidStep / std::max(fluid_coupling_interval, 1));
   const double k = scene.walls[w].stiffness_sum + fluid * area * moving_area;

@@ -45,6 +45,9 @@ class TriaxialCell {
   std::function<double(std::size_t wall)> pore_pressure;
   double fluid_volume_stiffness = 0;
   double platen_fluid_volume_stiffness = 0;
+  // The share of the fluid's cells still full of liquid: a cavitated cell's pressure stays at the
+  // vapour pressure whatever the wall does, so the water behind the walls is that much less stiff.
+  double liquid_cell_fraction = 1;
   // DEM steps per fluid step where a fluid stands behind the walls: the servos' integral terms
   // learn over a fluid step's worth of steps, not more (servo_speed).
   int fluid_coupling_interval = 1;
