@@ -576,6 +576,21 @@ TEST_CASE("presets: loose static liquefaction, dense dilation and cyclic liquefa
       if (x.time_s <= period) CHECK(x.pore_pressure_pa < 0.5 * 100e3);
     CHECK(cyc.records.back().pore_pressure_pa > 0.9 * 100e3);
   }
+  SECTION("the cyclic preset liquefies at other seeds too, within its cycles") {
+    // At CSR 0.21 and 30 cycles only 2 of 6 seeds liquefied (the preset's own among them), so
+    // the preset kept its promise by the choice of seed. At CSR 0.27 seeds 1-8 took 9-32 of its
+    // 50 cycles; here the slowest and the fastest of them.
+    for (std::uint64_t seed : {2, 8}) {
+      TestRequest r = request("cyclic-liquefaction");
+      r.specimen.seed = seed;
+      CollectingSink cyc;
+      const auto rc = run_triaxial_reusing(r, cyc, 1, &cache);
+      INFO("seed " << seed << ": " << rc.summary.dump());
+      REQUIRE(rc.summary["cycles_to_liquefaction"].is_number());
+      CHECK(rc.summary["cycles_to_liquefaction"].get<double>() >= 5);
+      CHECK(cyc.records.back().pore_pressure_pa > 0.9 * 100e3);
+    }
+  }
 }
 
 // The sweep: two grain sets and two seeds each, loose and dense targets at 50, 200 and 800 kPa.
