@@ -231,13 +231,24 @@ TEST_CASE("numerics.skin_fraction sets the Verlet skin: a thinner skin rebuilds 
   for (double skin : {0.1, 0.6}) {
     auto req = small_test(0.40, 0.2, Drainage::drained);
     req.test.loading.max_axial_strain = 0.01;
+    req.output.record_every_axial_strain = 0.0005;
     req.numerics.skin_fraction = skin;
     CollectingSink sink;
     const auto res = run_triaxial(req, sink, 1);
     builds.push_back(res.cost["neighbour_builds"].get<double>());
-    q.push_back(sink.records.back().q_pa);
+    // q over 0.5-1% axial strain (11 records): one record of 600 grains carries stick-slip
+    // noise that no two runs share (q at 1% alone came 10.04% apart on other last bits).
+    double sum = 0;
+    int n = 0;
+    for (const auto& r : sink.records)
+      if (r.axial_strain >= 0.005 - 1e-9) {
+        sum += r.q_pa;
+        ++n;
+      }
+    REQUIRE(n >= 10);
+    q.push_back(sum / n);
   }
-  INFO("neighbour builds " << builds[0] << ", " << builds[1] << "; q at 1% " << q[0] << ", " << q[1]);
+  INFO("neighbour builds " << builds[0] << ", " << builds[1] << "; mean q over 0.5-1% " << q[0] << ", " << q[1]);
   // The skin bounds the motion between builds: a sixth of the skin, several times the builds.
   CHECK(builds[0] > 2 * builds[1]);
   // It changes when pairs are found, not the contacts: the same curve within the stick-slip noise.
