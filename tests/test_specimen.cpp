@@ -593,6 +593,36 @@ TEST_CASE("presets: loose static liquefaction, dense dilation and cyclic liquefa
   }
 }
 
+TEST_CASE("the state search makes no friction twice but to finish a trial it gave up", "[specimen][search]") {
+  // D_r 0.1 on 600 grains of a wide grading: trials come out looser than the loosest end's
+  // porosity (the scatter of so few grains). The bracket chosen by porosity then stayed as it was
+  // and the next trial made the same friction again, the same specimen bit for bit (seed 25 twice
+  // a trial given up, seed 30 twice one in full: 6 and 8 of the 10 preparations allowed).
+  for (int seed : {25, 30}) {
+    const auto parsed = parse_request(nlohmann::json::parse(R"({
+        "specimen": {"shape": "cuboid", "width_m": 0.05, "height_m": 0.10, "particles": 600,
+                     "relative_density": 0.1, "seed": )" + std::to_string(seed) + R"(,
+                     "gradation": [[0.005, 0], [0.0075, 50], [0.010, 100]]},
+        "test": {"drainage": "constant_volume", "confining_pressure_pa": 200000,
+                 "consolidation": {"unbalanced_force_max": 0.001},
+                 "loading": {"type": "monotonic", "max_axial_strain": 0.001}}})"));
+    REQUIRE(parsed.ok());
+    SpecimenReport how;
+    const auto s = obtain_specimen(parsed.tests[0], nullptr, quiet_hooks(), how);
+    const auto& made = how.cost.made;
+    std::string trials;
+    for (const auto& m : made)
+      trials += std::to_string(m.friction) + " -> " + std::to_string(m.porosity) + (m.given_up ? " (given up)" : "") + "; ";
+    INFO("seed " << seed << ": " << trials);
+    for (std::size_t a = 0; a < made.size(); ++a)
+      for (std::size_t b = a + 1; b < made.size(); ++b)
+        if (made[a].friction == made[b].friction) CHECK((made[a].given_up && !made[b].given_up));
+    const PorosityRange range{s->densest, s->loosest};
+    const double target = porosity_of_e(range.e_max() - 0.1 * (range.e_max() - range.e_min()));
+    CHECK(std::abs(s->porosity - target) <= kPorosityTolerance);
+  }
+}
+
 // The sweep: two grain sets and two seeds each, loose and dense targets at 50, 200 and 800 kPa.
 TEST_CASE("sweep: loose and dense relative densities reached within 0.003 on two grain sets, two seeds, "
           "three stresses",

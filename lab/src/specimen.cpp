@@ -840,13 +840,20 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   int last_side = 0;
   for (int k = 0; k < kMaxSearchPreparations; ++k) {
     if (best && std::abs(best->porosity - target) <= kPorosityTolerance) break;
-    // The bracket from every point known: the closest below and above the target.
+    // The bracket from every point known: the nearest frictions either side of the target's
+    // crossing (the least friction at or above the target, the most below it under that one).
+    // Chosen by porosity instead, a trial that came out looser than a higher friction's (the
+    // scatter of a few hundred grains) left the bracket as it was, and the next trial made the
+    // same friction again: the same specimen, bit for bit (D_r 0.1 on 600 grains, seeds 25 and 30).
     std::optional<std::pair<double, double>> lo, hi;  // (x, porosity)
     const std::optional<double> hit = known_hit(curve, target);
     for (const auto& [mu, n] : curve.points) {
       const double x = axis_of(mu);
-      if (n < target && (!lo || n > lo->second)) lo = {x, n};
-      if (n >= target && (!hi || n < hi->second)) hi = {x, n};
+      if (n >= target && (!hi || x < hi->first)) hi = {x, n};
+    }
+    for (const auto& [mu, n] : curve.points) {
+      const double x = axis_of(mu);
+      if (n < target && (!hi || x < hi->first) && (!lo || x > lo->first)) lo = {x, n};
     }
     double x;
     if (hit) {
