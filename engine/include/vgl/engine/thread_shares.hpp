@@ -8,8 +8,9 @@ namespace vgl::engine {
 
 // How one pass of a step divides its units (pairs, grains) among the threads: contiguous shares,
 // moved every few steps toward what each thread measured itself doing. The shares decide only
-// which thread computes what, never a result (every pass sums in an order the shares do not
-// change). A shared host runs one core slower than the other for minutes at a time, and the
+// which thread computes what, never a result: forces, positions and the walls' sums add in
+// orders the shares do not change (only the energy guard's work sums add the threads' parts,
+// so their last bits follow the split). A shared host runs one core slower than the other for minutes at a time, and the
 // halves of a specimen do not cost alike: with equal counts the threads of the 10,000-grain
 // coupled test waited for each other 0.7-1.1 s in 11 (docs/benchmarks.md, "Session 16").
 class ThreadShares {
