@@ -461,8 +461,18 @@ GrainSums sum_in_thread_order(const std::vector<GrainSums>& part) {
   return total;
 }
 
-// Several threads each take their share (grain_shares; whole blocks of eight where `simd`);
-// their sums add in thread order.
+// Thread t's share of the grain pass among nt (whole blocks of eight where `simd`), timed for
+// the shares.
+void grain_share(Grains& g, const GrainStageArgs& a, ThreadShares& shares, std::size_t t, std::size_t nt,
+                 GrainSums& out) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::int64_t n = static_cast<std::int64_t>(g.size()), unit = a.simd ? 8 : 1;
+  const std::int64_t begin = shares.begin(t, nt, n, unit), end = shares.begin(t + 1, nt, n, unit);
+  grain_stage_range(g, a, begin, end, out);
+  shares.record(t, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), end - begin);
+}
+
+// Several threads each take their share (grain_share); their sums add in thread order.
 GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel, ThreadShares& grain_shares) {
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   GrainSums total;
@@ -470,7 +480,6 @@ GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel, ThreadS
     grain_stage_range(g, a, 0, n, total);
     return total;
   }
-  const std::int64_t unit = a.simd ? 8 : 1;
   std::vector<GrainSums> part(static_cast<std::size_t>(omp_get_max_threads()));
   std::size_t threads = part.size();
   grain_shares.prepare(part.size());
@@ -478,10 +487,7 @@ GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel, ThreadS
   {
     const auto t = static_cast<std::size_t>(omp_get_thread_num()), nt = static_cast<std::size_t>(omp_get_num_threads());
     if (t == 0) threads = nt;
-    const auto t0 = std::chrono::steady_clock::now();
-    const std::int64_t begin = grain_shares.begin(t, nt, n, unit), end = grain_shares.begin(t + 1, nt, n, unit);
-    grain_stage_range(g, a, begin, end, part[t]);
-    grain_shares.record(t, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), end - begin);
+    grain_share(g, a, grain_shares, t, nt, part[t]);
   }
   grain_shares.rebalance(threads);
   part.resize(threads);
@@ -499,8 +505,6 @@ GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const Gr
                                    std::chrono::steady_clock::time_point& pairs_done) {
   using Clock = std::chrono::steady_clock;
   const std::int64_t np = static_cast<std::int64_t>(pa.p.size()), blocks = np / 8;
-  const std::int64_t n = static_cast<std::int64_t>(g.size());
-  const std::int64_t unit = a.simd ? 8 : 1;
   PairKernelArgs tail = pa;
   tail.parallel = false;
   std::vector<GrainSums> part(static_cast<std::size_t>(omp_get_max_threads()));
@@ -518,11 +522,8 @@ GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const Gr
     const Clock::time_point t1 = Clock::now();
     pair_shares.record(t, std::chrono::duration<double>(t1 - t0).count(), b1 - b0);
 #pragma omp barrier
-    const Clock::time_point t2 = Clock::now();
-    if (t == 0) pairs_done = t2;
-    const std::int64_t begin = grain_shares.begin(t, nt, n, unit), end = grain_shares.begin(t + 1, nt, n, unit);
-    grain_stage_range(g, a, begin, end, part[t]);
-    grain_shares.record(t, std::chrono::duration<double>(Clock::now() - t2).count(), end - begin);
+    if (t == 0) pairs_done = Clock::now();
+    grain_share(g, a, grain_shares, t, nt, part[t]);
   }
   pair_shares.rebalance(threads);
   grain_shares.rebalance(threads);
