@@ -88,12 +88,20 @@ log "the estimate's limits: cycles to liquefaction, the search's trials (#17)"
 mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-trials-$day$tag"
 /usr/bin/python3 bench/liquefaction_cycles.py $([[ $quick == 1 ]] && echo --csr 0.21,0.3 --dr 0.1,0.3) \
   --out "bench/results/liquefaction-cycles-$day$tag/grid.jsonl" > "bench/results/liquefaction-cycles-$day$tag/grid.md"
-[[ $quick == 1 ]] || /usr/bin/python3 bench/liquefaction_cycles.py --csr 0.21 --dr 0.3 --seeds 1,2,3,4,5,6,7,8,9,10 \
+[[ $quick == 1 ]] || /usr/bin/python3 bench/liquefaction_cycles.py --csr 0.21,0.27 --dr 0.3 --seeds 1,2,3,4,5,6,7,8,9,10 \
   --out "bench/results/liquefaction-cycles-$day$tag/seeds.jsonl" > "bench/results/liquefaction-cycles-$day$tag/seeds.md"
 /usr/bin/python3 bench/search_trials.py --out "bench/results/search-trials-$day$tag/runs.jsonl" \
   > "bench/results/search-trials-$day$tag/table.md"
 /usr/bin/python3 bench/search_step_replay.py "bench/results/search-trials-$day$tag/runs.jsonl" \
   > "bench/results/search-trials-$day$tag/step-replay.md"
+
+log "requests at many seeds: sigma_3 through cavitation, the loose state search; the spin choice's looks (#17)"
+mkdir -p "bench/results/seed-sweep-$day$tag"
+/usr/bin/python3 bench/seed_sweep.py bench/requests/cavitation-dense-50kpa.json \
+  > "bench/results/seed-sweep-$day$tag/cavitation.md"
+/usr/bin/python3 bench/seed_sweep.py bench/requests/loose-dr01-wide-grading.json --seeds 23-30 \
+  > "bench/results/seed-sweep-$day$tag/loose-dr01.md"
+/usr/bin/python3 bench/loadavg_looks.py > "bench/results/loadavg-looks-$day$tag.txt"
 
 log "reuse: the presets again from their specimen cache; a server sweep's shared preparation; processes sharing a folder (#17)"
 $py bench/whole_test --presets --repeat --threads 1,2 --out "bench/results/whole-test-$day$tag-repeat" \

@@ -487,7 +487,7 @@ TEST_CASE("dense specimens that cavitate keep the cell pressure on the default s
     INFO("seed " << seed << ": cavitation " << cav << ", sigma_3 " << s3_lo << " .. " << s3_hi << " Pa");
     REQUIRE(cav["reached"].get<bool>());
     CHECK(sink.records.back().axial_strain > 0.099);  // the whole test ran
-    // Within 2%: 0.6% the most at seeds 1-8, 1.1% at seeds 2-4 on other last bits (the power
+    // Within 2%: 0.9% the most at seeds 1-8, 1.1% at seeds 2-4 on other last bits (the power
     // iteration's sums in another order), against 24-32% before.
     CHECK(s3_lo > 0.98 * 50e3);
     CHECK(s3_hi < 1.02 * 50e3);
