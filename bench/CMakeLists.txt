@@ -41,3 +41,7 @@ target_link_libraries(preparation_cost PRIVATE vgl_lab vgl_warnings)
 # The run-time estimate's speed probe on each kernel of this CPU.
 add_executable(speed_probe speed_probe.cpp)
 target_link_libraries(speed_probe PRIVATE vgl_lab vgl_warnings)
+
+# One fluid step's grain-side cost (spreading, solve, forces) on one and two threads.
+add_executable(fluid_update fluid_update.cpp)
+target_link_libraries(fluid_update PRIVATE vgl_lab vgl_warnings)

@@ -319,3 +319,104 @@ TEST_CASE("the vector pair kernels (AVX2, AVX-512) take the contact law's rare b
     CHECK(same);
   }
 }
+
+TEST_CASE("the vector pair kernels break bonds as the scalar kernel does, with its bits", "[engine][contact][bond]") {
+  // 43 bonded pairs (5 blocks of eight and a scalar tail of three), each driven its own way:
+  // pulled apart (the bond breaks in tension: forces dropped), slid (it breaks in shear under
+  // compression: forces kept, capped by friction), slid while pulled (it breaks in shear in
+  // tension: dropped), or held (it stays). Then the block of pairs 32-39 is set apart whole, just
+  // beyond contact: its bonds that held carry tension in a block where no pair touches.
+  constexpr int kPairs = 43;
+  const auto make = [](bool vector) {
+    Scene s;
+    s.law.contact_modulus_pa = 1e8;
+    s.law.friction = 0.3;
+    s.law.bond_normal_strength_n = 0.05;
+    s.law.bond_shear_strength_n = 0.03;
+    s.settings.gravity = {};
+    s.settings.local_damping = 0;
+    s.settings.energy_check_interval = 0;
+    s.settings.vector_kernel = vector;
+    const double r = 1e-3;
+    for (int k = 0; k < kPairs; ++k) {
+      const Vec3 c{0.01 * k, 0, 0};
+      s.grains.add(c, r, kDensity);
+      s.grains.fixed.back() = 1;
+      s.grains.add(c + Vec3{2 * r * (1 + 0.005 * k) - 2e-7 * (1 + k % 4), 0, 0}, r * (1 + 0.01 * k), kDensity);
+    }
+    s.initialise();
+    return s;
+  };
+  const auto step = [](Scene& s) {
+    for (int k = 0; k < kPairs; ++k) {
+      const int way = k % 4;
+      const double pull = way == 0 ? 0.01 * (1 + k % 3) : way == 2 ? 0.004 : 0.0;
+      const double slide = way == 1 || way == 2 ? 0.02 * (1 + k % 3) : 0.0;
+      s.grains.velocity[2 * static_cast<std::size_t>(k) + 1] = {pull, slide, 0};
+    }
+    s.step();
+  };
+  struct Play {
+    Scene s;
+    std::uint64_t installed = 0;
+    int dropped = 0, kept = 0, tension_held = 0;
+  };
+  const auto play = [&](bool vector) {
+    Play p{make(vector)};
+    p.installed = p.s.install_bonds();
+    for (int n = 0; n < 60; ++n) {
+      const std::vector<std::uint8_t> before = p.s.pairs.bonded;
+      step(p.s);
+      for (std::size_t k = 0; k < p.s.pairs.size(); ++k) {
+        if (!before[k] || p.s.pairs.bonded[k]) continue;
+        (p.s.pairs.normal_force[k] > 0 ? p.kept : p.dropped) += 1;
+      }
+    }
+    for (int k = 32; k < 40; ++k) {  // apart by 1e-8 m: a tension of about 1e-3 N where the bond held
+      const std::size_t i = 2 * static_cast<std::size_t>(k), j = i + 1;
+      const Vec3 d = p.s.grains.position[j] - p.s.grains.position[i];
+      const double gap = p.s.grains.radius[i] + p.s.grains.radius[j] + 1e-8;
+      p.s.grains.position[j] = p.s.grains.position[i] + d * (gap / norm(d));
+      p.s.grains.velocity[j] = {};
+    }
+    p.s.request_rebuild();
+    p.s.step();
+    for (std::size_t k = 0; k < p.s.pairs.size(); ++k)
+      p.tension_held += p.s.pairs.bonded[k] && p.s.pairs.normal_force[k] < 0 ? 1 : 0;
+    return p;
+  };
+  const Play scalar = play(false);
+  INFO("bonds " << scalar.installed << ", broken with the forces dropped " << scalar.dropped << ", kept "
+                << scalar.kept << ", holding in tension at the end " << scalar.tension_held << ", bonds left "
+                << scalar.s.bond_count());
+  REQUIRE(scalar.installed == kPairs);
+  CHECK(scalar.dropped > 0);
+  CHECK(scalar.kept > 0);
+  CHECK(scalar.tension_held > 0);
+  CHECK(scalar.s.bond_count() > 0);
+  CHECK(scalar.s.bonds_broken() == static_cast<std::uint64_t>(scalar.dropped + scalar.kept));
+  const auto isas = vgl::test::vector_isas_here();
+  if (isas.empty()) WARN("this CPU has neither AVX2 nor AVX-512: only the scalar kernel runs");
+  for (const auto isa : isas) {
+    const vgl::test::VectorIsaLimit limit(isa);
+    INFO("kernel " << vgl::engine::name_of(isa));
+    const Play vector = play(true);
+    CHECK(vector.s.vector_pair_kernel_used());
+    CHECK(vector.s.bonds_broken() == scalar.s.bonds_broken());
+    CHECK(vector.dropped == scalar.dropped);
+    CHECK(vector.kept == scalar.kept);
+    bool same = vector.s.pairs.bonded == scalar.s.pairs.bonded;
+    for (std::size_t k = 0; k < scalar.s.pairs.size(); ++k) {
+      const Vec3 a = scalar.s.pairs.force[k], b = vector.s.pairs.force[k];
+      const Vec3 sa = scalar.s.pairs.shear_force[k], sb = vector.s.pairs.shear_force[k];
+      same = same && a.x == b.x && a.y == b.y && a.z == b.z && sa.x == sb.x && sa.y == sb.y && sa.z == sb.z &&
+             scalar.s.pairs.normal_force[k] == vector.s.pairs.normal_force[k] &&
+             scalar.s.pairs.active[k] == vector.s.pairs.active[k];
+    }
+    for (std::size_t g = 0; g < scalar.s.grains.size(); ++g) {
+      const Vec3 a = scalar.s.grains.position[g], b = vector.s.grains.position[g];
+      same = same && a.x == b.x && a.y == b.y && a.z == b.z;
+    }
+    CHECK(same);
+  }
+}

@@ -29,14 +29,18 @@ bool cpu_has_avx2();
 // under 2^31), the scalar kernel.
 constexpr std::size_t kMaxVectorGrains = 700'000'000;
 
-// The linear contact with Coulomb slip and no bond, rolling or viscous term, eight pairs at a
+// The linear contact with Coulomb slip, with contact bonds or without (`bonds`: the pair list's
+// bond flags are read and broken ones cleared), no rolling or viscous term, eight pairs at a
 // time, on pairs [8 block_begin, 8 block_end). It computes bitwise what the scalar kernel
 // computes: the same operations in the same order, lane by lane (IEEE sqrt and division are
 // exact in both, and neither contracts to a fused multiply-add). With scatter it also adds
 // each touching pair's force and n x F^s into the grains, in pair order as the scalar kernel.
-void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter);
+// Returns the number of bonds broken.
+std::uint64_t linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
+                                        bool scatter, bool bonds);
 // The same, four pairs at a time with AVX2 (each block of eight as two halves): the same bits.
-void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter);
+std::uint64_t linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
+                                      bool scatter, bool bonds);
 
 // Sums the integration stage returns (its guards' inputs).
 struct IntegrateSums {
@@ -53,7 +57,8 @@ void integrate_blocks_avx2(Grains& g, const Vec3* position_at_build, double alph
                            std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
 
 // The widest of the two this CPU has (VectorIsa, scene.hpp), on blocks of eight.
-void linear_pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter);
+std::uint64_t linear_pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter,
+                                 bool bonds);
 void integrate_blocks(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
                       std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
 

@@ -25,10 +25,9 @@ constexpr std::uint32_t kActiveBytes[16] = {
     0x00000000, 0x00000001, 0x00000100, 0x00000101, 0x00010000, 0x00010001, 0x00010100, 0x00010101,
     0x01000000, 0x01000001, 0x01000100, 0x01000101, 0x01010000, 0x01010001, 0x01010100, 0x01010101};
 
-}  // namespace
-
-VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
-                                      bool scatter) {
+template <bool kBonds>
+VGL_AVX2 std::uint64_t pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
+                                   bool scatter) {
   const ContactLaw& law = a.law;
   PairList& p = a.p;
   const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0);
@@ -49,6 +48,12 @@ VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t bloc
   std::uint8_t* __restrict active = p.active.data();
   Vec3* __restrict gforce = a.g.force.data();
   Vec3* __restrict gtorque = a.torque.data();
+  // Bonds (the scalar kernel's strengths: 0 beside a positive other strength never breaks).
+  std::uint8_t* __restrict bond = kBonds ? p.bonded.data() : nullptr;
+  const double bond_ss = law.bond_shear_strength_n > 0 ? law.bond_shear_strength_n : 1e300;
+  const __m256d bond_sn = _mm256_set1_pd(law.bond_normal_strength_n > 0 ? law.bond_normal_strength_n : 1e300);
+  const __m256d bond_ss2 = _mm256_set1_pd(bond_ss * bond_ss), sign = _mm256_set1_pd(-0.0);
+  std::uint64_t broken = 0;
 
   for (std::int64_t k = 8 * block_begin; k < 8 * block_end; k += 4) {
     const V3 d = sub(load_vec3s_at(pos, pj_ + k), load_vec3s_at(pos, pi_ + k));
@@ -57,7 +62,19 @@ VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t bloc
     const __m256d ri = _mm256_i32gather_pd(rad, ii, 8), rj = _mm256_i32gather_pd(rad, jj, 8);
     const __m256d rsum = add(ri, rj);
     const __m256d dist2 = dot(d, d);
-    const __m256d touch = _mm256_cmp_pd(dist2, mul(rsum, rsum), _CMP_NGE_UQ);  // !(dist2 >= rsum^2)
+    __m256d touch = _mm256_cmp_pd(dist2, mul(rsum, rsum), _CMP_NGE_UQ);  // !(dist2 >= rsum^2)
+    __m256d bonded = zero;
+    if constexpr (kBonds) {
+      std::uint32_t bytes;
+      std::memcpy(&bytes, bond + k, 4);
+      if (bytes != 0) {
+        // Each byte to a lane of all ones where it is not 0.
+        const __m256i wide = _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(static_cast<int>(bytes)));
+        bonded = _mm256_castsi256_pd(
+            _mm256_xor_si256(_mm256_cmpeq_epi64(wide, _mm256_setzero_si256()), _mm256_set1_epi64x(-1)));
+        touch = _mm256_or_pd(touch, bonded);  // a bond holds its pair apart or not: "touch" means "carries a force"
+      }
+    }
     if (bits(touch) == 0) {
       // All four apart: those that touched until now forget their history.
       std::uint32_t was_active;
@@ -110,15 +127,36 @@ VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t bloc
     }
     fs = sub(fs, mul(vt, mul(ks, dt)));  // eq. 4
 
-    // Eq. 5.
+    if constexpr (kBonds) {
+      if (bits(bonded) != 0) {
+        // Tension at the normal strength: both forces vanish. Else shear at the shear strength:
+        // the forces are kept where a contact admits them (compression), else they vanish.
+        const __m256d tension = _mm256_and_pd(bonded, _mm256_cmp_pd(_mm256_xor_pd(fn, sign), bond_sn, _CMP_GE_OQ));
+        const __m256d sheared =
+            _mm256_andnot_pd(tension, _mm256_and_pd(bonded, _mm256_cmp_pd(dot(fs, fs), bond_ss2, _CMP_GE_OQ)));
+        const __m256d broke = _mm256_or_pd(tension, sheared);
+        const int broke_bits = bits(broke);
+        if (broke_bits != 0) {
+          const __m256d drop = _mm256_or_pd(tension, _mm256_and_pd(sheared, _mm256_cmp_pd(fn, zero, _CMP_LE_OQ)));
+          fn = blend(drop, zero, fn);
+          fs = select(drop, V3{zero, zero, zero}, fs);
+          for (int l = 0; l < 4; ++l)
+            if (broke_bits & (1 << l)) bond[k + l] = 0;
+          broken += static_cast<std::uint64_t>(__builtin_popcount(static_cast<unsigned>(broke_bits)));
+          bonded = _mm256_andnot_pd(broke, bonded);
+        }
+      }
+    }
+
+    // Eq. 5, where no bond holds (a lane whose bond broke in tension has nothing to cap).
     const __m256d fmax = mul(mu, _mm256_max_pd(zero, fn));
     const __m256d f2 = dot(fs, fs);
-    const __m256d slide = cmp_gt(f2, mul(fmax, fmax));
+    const __m256d slide = _mm256_andnot_pd(bonded, cmp_gt(f2, mul(fmax, fmax)));
     if (bits(slide) != 0) {
       const __m256d scale = keep(cmp_gt(f2, zero), _mm256_div_pd(fmax, _mm256_sqrt_pd(f2)));
       fs = select(slide, mul(fs, scale), fs);
     }
-    fn = _mm256_max_pd(zero, fn);  // an unbonded contact carries no tension
+    fn = blend(bonded, fn, _mm256_max_pd(zero, fn));  // an unbonded contact carries no tension
 
     const V3 f = keep(touch, add(mul(n, fn), fs));
     const V3 nxfs = keep(touch, cross(n, fs));
@@ -140,6 +178,15 @@ VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t bloc
       }
     }
   }
+  return broken;
+}
+
+}  // namespace
+
+VGL_AVX2 std::uint64_t linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
+                                               bool scatter, bool bonds) {
+  return bonds ? pair_blocks<true>(a, block_begin, block_end, scatter)
+               : pair_blocks<false>(a, block_begin, block_end, scatter);
 }
 
 }  // namespace vgl::engine::detail
@@ -148,7 +195,7 @@ VGL_AVX2 void linear_pair_blocks_avx2(const PairKernelArgs& a, std::int64_t bloc
 
 namespace vgl::engine::detail {
 bool cpu_has_avx2() { return false; }
-void linear_pair_blocks_avx2(const PairKernelArgs&, std::int64_t, std::int64_t, bool) {}
+std::uint64_t linear_pair_blocks_avx2(const PairKernelArgs&, std::int64_t, std::int64_t, bool, bool) { return 0; }
 }  // namespace vgl::engine::detail
 
 #endif

@@ -1,5 +1,5 @@
-// The common case of the pair stage (linear contact, Coulomb slip; no bond, rolling or viscous
-// term) eight pairs at a time with AVX-512. Each lane does exactly the scalar kernel's
+// The common case of the pair stage (linear contact, Coulomb slip, with or without contact bonds;
+// no rolling or viscous term) eight pairs at a time with AVX-512. Each lane does exactly the scalar kernel's
 // operations in its order (scene.cpp, pair_forces), so both give the same bits; branches become
 // masks. Each grain's x y z is read by one masked load and eight are transposed in registers
 // (the arrays stay as they are for every other stage; on Zen 5 this beat three gathers by 11%
@@ -20,8 +20,11 @@ bool cpu_has_avx512() {
 
 using namespace avx512;
 
-VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
-                                          bool scatter) {
+namespace {
+
+template <bool kBonds>
+VGL_AVX512 std::uint64_t pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
+                                     bool scatter) {
   const ContactLaw& law = a.law;
   PairList& p = a.p;
   const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
@@ -42,6 +45,12 @@ VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t 
   std::uint8_t* __restrict active = p.active.data();
   Vec3* __restrict gforce = a.g.force.data();
   Vec3* __restrict gtorque = a.torque.data();
+  // Bonds (the scalar kernel's strengths: 0 beside a positive other strength never breaks).
+  std::uint8_t* __restrict bond = kBonds ? p.bonded.data() : nullptr;
+  const double bond_ss = law.bond_shear_strength_n > 0 ? law.bond_shear_strength_n : 1e300;
+  const __m512d bond_sn = _mm512_set1_pd(law.bond_normal_strength_n > 0 ? law.bond_normal_strength_n : 1e300);
+  const __m512d bond_ss2 = _mm512_set1_pd(bond_ss * bond_ss), sign = _mm512_set1_pd(-0.0);
+  std::uint64_t broken = 0;
 
   for (std::int64_t b = block_begin; b < block_end; ++b) {
     const std::int64_t k = 8 * b;
@@ -51,7 +60,13 @@ VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t 
     const __m512d ri = _mm512_i32gather_pd(ii, rad, 8), rj = _mm512_i32gather_pd(jj, rad, 8);
     const __m512d rsum = add(ri, rj);
     const __m512d dist2 = dot(d, d);
-    const __mmask8 touch = _mm512_cmp_pd_mask(dist2, mul(rsum, rsum), _CMP_NGE_UQ);  // !(dist2 >= rsum^2)
+    __mmask8 touch = _mm512_cmp_pd_mask(dist2, mul(rsum, rsum), _CMP_NGE_UQ);  // !(dist2 >= rsum^2)
+    __mmask8 bonded = 0;
+    if constexpr (kBonds) {
+      bonded = static_cast<__mmask8>(_mm_cmpneq_epi8_mask(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(bond + k)),
+                                                          _mm_setzero_si128()));
+      touch |= bonded;  // a bond holds its pair apart or not: "touch" below means "carries a force"
+    }
     if (touch == 0) {
       // All eight apart: those that touched until now forget their history.
       std::uint64_t was_active;
@@ -105,16 +120,36 @@ VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t 
     }
     fs = sub(fs, mul(vt, mul(ks, dt)));  // eq. 4
 
-    // Eq. 5.
+    if constexpr (kBonds) {
+      if (bonded != 0) {
+        // Tension at the normal strength: both forces vanish. Else shear at the shear strength:
+        // the forces are kept where a contact admits them (compression), else they vanish.
+        const __mmask8 tension = _mm512_mask_cmp_pd_mask(bonded, _mm512_xor_pd(fn, sign), bond_sn, _CMP_GE_OQ);
+        const __mmask8 sheared =
+            _mm512_mask_cmp_pd_mask(bonded & static_cast<__mmask8>(~tension), dot(fs, fs), bond_ss2, _CMP_GE_OQ);
+        const __mmask8 broke = tension | sheared;
+        if (broke != 0) {
+          const __mmask8 drop = tension | _mm512_mask_cmp_pd_mask(sheared, fn, zero, _CMP_LE_OQ);
+          fn = _mm512_mask_mov_pd(fn, drop, zero);
+          fs = select(drop, V3{zero, zero, zero}, fs);
+          _mm_mask_storeu_epi8(bond + k, broke, _mm_setzero_si128());
+          broken += static_cast<std::uint64_t>(__builtin_popcount(broke));
+          bonded &= static_cast<__mmask8>(~broke);
+        }
+      }
+    }
+
+    // Eq. 5, where no bond holds (a lane whose bond broke in tension has nothing to cap).
+    const __mmask8 free = static_cast<__mmask8>(~bonded);
     const __m512d fmax = mul(mu, _mm512_max_pd(zero, fn));
     const __m512d f2 = dot(fs, fs);
-    const __mmask8 slide = _mm512_cmp_pd_mask(f2, mul(fmax, fmax), _CMP_GT_OQ);
+    const __mmask8 slide = _mm512_mask_cmp_pd_mask(free, f2, mul(fmax, fmax), _CMP_GT_OQ);
     if (slide != 0) {
       const __mmask8 positive = _mm512_cmp_pd_mask(f2, zero, _CMP_GT_OQ);
       const __m512d scale = _mm512_maskz_div_pd(positive, fmax, _mm512_sqrt_pd(f2));
       fs = select(slide, mul(fs, scale), fs);
     }
-    fn = _mm512_max_pd(zero, fn);  // an unbonded contact carries no tension
+    fn = _mm512_mask_max_pd(fn, free, zero, fn);  // an unbonded contact carries no tension
 
     const V3 f = keep(touch, add(mul(n, fn), fs));
     const V3 nxfs = keep(touch, cross(n, fs));
@@ -135,6 +170,15 @@ VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t 
       }
     }
   }
+  return broken;
+}
+
+}  // namespace
+
+VGL_AVX512 std::uint64_t linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t block_begin,
+                                                   std::int64_t block_end, bool scatter, bool bonds) {
+  return bonds ? pair_blocks<true>(a, block_begin, block_end, scatter)
+               : pair_blocks<false>(a, block_begin, block_end, scatter);
 }
 
 }  // namespace vgl::engine::detail
@@ -143,7 +187,7 @@ VGL_AVX512 void linear_pair_blocks_avx512(const PairKernelArgs& a, std::int64_t 
 
 namespace vgl::engine::detail {
 bool cpu_has_avx512() { return false; }
-void linear_pair_blocks_avx512(const PairKernelArgs&, std::int64_t, std::int64_t, bool) {}
+std::uint64_t linear_pair_blocks_avx512(const PairKernelArgs&, std::int64_t, std::int64_t, bool, bool) { return 0; }
 }  // namespace vgl::engine::detail
 
 #endif

@@ -54,8 +54,13 @@ Axis axis_weights(double u, int n, bool periodic, bool drained_low = false, bool
   a.dw[1] = 1;
   int i1 = i0 + 1;
   if (periodic) {
-    i0 = ((i0 % n) + n) % n;
-    i1 = ((i1 % n) + n) % n;
+    // The angle's coordinate lies in [0, n]: one wrap at most (a division costs more than the rest).
+    if (i0 < 0) i0 += n;
+    if (i1 >= n) i1 -= n;
+    if (i0 < 0 || i0 >= n || i1 < 0 || i1 >= n) {
+      i0 = ((i0 % n) + n) % n;
+      i1 = ((i1 % n) + n) % n;
+    }
   } else if (i0 < 0 || i1 > n - 1) {
     const bool low = i0 < 0;
     i0 = i1 = low ? 0 : n - 1;
@@ -111,90 +116,131 @@ PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domai
   grain_force_.assign(grains.size(), {});
 }
 
-void PoreFluid::weights(const Vec3& p, Weights& out) const {
-  double u, v, w, du[3], dv[3], dwz[3];
-  const double H = domain_.z1 - domain_.z0;
-  w = s_.n3 * (p.z - domain_.z0) / H;
-  dwz[0] = 0;
-  dwz[1] = 0;
-  dwz[2] = s_.n3 / H;
+PoreFluid::Frame PoreFluid::frame() const {
+  Frame f{};
+  f.z0 = domain_.z0;
+  f.height = domain_.z1 - domain_.z0;
+  f.dwz = s_.n3 / f.height;
   if (domain_.cylinder) {
-    const double R2 = domain_.radius * domain_.radius;
-    const double rho2 = p.x * p.x + p.y * p.y;
-    u = s_.n1 * rho2 / R2;
-    du[0] = 2 * s_.n1 * p.x / R2;
-    du[1] = 2 * s_.n1 * p.y / R2;
-    du[2] = 0;
-    double theta = std::atan2(p.y, p.x);
-    if (theta < 0) theta += 2 * kPi;
-    v = s_.n2 * theta / (2 * kPi);
-    // Near the axis the sectors meet: the angular gradient is faded out within the inner
-    // half-ring, where 1/rho would otherwise amplify it.
-    const double rho_fade2 = 0.25 * R2 / s_.n1;
-    const double fade = rho2 < rho_fade2 ? rho2 / rho_fade2 : 1.0;
-    const double inv = rho2 > 0 ? fade * s_.n2 / (2 * kPi * rho2) : 0;
-    dv[0] = -p.y * inv;
-    dv[1] = p.x * inv;
-    dv[2] = 0;
+    f.r2 = domain_.radius * domain_.radius;
+    f.two_n1 = 2 * s_.n1;
+    f.rho_fade2 = 0.25 * f.r2 / s_.n1;
   } else {
-    const double Lx = domain_.x1 - domain_.x0, Ly = domain_.y1 - domain_.y0;
-    u = s_.n1 * (p.x - domain_.x0) / Lx;
-    v = s_.n2 * (p.y - domain_.y0) / Ly;
-    du[0] = s_.n1 / Lx;
-    du[1] = 0;
-    du[2] = 0;
-    dv[0] = 0;
-    dv[1] = s_.n2 / Ly;
-    dv[2] = 0;
+    f.x0 = domain_.x0;
+    f.y0 = domain_.y0;
+    f.lx = domain_.x1 - domain_.x0;
+    f.ly = domain_.y1 - domain_.y0;
+    f.dux = s_.n1 / f.lx;
+    f.dvy = s_.n2 / f.ly;
   }
-  const bool lat = s_.drained_lateral;
-  const Axis a = axis_weights(u, s_.n1, false, lat && !domain_.cylinder, lat),  // the cylinder's u = 0 is its axis
-      b = axis_weights(v, s_.n2, domain_.cylinder, lat, lat),
-             c = axis_weights(w, s_.n3, false, s_.drained_bottom, s_.drained_top);
-  int m = 0;
-  for (int kk = 0; kk < 2; ++kk)
-    for (int jj = 0; jj < 2; ++jj)
-      for (int ii = 0; ii < 2; ++ii, ++m) {
-        out.cell[m] = index(a.i[ii], b.i[jj], c.i[kk]);
-        out.w[m] = a.w[ii] * b.w[jj] * c.w[kk];
-        const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk],
-                     gw = a.w[ii] * b.w[jj] * c.dw[kk];
-        for (int d = 0; d < 3; ++d) out.grad[m][d] = gu * du[d] + gv * dv[d] + gw * dwz[d];
-      }
+  return f;
 }
 
+// The scaled coordinates and their derivatives are computed as they always were (the same
+// operations in the same order: the same bits); the terms that are zero by construction (the
+// height does not depend on x or y, the cylinder's u and v not on z, the cuboid's u only on x)
+// are left out, which can change only the sign of a zero, and a zero's sign does not survive
+// the forces' sums.
+void PoreFluid::weights(const Frame& f, const Vec3& p, Weights& out) const {
+  const double w = s_.n3 * (p.z - f.z0) / f.height;
+  const bool lat = s_.drained_lateral;
+  const Axis c = axis_weights(w, s_.n3, false, s_.drained_bottom, s_.drained_top);
+  const std::uint32_t row = static_cast<std::uint32_t>(s_.n1), layer = static_cast<std::uint32_t>(s_.n1 * s_.n2);
+  if (domain_.cylinder) {
+    const double rho2 = p.x * p.x + p.y * p.y;
+    const double u = s_.n1 * rho2 / f.r2;
+    const double du0 = f.two_n1 * p.x / f.r2, du1 = f.two_n1 * p.y / f.r2;
+    double theta = std::atan2(p.y, p.x);
+    if (theta < 0) theta += 2 * kPi;
+    const double v = s_.n2 * theta / (2 * kPi);
+    // Near the axis the sectors meet: the angular gradient is faded out within the inner
+    // half-ring, where 1/rho would otherwise amplify it.
+    const double fade = rho2 < f.rho_fade2 ? rho2 / f.rho_fade2 : 1.0;
+    const double inv = rho2 > 0 ? fade * s_.n2 / (2 * kPi * rho2) : 0;
+    const double dv0 = -p.y * inv, dv1 = p.x * inv;
+    const Axis a = axis_weights(u, s_.n1, false, false, lat),  // u = 0 is the axis
+        b = axis_weights(v, s_.n2, true, lat, lat);
+    int m = 0;
+    for (int kk = 0; kk < 2; ++kk)
+      for (int jj = 0; jj < 2; ++jj)
+        for (int ii = 0; ii < 2; ++ii, ++m) {
+          out.cell[m] = (c.i[kk] * layer) + static_cast<std::uint32_t>(b.i[jj]) * row + static_cast<std::uint32_t>(a.i[ii]);
+          const double ab = a.w[ii] * b.w[jj];
+          out.w[m] = ab * c.w[kk];
+          const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk], gw = ab * c.dw[kk];
+          out.grad[m][0] = gu * du0 + gv * dv0;
+          out.grad[m][1] = gu * du1 + gv * dv1;
+          out.grad[m][2] = gw * f.dwz;
+        }
+  } else {
+    const double u = s_.n1 * (p.x - f.x0) / f.lx, v = s_.n2 * (p.y - f.y0) / f.ly;
+    const Axis a = axis_weights(u, s_.n1, false, lat, lat), b = axis_weights(v, s_.n2, false, lat, lat);
+    int m = 0;
+    for (int kk = 0; kk < 2; ++kk)
+      for (int jj = 0; jj < 2; ++jj)
+        for (int ii = 0; ii < 2; ++ii, ++m) {
+          out.cell[m] = (c.i[kk] * layer) + static_cast<std::uint32_t>(b.i[jj]) * row + static_cast<std::uint32_t>(a.i[ii]);
+          const double ab = a.w[ii] * b.w[jj];
+          out.w[m] = ab * c.w[kk];
+          out.grad[m][0] = a.dw[ii] * b.w[jj] * c.w[kk] * f.dux;
+          out.grad[m][1] = a.w[ii] * b.dw[jj] * c.w[kk] * f.dvy;
+          out.grad[m][2] = ab * c.dw[kk] * f.dwz;
+        }
+  }
+}
+
+// Two passes. The first, over the grains in equal shares, takes each grain's new weights and
+// the water it carries (from the weights it leaves). The second adds them into the cells a block
+// of grains at a time, each block into its own row, grain by grain as one pass did before: the
+// rows, and their sums in block order, have the same bits on any number of threads.
 void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
   const std::size_t nc = cells(), ng = g.size();
   // The water each grain carries, n / (1 - n) of its volume at the porosity it left, moves from
-  // its old weights to its new ones: the weights still held are the old positions'.
+  // its old weights (those still held) to its new ones.
   const bool carry = moved && grain_weights_.size() == ng;
-  grain_weights_.resize(ng);
+  next_weights_.resize(ng);
+  if (carry) carried_.resize(ng);
+  const Frame fr = frame();
+  const std::int64_t n = static_cast<std::int64_t>(ng);
   const std::size_t blocks = (ng + kSpreadBlock - 1) / kSpreadBlock;
   block_solid_.assign(blocks * nc, 0.0);
   if (carry) block_moved_.assign(blocks * nc, 0.0);
-  const std::int64_t nb = static_cast<std::int64_t>(blocks);
-#pragma omp parallel for schedule(static) if (parallel_for(ng))
-  for (std::int64_t b = 0; b < nb; ++b) {
-    double* solid = block_solid_.data() + b * nc;
-    double* water = carry ? block_moved_.data() + b * nc : nullptr;
-    const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * kSpreadBlock);
-    for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
-      const double r = g.radius[k];
-      const double vol = 4.0 / 3.0 * kPi * r * r * r;
-      Weights& wt = grain_weights_[k];
-      double carried = 0;
+#pragma omp parallel if (parallel_for(ng))
+  {
+#pragma omp for schedule(static)
+    for (std::int64_t k = 0; k < n; ++k) {
       if (carry) {
+        const Weights& old = grain_weights_[k];
+        const double r = g.radius[k];
+        const double vol = 4.0 / 3.0 * kPi * r * r * r;
         double nloc = 0;
-        for (int m = 0; m < 8; ++m) nloc += wt.w[m] * porosity_[wt.cell[m]];
-        carried = nloc / (1 - nloc) * vol;
-        for (int m = 0; m < 8; ++m) water[wt.cell[m]] -= carried * wt.w[m];
+        for (int m = 0; m < 8; ++m) nloc += old.w[m] * porosity_[old.cell[m]];
+        carried_[k] = nloc / (1 - nloc) * vol;
       }
-      weights(g.position[k], wt);
-      for (int m = 0; m < 8; ++m) solid[wt.cell[m]] += vol * wt.w[m];
-      if (carry)
-        for (int m = 0; m < 8; ++m) water[wt.cell[m]] += carried * wt.w[m];
+      weights(fr, g.position[k], next_weights_[k]);
+    }
+#pragma omp for schedule(static)
+    for (std::int64_t b = 0; b < static_cast<std::int64_t>(blocks); ++b) {
+      double* solid = block_solid_.data() + b * nc;
+      double* water = carry ? block_moved_.data() + b * nc : nullptr;
+      const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * kSpreadBlock);
+      for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
+        const double r = g.radius[k];
+        const double vol = 4.0 / 3.0 * kPi * r * r * r;
+        const Weights& wt = next_weights_[k];
+        if (carry) {
+          const Weights& old = grain_weights_[k];
+          const double carried = carried_[k];
+          for (int m = 0; m < 8; ++m) water[old.cell[m]] -= carried * old.w[m];
+          for (int m = 0; m < 8; ++m) solid[wt.cell[m]] += vol * wt.w[m];
+          for (int m = 0; m < 8; ++m) water[wt.cell[m]] += carried * wt.w[m];
+        } else {
+          for (int m = 0; m < 8; ++m) solid[wt.cell[m]] += vol * wt.w[m];
+        }
+      }
     }
   }
+  grain_weights_.swap(next_weights_);  // the new weights are the forces' and the next spreading's old
   for (std::size_t c = 0; c < nc; ++c) {
     double v = 0;
     for (std::size_t b = 0; b < blocks; ++b) v += block_solid_[b * nc + c];
@@ -398,7 +444,7 @@ double PoreFluid::mean_pressure() const {
 
 double PoreFluid::pressure_at(const Vec3& p) const {
   Weights wt;
-  weights(p, wt);
+  weights(frame(), p, wt);
   double s = 0;
   for (int m = 0; m < 8; ++m) s += wt.w[m] * pressure_[wt.cell[m]];
   return s;

@@ -234,27 +234,28 @@ std::uint64_t pair_forces(PairKernelArgs a) {
   return broken;
 }
 
-// The common case (linear contact, slip; no bond, rolling or viscous term) on a CPU with
-// AVX-512 or AVX2: blocks of eight pairs, then the last few pairs by the scalar kernel. The
-// same bits as pair_forces<kScatter, false, false, false, false>.
-template <bool kScatter>
+// The common case (linear contact, slip, with or without bonds; no rolling or viscous term) on
+// a CPU with AVX-512 or AVX2: blocks of eight pairs, then the last few pairs by the scalar
+// kernel. The same bits as pair_forces<kScatter, false, kBonds, false, false>.
+template <bool kScatter, bool kBonds>
 std::uint64_t linear_pair_forces_vector(PairKernelArgs a) {
   if constexpr (kScatter) start_scatter<false>(a);
   const std::int64_t np = static_cast<std::int64_t>(a.p.size()), blocks = np / 8;
+  std::uint64_t broken = 0;
   if (!kScatter && a.parallel) {
-#pragma omp parallel
+#pragma omp parallel reduction(+ : broken)
     {
       const std::int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
-      detail::linear_pair_blocks(a, blocks * t / nt, blocks * (t + 1) / nt, false);
+      broken += detail::linear_pair_blocks(a, blocks * t / nt, blocks * (t + 1) / nt, false, kBonds);
     }
   } else {
-    detail::linear_pair_blocks(a, 0, blocks, kScatter);
+    broken += detail::linear_pair_blocks(a, 0, blocks, kScatter, kBonds);
   }
   PairKernelArgs tail = a;
   tail.parallel = false;
-  pair_forces_range<kScatter, false, false, false, false>(tail, 8 * blocks, np);
+  broken += pair_forces_range<kScatter, false, kBonds, false, false>(tail, 8 * blocks, np);
   if constexpr (kScatter) finish_scatter<false>(a);
-  return 0;
+  return broken;
 }
 
 using PairKernel = std::uint64_t (*)(PairKernelArgs);
@@ -277,8 +278,10 @@ PairKernel pick_stiffness(bool per_particle, bool bonds, bool rolling, bool visc
 }
 PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool rolling, bool viscous, bool vector) {
   const StiffnessMode mode = per_particle ? StiffnessMode::per_particle : StiffnessMode::contact_modulus;
-  if (vector && vector_kernel_covers(mode, bonds, rolling, viscous) && vector_kernel_available())
-    return scatter ? &linear_pair_forces_vector<true> : &linear_pair_forces_vector<false>;
+  if (vector && vector_kernel_covers(mode, bonds, rolling, viscous) && vector_kernel_available()) {
+    if (bonds) return scatter ? &linear_pair_forces_vector<true, true> : &linear_pair_forces_vector<false, true>;
+    return scatter ? &linear_pair_forces_vector<true, false> : &linear_pair_forces_vector<false, false>;
+  }
   return scatter ? pick_stiffness<true>(per_particle, bonds, rolling, viscous)
                  : pick_stiffness<false>(per_particle, bonds, rolling, viscous);
 }
@@ -497,12 +500,13 @@ GrainSums grain_stage(Grains& g, const GrainStageArgs& a, bool parallel, ThreadS
 // The common case on several threads in one parallel region (one fork and join less per step):
 // each thread's share of the vector pair kernel's blocks (the last thread also the last few
 // pairs), a barrier, then its share of the grain pass. The same work and bits as
-// linear_pair_forces_vector<false> followed by grain_stage. Each thread times its part of both
+// linear_pair_forces_vector<false, bonds> followed by grain_stage. Each thread times its part of both
 // passes, by which the shares follow the threads' speeds.
 // `pairs_done` is when the barrier released (the pair stage's end, for the stage clock).
-GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const GrainStageArgs& a,
+// `broken` gains the bonds broken (with `bonds`).
+GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, bool bonds, Grains& g, const GrainStageArgs& a,
                                    ThreadShares& pair_shares, ThreadShares& grain_shares,
-                                   std::chrono::steady_clock::time_point& pairs_done) {
+                                   std::chrono::steady_clock::time_point& pairs_done, std::uint64_t& broken) {
   using Clock = std::chrono::steady_clock;
   const std::int64_t np = static_cast<std::int64_t>(pa.p.size()), blocks = np / 8;
   PairKernelArgs tail = pa;
@@ -511,20 +515,24 @@ GrainSums linear_pairs_then_grains(const PairKernelArgs& pa, Grains& g, const Gr
   std::size_t threads = part.size();
   pair_shares.prepare(part.size());
   grain_shares.prepare(part.size());
-#pragma omp parallel num_threads(static_cast <int>(part.size()))
+  std::uint64_t broken_here = 0;
+#pragma omp parallel num_threads(static_cast <int>(part.size())) reduction(+ : broken_here)
   {
     const auto t = static_cast<std::size_t>(omp_get_thread_num()), nt = static_cast<std::size_t>(omp_get_num_threads());
     if (t == 0) threads = nt;
     const Clock::time_point t0 = Clock::now();
     const std::int64_t b0 = pair_shares.begin(t, nt, blocks, 1), b1 = pair_shares.begin(t + 1, nt, blocks, 1);
-    detail::linear_pair_blocks(pa, b0, b1, false);
-    if (t == nt - 1) pair_forces_range<false, false, false, false, false>(tail, 8 * blocks, np);
+    broken_here += detail::linear_pair_blocks(pa, b0, b1, false, bonds);
+    if (t == nt - 1)
+      broken_here += bonds ? pair_forces_range<false, false, true, false, false>(tail, 8 * blocks, np)
+                           : pair_forces_range<false, false, false, false, false>(tail, 8 * blocks, np);
     const Clock::time_point t1 = Clock::now();
     pair_shares.record(t, std::chrono::duration<double>(t1 - t0).count(), b1 - b0);
 #pragma omp barrier
     if (t == 0) pairs_done = Clock::now();
     grain_share(g, a, grain_shares, t, nt, part[t]);
   }
+  broken += broken_here;
   pair_shares.rebalance(threads);
   grain_shares.rebalance(threads);
   part.resize(threads);
@@ -558,12 +566,10 @@ const char* name_of(VectorIsa isa) {
 void limit_vector_isa(VectorIsa widest) { isa_limit.store(widest, std::memory_order_relaxed); }
 bool vector_kernel_available() { return vector_isa() != VectorIsa::scalar; }
 
-void detail::linear_pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
-                                bool scatter) {
-  if (vector_isa() == VectorIsa::avx512)
-    linear_pair_blocks_avx512(a, block_begin, block_end, scatter);
-  else
-    linear_pair_blocks_avx2(a, block_begin, block_end, scatter);
+std::uint64_t detail::linear_pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end,
+                                         bool scatter, bool bonds) {
+  return vector_isa() == VectorIsa::avx512 ? linear_pair_blocks_avx512(a, block_begin, block_end, scatter, bonds)
+                                           : linear_pair_blocks_avx2(a, block_begin, block_end, scatter, bonds);
 }
 void detail::integrate_blocks(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
                               std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums) {
@@ -743,7 +749,10 @@ void Scene::step() {
       pick_pair_kernel(scatter, law.stiffness == StiffnessMode::per_particle, !pairs.bonded.empty(), law.rolling(),
                        law.viscous(), settings.vector_kernel && grains.size() <= detail::kMaxVectorGrains);
   if (scatter) torque_sum_.resize(grains.size());
-  vector_pair_kernel_used_ = kernel == &linear_pair_forces_vector<true> || kernel == &linear_pair_forces_vector<false>;
+  vector_pair_kernel_used_ = kernel == &linear_pair_forces_vector<true, false> ||
+                             kernel == &linear_pair_forces_vector<false, false> ||
+                             kernel == &linear_pair_forces_vector<true, true> ||
+                             kernel == &linear_pair_forces_vector<false, true>;
   const PairKernelArgs pair_args{grains, law, pairs, torque_sum_, settings.gravity, dt, parallel};
   wall_hits_.resize(walls.size());
   for (std::size_t w = 0; w < walls.size(); ++w) wall_hits_[w].resize(wall_candidates_[w].size());
@@ -765,8 +774,10 @@ void Scene::step() {
                             settings.vector_kernel && vector_kernel_available()};
   GrainSums r;
   StageClock::time_point t_grains;
-  if (kernel == &linear_pair_forces_vector<false>) {
-    r = linear_pairs_then_grains(pair_args, grains, args, pair_shares_, grain_shares_, t_grains);  // one region
+  const bool gathered_bonds = kernel == &linear_pair_forces_vector<false, true>;
+  if (kernel == &linear_pair_forces_vector<false, false> || gathered_bonds) {
+    r = linear_pairs_then_grains(pair_args, gathered_bonds, grains, args, pair_shares_, grain_shares_, t_grains,
+                                 bonds_broken_);  // one region
   } else {
     bonds_broken_ += kernel(pair_args);
     t_grains = StageClock::now();

@@ -101,12 +101,23 @@ class PoreFluid {
   void set_pressure(double p);  // uniform excess pressure (tests: an initial condition)
 
  private:
-  struct Weights {
+  // A point's 8 cells (trilinear, cloud in cell) and their weights: the spreading's.
+  struct CellWeights {
     std::uint32_t cell[8];
     double w[8];
-    double grad[8][3];  // d(weight)/d(x, y, z)
   };
-  void weights(const Vec3& p, Weights& out) const;  // in place: the struct is 288 bytes
+  // With d(weight)/d(x, y, z): the forces'.
+  struct Weights : CellWeights {
+    double grad[8][3];
+  };
+  // The grid's scales for the current boundary, taken once per spreading.
+  struct Frame {
+    double z0, height, dwz;        // dwz: d(cell coordinate)/dz
+    double r2, two_n1, rho_fade2;  // cylinder
+    double x0, y0, lx, ly, dux, dvy;  // cuboid
+  };
+  Frame frame() const;
+  void weights(const Frame& f, const Vec3& p, Weights& out) const;  // in place: the struct is 288 bytes
   // The solid volume per cell from the grains' new weights; with `moved`, also the water the
   // grains carried from their last weights to the new ones, per cell (m^3 at reference density).
   void spread_solid(const Grains& grains, std::vector<double>* moved = nullptr);
@@ -119,6 +130,8 @@ class PoreFluid {
   std::vector<double> vapour_;  // per cell, m^3 (cavitation)
   std::vector<Vec3> grain_force_;
   std::vector<Weights> grain_weights_;  // of the last spreading, reused for the forces
+  std::vector<Weights> next_weights_;   // the spreading's scratch for the new weights
+  std::vector<double> carried_;           // per grain, the water it carried in the last spreading
   std::vector<double> block_solid_, block_moved_;  // the spreading's sums per block of grains
   std::vector<double> moved_water_;                // per cell, of the last update
   // Face transmissibilities k A / (mu L): neighbours (a < b), and boundary faces to drained sides.

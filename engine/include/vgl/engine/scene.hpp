@@ -57,10 +57,11 @@ const char* name_of(VectorIsa isa);  // "scalar", "avx2", "avx512" (result.json'
 void limit_vector_isa(VectorIsa widest);
 // Whether this CPU runs a vector pair kernel (SceneSettings::vector_kernel): vector_isa() != scalar.
 bool vector_kernel_available();
-// Whether the vector pair kernels cover a law: the linear contact with slip, contact modulus,
-// no bond, rolling resistance or viscous damping. Every other law runs the scalar kernel.
-inline bool vector_kernel_covers(StiffnessMode stiffness, bool bonds, bool rolling, bool viscous) {
-  return stiffness == StiffnessMode::contact_modulus && !bonds && !rolling && !viscous;
+// Whether the vector pair kernels cover a law: the linear contact with slip and contact modulus,
+// with or without bonds, no rolling resistance or viscous damping. Every other law runs the
+// scalar kernel.
+inline bool vector_kernel_covers(StiffnessMode stiffness, bool /*bonds*/, bool rolling, bool viscous) {
+  return stiffness == StiffnessMode::contact_modulus && !rolling && !viscous;
 }
 
 // Seconds spent per stage of the step, always collected: a steady_clock read at each stage
