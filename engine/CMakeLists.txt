@@ -10,6 +10,7 @@ function(vgl_add_engine_library name)
     ${PROJECT_SOURCE_DIR}/engine/src/thread_shares.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/pair_kernel_avx512.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/integrate_avx512.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/fluid_kernels_avx512.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/pair_kernel_avx2.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/integrate_avx2.cpp
     ${PROJECT_SOURCE_DIR}/engine/src/packing.cpp

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "support/small_specimen.hpp"
+#include "support/vector_isas.hpp"
 #include "vgl/engine/pore_fluid.hpp"
 #include "vgl/lab/request.hpp"
 #include "vgl/lab/run.hpp"
@@ -871,3 +872,87 @@ TEST_CASE("drained with real water at k = 1e-10: the cell pressure within 1% on 
   }
 }
 
+
+TEST_CASE("the fluid's AVX-512 weights and forces have the scalar loops' bits, in every geometry", "[fluid][vector]") {
+  using vgl::engine::VectorIsa;
+  if (vgl::engine::vector_isa() != VectorIsa::avx512) {
+    WARN("this CPU has no AVX-512: only the fluid's scalar loops run");
+    return;
+  }
+  // 203 grains: 25 blocks of eight and a scalar tail of three. Among them: on the axis, near it
+  // (the faded angular gradient), on the angle's seam from both sides (y = +0, -0, just below),
+  // beyond every boundary (a grain's centre can sit a little past a wall), and at random.
+  const auto grains_for = [](const FluidDomain& d, int shift) {
+    vgl::engine::Grains g;
+    std::uint64_t seed = 12345 + static_cast<std::uint64_t>(shift);
+    const auto uniform = [&seed] {
+      seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+      return static_cast<double>(seed >> 11) / 9007199254740992.0;
+    };
+    const double zc = 0.5 * (d.z0 + d.z1), h = d.z1 - d.z0;
+    const double rx = d.cylinder ? d.radius : 0.5 * (d.x1 - d.x0), cx = d.cylinder ? 0 : 0.5 * (d.x0 + d.x1),
+                 cy = d.cylinder ? 0 : 0.5 * (d.y0 + d.y1);
+    const std::vector<Vec3> special = {{cx, cy, zc},           {cx + 1e-9, cy, zc},      {cx + 0.3 * rx, cy + 0.0, zc},
+                                       {cx + 0.3 * rx, -0.0, zc}, {cx + 0.3 * rx, -1e-12, zc}, {cx - 0.5 * rx, cy, d.z0 - 1e-4},
+                                       {cx, cy + 1.02 * rx, zc},  {cx, cy, d.z1 + 2e-4},  {cx + 1.01 * rx, cy + 0.2 * rx, zc}};
+    for (int k = 0; k < 203; ++k) {
+      Vec3 p;
+      if (k < static_cast<int>(special.size())) {
+        p = special[static_cast<std::size_t>(k)];
+      } else {
+        p = {cx + rx * (2.1 * uniform() - 1.05), cy + rx * (2.1 * uniform() - 1.05), d.z0 + h * (1.04 * uniform() - 0.02)};
+      }
+      p.z += 1e-5 * shift;
+      g.add(p, 5e-4 + 5e-4 * uniform(), 2650);
+    }
+    return g;
+  };
+  struct Case {
+    const char* name;
+    bool cylinder, bottom, top, lateral;
+  };
+  for (const Case c : {Case{"cylinder, sealed", true, false, false, false}, Case{"cylinder, drained bottom and side", true, true, false, true},
+                       Case{"cuboid, sealed", false, false, false, false}, Case{"cuboid, drained everywhere", false, true, true, true}}) {
+    INFO(c.name);
+    FluidDomain d;
+    d.cylinder = c.cylinder;
+    d.radius = 0.025;
+    d.x0 = -0.02;
+    d.x1 = 0.03;
+    d.y0 = -0.01;
+    d.y1 = 0.04;
+    d.z0 = 0.001;
+    d.z1 = 0.101;
+    PoreFluidSettings s;
+    s.permeability_m2 = 1e-13;
+    s.n1 = 3;
+    s.n2 = c.cylinder ? 7 : 4;
+    s.n3 = 5;
+    s.drained_bottom = c.bottom;
+    s.drained_top = c.top;
+    s.drained_lateral = c.lateral;
+    const auto play = [&](VectorIsa isa) {
+      const vgl::test::VectorIsaLimit limit(isa);
+      vgl::engine::Grains g = grains_for(d, 0);
+      PoreFluid f(s, d, g);
+      FluidDomain squeezed = d;
+      for (int step = 1; step <= 3; ++step) {  // the grains move: the carried water's path too
+        g = grains_for(d, step);
+        squeezed.z1 -= 1e-5;
+        f.update(g, squeezed, 1e-5);
+      }
+      return std::pair{f.pressure(), f.grain_forces()};
+    };
+    const auto [p_scalar, f_scalar] = play(VectorIsa::scalar);
+    const auto [p_vector, f_vector] = play(VectorIsa::avx512);
+    double biggest = 0;
+    for (const auto& v : f_scalar) biggest = std::max(biggest, norm(v));
+    INFO("largest fluid force " << biggest << " N");
+    CHECK(biggest > 0);  // the comparison is of forces, not of zeros
+    CHECK(p_scalar == p_vector);
+    bool same = f_scalar.size() == f_vector.size();
+    for (std::size_t k = 0; same && k < f_scalar.size(); ++k)
+      same = f_scalar[k].x == f_vector[k].x && f_scalar[k].y == f_vector[k].y && f_scalar[k].z == f_vector[k].z;
+    CHECK(same);
+  }
+}

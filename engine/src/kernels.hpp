@@ -8,6 +8,7 @@
 #include "vgl/engine/contact_law.hpp"
 #include "vgl/engine/grains.hpp"
 #include "vgl/engine/pair_list.hpp"
+#include "vgl/engine/pore_fluid.hpp"
 
 namespace vgl::engine::detail {
 
@@ -55,6 +56,13 @@ void integrate_blocks_avx512(Grains& g, const Vec3* position_at_build, double al
                              std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
 void integrate_blocks_avx2(Grains& g, const Vec3* position_at_build, double alpha, double dt, const Vec3& gravity,
                            std::int64_t block_begin, std::int64_t block_end, IntegrateSums& sums);
+
+// The pore fluid's trilinear weights of eight grains (positions[0..8)), lane by lane the bits
+// of PoreFluid::weights (engine/src/pore_fluid.cpp); and those grains' fluid forces from them,
+// the bits of PoreFluid::update's force loop. AVX-512 only (elsewhere the scalar loops run).
+void fluid_weights_avx512(const fluid_detail::Grid& grid, const Vec3* positions, fluid_detail::WeightBlock& out);
+void fluid_forces_avx512(const fluid_detail::WeightBlock& w, const double* pressure, const double* porosity,
+                         const double* radius, Vec3* force);
 
 // The widest of the two this CPU has (VectorIsa, scene.hpp), on blocks of eight.
 std::uint64_t linear_pair_blocks(const PairKernelArgs& a, std::int64_t block_begin, std::int64_t block_end, bool scatter,

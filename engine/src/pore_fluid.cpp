@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "kernels.hpp"
 #include "vgl/engine/scene.hpp"
 
 namespace vgl::engine {
@@ -116,8 +117,15 @@ PoreFluid::PoreFluid(const PoreFluidSettings& settings, const FluidDomain& domai
   grain_force_.assign(grains.size(), {});
 }
 
-PoreFluid::Frame PoreFluid::frame() const {
-  Frame f{};
+PoreFluid::Grid PoreFluid::grid() const {
+  Grid f;
+  f.cylinder = domain_.cylinder;
+  f.n1 = s_.n1;
+  f.n2 = s_.n2;
+  f.n3 = s_.n3;
+  f.drained_bottom = s_.drained_bottom;
+  f.drained_top = s_.drained_top;
+  f.drained_lateral = s_.drained_lateral;
   f.z0 = domain_.z0;
   f.height = domain_.z1 - domain_.z0;
   f.dwz = s_.n3 / f.height;
@@ -136,88 +144,95 @@ PoreFluid::Frame PoreFluid::frame() const {
   return f;
 }
 
-// The scaled coordinates and their derivatives are computed as they always were (the same
-// operations in the same order: the same bits); the terms that are zero by construction (the
-// height does not depend on x or y, the cylinder's u and v not on z, the cuboid's u only on x)
-// are left out, which can change only the sign of a zero, and a zero's sign does not survive
-// the forces' sums.
-void PoreFluid::weights(const Frame& f, const Vec3& p, Weights& out) const {
-  const double w = s_.n3 * (p.z - f.z0) / f.height;
-  const bool lat = s_.drained_lateral;
-  const Axis c = axis_weights(w, s_.n3, false, s_.drained_bottom, s_.drained_top);
-  const std::uint32_t row = static_cast<std::uint32_t>(s_.n1), layer = static_cast<std::uint32_t>(s_.n1 * s_.n2);
-  if (domain_.cylinder) {
+// The terms that are zero by construction (the height does not depend on x or y, the cylinder's
+// u and v not on z, the cuboid's u only on x) are left out of the gradients: that can change only
+// the sign of a zero, and a zero's sign does not survive the forces' sums (they start from +0).
+// The AVX-512 kernel (fluid_kernels_avx512.cpp) does these operations in this order: its bits.
+void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) const {
+  const double w = f.n3 * (p.z - f.z0) / f.height;
+  const bool lat = f.drained_lateral;
+  const Axis c = axis_weights(w, f.n3, false, f.drained_bottom, f.drained_top);
+  const std::uint32_t row = static_cast<std::uint32_t>(f.n1), layer = static_cast<std::uint32_t>(f.n1 * f.n2);
+  if (f.cylinder) {
     const double rho2 = p.x * p.x + p.y * p.y;
-    const double u = s_.n1 * rho2 / f.r2;
+    const double u = f.n1 * rho2 / f.r2;
     const double du0 = f.two_n1 * p.x / f.r2, du1 = f.two_n1 * p.y / f.r2;
     double theta = std::atan2(p.y, p.x);
     if (theta < 0) theta += 2 * kPi;
-    const double v = s_.n2 * theta / (2 * kPi);
+    const double v = f.n2 * theta / (2 * kPi);
     // Near the axis the sectors meet: the angular gradient is faded out within the inner
     // half-ring, where 1/rho would otherwise amplify it.
     const double fade = rho2 < f.rho_fade2 ? rho2 / f.rho_fade2 : 1.0;
-    const double inv = rho2 > 0 ? fade * s_.n2 / (2 * kPi * rho2) : 0;
+    const double inv = rho2 > 0 ? fade * f.n2 / (2 * kPi * rho2) : 0;
     const double dv0 = -p.y * inv, dv1 = p.x * inv;
-    const Axis a = axis_weights(u, s_.n1, false, false, lat),  // u = 0 is the axis
-        b = axis_weights(v, s_.n2, true, lat, lat);
+    const Axis a = axis_weights(u, f.n1, false, false, lat),  // u = 0 is the axis
+        b = axis_weights(v, f.n2, true, lat, lat);
     int m = 0;
     for (int kk = 0; kk < 2; ++kk)
       for (int jj = 0; jj < 2; ++jj)
         for (int ii = 0; ii < 2; ++ii, ++m) {
-          out.cell[m] = (c.i[kk] * layer) + static_cast<std::uint32_t>(b.i[jj]) * row + static_cast<std::uint32_t>(a.i[ii]);
+          out.cell[m][l] = static_cast<std::uint32_t>(c.i[kk]) * layer + static_cast<std::uint32_t>(b.i[jj]) * row +
+                           static_cast<std::uint32_t>(a.i[ii]);
           const double ab = a.w[ii] * b.w[jj];
-          out.w[m] = ab * c.w[kk];
+          out.w[m][l] = ab * c.w[kk];
           const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk], gw = ab * c.dw[kk];
-          out.grad[m][0] = gu * du0 + gv * dv0;
-          out.grad[m][1] = gu * du1 + gv * dv1;
-          out.grad[m][2] = gw * f.dwz;
+          out.grad[0][m][l] = gu * du0 + gv * dv0;
+          out.grad[1][m][l] = gu * du1 + gv * dv1;
+          out.grad[2][m][l] = gw * f.dwz;
         }
   } else {
-    const double u = s_.n1 * (p.x - f.x0) / f.lx, v = s_.n2 * (p.y - f.y0) / f.ly;
-    const Axis a = axis_weights(u, s_.n1, false, lat, lat), b = axis_weights(v, s_.n2, false, lat, lat);
+    const double u = f.n1 * (p.x - f.x0) / f.lx, v = f.n2 * (p.y - f.y0) / f.ly;
+    const Axis a = axis_weights(u, f.n1, false, lat, lat), b = axis_weights(v, f.n2, false, lat, lat);
     int m = 0;
     for (int kk = 0; kk < 2; ++kk)
       for (int jj = 0; jj < 2; ++jj)
         for (int ii = 0; ii < 2; ++ii, ++m) {
-          out.cell[m] = (c.i[kk] * layer) + static_cast<std::uint32_t>(b.i[jj]) * row + static_cast<std::uint32_t>(a.i[ii]);
+          out.cell[m][l] = static_cast<std::uint32_t>(c.i[kk]) * layer + static_cast<std::uint32_t>(b.i[jj]) * row +
+                           static_cast<std::uint32_t>(a.i[ii]);
           const double ab = a.w[ii] * b.w[jj];
-          out.w[m] = ab * c.w[kk];
-          out.grad[m][0] = a.dw[ii] * b.w[jj] * c.w[kk] * f.dux;
-          out.grad[m][1] = a.w[ii] * b.dw[jj] * c.w[kk] * f.dvy;
-          out.grad[m][2] = ab * c.dw[kk] * f.dwz;
+          out.w[m][l] = ab * c.w[kk];
+          out.grad[0][m][l] = a.dw[ii] * b.w[jj] * c.w[kk] * f.dux;
+          out.grad[1][m][l] = a.w[ii] * b.dw[jj] * c.w[kk] * f.dvy;
+          out.grad[2][m][l] = ab * c.dw[kk] * f.dwz;
         }
   }
 }
 
 // Two passes. The first, over the grains in equal shares, takes each grain's new weights and
 // the water it carries (from the weights it leaves). The second adds them into the cells a block
-// of grains at a time, each block into its own row, grain by grain as one pass did before: the
-// rows, and their sums in block order, have the same bits on any number of threads.
+// of grains at a time, each block into its own row, grain by grain: the rows, and their sums in
+// block order, have the same bits on any number of threads.
 void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
-  const std::size_t nc = cells(), ng = g.size();
+  const std::size_t nc = cells(), ng = g.size(), nb8 = (ng + 7) / 8;
   // The water each grain carries, n / (1 - n) of its volume at the porosity it left, moves from
   // its old weights (those still held) to its new ones.
-  const bool carry = moved && grain_weights_.size() == ng;
-  next_weights_.resize(ng);
+  const bool carry = moved && grain_weights_.size() == nb8 && weighted_grains_ == ng;
+  next_weights_.resize(nb8);
   if (carry) carried_.resize(ng);
-  const Frame fr = frame();
-  const std::int64_t n = static_cast<std::int64_t>(ng);
+  const Grid fr = grid();
+  const bool vector = vector_isa() == VectorIsa::avx512;
   const std::size_t blocks = (ng + kSpreadBlock - 1) / kSpreadBlock;
   block_solid_.assign(blocks * nc, 0.0);
   if (carry) block_moved_.assign(blocks * nc, 0.0);
 #pragma omp parallel if (parallel_for(ng))
   {
 #pragma omp for schedule(static)
-    for (std::int64_t k = 0; k < n; ++k) {
+    for (std::int64_t b8 = 0; b8 < static_cast<std::int64_t>(nb8); ++b8) {
+      const std::size_t k0 = 8 * static_cast<std::size_t>(b8), lanes = std::min<std::size_t>(8, ng - k0);
       if (carry) {
-        const Weights& old = grain_weights_[k];
-        const double r = g.radius[k];
-        const double vol = 4.0 / 3.0 * kPi * r * r * r;
-        double nloc = 0;
-        for (int m = 0; m < 8; ++m) nloc += old.w[m] * porosity_[old.cell[m]];
-        carried_[k] = nloc / (1 - nloc) * vol;
+        const WeightBlock& old = grain_weights_[b8];
+        for (std::size_t l = 0; l < lanes; ++l) {
+          const double r = g.radius[k0 + l];
+          const double vol = 4.0 / 3.0 * kPi * r * r * r;
+          double nloc = 0;
+          for (int m = 0; m < 8; ++m) nloc += old.w[m][l] * porosity_[old.cell[m][l]];
+          carried_[k0 + l] = nloc / (1 - nloc) * vol;
+        }
       }
-      weights(fr, g.position[k], next_weights_[k]);
+      if (vector && lanes == 8)
+        detail::fluid_weights_avx512(fr, g.position.data() + k0, next_weights_[b8]);
+      else
+        for (std::size_t l = 0; l < lanes; ++l) weights(fr, g.position[k0 + l], next_weights_[b8], static_cast<int>(l));
     }
 #pragma omp for schedule(static)
     for (std::int64_t b = 0; b < static_cast<std::int64_t>(blocks); ++b) {
@@ -227,19 +242,21 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
       for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
         const double r = g.radius[k];
         const double vol = 4.0 / 3.0 * kPi * r * r * r;
-        const Weights& wt = next_weights_[k];
+        const WeightBlock& wt = next_weights_[k / 8];
+        const std::size_t l = k % 8;
         if (carry) {
-          const Weights& old = grain_weights_[k];
+          const WeightBlock& old = grain_weights_[k / 8];
           const double carried = carried_[k];
-          for (int m = 0; m < 8; ++m) water[old.cell[m]] -= carried * old.w[m];
-          for (int m = 0; m < 8; ++m) solid[wt.cell[m]] += vol * wt.w[m];
-          for (int m = 0; m < 8; ++m) water[wt.cell[m]] += carried * wt.w[m];
+          for (int m = 0; m < 8; ++m) water[old.cell[m][l]] -= carried * old.w[m][l];
+          for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
+          for (int m = 0; m < 8; ++m) water[wt.cell[m][l]] += carried * wt.w[m][l];
         } else {
-          for (int m = 0; m < 8; ++m) solid[wt.cell[m]] += vol * wt.w[m];
+          for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
         }
       }
     }
   }
+  weighted_grains_ = ng;
   grain_weights_.swap(next_weights_);  // the new weights are the forces' and the next spreading's old
   for (std::size_t c = 0; c < nc; ++c) {
     double v = 0;
@@ -414,22 +431,32 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
     pressure_[c] = s_.min_pressure_pa;
     vapour_[c] = std::max(0.0, void_volume_[c] - liquid / (1 + pressure_[c] / kf));
   }
-  // Forces: F_i = -V_i / (1 - n) grad P, grad P from the same weights as the spreading.
-  grain_force_.resize(grains.size());
-  const std::int64_t ng = static_cast<std::int64_t>(grains.size());
-#pragma omp parallel for schedule(static) if (parallel_for(grains.size()))
-  for (std::int64_t k = 0; k < ng; ++k) {
-    const Weights& wt = grain_weights_[k];  // the grains have not moved since the spreading
-    Vec3 grad{};
-    double nloc = 0;
-    for (int m = 0; m < 8; ++m) {
-      const double p = pressure_[wt.cell[m]];
-      grad += Vec3{wt.grad[m][0], wt.grad[m][1], wt.grad[m][2]} * p;
-      nloc += wt.w[m] * porosity_[wt.cell[m]];
+  // Forces: F_i = -V_i / (1 - n) grad P, grad P from the same weights as the spreading (the
+  // grains have not moved since).
+  const std::size_t ng = grains.size(), nb8 = (ng + 7) / 8;
+  grain_force_.resize(ng);
+  const bool vector = vector_isa() == VectorIsa::avx512;
+#pragma omp parallel for schedule(static) if (parallel_for(ng))
+  for (std::int64_t b8 = 0; b8 < static_cast<std::int64_t>(nb8); ++b8) {
+    const std::size_t k0 = 8 * static_cast<std::size_t>(b8), lanes = std::min<std::size_t>(8, ng - k0);
+    const WeightBlock& wt = grain_weights_[b8];
+    if (vector && lanes == 8) {
+      detail::fluid_forces_avx512(wt, pressure_.data(), porosity_.data(), grains.radius.data() + k0,
+                                  grain_force_.data() + k0);
+      continue;
     }
-    const double r = grains.radius[k];
-    const double vol = 4.0 / 3.0 * kPi * r * r * r;
-    grain_force_[k] = grad * (-vol / (1 - nloc));
+    for (std::size_t l = 0; l < lanes; ++l) {
+      Vec3 grad{};
+      double nloc = 0;
+      for (int m = 0; m < 8; ++m) {
+        const double p = pressure_[wt.cell[m][l]];
+        grad += Vec3{wt.grad[0][m][l], wt.grad[1][m][l], wt.grad[2][m][l]} * p;
+        nloc += wt.w[m][l] * porosity_[wt.cell[m][l]];
+      }
+      const double r = grains.radius[k0 + l];
+      const double vol = 4.0 / 3.0 * kPi * r * r * r;
+      grain_force_[k0 + l] = grad * (-vol / (1 - nloc));
+    }
   }
 }
 
@@ -443,10 +470,10 @@ double PoreFluid::mean_pressure() const {
 }
 
 double PoreFluid::pressure_at(const Vec3& p) const {
-  Weights wt;
-  weights(frame(), p, wt);
+  WeightBlock wt;
+  weights(grid(), p, wt, 0);
   double s = 0;
-  for (int m = 0; m < 8; ++m) s += wt.w[m] * pressure_[wt.cell[m]];
+  for (int m = 0; m < 8; ++m) s += wt.w[m][0] * pressure_[wt.cell[m][0]];
   return s;
 }
 

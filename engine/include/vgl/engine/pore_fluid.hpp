@@ -15,6 +15,25 @@
 
 namespace vgl::engine {
 
+namespace fluid_detail {
+// Eight grains' trilinear (cloud-in-cell) cells, weights and the weights' gradients, corner by
+// corner: [corner][grain of the eight], so that a vector kernel stores whole rows.
+struct WeightBlock {
+  std::uint32_t cell[8][8];
+  double w[8][8];
+  double grad[3][8][8];  // d(weight)/d(x, y, z)
+};
+// The grid and the current boundary as the weights need them, taken once per spreading.
+struct Grid {
+  bool cylinder = false;
+  int n1 = 1, n2 = 1, n3 = 1;
+  bool drained_bottom = false, drained_top = false, drained_lateral = false;
+  double z0 = 0, height = 1, dwz = 1;        // dwz: d(cell coordinate)/dz
+  double r2 = 0, two_n1 = 0, rho_fade2 = 0;  // cylinder
+  double x0 = 0, y0 = 0, lx = 1, ly = 1, dux = 1, dvy = 1;  // cuboid
+};
+}  // namespace fluid_detail
+
 // The current boundary of the specimen, from the walls.
 struct FluidDomain {
   bool cylinder = false;
@@ -101,23 +120,11 @@ class PoreFluid {
   void set_pressure(double p);  // uniform excess pressure (tests: an initial condition)
 
  private:
-  // A point's 8 cells (trilinear, cloud in cell) and their weights: the spreading's.
-  struct CellWeights {
-    std::uint32_t cell[8];
-    double w[8];
-  };
-  // With d(weight)/d(x, y, z): the forces'.
-  struct Weights : CellWeights {
-    double grad[8][3];
-  };
-  // The grid's scales for the current boundary, taken once per spreading.
-  struct Frame {
-    double z0, height, dwz;        // dwz: d(cell coordinate)/dz
-    double r2, two_n1, rho_fade2;  // cylinder
-    double x0, y0, lx, ly, dux, dvy;  // cuboid
-  };
-  Frame frame() const;
-  void weights(const Frame& f, const Vec3& p, Weights& out) const;  // in place: the struct is 288 bytes
+  using WeightBlock = fluid_detail::WeightBlock;
+  using Grid = fluid_detail::Grid;
+  Grid grid() const;
+  // Lane `lane` of `out`: the point's 8 cells, weights and gradients (the vector kernels' bits).
+  void weights(const Grid& f, const Vec3& p, WeightBlock& out, int lane) const;
   // The solid volume per cell from the grains' new weights; with `moved`, also the water the
   // grains carried from their last weights to the new ones, per cell (m^3 at reference density).
   void spread_solid(const Grains& grains, std::vector<double>* moved = nullptr);
@@ -129,9 +136,10 @@ class PoreFluid {
   std::vector<double> pressure_, porosity_, void_volume_, solid_volume_;
   std::vector<double> vapour_;  // per cell, m^3 (cavitation)
   std::vector<Vec3> grain_force_;
-  std::vector<Weights> grain_weights_;  // of the last spreading, reused for the forces
-  std::vector<Weights> next_weights_;   // the spreading's scratch for the new weights
+  std::vector<WeightBlock> grain_weights_;  // of the last spreading (eight grains a block), reused for the forces
+  std::vector<WeightBlock> next_weights_;   // the spreading's scratch for the new weights
   std::vector<double> carried_;           // per grain, the water it carried in the last spreading
+  std::size_t weighted_grains_ = 0;      // the grains the held weights are of
   std::vector<double> block_solid_, block_moved_;  // the spreading's sums per block of grains
   std::vector<double> moved_water_;                // per cell, of the last update
   // Face transmissibilities k A / (mu L): neighbours (a < b), and boundary faces to drained sides.
