@@ -290,6 +290,21 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   const auto wet = tables(coupled, 1);
   CHECK(wet.b_check.seconds > 0);
   CHECK(wet.shearing.seconds > base.shearing.seconds);
+  // At a clay's permeability the held-force limit brings a fluid step every DEM step (the lab's
+  // coupling interval, lab/src/run.cpp), where a sand's takes the quality's ten: each DEM step
+  // then pays a whole fluid step, about one dry particle-step more per grain.
+  auto clay = coupled;
+  clay.fluid->permeability_m2 = 1e-15;
+  auto sand = coupled;
+  sand.fluid->permeability_m2 = 1e-10;
+  const auto per_step = [&](const vgl::lab::TestRequest& q) {
+    const auto e = tables(q, 1);
+    return e.shearing.seconds / e.shearing.steps;
+  };
+  INFO("per shearing step: clay " << per_step(clay) << " s, sand " << per_step(sand) << " s, dry "
+                                  << base.shearing.seconds / base.shearing.steps << " s");
+  CHECK(per_step(clay) > 1.5 * per_step(sand));
+  CHECK(per_step(sand) < 1.5 * base.shearing.seconds / base.shearing.steps);
   // Preparation: a fixed friction makes one specimen, a search several, a relative density more.
   auto fixed = r;
   fixed.specimen.preparation_friction = 0.1;

@@ -14,6 +14,7 @@
 
 #include <omp.h>
 
+#include "vgl/engine/pore_fluid.hpp"
 #include "vgl/engine/scene.hpp"
 
 namespace vgl::lab {
@@ -59,11 +60,11 @@ constexpr CostPoint kCostTwoThreadsSpinning[] = {{5000, 2.466e-08}, {10000, 2.60
 // 2,000-grain coupled cylinder, 1.744 in the 10,000-grain coupled test; the scene caps it at 2).
 constexpr double kEigenvalueOverGrain = 1.75;
 
-// Not refitted by the whole-test benchmark: the scalar kernels (bonds, rolling resistance,
-// viscous damping, per-particle stiffness) cost this much more per particle-step: 2.0 on the
-// Zen 4 (docs/benchmarks.md, "How fast is a step": 1.39e7 against 7.1e6 at 5,000 grains);
-// on the Zen 5 of 2026-12-22 the plain scalar kernel 2.7x (10,000 grains) and the bonded clay
-// preset's shearing 2.6x on one thread, 2.3x on two, over the grid's dry steps that hour.
+// Not refitted by the whole-test benchmark: the scalar kernels (rolling resistance, viscous
+// damping, per-particle stiffness; bonds run the vector kernels since 2026-12-25) cost this
+// much more per particle-step: 2.0 on the Zen 4 (docs/benchmarks.md, "How fast is a step":
+// 1.39e7 against 7.1e6 at 5,000 grains); on the Zen 5 of 2026-12-22 the plain scalar kernel
+// 2.7x (10,000 grains), and the bonded clay preset's shearing, then scalar, 2.6x on one thread.
 constexpr double kScalarKernelFactor = 2.4;
 // The AVX2 kernels (a CPU without AVX-512) cost as the AVX-512 ones: a CPU runs one or the
 // other, and each runs the step about 2x the scalar kernel there (engine_throughput, 10,000
@@ -72,6 +73,12 @@ constexpr double kScalarKernelFactor = 2.4;
 // 10 DEM steps where fitted; it falls with the coupling interval (a fluid step every 25: the
 // fluid stage 1.5 s -> 0.6 s in the 10,000-grain coupled test, bench/fast_knobs.py).
 constexpr double kFittedCouplingInterval = 10;
+// A fluid step's own cost per grain, in dry shearing particle-steps: its spreading, solve and
+// forces (bench/fluid_update: 52 ns per grain on one thread, 36 on two, at 5,000 grains). From
+// the bonded clay preset on one thread (2026-12-25, a fluid step every DEM step): its fluid
+// stage, 35.2 s, over its steps' dry cost at the run's probe. The rest of kFluidCostFactor is
+// paid every DEM step (the held forces, the servo).
+constexpr double kFluidStepCost = 1.05;
 // K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
@@ -221,7 +228,11 @@ double shearing_safety(const TestRequest& r) {
 // The fluid's stiffness on a cell's grains bounds the step as in lab/src/run.cpp (attach_fluid):
 // 4 K_f / (n h^2) on the smallest cell size h, softened by the cell's drainage over the step
 // (t_d ~ n mu h^2 / (6 k K_f)). It matters only at low permeability (a clay, a silt).
-double fluid_time_step(const TestRequest& r, double dt_contacts, double mean_diameter) {
+struct FluidTiming {
+  double dt;      // the time step with the fluid's stiffness
+  double held_s;  // the longest the fluid's forces may be held (engine: PoreFluid::max_held_time_s)
+};
+FluidTiming fluid_timing(const TestRequest& r, double dt_contacts, double mean_diameter) {
   const auto& f = *r.fluid;
   const auto& sp = r.specimen;
   const double n = sp.porosity, mu = f.viscosity_pa_s;
@@ -247,12 +258,14 @@ double fluid_time_step(const TestRequest& r, double dt_contacts, double mean_dia
   double dt = dt_contacts;
   for (int i = 0; i < 3; ++i)
     dt = 1 / std::sqrt(1 / (dt_contacts * dt_contacts) + undrained / (1 + dt / t_d) / (rho * s * s));
-  return dt;
+  // t^2 kappa / (1 + t / t_d) = c^2 rho, as the engine solves it.
+  const double a = engine::PoreFluid::kHeldForceLimit * engine::PoreFluid::kHeldForceLimit * rho, b = a / t_d;
+  return {dt, (b + std::sqrt(b * b + 4 * undrained * a)) / (2 * undrained)};
 }
 
 // The lab's time step: safety x sqrt(m / (kStiffnessPerGrain K^n)) on the smallest grain, with
 // the radii scaled as the lab scales them (so that the grains fill the specimen at its porosity).
-double time_step(const TestRequest& r) {
+FluidTiming shearing_timing(const TestRequest& r) {
   const auto& sp = r.specimen;
   double r_min = sp.gradation.size() >= 2 ? 0.5 * sp.gradation.front().first * sp.gradation_scale : sp.radius_min_m;
   r_min = std::max(r_min * fill_scale(sp), 1e-6);
@@ -261,8 +274,19 @@ double time_step(const TestRequest& r) {
   const double k = r.material.per_particle_stiffness ? 0.5 * r.material.kn_n_per_m
                                                      : r.material.contact_modulus_pa * r_min;  // 2E r r/(2r)
   double dt = shearing_safety(r) * std::sqrt(mass / std::max(kStiffnessPerGrain * k, 1e-30));
-  if (r.models_pore_fluid()) dt = fluid_time_step(r, dt / kFluidStepFactor, 2 * r_min * (sp.radius_max_m / sp.radius_min_m + 1) / 2);
-  return std::max(dt, 1e-15);
+  if (!r.models_pore_fluid()) return {std::max(dt, 1e-15), 1e300};
+  const FluidTiming t = fluid_timing(r, dt / kFluidStepFactor, 2 * r_min * (sp.radius_max_m / sp.radius_min_m + 1) / 2);
+  return {std::max(t.dt, 1e-15), t.held_s};
+}
+
+double time_step(const TestRequest& r) { return shearing_timing(r).dt; }
+
+// DEM steps per fluid step, as lab/src/run.cpp keeps it: the request's (or the quality's cap),
+// at most the held-force limit. At a clay's or a silt's permeability that is every step.
+int fluid_interval(const TestRequest& r) {
+  const FluidTiming t = shearing_timing(r);
+  const double limit = std::max(1.0, std::floor(t.held_s / t.dt));
+  return static_cast<int>(std::min<double>(coupling_interval_asked(r), limit));
 }
 
 // The trials of a search: from the first guess, one where it lands and more on few grains
@@ -357,7 +381,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.shearing.steps = std::min(shear_time_s / e.time_step_s, 1e15);
   double fluid_factor = 1.0;
   if (r.models_pore_fluid())
-    fluid_factor = 1 + (kFluidCostFactor - 1) * kFittedCouplingInterval / coupling_interval_asked(r);
+    fluid_factor = kFluidCostFactor + kFluidStepCost * (1.0 / fluid_interval(r) - 1.0 / kFittedCouplingInterval);
   e.shearing.seconds = n * e.shearing.steps * dry * fluid_factor;
   const double steps = e.preparation.steps + e.b_check.steps + e.shearing.steps;
   e.steps = static_cast<std::int64_t>(std::min(steps, 1e15));
