@@ -79,6 +79,9 @@ constexpr double kFittedCouplingInterval = 10;
 // stage, 35.2 s, over its steps' dry cost at the run's probe. The rest of kFluidCostFactor is
 // paid every DEM step (the held forces, the servo).
 constexpr double kFluidStepCost = 1.05;
+// A fluid step on two threads over one: bench/fluid_update x1.44 (its passes are bound by the
+// weights' memory traffic more than the DEM step is), the bonded preset's fluid stage x1.37.
+constexpr double kFluidStepTwoThreadSpeedup = 1.4;
 // K_skel / p' of the lab's packings (K_f capped at 50 K_skel gave 3.4e8 Pa at 200 kPa): where
 // max_bulk_modulus_ratio caps K_f, the estimate's K_f is ratio x this x p'.
 constexpr double kSkeletonModulusPerStress = 34;
@@ -379,10 +382,15 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
                               : ld.type == LoadingType::load_step ? ld.duration_s
                                                                   : ld.max_axial_strain / std::max(ld.axial_strain_rate_per_s, 1e-12);
   e.shearing.steps = std::min(shear_time_s / e.time_step_s, 1e15);
-  double fluid_factor = 1.0;
-  if (r.models_pore_fluid())
-    fluid_factor = kFluidCostFactor + kFluidStepCost * (1.0 / fluid_interval(r) - 1.0 / kFittedCouplingInterval);
-  e.shearing.seconds = n * e.shearing.steps * dry * fluid_factor;
+  double step_s = dry;  // a shearing particle-step
+  if (r.models_pore_fluid()) {
+    // The fluid steps beyond (or short of) the fitted interval's, at a fluid step's own cost and
+    // its own speed-up on several threads.
+    const double fluid_step_s = kFluidStepCost * dry_cost(r, 1) * machine /
+                                (runs_parallel(r, threads) ? kFluidStepTwoThreadSpeedup : 1.0);
+    step_s = dry * kFluidCostFactor + fluid_step_s * (1.0 / fluid_interval(r) - 1.0 / kFittedCouplingInterval);
+  }
+  e.shearing.seconds = n * e.shearing.steps * step_s;
   const double steps = e.preparation.steps + e.b_check.steps + e.shearing.steps;
   e.steps = static_cast<std::int64_t>(std::min(steps, 1e15));
   e.particle_steps = n * steps;
