@@ -35,6 +35,9 @@ fi
 log "one neighbour build, one and two threads (#17)"
 "$build/bin/neighbour_build" $([[ $quick == 1 ]] && echo "2000 50" || echo "10000 200") > "bench/results/neighbour-build-$day$tag.jsonl"
 
+log "one fluid step's grain-side cost (spreading, solve, forces), one and two threads (#17)"
+"$build/bin/fluid_update" $([[ $quick == 1 ]] && echo "2000 300" || echo "5000 2000") > "bench/results/fluid-update-$day$tag.jsonl"
+
 log "what each optional stage costs (#6)"
 "$build/bin/stage_cost" $([[ $quick == 1 ]] && echo "600 0.02 2" || echo "2000 0.05 3") > "bench/results/stage-cost-$day$tag.jsonl"
 

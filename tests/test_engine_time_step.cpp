@@ -45,7 +45,8 @@ ScaledStiffness operator_of(const Scene& s) {
   for (const auto& w : s.walls)
     for (std::uint32_t k = 0; k < s.grains.size(); ++k)
       if (w.distance(s.grains.position[k]) < s.grains.radius[k] + skin)
-        walls.push_back({k, w.inward_normal(s.grains.position[k]), 2.0 * s.law.contact_modulus_pa * s.grains.radius[k]});
+        walls.push_back(
+            {k, w.inward_normal(s.grains.position[k]), 2.0 * s.law.contact_modulus_pa * s.grains.radius[k]});
   ScaledStiffness op;
   op.build(s.grains, s.law, s.pairs, walls, {});
   return op;
@@ -71,12 +72,12 @@ double exact_lambda_max(const Scene& s) {
 }
 
 // A copy stirred with random velocities (3 mm/s per component), at a safety of a bound.
-Scene stirred(double safety, TimeStepBound bound) {
+Scene stirred(double safety, TimeStepBound bound, std::uint64_t seed = 11) {
   Scene s = dense_packing();
   s.settings.time_step_safety = safety;
   s.settings.time_step_bound = bound;
   s.settings.energy_check_interval = 50;
-  std::mt19937_64 rng(11);
+  std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal;
   for (auto& v : s.grains.velocity) v = Vec3{normal(rng), normal(rng), normal(rng)} * 3e-3;
   s.request_rebuild();
@@ -87,8 +88,9 @@ Scene stirred(double safety, TimeStepBound bound) {
 
 }  // namespace
 
-TEST_CASE("the mass-scaled stiffness is symmetric, has the rigid modes and its power iteration is within 2% of lambda_max",
-          "[engine][time_step]") {
+TEST_CASE(
+    "the mass-scaled stiffness is symmetric, has the rigid modes and its power iteration is within 2% of lambda_max",
+    "[engine][time_step]") {
   const Scene& s = dense_packing();
   const ScaledStiffness op = operator_of(s);
   const Eigen::MatrixXd a = dense(op);
@@ -101,10 +103,12 @@ TEST_CASE("the mass-scaled stiffness is symmetric, has the rigid modes and its p
   free.apply(x, y);
   double worst = 0, scale = 0;
   for (std::size_t k = 0; k < y.size(); ++k) worst = std::max(worst, std::abs(y[k]));
-  for (std::size_t k = 0; k < s.grains.size(); ++k) scale = std::max(scale, a.row(static_cast<Eigen::Index>(6 * k)).cwiseAbs().sum() * std::abs(x[6 * k]));
+  for (std::size_t k = 0; k < s.grains.size(); ++k)
+    scale = std::max(scale, a.row(static_cast<Eigen::Index>(6 * k)).cwiseAbs().sum() * std::abs(x[6 * k]));
   CHECK(worst <= 1e-9 * scale);
 
-  const double exact = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(a, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
+  const double exact =
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(a, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
   std::vector<double> v, scratch;
   const double estimate = power_iteration(op, v, scratch, Scene{}.settings.eigen_iterations_first);
   INFO("lambda_max exact " << exact << ", power iteration " << estimate);
@@ -124,7 +128,8 @@ TEST_CASE("the mass-scaled stiffness is symmetric, has the rigid modes and its p
   CHECK(e.critical_time_step() <= 2.0 * e.grain_time_step_bound());
 }
 
-TEST_CASE("the power iteration gives bitwise the same estimate on one thread and on two", "[engine][time_step][reproducible]") {
+TEST_CASE("the power iteration gives bitwise the same estimate on one thread and on two",
+          "[engine][time_step][reproducible]") {
   // apply() sums each grain's terms in pair order whatever the threads: the step it sets, and so
   // the whole run, do not depend on the thread count.
   ScaledStiffness op = operator_of(dense_packing());
@@ -147,17 +152,20 @@ TEST_CASE("a stirred dense packing at the eigenvalue bound's step loses energy; 
           "[engine][time_step]") {
   const double limit = stability_limit(exact_lambda_max(dense_packing()), dense_packing().settings.local_damping, 0);
 
-  // `fast`'s and `balanced`'s safeties: speeds decay, no cut.
-  for (const double safety : {0.65, 0.75}) {
-    Scene s = stirred(safety, TimeStepBound::eigenvalue);
-    s.step();
-    const double ke0 = s.kinetic_energy();
-    INFO("safety " << safety << ", dt " << s.dt << " s, real limit " << limit << " s");
-    CHECK(s.dt <= safety * limit * 1.02);
-    CHECK(s.dt >= safety * limit * 0.98);
-    REQUIRE_NOTHROW(s.run(3000));
-    CHECK(s.stats.step_cuts == 0);
-    CHECK(s.kinetic_energy() < ke0);
+  // `balanced`'s and `fast`'s safeties (0.65, 0.85; `fast` had 0.75 until 2026-12-22), from three
+  // stirrings (1-12 all passed, 2026-12-25): speeds decay, no cut.
+  for (const double safety : {0.65, 0.75, 0.85}) {
+    for (const std::uint64_t seed : {11, 1, 5}) {
+      Scene s = stirred(safety, TimeStepBound::eigenvalue, seed);
+      s.step();
+      const double ke0 = s.kinetic_energy();
+      INFO("safety " << safety << ", stirring " << seed << ", dt " << s.dt << " s, real limit " << limit << " s");
+      CHECK(s.dt <= safety * limit * 1.02);
+      CHECK(s.dt >= safety * limit * 0.98);
+      REQUIRE_NOTHROW(s.run(3000));
+      CHECK(s.stats.step_cuts == 0);
+      CHECK(s.kinetic_energy() < ke0);
+    }
   }
 
   // The grain bound at 1.5x the real limit: the fastest mode grows and the run stops, naming it.
@@ -185,6 +193,22 @@ TEST_CASE("a stirred dense packing at the eigenvalue bound's step loses energy; 
     const double ke0 = s.kinetic_energy();
     REQUIRE_NOTHROW(s.run(3000));
     INFO("dt " << s.dt << " s, real limit " << limit << " s, cuts " << s.stats.step_cuts);
+    CHECK(s.stats.step_cuts >= 1);
+    CHECK(s.dt < limit);
+    CHECK(s.kinetic_energy() < ke0);
+  }
+
+  // The same from other stirrings. In some the mode grows and saturates (the grains it shakes
+  // part and touch again) before the first check that has one before it, and its energy then
+  // stays level from check to check; it still flips at every check and does not decay, which a
+  // stable step never shows (of stirrings 1-12, 1 and 5 ran their 3,000 steps uncut before
+  // that was caught).
+  for (const std::uint64_t seed : {1, 2, 5}) {
+    Scene s = stirred(1.5, TimeStepBound::eigenvalue, seed);
+    s.step();
+    const double ke0 = s.kinetic_energy();
+    REQUIRE_NOTHROW(s.run(3000));
+    INFO("stirring " << seed << ": dt " << s.dt << " s, real limit " << limit << " s, cuts " << s.stats.step_cuts);
     CHECK(s.stats.step_cuts >= 1);
     CHECK(s.dt < limit);
     CHECK(s.kinetic_energy() < ke0);

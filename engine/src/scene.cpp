@@ -849,7 +849,10 @@ void Scene::reset_energy_reference() {
 // A step beyond the stability limit grows the fastest mode, whose velocities flip sign at every
 // step, long before the energy guard sees it (docs/benchmarks.md). Caught here: the velocities
 // of two successive steps mostly opposed (correlation below -1/2) while the kinetic energy grew
-// since the last check. The eigenvalue bound then cuts its step; otherwise the run stops.
+// since the last check, or at two checks in a row while it did not fall below half: a mode that
+// grew and saturated between two checks (the grains it shakes part and touch again) no longer
+// grows, but at a stable step the fastest mode decays within a check's interval. The
+// eigenvalue bound then cuts its step; otherwise the run stops.
 void Scene::check_fastest_mode() {
   const std::size_t n = grains.size();
   if (velocity_before_check_.size() != n || spin_before_check_.size() != n) return;
@@ -867,7 +870,11 @@ void Scene::check_fastest_mode() {
   kinetic_at_last_check_ = kinetic;
   const double floor_j = 1e-6 * mass + 1e-12;  // as the energy guard's: numerical noise
   const bool flipping = before > 0 && now > 0 && cross_sum < -0.5 * std::sqrt(before * now);
-  if (!(flipping && last >= 0 && kinetic > 1.2 * last && kinetic > floor_j)) return;
+  const bool flipped_before = flipped_at_last_check_;
+  flipped_at_last_check_ = flipping;
+  const bool growing = last >= 0 && kinetic > 1.2 * last;
+  const bool held = flipped_before && last >= 0 && kinetic > 0.5 * last;
+  if (!(flipping && (growing || held) && kinetic > floor_j)) return;
   if (settings.time_step_bound == TimeStepBound::eigenvalue && stats.step_cuts < kMaxStepCuts) {
     ++stats.step_cuts;
     eigen_scale_ *= kStepCut;
@@ -878,8 +885,9 @@ void Scene::check_fastest_mode() {
     return;
   }
   throw SimulationFailure("the fastest mode grows at t=" + describe(time) + " s: the velocities flip sign at every step " +
-                          "and the kinetic energy rose from " + describe(last) + " J to " + describe(kinetic) +
-                          " J in " + std::to_string(settings.energy_check_interval) + " steps: the time step (" +
+                          (growing ? "and the kinetic energy rose from " : "and the kinetic energy stayed from ") +
+                          describe(last) + " J to " + describe(kinetic) + " J in " +
+                          std::to_string(settings.energy_check_interval) + " steps: the time step (" +
                           describe(dt) + " s, safety " + describe(settings.time_step_safety) +
                           (settings.time_step_bound == TimeStepBound::eigenvalue
                                ? ", eigenvalue bound, cut " + std::to_string(stats.step_cuts) + " times"

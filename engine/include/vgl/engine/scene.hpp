@@ -199,6 +199,7 @@ class Scene {
   // The fastest-mode check: velocities one step before the energy check, and its kinetic energy.
   std::vector<Vec3> velocity_before_check_, spin_before_check_;
   double kinetic_at_last_check_ = -1;
+  bool flipped_at_last_check_ = false;
   bool force_rebuild_ = true;
   bool vector_pair_kernel_used_ = false;
   std::uint64_t bonds_broken_ = 0;
