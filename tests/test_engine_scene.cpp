@@ -5,11 +5,11 @@
 #include <cmath>
 #include <random>
 
+#include "support/vector_isas.hpp"
 #include "vgl/engine/neighbour_search.hpp"
 #include "vgl/engine/packing.hpp"
 #include "vgl/engine/scene.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
-#include "support/vector_isas.hpp"
 
 using namespace vgl::engine;
 
@@ -277,6 +277,7 @@ TEST_CASE("the vector kernels (AVX2, AVX-512: pairs, integration) give bitwise t
   cell.prepare([](double) {}, [] { return false; });
   cell.stop_walls();
   const Scene start = cell.scene;
+  int steps_with_tail = 0;  // steps whose last few pairs went through the scalar tail
   auto run = [&](int threads, bool vector) {
     omp_set_num_threads(threads);
     Scene s = start;
@@ -284,13 +285,17 @@ TEST_CASE("the vector kernels (AVX2, AVX-512: pairs, integration) give bitwise t
     s.settings.vector_kernel = vector;
     const double height = s.walls[1].point.z - s.walls[0].point.z;
     s.walls[1].velocity = 0.02 * height / (1500 * s.dt);  // 2% axial strain in the run
-    for (int k = 0; k < 1500; ++k) s.step();
+    steps_with_tail = 0;
+    for (int k = 0; k < 1500; ++k) {
+      s.step();
+      steps_with_tail += s.pairs.size() % 8 != 0 ? 1 : 0;
+    }
     return s;
   };
   const auto isas = vgl::test::vector_isas_here();
   if (isas.empty()) WARN("this CPU has neither AVX2 nor AVX-512: only the scalar kernel runs");
   const Scene scalar = run(1, false);
-  REQUIRE(scalar.pairs.size() % 8 != 0);  // the last few pairs go through the scalar tail
+  REQUIRE(steps_with_tail > 0);  // the lists' sizes change with the rebuilds: some leave a tail
   std::size_t sliding = 0;
   for (std::size_t k = 0; k < scalar.pairs.size(); ++k)
     if (scalar.pairs.active[k] &&

@@ -59,9 +59,10 @@ void check_stable_at_eigenvalue_step(const TestRequest& req) {
     s3_err = std::max(s3_err, std::abs(rec.sigma3_pa - r.test.confining_pressure_pa) / r.test.confining_pressure_pa);
     for (std::size_t c = 0; c < kRecordColumns.size(); ++c) finite = finite && std::isfinite(column_value(rec, c));
   }
-  std::printf("  at the eigenvalue step: dt / grain bound %.3f, steps %llu, cuts %llu, max |sigma_3 - p_c| / p_c %.3g\n",
-              ratio, static_cast<unsigned long long>(result.cost["steps"].get<std::uint64_t>()),
-              static_cast<unsigned long long>(result.cost["step_cuts"].get<std::uint64_t>()), s3_err);
+  std::printf(
+      "  at the eigenvalue step: dt / grain bound %.3f, steps %llu, cuts %llu, max |sigma_3 - p_c| / p_c %.3g\n", ratio,
+      static_cast<unsigned long long>(result.cost["steps"].get<std::uint64_t>()),
+      static_cast<unsigned long long>(result.cost["step_cuts"].get<std::uint64_t>()), s3_err);
   CHECK(ratio > 1.2);
   CHECK(result.cost["step_cuts"].get<std::uint64_t>() == 0);
   CHECK(s3_err < 0.05);
