@@ -89,11 +89,14 @@ VGL_AVX512 void fluid_weights_avx512(const fluid_detail::Grid& f, const Vec3* po
   const AxisV c = axis(w, f.n3, false, f.drained_bottom, f.drained_top);
   const __m256i row = _mm256_set1_epi32(f.n1), layer = _mm256_set1_epi32(f.n1 * f.n2);
   const __m512d dwz = _mm512_set1_pd(f.dwz);
+  AxisV a, b;
+  __m512d du0, du1, dv0, dv1;
   if (f.cylinder) {
     const __m512d zero = _mm512_setzero_pd(), r2 = _mm512_set1_pd(f.r2), two_n1 = _mm512_set1_pd(f.two_n1);
     const __m512d rho2 = add(mul(p.x, p.x), mul(p.y, p.y));
     const __m512d u = _mm512_div_pd(mul(_mm512_set1_pd(f.n1), rho2), r2);
-    const __m512d du0 = _mm512_div_pd(mul(two_n1, p.x), r2), du1 = _mm512_div_pd(mul(two_n1, p.y), r2);
+    du0 = _mm512_div_pd(mul(two_n1, p.x), r2);
+    du1 = _mm512_div_pd(mul(two_n1, p.y), r2);
     alignas(64) double xs[8], ys[8], theta[8];
     _mm512_store_pd(xs, p.x);
     _mm512_store_pd(ys, p.y);
@@ -106,45 +109,35 @@ VGL_AVX512 void fluid_weights_avx512(const fluid_detail::Grid& f, const Vec3* po
     const __m512d fade = _mm512_mask_div_pd(_mm512_set1_pd(1.0), _mm512_cmp_pd_mask(rho2, fade2, _CMP_LT_OQ), rho2, fade2);
     const __m512d inv =
         _mm512_maskz_div_pd(_mm512_cmp_pd_mask(rho2, zero, _CMP_GT_OQ), mul(fade, n2), mul(two_pi, rho2));
-    const __m512d dv0 = mul(_mm512_xor_pd(p.y, _mm512_set1_pd(-0.0)), inv), dv1 = mul(p.x, inv);
-    const AxisV a = axis(u, f.n1, false, false, lat), b = axis(v, f.n2, true, lat, lat);
-    int m = 0;
-    for (int kk = 0; kk < 2; ++kk)
-      for (int jj = 0; jj < 2; ++jj)
-        for (int ii = 0; ii < 2; ++ii, ++m) {
-          const __m256i cell = _mm256_add_epi32(
-              _mm256_add_epi32(_mm256_mullo_epi32(pick(c, kk), layer), _mm256_mullo_epi32(pick(b, jj), row)),
-              pick(a, ii));
-          _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.cell[m]), cell);
-          const __m512d ab = mul(weight(a, ii), weight(b, jj));
-          _mm512_storeu_pd(out.w[m], mul(ab, weight(c, kk)));
-          const __m512d gu = mul(mul(slope(a, ii), weight(b, jj)), weight(c, kk));
-          const __m512d gv = mul(mul(weight(a, ii), slope(b, jj)), weight(c, kk));
-          const __m512d gw = mul(ab, slope(c, kk));
-          _mm512_storeu_pd(out.grad[0][m], add(mul(gu, du0), mul(gv, dv0)));
-          _mm512_storeu_pd(out.grad[1][m], add(mul(gu, du1), mul(gv, dv1)));
-          _mm512_storeu_pd(out.grad[2][m], mul(gw, dwz));
-        }
+    dv0 = mul(_mm512_xor_pd(p.y, _mm512_set1_pd(-0.0)), inv);
+    dv1 = mul(p.x, inv);
+    a = axis(u, f.n1, false, false, lat);
+    b = axis(v, f.n2, true, lat, lat);
   } else {
-    const __m512d u = _mm512_div_pd(mul(_mm512_set1_pd(f.n1), sub(p.x, _mm512_set1_pd(f.x0))), _mm512_set1_pd(f.lx));
-    const __m512d v = _mm512_div_pd(mul(_mm512_set1_pd(f.n2), sub(p.y, _mm512_set1_pd(f.y0))), _mm512_set1_pd(f.ly));
-    const AxisV a = axis(u, f.n1, false, lat, lat), b = axis(v, f.n2, false, lat, lat);
-    const __m512d dux = _mm512_set1_pd(f.dux), dvy = _mm512_set1_pd(f.dvy);
-    int m = 0;
-    for (int kk = 0; kk < 2; ++kk)
-      for (int jj = 0; jj < 2; ++jj)
-        for (int ii = 0; ii < 2; ++ii, ++m) {
-          const __m256i cell = _mm256_add_epi32(
-              _mm256_add_epi32(_mm256_mullo_epi32(pick(c, kk), layer), _mm256_mullo_epi32(pick(b, jj), row)),
-              pick(a, ii));
-          _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.cell[m]), cell);
-          const __m512d ab = mul(weight(a, ii), weight(b, jj));
-          _mm512_storeu_pd(out.w[m], mul(ab, weight(c, kk)));
-          _mm512_storeu_pd(out.grad[0][m], mul(mul(mul(slope(a, ii), weight(b, jj)), weight(c, kk)), dux));
-          _mm512_storeu_pd(out.grad[1][m], mul(mul(mul(weight(a, ii), slope(b, jj)), weight(c, kk)), dvy));
-          _mm512_storeu_pd(out.grad[2][m], mul(mul(ab, slope(c, kk)), dwz));
-        }
+    a = axis(_mm512_div_pd(mul(_mm512_set1_pd(f.n1), sub(p.x, _mm512_set1_pd(f.x0))), _mm512_set1_pd(f.lx)), f.n1, false,
+             lat, lat);
+    b = axis(_mm512_div_pd(mul(_mm512_set1_pd(f.n2), sub(p.y, _mm512_set1_pd(f.y0))), _mm512_set1_pd(f.ly)), f.n2, false,
+             lat, lat);
+    du0 = _mm512_set1_pd(f.dux);
+    dv1 = _mm512_set1_pd(f.dvy);
+    du1 = dv0 = _mm512_setzero_pd();
   }
+  int m = 0;
+  for (int kk = 0; kk < 2; ++kk)
+    for (int jj = 0; jj < 2; ++jj)
+      for (int ii = 0; ii < 2; ++ii, ++m) {
+        const __m256i cell = _mm256_add_epi32(
+            _mm256_add_epi32(_mm256_mullo_epi32(pick(c, kk), layer), _mm256_mullo_epi32(pick(b, jj), row)), pick(a, ii));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.cell[m]), cell);
+        const __m512d ab = mul(weight(a, ii), weight(b, jj));
+        _mm512_storeu_pd(out.w[m], mul(ab, weight(c, kk)));
+        const __m512d gu = mul(mul(slope(a, ii), weight(b, jj)), weight(c, kk));
+        const __m512d gv = mul(mul(weight(a, ii), slope(b, jj)), weight(c, kk));
+        const __m512d gw = mul(ab, slope(c, kk));
+        _mm512_storeu_pd(out.grad[0][m], add(mul(gu, du0), mul(gv, dv0)));
+        _mm512_storeu_pd(out.grad[1][m], add(mul(gu, du1), mul(gv, dv1)));
+        _mm512_storeu_pd(out.grad[2][m], mul(gw, dwz));
+      }
 }
 
 VGL_AVX512 void fluid_forces_avx512(const fluid_detail::WeightBlock& wt, const double* pressure, const double* porosity,

@@ -144,19 +144,23 @@ PoreFluid::Grid PoreFluid::grid() const {
   return f;
 }
 
-// The terms that are zero by construction (the height does not depend on x or y, the cylinder's
-// u and v not on z, the cuboid's u only on x) are left out of the gradients: that can change only
-// the sign of a zero, and a zero's sign does not survive the forces' sums (they start from +0).
+// The scaled coordinates' gradients: u and v in the plane (the cylinder's both depend on x and
+// y, the cuboid's u on x alone and v on y alone: there du1 = dv0 = 0), w on z alone. The terms
+// that are zero by construction are left out or added as +-0, which can change only the sign of
+// a zero, and a zero's sign does not survive the forces' sums (they start from +0).
 // The AVX-512 kernel (fluid_kernels_avx512.cpp) does these operations in this order: its bits.
 void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) const {
   const double w = f.n3 * (p.z - f.z0) / f.height;
   const bool lat = f.drained_lateral;
   const Axis c = axis_weights(w, f.n3, false, f.drained_bottom, f.drained_top);
   const std::uint32_t row = static_cast<std::uint32_t>(f.n1), layer = static_cast<std::uint32_t>(f.n1 * f.n2);
+  Axis a, b;
+  double du0, du1, dv0, dv1;
   if (f.cylinder) {
     const double rho2 = p.x * p.x + p.y * p.y;
     const double u = f.n1 * rho2 / f.r2;
-    const double du0 = f.two_n1 * p.x / f.r2, du1 = f.two_n1 * p.y / f.r2;
+    du0 = f.two_n1 * p.x / f.r2;
+    du1 = f.two_n1 * p.y / f.r2;
     double theta = std::atan2(p.y, p.x);
     if (theta < 0) theta += 2 * kPi;
     const double v = f.n2 * theta / (2 * kPi);
@@ -164,38 +168,30 @@ void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) c
     // half-ring, where 1/rho would otherwise amplify it.
     const double fade = rho2 < f.rho_fade2 ? rho2 / f.rho_fade2 : 1.0;
     const double inv = rho2 > 0 ? fade * f.n2 / (2 * kPi * rho2) : 0;
-    const double dv0 = -p.y * inv, dv1 = p.x * inv;
-    const Axis a = axis_weights(u, f.n1, false, false, lat),  // u = 0 is the axis
-        b = axis_weights(v, f.n2, true, lat, lat);
-    int m = 0;
-    for (int kk = 0; kk < 2; ++kk)
-      for (int jj = 0; jj < 2; ++jj)
-        for (int ii = 0; ii < 2; ++ii, ++m) {
-          out.cell[m][l] = static_cast<std::uint32_t>(c.i[kk]) * layer + static_cast<std::uint32_t>(b.i[jj]) * row +
-                           static_cast<std::uint32_t>(a.i[ii]);
-          const double ab = a.w[ii] * b.w[jj];
-          out.w[m][l] = ab * c.w[kk];
-          const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk], gw = ab * c.dw[kk];
-          out.grad[0][m][l] = gu * du0 + gv * dv0;
-          out.grad[1][m][l] = gu * du1 + gv * dv1;
-          out.grad[2][m][l] = gw * f.dwz;
-        }
+    dv0 = -p.y * inv;
+    dv1 = p.x * inv;
+    a = axis_weights(u, f.n1, false, false, lat);  // u = 0 is the axis
+    b = axis_weights(v, f.n2, true, lat, lat);
   } else {
-    const double u = f.n1 * (p.x - f.x0) / f.lx, v = f.n2 * (p.y - f.y0) / f.ly;
-    const Axis a = axis_weights(u, f.n1, false, lat, lat), b = axis_weights(v, f.n2, false, lat, lat);
-    int m = 0;
-    for (int kk = 0; kk < 2; ++kk)
-      for (int jj = 0; jj < 2; ++jj)
-        for (int ii = 0; ii < 2; ++ii, ++m) {
-          out.cell[m][l] = static_cast<std::uint32_t>(c.i[kk]) * layer + static_cast<std::uint32_t>(b.i[jj]) * row +
-                           static_cast<std::uint32_t>(a.i[ii]);
-          const double ab = a.w[ii] * b.w[jj];
-          out.w[m][l] = ab * c.w[kk];
-          out.grad[0][m][l] = a.dw[ii] * b.w[jj] * c.w[kk] * f.dux;
-          out.grad[1][m][l] = a.w[ii] * b.dw[jj] * c.w[kk] * f.dvy;
-          out.grad[2][m][l] = ab * c.dw[kk] * f.dwz;
-        }
+    a = axis_weights(f.n1 * (p.x - f.x0) / f.lx, f.n1, false, lat, lat);
+    b = axis_weights(f.n2 * (p.y - f.y0) / f.ly, f.n2, false, lat, lat);
+    du0 = f.dux;
+    dv1 = f.dvy;
+    du1 = dv0 = 0;
   }
+  int m = 0;
+  for (int kk = 0; kk < 2; ++kk)
+    for (int jj = 0; jj < 2; ++jj)
+      for (int ii = 0; ii < 2; ++ii, ++m) {
+        out.cell[m][l] = static_cast<std::uint32_t>(c.i[kk]) * layer + static_cast<std::uint32_t>(b.i[jj]) * row +
+                         static_cast<std::uint32_t>(a.i[ii]);
+        const double ab = a.w[ii] * b.w[jj];
+        out.w[m][l] = ab * c.w[kk];
+        const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk], gw = ab * c.dw[kk];
+        out.grad[0][m][l] = gu * du0 + gv * dv0;
+        out.grad[1][m][l] = gu * du1 + gv * dv1;
+        out.grad[2][m][l] = gw * f.dwz;
+      }
 }
 
 // Two passes. The first, over the grains in equal shares, takes each grain's new weights and
