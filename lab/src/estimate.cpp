@@ -29,31 +29,31 @@ struct CostPoint {
 // The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
-// Fitted 2026-12-22 (session 13) by bench/whole_test --fit from the grid (1,000-20,000 grains, dry and
+// Fitted 2026-12-25 by bench/whole_test --fit from 28 runs (vgl of 5300df6).
 // coupled, one thread, two spinning and two passive), the 100,000-grain runs and the presets of
 // bench/results/whole-test-2026-12-22-s13/ (vgl of 5224488 with the several-thread probe), every
 // run's seconds over its own probe's factor. Step counts are the lab's, the same on any machine.
-constexpr double kStiffnessPerGrain = 15.07;          // k^n multiples in the critical step (shearing's steps)
-constexpr double kFluidStepFactor = 1.007;           // shearing steps with the pore fluid over dry ones
-constexpr double kSearchExtraSpecimens = 0.6329;       // a porosity target's trials: 1 + this x (1,000 / N)^0.5
+constexpr double kStiffnessPerGrain = 15.86;          // k^n multiples in the critical step (shearing's steps)
+constexpr double kFluidStepFactor = 0.9816;           // shearing steps with the pore fluid over dry ones
+constexpr double kSearchExtraSpecimens = 0.8921;       // a porosity target's trials: 1 + this x (1,000 / N)^0.5
 constexpr double kRangeSearchSpecimens = 1.727;       // trials between the range's ends (a relative density)
-constexpr double kStepsPerSpecimen = 4674.0;         // a trial grown and consolidated, at 10,000 grains
-constexpr double kStepsPerSpecimenSlope = 0.03822;       // ... times (N / 10,000)^slope
-constexpr double kStepsPerSpecimenPressureSlope = -0.1843;  // ... and (p' / 200 kPa)^slope
+constexpr double kStepsPerSpecimen = 4655.0;         // a trial grown and consolidated, at 10,000 grains
+constexpr double kStepsPerSpecimenSlope = 0.02298;       // ... times (N / 10,000)^slope
+constexpr double kStepsPerSpecimenPressureSlope = -0.2011;  // ... and (p' / 200 kPa)^slope
 constexpr double kDensestSteps = 4.827e+04;            // the range's densest end (no friction), at 10,000 grains
 constexpr double kLoosestSteps = 1.254e+04;            // the range's loosest end, at 10,000 grains
 constexpr double kRangeEndSlope = 0.2528;               // ... both times (N / 10,000)^slope
 constexpr double kRangeEndPressureSlope = -0.5775;        // ... and (p' / 200 kPa)^slope
 constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
-constexpr double kFluidSetupSteps = 1825.0;          // K_skel, M and the B check, as steps of the specimen
-constexpr double kPreparationCostFactor = 0.9903;    // a preparation particle-step over a dry shearing one
-constexpr double kFluidCostFactor = 1.208;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
-constexpr CostPoint kCostOneThread[] = {{1000, 4.707e-08}, {2000, 4.836e-08}, {5000, 5.231e-08}, {10000, 5.468e-08}, {20000, 5.611e-08}};
-constexpr CostPoint kCostTwoThreads[] = {{5000, 3.127e-08}, {10000, 2.883e-08}, {20000, 3.135e-08}, {100000, 4.246e-08}};
+constexpr double kFluidSetupSteps = 1936.0;          // K_skel, M and the B check, as steps of the specimen
+constexpr double kPreparationCostFactor = 0.9399;    // a preparation particle-step over a dry shearing one
+constexpr double kFluidCostFactor = 1.164;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
+constexpr CostPoint kCostOneThread[] = {{1000, 4.665e-08}, {2000, 4.710e-08}, {5000, 5.171e-08}, {10000, 5.249e-08}, {20000, 5.400e-08}};
+constexpr CostPoint kCostTwoThreads[] = {{5000, 2.737e-08}, {10000, 2.788e-08}, {20000, 3.021e-08}, {100000, 3.388e-08}};
 // kCostTwoThreads: passive waits (the server, sweeps); kCostTwoThreadsSpinning: vgl run's spinning
 // waits where the cores are free. Below parallel_min_grains (4,000) the engine runs one thread, so
 // the two-thread tables start at 5,000 grains (from 4,000 to 5,000: their first point).
-constexpr CostPoint kCostTwoThreadsSpinning[] = {{5000, 2.466e-08}, {10000, 2.607e-08}, {20000, 3.183e-08}, {100000, 3.804e-08}};
+constexpr CostPoint kCostTwoThreadsSpinning[] = {{5000, 2.598e-08}, {10000, 2.512e-08}, {20000, 2.986e-08}, {100000, 3.746e-08}};
 // END fitted constants
 // The eigenvalue bound's critical step over the grain bound's (result.json's critical_time_step_s
 // over grain_time_step_bound_s: 1.75 on bench/time_step_bound's 2,000-grain cuboid, 1.76 in a
