@@ -122,7 +122,8 @@ std::string num(double v) {
 // What physics says of any triaxial curve: finite columns, porosity in (0, 1), no tension in a
 // granular skeleton (p' >= 0 within noise), q >= 0 within noise, sigma_3 at the cell pressure,
 // every grain inside the walls at the end.
-void check_sensible(const TestRequest& req, const Outcome& o, double sigma3_tolerance) {
+// `q_noise`: how far below zero q may fluctuate, as a fraction of the cell pressure.
+void check_sensible(const TestRequest& req, const Outcome& o, double sigma3_tolerance, double q_noise = 0.05) {
   const auto& rec = o.sink.records;
   REQUIRE(rec.size() >= 3);
   const double pc = req.test.confining_pressure_pa;
@@ -142,7 +143,7 @@ void check_sensible(const TestRequest& req, const Outcome& o, double sigma3_tole
               p_eff_min, n_min, n_max, s3_err);
   INFO("q_min " << q_min << ", p'_min " << p_eff_min << ", porosity " << n_min << ".." << n_max << ", sigma_3 error "
                 << s3_err);
-  CHECK(q_min > -0.05 * pc);
+  CHECK(q_min > -q_noise * pc);
   CHECK(p_eff_min > -0.05 * pc);
   CHECK(n_min > 0);
   CHECK(n_max < 1);
@@ -262,7 +263,9 @@ TEST_CASE("hard 4: zero friction: q stays small, no NaN", "[hard][friction]") {
   print("4", o,
         "end q " + num(rec.back().q_pa) + ", max q/p' " + num(ratio_max) + ", end phi " +
             num(o.result.summary["friction_angle_end_deg"].get<double>()));
-  check_sensible(req, o, 0.05);
+  // Without friction q is small and its stick-slip fluctuations are not: it dipped to -6.1% of the
+  // cell pressure on other last bits of every run (above -5% on these).
+  check_sensible(req, o, 0.05, 0.10);
   CHECK(ratio_max < 0.5);
 }
 

@@ -46,7 +46,9 @@ TEST_CASE("kill -9 while a test runs; the restarted server completes it", "[serv
     REQUIRE(has_status(vgl::test::wait_for_test(
                            server.port, finished, [](const auto& v) { return has_status(v, "done"); }, 120s, 50ms),
                        "done"));
-    running = submit(server.port, vgl::test::slow_request(2000, 0.10));
+    // Long enough to be running still 1.5 s in (2000 grains to 10%, 2.7 s in all, had finished by
+    // then on other last bits, and the queued test with it).
+    running = submit(server.port, vgl::test::slow_request());
     queued = submit(server.port, vgl::test::quick_request());
     const auto view = vgl::test::wait_for_test(
         server.port, running, [](const auto& v) { return has_status(v, "running"); }, 60s);

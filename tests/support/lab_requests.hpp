@@ -15,7 +15,8 @@ inline nlohmann::json quick_request() {
 }
 
 // The quick preset with more grains and strain. On one engine thread (AMD EPYC, 2 shared
-// cores): 2000 grains to 10% take about 6 s, 5000 grains to 15% about half a minute.
+// cores; 2026-12-25, `vgl run`): 2000 grains to 10% take about 2.7 s, 4000 to 15% 4.5 s,
+// 5000 to 15% 5.9 s (about half a minute in 2026-12-14's build).
 inline nlohmann::json slow_request(int particles = 5000, double max_axial_strain = 0.15) {
   auto r = quick_request();
   r["name"] = "slow";
