@@ -5,8 +5,8 @@
 #include <numbers>
 #include <utility>
 
-#include "vgl/engine/scene.hpp"
 #include "support/vector_isas.hpp"
+#include "vgl/engine/scene.hpp"
 
 using namespace vgl::engine;
 
@@ -22,6 +22,28 @@ Scene two_grains(double r, double gap, const ContactLaw& law) {
   s.settings.energy_check_interval = 0;  // kinematic driving puts in work the guard cannot see
   s.grains.add({0, 0, 0}, r, kDensity);
   s.grains.add({2 * r + gap, 0, 0}, r, kDensity);
+  return s;
+}
+
+// Isolated pairs in a row for the vector kernels' tests: 43 pairs (five blocks of eight and a
+// scalar tail of three), grain i fixed, grain j beside it overlapping it by `overlap` x 1-4, the
+// radii growing along the row; with the vector kernel or not.
+constexpr int kRowPairs = 43;
+Scene row_of_pairs(const ContactLaw& law, double overlap, bool vector) {
+  Scene s;
+  s.law = law;
+  s.settings.gravity = {};
+  s.settings.local_damping = 0;
+  s.settings.energy_check_interval = 0;
+  s.settings.vector_kernel = vector;
+  const double r = 1e-3;
+  for (int k = 0; k < kRowPairs; ++k) {
+    const Vec3 c{0.01 * k, 0, 0};
+    s.grains.add(c, r, kDensity);
+    s.grains.fixed.back() = 1;
+    s.grains.add(c + Vec3{2 * r * (1 + 0.005 * k) - overlap * (1 + k % 4), 0, 0}, r * (1 + 0.01 * k), kDensity);
+  }
+  s.initialise();
   return s;
 }
 
@@ -243,33 +265,19 @@ TEST_CASE("the vector pair kernels (AVX2, AVX-512) take the contact law's rare b
   // its shear force has history, then every other pair's contact plane turns by 5 degrees in
   // one step (the rotation's large-angle branch) and every fifth pair is pulled apart (an
   // active pair becoming apart); the block of pairs 32-39 is moved apart whole (no contact).
-  const auto make = [](bool vector) {
-    Scene s;
-    s.law.contact_modulus_pa = 1e8;
-    s.law.friction = 0.3;
-    s.settings.gravity = {};
-    s.settings.local_damping = 0;
-    s.settings.energy_check_interval = 0;
-    s.settings.vector_kernel = vector;
-    const double r = 1e-3;
-    for (int k = 0; k < 43; ++k) {
-      const Vec3 c{0.01 * k, 0, 0};
-      s.grains.add(c, r, kDensity);
-      s.grains.fixed.back() = 1;
-      s.grains.add(c + Vec3{2 * r * (1 + 0.005 * k) - 2e-6 * (1 + k % 4), 0, 0}, r * (1 + 0.01 * k), kDensity);
-    }
-    s.initialise();
-    return s;
-  };
+  ContactLaw law;
+  law.contact_modulus_pa = 1e8;
+  law.friction = 0.3;
+  const auto make = [&](bool vector) { return row_of_pairs(law, 2e-6, vector); };
   // Grain j slides past the fixed grain i at a prescribed velocity (kinematic): the shear force
   // builds up, on some pairs to mu F^n.
   const auto step = [](Scene& s) {
-    for (int k = 0; k < 43; ++k)
+    for (int k = 0; k < kRowPairs; ++k)
       s.grains.velocity[2 * static_cast<std::size_t>(k) + 1] = {0, 2e-3 * (1 + k % 3), 1e-3 * (k % 2)};
     s.step();
   };
   const auto disturb = [](Scene& s) {
-    for (int k = 0; k < 43; ++k) {
+    for (int k = 0; k < kRowPairs; ++k) {
       const std::size_t i = 2 * static_cast<std::size_t>(k), j = i + 1;
       Vec3 d = s.grains.position[j] - s.grains.position[i];
       if (k % 2 == 0) {  // turn the normal by 5 degrees about z
@@ -326,27 +334,13 @@ TEST_CASE("the vector pair kernels break bonds as the scalar kernel does, with i
   // compression: forces kept, capped by friction), slid while pulled (it breaks in shear in
   // tension: dropped), or held (it stays). Then the block of pairs 32-39 is set apart whole, just
   // beyond contact: its bonds that held carry tension in a block where no pair touches.
-  constexpr int kPairs = 43;
-  const auto make = [](bool vector) {
-    Scene s;
-    s.law.contact_modulus_pa = 1e8;
-    s.law.friction = 0.3;
-    s.law.bond_normal_strength_n = 0.05;
-    s.law.bond_shear_strength_n = 0.03;
-    s.settings.gravity = {};
-    s.settings.local_damping = 0;
-    s.settings.energy_check_interval = 0;
-    s.settings.vector_kernel = vector;
-    const double r = 1e-3;
-    for (int k = 0; k < kPairs; ++k) {
-      const Vec3 c{0.01 * k, 0, 0};
-      s.grains.add(c, r, kDensity);
-      s.grains.fixed.back() = 1;
-      s.grains.add(c + Vec3{2 * r * (1 + 0.005 * k) - 2e-7 * (1 + k % 4), 0, 0}, r * (1 + 0.01 * k), kDensity);
-    }
-    s.initialise();
-    return s;
-  };
+  constexpr int kPairs = kRowPairs;
+  ContactLaw law;
+  law.contact_modulus_pa = 1e8;
+  law.friction = 0.3;
+  law.bond_normal_strength_n = 0.05;
+  law.bond_shear_strength_n = 0.03;
+  const auto make = [&](bool vector) { return row_of_pairs(law, 2e-7, vector); };
   const auto step = [](Scene& s) {
     for (int k = 0; k < kPairs; ++k) {
       const int way = k % 4;
@@ -386,8 +380,8 @@ TEST_CASE("the vector pair kernels break bonds as the scalar kernel does, with i
     return p;
   };
   const Play scalar = play(false);
-  INFO("bonds " << scalar.installed << ", broken with the forces dropped " << scalar.dropped << ", kept "
-                << scalar.kept << ", holding in tension at the end " << scalar.tension_held << ", bonds left "
+  INFO("bonds " << scalar.installed << ", broken with the forces dropped " << scalar.dropped << ", kept " << scalar.kept
+                << ", holding in tension at the end " << scalar.tension_held << ", bonds left "
                 << scalar.s.bond_count());
   REQUIRE(scalar.installed == kPairs);
   CHECK(scalar.dropped > 0);

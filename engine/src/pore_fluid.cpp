@@ -153,7 +153,6 @@ void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) c
   const double w = f.n3 * (p.z - f.z0) / f.height;
   const bool lat = f.drained_lateral;
   const Axis c = axis_weights(w, f.n3, false, f.drained_bottom, f.drained_top);
-  const std::uint32_t row = static_cast<std::uint32_t>(f.n1), layer = static_cast<std::uint32_t>(f.n1 * f.n2);
   Axis a, b;
   double du0, du1, dv0, dv1;
   if (f.cylinder) {
@@ -183,8 +182,7 @@ void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) c
   for (int kk = 0; kk < 2; ++kk)
     for (int jj = 0; jj < 2; ++jj)
       for (int ii = 0; ii < 2; ++ii, ++m) {
-        out.cell[m][l] = static_cast<std::uint32_t>(c.i[kk]) * layer + static_cast<std::uint32_t>(b.i[jj]) * row +
-                         static_cast<std::uint32_t>(a.i[ii]);
+        out.cell[m][l] = index(a.i[ii], b.i[jj], c.i[kk]);
         const double ab = a.w[ii] * b.w[jj];
         out.w[m][l] = ab * c.w[kk];
         const double gu = a.dw[ii] * b.w[jj] * c.w[kk], gv = a.w[ii] * b.dw[jj] * c.w[kk], gw = ab * c.dw[kk];

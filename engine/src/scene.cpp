@@ -278,7 +278,7 @@ PairKernel pick_stiffness(bool per_particle, bool bonds, bool rolling, bool visc
 }
 PairKernel pick_pair_kernel(bool scatter, bool per_particle, bool bonds, bool rolling, bool viscous, bool vector) {
   const StiffnessMode mode = per_particle ? StiffnessMode::per_particle : StiffnessMode::contact_modulus;
-  if (vector && vector_kernel_covers(mode, bonds, rolling, viscous) && vector_kernel_available()) {
+  if (vector && vector_kernel_covers(mode, rolling, viscous) && vector_kernel_available()) {
     if (bonds) return scatter ? &linear_pair_forces_vector<true, true> : &linear_pair_forces_vector<false, true>;
     return scatter ? &linear_pair_forces_vector<true, false> : &linear_pair_forces_vector<false, false>;
   }

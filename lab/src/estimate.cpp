@@ -194,13 +194,12 @@ double seconds_per_particle_step(std::span<const CostPoint> table, double grains
 }
 
 // The engine runs the vector kernels (AVX-512 or AVX2) for the common law only (engine/src/scene.cpp).
-// Bonds are installed once the specimen is consolidated: the preparation runs without them.
-bool runs_vector_kernels(const TestRequest& r, bool with_bonds) {
+bool runs_vector_kernels(const TestRequest& r) {
   const auto& m = r.material;
   return engine::vector_kernel_available() &&
          engine::vector_kernel_covers(
              m.per_particle_stiffness ? engine::StiffnessMode::per_particle : engine::StiffnessMode::contact_modulus,
-             with_bonds && m.bonded(), m.rolling_friction > 0, m.viscous_damping > 0);
+             m.rolling_friction > 0, m.viscous_damping > 0);
 }
 
 // Whether the engine runs the test's steps on several threads: below parallel_min_grains it
@@ -212,13 +211,13 @@ bool runs_parallel(const TestRequest& r, int threads) {
 // A dry shearing particle-step, in seconds, on the tables' machine. Two threads never cost more
 // than one; beyond two: the two-thread cost shared out evenly (not measured on the project's
 // two-core machine; the probe on the run's threads and the server's calibration correct it).
-double dry_cost(const TestRequest& r, int threads, bool with_bonds = true) {
+double dry_cost(const TestRequest& r, int threads) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1));
   const double one = seconds_per_particle_step(kCostOneThread, n);
   const std::span<const CostPoint> two = threads_spin() ? std::span<const CostPoint>(kCostTwoThreadsSpinning)
                                                         : std::span<const CostPoint>(kCostTwoThreads);
   double c = !runs_parallel(r, threads) ? one : std::min(one, seconds_per_particle_step(two, n)) * 2.0 / threads;
-  if (!runs_vector_kernels(r, with_bonds)) c *= kScalarKernelFactor;
+  if (!runs_vector_kernels(r)) c *= kScalarKernelFactor;
   return c;
 }
 
@@ -282,12 +281,9 @@ FluidTiming shearing_timing(const TestRequest& r) {
   return {std::max(t.dt, 1e-15), t.held_s};
 }
 
-double time_step(const TestRequest& r) { return shearing_timing(r).dt; }
-
 // DEM steps per fluid step, as lab/src/run.cpp keeps it: the request's (or the quality's cap),
 // at most the held-force limit. At a clay's or a silt's permeability that is every step.
-int fluid_interval(const TestRequest& r) {
-  const FluidTiming t = shearing_timing(r);
+int fluid_interval(const TestRequest& r, const FluidTiming& t) {
   const double limit = std::max(1.0, std::floor(t.held_s / t.dt));
   return static_cast<int>(std::min<double>(coupling_interval_asked(r), limit));
 }
@@ -368,11 +364,12 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   RunEstimate e;
   e.particles = r.specimen.particles;
   e.threads = threads;
-  e.time_step_s = time_step(r);
+  const FluidTiming timing = shearing_timing(r);
+  e.time_step_s = timing.dt;
   e.specimens_made = specimens_made(r.specimen, known);
   e.preparation.steps = preparation_steps(r, known);
   e.known = known;
-  e.preparation.seconds = n * e.preparation.steps * dry_cost(r, threads, false) * machine * kPreparationCostFactor;
+  e.preparation.seconds = n * e.preparation.steps * dry * kPreparationCostFactor;
   if (r.models_pore_fluid()) {
     e.b_check.steps = kFluidSetupSteps;
     e.b_check.seconds = n * e.b_check.steps * dry;
@@ -388,7 +385,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
     // its own speed-up on several threads.
     const double fluid_step_s = kFluidStepCost * dry_cost(r, 1) * machine /
                                 (runs_parallel(r, threads) ? kFluidStepTwoThreadSpeedup : 1.0);
-    step_s = dry * kFluidCostFactor + fluid_step_s * (1.0 / fluid_interval(r) - 1.0 / kFittedCouplingInterval);
+    step_s = dry * kFluidCostFactor + fluid_step_s * (1.0 / fluid_interval(r, timing) - 1.0 / kFittedCouplingInterval);
   }
   e.shearing.seconds = n * e.shearing.steps * step_s;
   const double steps = e.preparation.steps + e.b_check.steps + e.shearing.steps;

@@ -60,7 +60,7 @@ bool vector_kernel_available();
 // Whether the vector pair kernels cover a law: the linear contact with slip and contact modulus,
 // with or without bonds, no rolling resistance or viscous damping. Every other law runs the
 // scalar kernel.
-inline bool vector_kernel_covers(StiffnessMode stiffness, bool /*bonds*/, bool rolling, bool viscous) {
+inline bool vector_kernel_covers(StiffnessMode stiffness, bool rolling, bool viscous) {
   return stiffness == StiffnessMode::contact_modulus && !rolling && !viscous;
 }
 
