@@ -109,4 +109,6 @@ add_executable(test_specimen test_specimen.cpp $<TARGET_OBJECTS:vgl_test_main>)
 target_link_libraries(test_specimen PRIVATE vgl_lab vgl_warnings Catch2::Catch2 nlohmann_json::nlohmann_json)
 add_test(NAME specimen COMMAND test_specimen)
 add_test(NAME specimen_sweep COMMAND test_specimen "[.sweep]")
-set_tests_properties(specimen specimen_sweep PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;VGL_PRESETS_DIR=${PROJECT_SOURCE_DIR}/presets")
+add_test(NAME preset_bonded COMMAND test_specimen "[.bonded_preset]")
+set_tests_properties(preset_bonded PROPERTIES COST 1000)  # the longest: start it first
+set_tests_properties(specimen specimen_sweep preset_bonded PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1;VGL_PRESETS_DIR=${PROJECT_SOURCE_DIR}/presets")

@@ -993,3 +993,64 @@ TEST_CASE("the fluid's AVX-512 weights and forces have the scalar loops' bits, i
     CHECK(same);
   }
 }
+
+TEST_CASE("a grain passing the cylinder's axis moves its water continuously: no jump between the inner sectors",
+          "[fluid][axis]") {
+  // The inner ring's sectors meet at the axis, where a grain's angle is undefined. Each grain's
+  // weight went to the two sectors of its angle, so one crossing the axis (or passing close to it)
+  // jumped sectors in a step: a cell's void changed by a large part of a grain, and with real water
+  // the cell's pressure by MPa (a bonded clay's sealed cylinder cavitated in single inner cells,
+  // at 1 MPa of back pressure, while its mean u stayed above the back pressure).
+  FluidDomain d;
+  d.cylinder = true;
+  d.radius = 0.025;
+  d.z0 = 0;
+  d.z1 = 0.1;
+  PoreFluidSettings s;
+  s.permeability_m2 = 1e-15;
+  s.n1 = 2;
+  s.n2 = 6;
+  s.n3 = 7;
+  const double r = 1.75e-3, delta = 1e-6;
+  const auto with_grain_at = [&](double x, double y) {
+    vgl::engine::Grains g;
+    std::uint64_t seed = 99;
+    const auto uniform = [&seed] {
+      seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+      return static_cast<double>(seed >> 11) / 9007199254740992.0;
+    };
+    for (int k = 0; k < 2000; ++k) {  // a background of grains, fixed
+      const double rho = d.radius * std::sqrt(uniform()), th = 2 * std::numbers::pi * uniform();
+      g.add({rho * std::cos(th), rho * std::sin(th), 0.1 * uniform()}, 1.5e-3, 2650);
+    }
+    g.add({x, y, 0.043}, r, 2650);
+    return g;
+  };
+  const double vcell = std::numbers::pi * d.radius * d.radius * 0.1 / 84;
+  const double one_grain = 4.0 / 3.0 * std::numbers::pi * r * r * r / vcell;  // its volume, in porosity
+  // Through the axis, and past it at a tenth and at ten times the step's distance.
+  for (const double offset : {0.0, 0.1 * delta, 10 * delta}) {
+    INFO("passing " << offset << " m from the axis");
+    const auto before = with_grain_at(-delta, offset), after = with_grain_at(delta, offset);
+    PoreFluid a(s, d, before), b(s, d, after);
+    double jump = 0;
+    for (std::size_t c = 0; c < a.cells(); ++c) jump = std::max(jump, std::abs(a.porosity()[c] - b.porosity()[c]));
+    INFO("largest change of a cell's porosity " << jump << " (one grain: " << one_grain << ")");
+    // A move of 2e-6 m shifts weight by about its distance over the cell's size (14 mm): 1e-4 of
+    // the grain; 0.5 of it before.
+    CHECK(jump < 1e-3 * one_grain);
+    // Sealed, with real water: the step's pressure stays within kPa (it reached MPa before).
+    PoreFluid f(s, d, before);
+    f.update(after, d, 1e-6);
+    const double p = std::max(std::abs(f.min_pressure()), std::abs(f.max_pressure()));
+    INFO("largest pressure after the step " << p << " Pa");
+    CHECK(p < 10e3);
+  }
+  // The weights still sum to one: the grains' volume is all in the cells.
+  const auto g = with_grain_at(0.3 * delta, 0);
+  PoreFluid f(s, d, g);
+  double solid = 0, grains = 0;
+  for (std::size_t c = 0; c < f.cells(); ++c) solid += (1 - f.porosity()[c]) * vcell;
+  for (std::size_t k = 0; k < g.size(); ++k) grains += 4.0 / 3.0 * std::numbers::pi * std::pow(g.radius[k], 3);
+  CHECK(std::abs(solid - grains) < 1e-9 * grains);
+}

@@ -10,6 +10,8 @@
 // degree_of_consolidation (both hashes of records), and the pore water is carried with the grains
 // across the moving fluid cells and the lateral servo's integral term is faster with a fluid (the
 // coupled test's grain state).
+// Changed on purpose (issue 17): records gained pore_pressure_min_pa, the lowest fluid cell (both
+// records hashes; the grain states unchanged; before: 0x54ea678db46c1f89, 0xa4e3d14a660652cb).
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 
@@ -95,7 +97,7 @@ TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
   // "eigenvalue_safety": 0.75 it gives the hashes before (0x3c92c8d06067dd15, 0x63c9a05ee1d9a676).
   // And when the state search's first guess read the walls and the stress (another preparation
   // friction, so another specimen; with the offset at 0: 0x476d6e513eebb2a7, 0x428f983ca4886a14).
-  check_pinned(short_test("drained"), "0x54ea678db46c1f89", "0xeff28018fe2a9865");
+  check_pinned(short_test("drained"), "0x9f84207443edc649", "0xeff28018fe2a9865");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -113,5 +115,5 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   // stress (with the offset at 0: 0x90a9ed982246c259, 0x49ba7e3afadb9007). And when the servos'
   // integral gain was held at 0.5 per fluid step (0.02 at fast's interval 25; before, 0.05 per
   // DEM step: 0x19b3ebe1bfc435c6, 0x2059af0de59e41f9).
-  check_pinned(r, "0xa4e3d14a660652cb", "0x0e86a8b6eb13426c");
+  check_pinned(r, "0x3a37251f74ba693b", "0x0e86a8b6eb13426c");
 }

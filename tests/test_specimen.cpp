@@ -665,3 +665,31 @@ TEST_CASE(
         }
       }
 }
+
+// The bonded clay preset as shipped, whole (70 s on one thread: a ctest entry of its own).
+TEST_CASE("preset bonded-clayey-silt: bonds break, the sealed clay's pore pressure rises, its water stays liquid",
+          "[.bonded_preset]") {
+  const auto presets = load_presets(default_presets_dir());
+  const Preset* p = find_preset(presets, "bonded-clayey-silt");
+  REQUIRE(p != nullptr);
+  const TestRequest req = parse_request(p->request).tests.at(0);
+  CollectingSink sink;
+  const auto rc = run_triaxial(req, sink, 1);
+  const auto& s = rc.summary;
+  const auto& fl = s["fluid"];
+  INFO("summary " << s.dump());
+  CHECK(sink.records.back().axial_strain > 0.149);
+  // Sealed and saturated: B from the check near 1.
+  CHECK(fl["sealed"].get<bool>());
+  CHECK(s["skempton_b"].get<double>() > 0.98);
+  // Bonds: about half break (0.51-0.52 at seeds 1, 2, 3 and 5), and with them the cohesive part
+  // of the strength goes: the mobilised friction angle falls from the peak by 8-9 degrees.
+  CHECK(s["bonds_broken"].get<double>() > 0.4 * s["bonds_installed"].get<double>());
+  CHECK(s["friction_angle_peak_deg"].get<double>() > s["friction_angle_end_deg"].get<double>() + 5);
+  // The pore pressure the collapse releases (82-84 kPa of excess at the peak of u).
+  CHECK(s["max_pore_pressure_pa"].get<double>() > req.test.back_pressure_pa + 50e3);
+  // The water stays liquid: no cell reached the vapour pressure at any fluid step.
+  CHECK_FALSE(fl["cavitation"]["reached"].get<bool>());
+  CHECK(fl["cavitation"]["min_absolute_pore_pressure_pa"].get<double>() > 2.3e3);
+  for (const auto& note : rc.notes) CHECK(note.get<std::string>().find("cavitated") == std::string::npos);
+}

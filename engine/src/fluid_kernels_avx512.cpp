@@ -81,8 +81,8 @@ VGL_AVX512 inline __m512d slope(const AxisV& a, int s) { return s ? a.dw1 : a.dw
 
 }  // namespace
 
-VGL_AVX512 void fluid_weights_avx512(const fluid_detail::Grid& f, const Vec3* positions,
-                                     fluid_detail::WeightBlock& out) {
+VGL_AVX512 void fluid_weights_avx512(const fluid_detail::Grid& f, const Vec3* positions, fluid_detail::WeightBlock& out,
+                                     fluid_detail::CoreBlock& core) {
   const V3 p = load_vec3s(positions);
   const __m512d w = _mm512_div_pd(mul(_mm512_set1_pd(f.n3), sub(p.z, _mm512_set1_pd(f.z0))), _mm512_set1_pd(f.height));
   const bool lat = f.drained_lateral;
@@ -91,6 +91,8 @@ VGL_AVX512 void fluid_weights_avx512(const fluid_detail::Grid& f, const Vec3* po
   const __m512d dwz = _mm512_set1_pd(f.dwz);
   AxisV a, b;
   __m512d du0, du1, dv0, dv1;
+  __mmask8 in_core = 0;  // the lanes within the fade radius, with their sectors' share and its gradient
+  __m512d fade = _mm512_set1_pd(1.0), dfade0 = _mm512_setzero_pd(), dfade1 = _mm512_setzero_pd();
   if (f.cylinder) {
     const __m512d zero = _mm512_setzero_pd(), r2 = _mm512_set1_pd(f.r2), two_n1 = _mm512_set1_pd(f.two_n1);
     const __m512d rho2 = add(mul(p.x, p.x), mul(p.y, p.y));
@@ -105,10 +107,14 @@ VGL_AVX512 void fluid_weights_avx512(const fluid_detail::Grid& f, const Vec3* po
     th = _mm512_mask_add_pd(th, _mm512_cmp_pd_mask(th, zero, _CMP_LT_OQ), th, _mm512_set1_pd(2 * kPi));
     const __m512d two_pi = _mm512_set1_pd(2 * kPi), n2 = _mm512_set1_pd(f.n2);
     const __m512d v = _mm512_div_pd(mul(n2, th), two_pi);
-    const __m512d fade2 = _mm512_set1_pd(f.rho_fade2);
-    const __m512d fade = _mm512_mask_div_pd(_mm512_set1_pd(1.0), _mm512_cmp_pd_mask(rho2, fade2, _CMP_LT_OQ), rho2, fade2);
-    const __m512d inv =
-        _mm512_maskz_div_pd(_mm512_cmp_pd_mask(rho2, zero, _CMP_GT_OQ), mul(fade, n2), mul(two_pi, rho2));
+    const __m512d inv = _mm512_maskz_div_pd(_mm512_cmp_pd_mask(rho2, zero, _CMP_GT_OQ), n2, mul(two_pi, rho2));
+    const __m512d fade2 = _mm512_set1_pd(f.rho_fade2), two = _mm512_set1_pd(2.0);
+    in_core = _mm512_cmp_pd_mask(rho2, fade2, _CMP_LT_OQ);
+    if (in_core) {
+      fade = _mm512_mask_div_pd(fade, in_core, rho2, fade2);
+      dfade0 = _mm512_maskz_div_pd(in_core, mul(two, p.x), fade2);
+      dfade1 = _mm512_maskz_div_pd(in_core, mul(two, p.y), fade2);
+    }
     dv0 = mul(_mm512_xor_pd(p.y, _mm512_set1_pd(-0.0)), inv);
     dv1 = mul(p.x, inv);
     a = axis(u, f.n1, false, false, lat);
@@ -130,18 +136,39 @@ VGL_AVX512 void fluid_weights_avx512(const fluid_detail::Grid& f, const Vec3* po
             _mm256_add_epi32(_mm256_mullo_epi32(pick(c, kk), layer), _mm256_mullo_epi32(pick(b, jj), row)), pick(a, ii));
         _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.cell[m]), cell);
         const __m512d ab = mul(weight(a, ii), weight(b, jj));
-        _mm512_storeu_pd(out.w[m], mul(ab, weight(c, kk)));
+        const __m512d t = mul(ab, weight(c, kk));
         const __m512d gu = mul(mul(slope(a, ii), weight(b, jj)), weight(c, kk));
         const __m512d gv = mul(mul(weight(a, ii), slope(b, jj)), weight(c, kk));
         const __m512d gw = mul(ab, slope(c, kk));
-        _mm512_storeu_pd(out.grad[0][m], add(mul(gu, du0), mul(gv, dv0)));
-        _mm512_storeu_pd(out.grad[1][m], add(mul(gu, du1), mul(gv, dv1)));
-        _mm512_storeu_pd(out.grad[2][m], mul(gw, dwz));
+        __m512d g0 = add(mul(gu, du0), mul(gv, dv0)), g1 = add(mul(gu, du1), mul(gv, dv1)), g2 = mul(gw, dwz);
+        __m512d wm = t;
+        if (in_core) {  // the scalar code's product rule, on the core's lanes only
+          wm = _mm512_mask_mul_pd(t, in_core, fade, t);
+          g0 = _mm512_mask_add_pd(g0, in_core, mul(fade, g0), mul(t, dfade0));
+          g1 = _mm512_mask_add_pd(g1, in_core, mul(fade, g1), mul(t, dfade1));
+          g2 = _mm512_mask_mul_pd(g2, in_core, fade, g2);
+        }
+        _mm512_storeu_pd(out.w[m], wm);
+        _mm512_storeu_pd(out.grad[0][m], g0);
+        _mm512_storeu_pd(out.grad[1][m], g1);
+        _mm512_storeu_pd(out.grad[2][m], g2);
       }
+  out.core_lanes = in_core;
+  if (!in_core) return;
+  const __m512d one_less = sub(_mm512_set1_pd(1.0), fade), minus = _mm512_set1_pd(-0.0);
+  for (int kk = 0; kk < 2; ++kk) {
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(core.layer[kk]), pick(c, kk));
+    const __m512d cw = weight(c, kk);
+    _mm512_storeu_pd(core.w[kk], mul(one_less, cw));
+    _mm512_storeu_pd(core.grad[0][kk], mul(_mm512_xor_pd(dfade0, minus), cw));
+    _mm512_storeu_pd(core.grad[1][kk], mul(_mm512_xor_pd(dfade1, minus), cw));
+    _mm512_storeu_pd(core.grad[2][kk], mul(mul(one_less, slope(c, kk)), dwz));
+  }
 }
 
-VGL_AVX512 void fluid_forces_avx512(const fluid_detail::WeightBlock& wt, const double* pressure, const double* porosity,
-                                    const double* radius, Vec3* force) {
+VGL_AVX512 void fluid_forces_avx512(const fluid_detail::WeightBlock& wt, const fluid_detail::CoreBlock& core,
+                                    const double* pressure, const double* porosity, const double* core_pressure,
+                                    const double* core_porosity, const double* radius, Vec3* force) {
   V3 grad{_mm512_setzero_pd(), _mm512_setzero_pd(), _mm512_setzero_pd()};
   __m512d nloc = _mm512_setzero_pd();
   for (int m = 0; m < 8; ++m) {
@@ -151,6 +178,18 @@ VGL_AVX512 void fluid_forces_avx512(const fluid_detail::WeightBlock& wt, const d
     grad.y = add(grad.y, mul(_mm512_loadu_pd(wt.grad[1][m]), p));
     grad.z = add(grad.z, mul(_mm512_loadu_pd(wt.grad[2][m]), p));
     nloc = add(nloc, mul(_mm512_loadu_pd(wt.w[m]), _mm512_i32gather_pd(cell, porosity, 8)));
+  }
+  if (const __mmask8 in_core = wt.core_lanes) {  // the layers' core shares, on their lanes only
+    const __m512d zero = _mm512_setzero_pd();
+    for (int kk = 0; kk < 2; ++kk) {
+      const __m256i layer = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(core.layer[kk]));
+      const __m512d p = _mm512_mask_i32gather_pd(zero, in_core, layer, core_pressure, 8);
+      const __m512d n = _mm512_mask_i32gather_pd(zero, in_core, layer, core_porosity, 8);
+      grad.x = _mm512_mask_add_pd(grad.x, in_core, grad.x, mul(_mm512_loadu_pd(core.grad[0][kk]), p));
+      grad.y = _mm512_mask_add_pd(grad.y, in_core, grad.y, mul(_mm512_loadu_pd(core.grad[1][kk]), p));
+      grad.z = _mm512_mask_add_pd(grad.z, in_core, grad.z, mul(_mm512_loadu_pd(core.grad[2][kk]), p));
+      nloc = _mm512_mask_add_pd(nloc, in_core, nloc, mul(_mm512_loadu_pd(core.w[kk]), n));
+    }
   }
   const __m512d r = _mm512_loadu_pd(radius);
   const __m512d vol = mul(mul(mul(_mm512_set1_pd(4.0 / 3.0 * kPi), r), r), r);
@@ -163,8 +202,9 @@ VGL_AVX512 void fluid_forces_avx512(const fluid_detail::WeightBlock& wt, const d
 #else  // not x86-64 with GCC or Clang: the scalar loops run everywhere
 
 namespace vgl::engine::detail {
-void fluid_weights_avx512(const fluid_detail::Grid&, const Vec3*, fluid_detail::WeightBlock&) {}
-void fluid_forces_avx512(const fluid_detail::WeightBlock&, const double*, const double*, const double*, Vec3*) {}
+void fluid_weights_avx512(const fluid_detail::Grid&, const Vec3*, fluid_detail::WeightBlock&, fluid_detail::CoreBlock&) {}
+void fluid_forces_avx512(const fluid_detail::WeightBlock&, const fluid_detail::CoreBlock&, const double*, const double*,
+                         const double*, const double*, const double*, Vec3*) {}
 }  // namespace vgl::engine::detail
 
 #endif

@@ -60,8 +60,10 @@ void integrate_blocks_avx2(Grains& g, const Vec3* position_at_build, double alph
 // The pore fluid's trilinear weights of eight grains (positions[0..8)), lane by lane the bits
 // of PoreFluid::weights (engine/src/pore_fluid.cpp); and those grains' fluid forces from them,
 // the bits of PoreFluid::update's force loop. AVX-512 only (elsewhere the scalar loops run).
-void fluid_weights_avx512(const fluid_detail::Grid& grid, const Vec3* positions, fluid_detail::WeightBlock& out);
-void fluid_forces_avx512(const fluid_detail::WeightBlock& w, const double* pressure, const double* porosity,
+void fluid_weights_avx512(const fluid_detail::Grid& grid, const Vec3* positions, fluid_detail::WeightBlock& out,
+                          fluid_detail::CoreBlock& core);
+void fluid_forces_avx512(const fluid_detail::WeightBlock& w, const fluid_detail::CoreBlock& core, const double* pressure,
+                         const double* porosity, const double* core_pressure, const double* core_porosity,
                          const double* radius, Vec3* force);
 
 // The widest of the two this CPU has (VectorIsa, scene.hpp), on blocks of eight.

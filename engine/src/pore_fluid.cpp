@@ -132,7 +132,7 @@ PoreFluid::Grid PoreFluid::grid() const {
   if (domain_.cylinder) {
     f.r2 = domain_.radius * domain_.radius;
     f.two_n1 = 2 * s_.n1;
-    f.rho_fade2 = 0.25 * f.r2 / s_.n1;
+    f.rho_fade2 = 0.5 * f.r2 / s_.n1;  // the inner ring's centre: within it every weight is of ring 0
   } else {
     f.x0 = domain_.x0;
     f.y0 = domain_.y0;
@@ -149,12 +149,13 @@ PoreFluid::Grid PoreFluid::grid() const {
 // that are zero by construction are left out or added as +-0, which can change only the sign of
 // a zero, and a zero's sign does not survive the forces' sums (they start from +0).
 // The AVX-512 kernel (fluid_kernels_avx512.cpp) does these operations in this order: its bits.
-void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) const {
+void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l, CoreBlock& core) const {
   const double w = f.n3 * (p.z - f.z0) / f.height;
   const bool lat = f.drained_lateral;
   const Axis c = axis_weights(w, f.n3, false, f.drained_bottom, f.drained_top);
   Axis a, b;
   double du0, du1, dv0, dv1;
+  double fade = 1, dfade0 = 0, dfade1 = 0;  // the sectors' share (1 beyond the fade radius)
   if (f.cylinder) {
     const double rho2 = p.x * p.x + p.y * p.y;
     const double u = f.n1 * rho2 / f.r2;
@@ -163,14 +164,16 @@ void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) c
     double theta = std::atan2(p.y, p.x);
     if (theta < 0) theta += 2 * kPi;
     const double v = f.n2 * theta / (2 * kPi);
-    // Near the axis the sectors meet: the angular gradient is faded out within the inner
-    // half-ring, where 1/rho would otherwise amplify it.
-    const double fade = rho2 < f.rho_fade2 ? rho2 / f.rho_fade2 : 1.0;
-    const double inv = rho2 > 0 ? fade * f.n2 / (2 * kPi * rho2) : 0;
+    const double inv = rho2 > 0 ? f.n2 / (2 * kPi * rho2) : 0;
     dv0 = -p.y * inv;
     dv1 = p.x * inv;
     a = axis_weights(u, f.n1, false, false, lat);  // u = 0 is the axis
     b = axis_weights(v, f.n2, true, lat, lat);
+    if (rho2 < f.rho_fade2) {
+      fade = rho2 / f.rho_fade2;
+      dfade0 = 2 * p.x / f.rho_fade2;
+      dfade1 = 2 * p.y / f.rho_fade2;
+    }
   } else {
     a = axis_weights(f.n1 * (p.x - f.x0) / f.lx, f.n1, false, lat, lat);
     b = axis_weights(f.n2 * (p.y - f.y0) / f.ly, f.n2, false, lat, lat);
@@ -190,6 +193,38 @@ void PoreFluid::weights(const Grid& f, const Vec3& p, WeightBlock& out, int l) c
         out.grad[1][m][l] = gu * du1 + gv * dv1;
         out.grad[2][m][l] = gw * f.dwz;
       }
+  const auto bit = static_cast<std::uint8_t>(1u << l);
+  if (fade == 1) {
+    out.core_lanes &= static_cast<std::uint8_t>(~bit);
+    return;
+  }
+  // The sectors' share fade (w, and the product rule for the gradients; fade / rho stays
+  // bounded), the core's 1 - fade of each layer's weight.
+  out.core_lanes |= bit;
+  for (m = 0; m < 8; ++m) {
+    const double t = out.w[m][l];
+    out.w[m][l] = fade * t;
+    out.grad[0][m][l] = fade * out.grad[0][m][l] + t * dfade0;
+    out.grad[1][m][l] = fade * out.grad[1][m][l] + t * dfade1;
+    out.grad[2][m][l] = fade * out.grad[2][m][l];
+  }
+  for (int kk = 0; kk < 2; ++kk) {
+    core.layer[kk][l] = static_cast<std::uint32_t>(c.i[kk]);
+    core.w[kk][l] = (1 - fade) * c.w[kk];
+    core.grad[0][kk][l] = -dfade0 * c.w[kk];
+    core.grad[1][kk][l] = -dfade1 * c.w[kk];
+    core.grad[2][kk][l] = (1 - fade) * c.dw[kk] * f.dwz;
+  }
+}
+
+void PoreFluid::core_means(const std::vector<double>& field, std::vector<double>& out) const {
+  out.assign(static_cast<std::size_t>(s_.n3), 0.0);
+  if (!domain_.cylinder) return;
+  for (int k = 0; k < s_.n3; ++k) {
+    double t = 0;
+    for (int j = 0; j < s_.n2; ++j) t += field[index(0, j, k)];
+    out[static_cast<std::size_t>(k)] = t / s_.n2;
+  }
 }
 
 // Two passes. The first, over the grains in equal shares, takes each grain's new weights and
@@ -202,12 +237,17 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
   // its old weights (those still held) to its new ones.
   const bool carry = moved && grain_weights_.size() == nb8 && weighted_grains_ == ng;
   next_weights_.resize(nb8);
-  if (carry) carried_.resize(ng);
+  next_core_.resize(nb8);
+  if (carry) {
+    carried_.resize(ng);
+    core_means(porosity_, core_porosity_);
+  }
   const Grid fr = grid();
   const bool vector = vector_isa() == VectorIsa::avx512;
   const std::size_t blocks = (ng + kSpreadBlock - 1) / kSpreadBlock;
-  block_solid_.assign(blocks * nc, 0.0);
-  if (carry) block_moved_.assign(blocks * nc, 0.0);
+  const std::size_t layers = static_cast<std::size_t>(s_.n3), row = nc + layers;  // cells, then the layers' cores
+  block_solid_.assign(blocks * row, 0.0);
+  if (carry) block_moved_.assign(blocks * row, 0.0);
 #pragma omp parallel if (parallel_for(ng))
   {
 #pragma omp for schedule(static)
@@ -220,48 +260,78 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
           const double vol = 4.0 / 3.0 * kPi * r * r * r;
           double nloc = 0;
           for (int m = 0; m < 8; ++m) nloc += old.w[m][l] * porosity_[old.cell[m][l]];
+          if (old.core_lanes >> l & 1) {
+            const CoreBlock& oc = core_[b8];
+            for (int kk = 0; kk < 2; ++kk) nloc += oc.w[kk][l] * core_porosity_[oc.layer[kk][l]];
+          }
           carried_[k0 + l] = nloc / (1 - nloc) * vol;
         }
       }
+      WeightBlock& nw = next_weights_[b8];
+      nw.core_lanes = 0;
       if (vector && lanes == 8)
-        detail::fluid_weights_avx512(fr, g.position.data() + k0, next_weights_[b8]);
+        detail::fluid_weights_avx512(fr, g.position.data() + k0, nw, next_core_[b8]);
       else
-        for (std::size_t l = 0; l < lanes; ++l) weights(fr, g.position[k0 + l], next_weights_[b8], static_cast<int>(l));
+        for (std::size_t l = 0; l < lanes; ++l) weights(fr, g.position[k0 + l], nw, static_cast<int>(l), next_core_[b8]);
     }
 #pragma omp for schedule(static)
     for (std::int64_t b = 0; b < static_cast<std::int64_t>(blocks); ++b) {
-      double* solid = block_solid_.data() + b * nc;
-      double* water = carry ? block_moved_.data() + b * nc : nullptr;
+      double* solid = block_solid_.data() + b * row;
+      double* water = carry ? block_moved_.data() + b * row : nullptr;
       const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * kSpreadBlock);
       for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
         const double r = g.radius[k];
         const double vol = 4.0 / 3.0 * kPi * r * r * r;
         const WeightBlock& wt = next_weights_[k / 8];
         const std::size_t l = k % 8;
+        // A core share goes into its layer's core entry (after the cells in each row), spread
+        // over the inner ring's sectors when the rows are summed.
+        const bool core_now = wt.core_lanes >> l & 1;
+        const CoreBlock& nc8 = next_core_[k / 8];
         if (carry) {
           const WeightBlock& old = grain_weights_[k / 8];
           const double carried = carried_[k];
           for (int m = 0; m < 8; ++m) water[old.cell[m][l]] -= carried * old.w[m][l];
+          if (old.core_lanes >> l & 1) {
+            const CoreBlock& oc = core_[k / 8];
+            for (int kk = 0; kk < 2; ++kk) water[nc + oc.layer[kk][l]] -= carried * oc.w[kk][l];
+          }
           for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
           for (int m = 0; m < 8; ++m) water[wt.cell[m][l]] += carried * wt.w[m][l];
+          if (core_now)
+            for (int kk = 0; kk < 2; ++kk) {
+              solid[nc + nc8.layer[kk][l]] += vol * nc8.w[kk][l];
+              water[nc + nc8.layer[kk][l]] += carried * nc8.w[kk][l];
+            }
         } else {
           for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
+          if (core_now)
+            for (int kk = 0; kk < 2; ++kk) solid[nc + nc8.layer[kk][l]] += vol * nc8.w[kk][l];
         }
       }
     }
   }
   weighted_grains_ = ng;
   grain_weights_.swap(next_weights_);  // the new weights are the forces' and the next spreading's old
-  for (std::size_t c = 0; c < nc; ++c) {
-    double v = 0;
-    for (std::size_t b = 0; b < blocks; ++b) v += block_solid_[b * nc + c];
-    solid_volume_[c] = v;
-  }
+  core_.swap(next_core_);
+  // The rows' sums in block order; each layer's core, an equal share in its inner sectors.
+  const auto sum_rows = [&](const std::vector<double>& rows, std::vector<double>& out) {
+    for (std::size_t c = 0; c < row; ++c) {
+      double v = 0;
+      for (std::size_t b = 0; b < blocks; ++b) v += rows[b * row + c];
+      if (c < nc) {
+        out[c] = v;
+        continue;
+      }
+      if (v == 0) continue;
+      const double share = v / s_.n2;
+      for (int j = 0; j < s_.n2; ++j) out[index(0, j, static_cast<int>(c - nc))] += share;
+    }
+  };
+  sum_rows(block_solid_, solid_volume_);
   if (moved) {
     moved->assign(nc, 0.0);
-    if (carry)
-      for (std::size_t c = 0; c < nc; ++c)
-        for (std::size_t b = 0; b < blocks; ++b) (*moved)[c] += block_moved_[b * nc + c];
+    if (carry) sum_rows(block_moved_, *moved);
   }
   const double vc = domain_.volume() / static_cast<double>(nc);
   for (std::size_t c = 0; c < nc; ++c) {
@@ -430,13 +500,16 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
   const std::size_t ng = grains.size(), nb8 = (ng + 7) / 8;
   grain_force_.resize(ng);
   const bool vector = vector_isa() == VectorIsa::avx512;
+  core_means(pressure_, core_pressure_);
+  core_means(porosity_, core_porosity_);
 #pragma omp parallel for schedule(static) if (parallel_for(ng))
   for (std::int64_t b8 = 0; b8 < static_cast<std::int64_t>(nb8); ++b8) {
     const std::size_t k0 = 8 * static_cast<std::size_t>(b8), lanes = std::min<std::size_t>(8, ng - k0);
     const WeightBlock& wt = grain_weights_[b8];
+    const CoreBlock& cw = core_[b8];
     if (vector && lanes == 8) {
-      detail::fluid_forces_avx512(wt, pressure_.data(), porosity_.data(), grains.radius.data() + k0,
-                                  grain_force_.data() + k0);
+      detail::fluid_forces_avx512(wt, cw, pressure_.data(), porosity_.data(), core_pressure_.data(),
+                                  core_porosity_.data(), grains.radius.data() + k0, grain_force_.data() + k0);
       continue;
     }
     for (std::size_t l = 0; l < lanes; ++l) {
@@ -447,6 +520,12 @@ void PoreFluid::update(const Grains& grains, const FluidDomain& domain, double d
         grad += Vec3{wt.grad[0][m][l], wt.grad[1][m][l], wt.grad[2][m][l]} * p;
         nloc += wt.w[m][l] * porosity_[wt.cell[m][l]];
       }
+      if (wt.core_lanes >> l & 1)
+        for (int kk = 0; kk < 2; ++kk) {
+          const double p = core_pressure_[cw.layer[kk][l]];
+          grad += Vec3{cw.grad[0][kk][l], cw.grad[1][kk][l], cw.grad[2][kk][l]} * p;
+          nloc += cw.w[kk][l] * core_porosity_[cw.layer[kk][l]];
+        }
       const double r = grains.radius[k0 + l];
       const double vol = 4.0 / 3.0 * kPi * r * r * r;
       grain_force_[k0 + l] = grad * (-vol / (1 - nloc));
@@ -465,9 +544,15 @@ double PoreFluid::mean_pressure() const {
 
 double PoreFluid::pressure_at(const Vec3& p) const {
   WeightBlock wt;
-  weights(grid(), p, wt, 0);
+  CoreBlock cw;
+  weights(grid(), p, wt, 0, cw);
   double s = 0;
   for (int m = 0; m < 8; ++m) s += wt.w[m][0] * pressure_[wt.cell[m][0]];
+  if (wt.core_lanes & 1) {
+    std::vector<double> core;
+    core_means(pressure_, core);
+    for (int kk = 0; kk < 2; ++kk) s += cw.w[kk][0] * core[cw.layer[kk][0]];
+  }
   return s;
 }
 
@@ -488,6 +573,7 @@ double PoreFluid::centre_pressure() const {
 }
 
 double PoreFluid::max_pressure() const { return *std::max_element(pressure_.begin(), pressure_.end()); }
+double PoreFluid::min_pressure() const { return *std::min_element(pressure_.begin(), pressure_.end()); }
 
 double PoreFluid::bottom_pressure() const {
   if (s_.drained_bottom) return 0;

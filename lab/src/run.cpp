@@ -188,6 +188,7 @@ class Run {
   FluidClock fluid_clock_;
   int interval_min_ = 1 << 30, interval_max_ = 0;  // coupling intervals used in shearing
   double cavitation_strain_ = -1;                  // axial strain where a cell first cavitated
+  double lowest_cell_pressure_ = 1e300;            // the lowest cell's excess pressure in shearing (Pa)
   std::uint64_t probe_steps_ = 0;                  // steps of the probes' copies (settle_isotropic)
   engine::StageSeconds probe_seconds_;             // and their engine's seconds per stage
   LabSeconds lab_seconds_;
@@ -275,6 +276,7 @@ void Run::step() {
     if (fluid_clock_.steps_since == 1) {  // a fluid step: the interval to the next
       interval_min_ = std::min(interval_min_, fluid_clock_.interval);
       interval_max_ = std::max(interval_max_, fluid_clock_.interval);
+      if (h0_ > 0) lowest_cell_pressure_ = std::min(lowest_cell_pressure_, fluid_->min_pressure());
     }
     if (cavitation_strain_ < 0 && fluid_->cavitated_cells() > 0 && h0_ > 0)
       cavitation_strain_ = (h0_ - cell_.height_m()) / h0_;
@@ -696,6 +698,7 @@ TriaxialRecord Run::measure() const {
     u = back_pressure_ + fluid_->mean_pressure();
     r.pore_pressure_center_pa = back_pressure_ + fluid_->centre_pressure();
     r.pore_pressure_max_pa = back_pressure_ + fluid_->max_pressure();
+    r.pore_pressure_min_pa = back_pressure_ + fluid_->min_pressure();
     r.fluid_mass_error = fluid_->mass_error();
     r.sigma1_pa = cell_.total_axial_stress_pa();
     r.sigma3_pa = cell_.total_lateral_stress_pa();
@@ -703,6 +706,7 @@ TriaxialRecord Run::measure() const {
     if (req_.test.drainage == Drainage::constant_volume) u = confining_ - s3_eff;  // equivalent pore pressure
     r.pore_pressure_center_pa = u;
     r.pore_pressure_max_pa = u;
+    r.pore_pressure_min_pa = u;
     r.sigma1_pa = s1_eff + u;
     r.sigma3_pa = s3_eff + u;
   }
@@ -1036,8 +1040,15 @@ nlohmann::json Run::fluid_stage_summary() {
   for (const auto& r : records_) u_min = std::min(u_min, r.pore_pressure_pa);
   s["cavitation"] = {{"reached", cavitation_strain_ >= 0},
                      {"axial_strain", cavitation_strain_ >= 0 ? nlohmann::json(cavitation_strain_) : nullptr},
-                     {"min_absolute_pore_pressure_pa", records_.empty() ? nlohmann::json(nullptr)
-                                                                         : nlohmann::json(u_min + kAtmosphericPa)},
+                     // The lowest cell at any fluid step (where cavitation starts), and the lowest
+                     // mean of the records: a shear band's cells can reach the vapour pressure while
+                     // the mean stays hundreds of kPa above it.
+                     {"min_absolute_pore_pressure_pa",
+                      lowest_cell_pressure_ < 1e300
+                          ? nlohmann::json(back_pressure_ + lowest_cell_pressure_ + kAtmosphericPa)
+                          : nlohmann::json(nullptr)},
+                     {"min_mean_absolute_pore_pressure_pa", records_.empty() ? nlohmann::json(nullptr)
+                                                                              : nlohmann::json(u_min + kAtmosphericPa)},
                      {"vapour_volume_m3", fluid_->vapour_volume()}};
   return s;
 }

@@ -22,6 +22,17 @@ struct WeightBlock {
   std::uint32_t cell[8][8];
   double w[8][8];
   double grad[3][8][8];  // d(weight)/d(x, y, z)
+  std::uint8_t core_lanes = 0;  // the grains (bit per lane) with a share in the axis core (CoreBlock)
+};
+// A cylinder's inner-ring sectors meet at the axis, where a grain's angle, and so its sector,
+// is undefined: a grain passing near the axis would jump between sectors in one step (a cell's
+// void by a whole grain, MPa of pressure with real water). Within the fade radius a grain's
+// weight is blended, from its sectors at the fade radius to all the inner ring's sectors
+// equally on the axis, layer by layer: the weights continuous, their gradients bounded.
+struct CoreBlock {
+  std::uint32_t layer[2][8];  // each grain's two layers of cells
+  double w[2][8];             // its weight spread equally over the inner ring's sectors of each
+  double grad[3][2][8];       // d(w)/d(x, y, z)
 };
 // The grid and the current boundary as the weights need them, taken once per spreading.
 struct Grid {
@@ -83,6 +94,7 @@ class PoreFluid {
   double mean_pressure() const;    // void-volume weighted, Pa (excess over the back pressure)
   double centre_pressure() const;  // interpolated at the specimen's centre
   double max_pressure() const;
+  double min_pressure() const;  // the lowest cell (where cavitation starts)
   // Pore pressure acting on a boundary: 0 where drained, else the mean of the adjacent cells.
   double bottom_pressure() const;
   double top_pressure() const;
@@ -122,9 +134,13 @@ class PoreFluid {
  private:
   using WeightBlock = fluid_detail::WeightBlock;
   using Grid = fluid_detail::Grid;
+  using CoreBlock = fluid_detail::CoreBlock;
   Grid grid() const;
-  // Lane `lane` of `out`: the point's 8 cells, weights and gradients (the vector kernels' bits).
-  void weights(const Grid& f, const Vec3& p, WeightBlock& out, int lane) const;
+  // Lane `lane` of `out`: the point's 8 cells, weights and gradients (the vector kernels' bits);
+  // within a cylinder's fade radius also its axis core share into `core`, and the lane's bit set.
+  void weights(const Grid& f, const Vec3& p, WeightBlock& out, int lane, CoreBlock& core) const;
+  // The inner ring's mean of a per-cell field, per layer (what a core share sees).
+  void core_means(const std::vector<double>& field, std::vector<double>& out) const;
   // The solid volume per cell from the grains' new weights; with `moved`, also the water the
   // grains carried from their last weights to the new ones, per cell (m^3 at reference density).
   void spread_solid(const Grains& grains, std::vector<double>* moved = nullptr);
@@ -138,6 +154,8 @@ class PoreFluid {
   std::vector<Vec3> grain_force_;
   std::vector<WeightBlock> grain_weights_;  // of the last spreading (eight grains a block), reused for the forces
   std::vector<WeightBlock> next_weights_;   // the spreading's scratch for the new weights
+  std::vector<CoreBlock> core_, next_core_;  // per block, read only where a lane's core bit is set
+  std::vector<double> core_porosity_, core_pressure_;  // per layer, the inner ring's means
   std::vector<double> carried_;           // per grain, the water it carried in the last spreading
   std::size_t weighted_grains_ = 0;      // the grains the held weights are of
   std::vector<double> block_solid_, block_moved_;  // the spreading's sums per block of grains

@@ -31,7 +31,8 @@ namespace vgl::lab {
   X(fabric_anisotropy)        \
   X(settlement_m)             \
   X(pore_pressure_base_pa)    \
-  X(degree_of_consolidation)
+  X(degree_of_consolidation)  \
+  X(pore_pressure_min_pa)
 
 struct TriaxialRecord {
 #define VGL_FIELD(name) double name = 0;
