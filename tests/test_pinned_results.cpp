@@ -114,6 +114,8 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   // (0x5c48578ad1eb7c25, 0x0fe697520937c00c). And when the first guess read the walls and the
   // stress (with the offset at 0: 0x90a9ed982246c259, 0x49ba7e3afadb9007). And when the servos'
   // integral gain was held at 0.5 per fluid step (0.02 at fast's interval 25; before, 0.05 per
-  // DEM step: 0x19b3ebe1bfc435c6, 0x2059af0de59e41f9).
-  check_pinned(r, "0x3a37251f74ba693b", "0x0e86a8b6eb13426c");
+  // DEM step: 0x19b3ebe1bfc435c6, 0x2059af0de59e41f9). And when the spreading's blocks of grains
+  // went from 1,024 to 256 (its 300 grains two blocks; summation order only; before:
+  // 0x3a37251f74ba693b, 0x0e86a8b6eb13426c).
+  check_pinned(r, "0x9a4d5ac3565e3ca8", "0xc3f974011c3cef0f");
 }

@@ -23,8 +23,10 @@ constexpr int kMaxExplicitSubsteps = 100000;
 constexpr std::size_t kParallelMinGrains = 4000;
 bool parallel_for(std::size_t grains) { return grains >= kParallelMinGrains && omp_get_max_threads() > 1; }
 // The spreading sums into the cells a block of grains at a time, each block into its own row,
-// and the rows add in block order: the same bits on any number of threads.
-constexpr std::size_t kSpreadBlock = 1024;
+// and the rows add in block order: the same bits on any number of threads. 256 grains: the
+// blocks share out evenly over two threads from a few thousand grains, and a block's weights
+// (74 KB) stay in the core's cache from their computation to the row's sums.
+constexpr std::size_t kSpreadBlock = 256;
 
 double clamp_porosity(double n) { return std::clamp(n, kPorosityMin, kPorosityMax); }
 double harmonic(double a, double b) { return a + b > 0 ? 2 * a * b / (a + b) : 0; }
@@ -248,10 +250,12 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
   const std::size_t layers = static_cast<std::size_t>(s_.n3), row = nc + layers;  // cells, then the layers' cores
   block_solid_.assign(blocks * row, 0.0);
   if (carry) block_moved_.assign(blocks * row, 0.0);
-#pragma omp parallel if (parallel_for(ng))
-  {
-#pragma omp for schedule(static)
-    for (std::int64_t b8 = 0; b8 < static_cast<std::int64_t>(nb8); ++b8) {
+  // Block by block of kSpreadBlock grains, each on one thread: the new weights (and the water
+  // carried from the old), then while they are still in the core's cache, the block's row.
+#pragma omp parallel for schedule(static) if (parallel_for(ng))
+  for (std::int64_t b = 0; b < static_cast<std::int64_t>(blocks); ++b) {
+    const std::int64_t b8_end = std::min<std::int64_t>(static_cast<std::int64_t>(nb8), (b + 1) * kSpreadBlock / 8);
+    for (std::int64_t b8 = b * static_cast<std::int64_t>(kSpreadBlock / 8); b8 < b8_end; ++b8) {
       const std::size_t k0 = 8 * static_cast<std::size_t>(b8), lanes = std::min<std::size_t>(8, ng - k0);
       if (carry) {
         const WeightBlock& old = grain_weights_[b8];
@@ -272,42 +276,40 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
       if (vector && lanes == 8)
         detail::fluid_weights_avx512(fr, g.position.data() + k0, nw, next_core_[b8]);
       else
-        for (std::size_t l = 0; l < lanes; ++l) weights(fr, g.position[k0 + l], nw, static_cast<int>(l), next_core_[b8]);
+        for (std::size_t l = 0; l < lanes; ++l)
+          weights(fr, g.position[k0 + l], nw, static_cast<int>(l), next_core_[b8]);
     }
-#pragma omp for schedule(static)
-    for (std::int64_t b = 0; b < static_cast<std::int64_t>(blocks); ++b) {
-      double* solid = block_solid_.data() + b * row;
-      double* water = carry ? block_moved_.data() + b * row : nullptr;
-      const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * kSpreadBlock);
-      for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
-        const double r = g.radius[k];
-        const double vol = 4.0 / 3.0 * kPi * r * r * r;
-        const WeightBlock& wt = next_weights_[k / 8];
-        const std::size_t l = k % 8;
-        // A core share goes into its layer's core entry (after the cells in each row), spread
-        // over the inner ring's sectors when the rows are summed.
-        const bool core_now = wt.core_lanes >> l & 1;
-        const CoreBlock& nc8 = next_core_[k / 8];
-        if (carry) {
-          const WeightBlock& old = grain_weights_[k / 8];
-          const double carried = carried_[k];
-          for (int m = 0; m < 8; ++m) water[old.cell[m][l]] -= carried * old.w[m][l];
-          if (old.core_lanes >> l & 1) {
-            const CoreBlock& oc = core_[k / 8];
-            for (int kk = 0; kk < 2; ++kk) water[nc + oc.layer[kk][l]] -= carried * oc.w[kk][l];
-          }
-          for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
-          for (int m = 0; m < 8; ++m) water[wt.cell[m][l]] += carried * wt.w[m][l];
-          if (core_now)
-            for (int kk = 0; kk < 2; ++kk) {
-              solid[nc + nc8.layer[kk][l]] += vol * nc8.w[kk][l];
-              water[nc + nc8.layer[kk][l]] += carried * nc8.w[kk][l];
-            }
-        } else {
-          for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
-          if (core_now)
-            for (int kk = 0; kk < 2; ++kk) solid[nc + nc8.layer[kk][l]] += vol * nc8.w[kk][l];
+    double* solid = block_solid_.data() + b * row;
+    double* water = carry ? block_moved_.data() + b * row : nullptr;
+    const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * kSpreadBlock);
+    for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
+      const double r = g.radius[k];
+      const double vol = 4.0 / 3.0 * kPi * r * r * r;
+      const WeightBlock& wt = next_weights_[k / 8];
+      const std::size_t l = k % 8;
+      // A core share goes into its layer's core entry (after the cells in each row), spread
+      // over the inner ring's sectors when the rows are summed.
+      const bool core_now = wt.core_lanes >> l & 1;
+      const CoreBlock& nc8 = next_core_[k / 8];
+      if (carry) {
+        const WeightBlock& old = grain_weights_[k / 8];
+        const double carried = carried_[k];
+        for (int m = 0; m < 8; ++m) water[old.cell[m][l]] -= carried * old.w[m][l];
+        if (old.core_lanes >> l & 1) {
+          const CoreBlock& oc = core_[k / 8];
+          for (int kk = 0; kk < 2; ++kk) water[nc + oc.layer[kk][l]] -= carried * oc.w[kk][l];
         }
+        for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
+        for (int m = 0; m < 8; ++m) water[wt.cell[m][l]] += carried * wt.w[m][l];
+        if (core_now)
+          for (int kk = 0; kk < 2; ++kk) {
+            solid[nc + nc8.layer[kk][l]] += vol * nc8.w[kk][l];
+            water[nc + nc8.layer[kk][l]] += carried * nc8.w[kk][l];
+          }
+      } else {
+        for (int m = 0; m < 8; ++m) solid[wt.cell[m][l]] += vol * wt.w[m][l];
+        if (core_now)
+          for (int kk = 0; kk < 2; ++kk) solid[nc + nc8.layer[kk][l]] += vol * nc8.w[kk][l];
       }
     }
   }
