@@ -545,16 +545,19 @@ double PoreFluid::mean_pressure() const {
 }
 
 double PoreFluid::pressure_at(const Vec3& p) const {
+  std::vector<double> core;
+  core_means(pressure_, core);
+  return interpolate(grid(), p, core);
+}
+
+double PoreFluid::interpolate(const Grid& f, const Vec3& p, const std::vector<double>& core) const {
   WeightBlock wt;
   CoreBlock cw;
-  weights(grid(), p, wt, 0, cw);
+  weights(f, p, wt, 0, cw);
   double s = 0;
   for (int m = 0; m < 8; ++m) s += wt.w[m][0] * pressure_[wt.cell[m][0]];
-  if (wt.core_lanes & 1) {
-    std::vector<double> core;
-    core_means(pressure_, core);
+  if (wt.core_lanes & 1)
     for (int kk = 0; kk < 2; ++kk) s += cw.w[kk][0] * core[cw.layer[kk][0]];
-  }
   return s;
 }
 
@@ -617,7 +620,10 @@ double PoreFluid::lateral_pressure() const {
 
 std::vector<double> PoreFluid::grain_pressures(const Grains& g) const {
   std::vector<double> p(g.size());
-  for (std::size_t k = 0; k < g.size(); ++k) p[k] = pressure_at(g.position[k]);
+  const Grid f = grid();
+  std::vector<double> core;
+  core_means(pressure_, core);
+  for (std::size_t k = 0; k < g.size(); ++k) p[k] = interpolate(f, g.position[k], core);
   return p;
 }
 

@@ -141,6 +141,8 @@ class PoreFluid {
   void weights(const Grid& f, const Vec3& p, WeightBlock& out, int lane, CoreBlock& core) const;
   // The inner ring's mean of a per-cell field, per layer (what a core share sees).
   void core_means(const std::vector<double>& field, std::vector<double>& out) const;
+  // The pressure at p from its weights, with the inner ring's per-layer means `core`.
+  double interpolate(const Grid& f, const Vec3& p, const std::vector<double>& core) const;
   // The solid volume per cell from the grains' new weights; with `moved`, also the water the
   // grains carried from their last weights to the new ones, per cell (m^3 at reference density).
   void spread_solid(const Grains& grains, std::vector<double>* moved = nullptr);
