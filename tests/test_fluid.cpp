@@ -1,5 +1,6 @@
 // The pore fluid against known answers (docs/model.md section 6).
 #include <catch2/catch.hpp>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -1053,4 +1054,69 @@ TEST_CASE("a grain passing the cylinder's axis moves its water continuously: no 
   for (std::size_t c = 0; c < f.cells(); ++c) solid += (1 - f.porosity()[c]) * vcell;
   for (std::size_t k = 0; k < g.size(); ++k) grains += 4.0 / 3.0 * std::numbers::pi * std::pow(g.radius[k], 3);
   CHECK(std::abs(solid - grains) < 1e-9 * grains);
+}
+
+TEST_CASE("the fluid step over many blocks of grains: the same bits on one thread and two, scalar and vector",
+          "[fluid][vector][threads]") {
+  // 5,003 grains: 20 spreading blocks (the last one short, its last eight-grain block three
+  // grains), above the per-grain loops' threshold for several threads. The grains move between
+  // the updates (the carried water), a quarter of them within the axis core.
+  FluidDomain d;
+  d.cylinder = true;
+  d.radius = 0.025;
+  d.z0 = 0;
+  d.z1 = 0.1;
+  PoreFluidSettings s;
+  s.permeability_m2 = 1e-14;
+  s.n1 = 2;
+  s.n2 = 6;
+  s.n3 = 7;
+  const auto grains_at = [&](int step) {
+    vgl::engine::Grains g;
+    std::uint64_t seed = 7;
+    const auto uniform = [&seed] {
+      seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+      return static_cast<double>(seed >> 11) / 9007199254740992.0;
+    };
+    for (int k = 0; k < 5003; ++k) {
+      const double rho = d.radius * std::sqrt(uniform()), th = 2 * std::numbers::pi * uniform(), z = 0.1 * uniform();
+      const double swirl = 1e-4 * step * (uniform() - 0.5);
+      g.add({rho * std::cos(th + swirl) + 2e-5 * step, rho * std::sin(th + swirl), z - 1e-5 * step},
+            0.9e-3 + 0.4e-3 * uniform(), 2650);
+    }
+    return g;
+  };
+  const auto play = [&](vgl::engine::VectorIsa isa, int threads) {
+    const vgl::test::VectorIsaLimit limit(isa);
+    omp_set_num_threads(threads);
+    PoreFluid f(s, d, grains_at(0));
+    FluidDomain squeezed = d;
+    for (int step = 1; step <= 3; ++step) {
+      squeezed.z1 -= 2e-5;
+      f.update(grains_at(step), squeezed, 1e-5);
+    }
+    omp_set_num_threads(1);
+    return std::pair{f.pressure(), f.grain_forces()};
+  };
+  const auto same = [](const auto& a, const auto& b) {
+    if (a.first != b.first || a.second.size() != b.second.size()) return false;
+    for (std::size_t k = 0; k < a.second.size(); ++k)
+      if (a.second[k].x != b.second[k].x || a.second[k].y != b.second[k].y || a.second[k].z != b.second[k].z)
+        return false;
+    return true;
+  };
+  using vgl::engine::VectorIsa;
+  const auto scalar1 = play(VectorIsa::scalar, 1), scalar2 = play(VectorIsa::scalar, 2);
+  double biggest = 0;
+  for (const auto& v : scalar1.second) biggest = std::max(biggest, norm(v));
+  INFO("largest fluid force " << biggest << " N, largest pressure "
+                              << *std::max_element(scalar1.first.begin(), scalar1.first.end()));
+  CHECK(biggest > 0);
+  CHECK(same(scalar1, scalar2));
+  if (vgl::engine::vector_isa() == VectorIsa::avx512) {
+    CHECK(same(scalar1, play(VectorIsa::avx512, 1)));
+    CHECK(same(scalar1, play(VectorIsa::avx512, 2)));
+  } else {
+    WARN("this CPU has no AVX-512: only the scalar loops compared");
+  }
 }

@@ -23,10 +23,17 @@ constexpr int kMaxExplicitSubsteps = 100000;
 constexpr std::size_t kParallelMinGrains = 4000;
 bool parallel_for(std::size_t grains) { return grains >= kParallelMinGrains && omp_get_max_threads() > 1; }
 // The spreading sums into the cells a block of grains at a time, each block into its own row,
-// and the rows add in block order: the same bits on any number of threads. 256 grains: the
-// blocks share out evenly over two threads from a few thousand grains, and a block's weights
-// (74 KB) stay in the core's cache from their computation to the row's sums.
-constexpr std::size_t kSpreadBlock = 256;
+// and the rows add in block order: the same bits on any number of threads (the block size
+// depends on the grain count alone). At least 256 grains: the blocks share out evenly over two
+// threads from a few thousand grains, and a block's old and new weights (about 150 KB) stay in
+// the core's cache from their computation to the row's sums. At most 32 blocks: each row is as
+// long as the cells, and they are zeroed and summed every fluid step.
+constexpr std::size_t kSpreadBlockMin = 256, kSpreadBlocksMax = 32;
+std::size_t spread_block(std::size_t grains) {
+  const std::size_t even = (grains + kSpreadBlocksMax - 1) / kSpreadBlocksMax;
+  return std::max(kSpreadBlockMin, (even + 7) / 8 * 8);  // whole blocks of eight: one thread each
+}
+static_assert(kSpreadBlockMin % 8 == 0);
 
 double clamp_porosity(double n) { return std::clamp(n, kPorosityMin, kPorosityMax); }
 double harmonic(double a, double b) { return a + b > 0 ? 2 * a * b / (a + b) : 0; }
@@ -229,10 +236,9 @@ void PoreFluid::core_means(const std::vector<double>& field, std::vector<double>
   }
 }
 
-// Two passes. The first, over the grains in equal shares, takes each grain's new weights and
-// the water it carries (from the weights it leaves). The second adds them into the cells a block
-// of grains at a time, each block into its own row, grain by grain: the rows, and their sums in
-// block order, have the same bits on any number of threads.
+// Block by block of grains (spread_block), each on one thread: each grain's new weights and the
+// water it carries (from the weights it leaves), then the block's row of the cells, grain by
+// grain. The rows, and their sums in block order, have the same bits on any number of threads.
 void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
   const std::size_t nc = cells(), ng = g.size(), nb8 = (ng + 7) / 8;
   // The water each grain carries, n / (1 - n) of its volume at the porosity it left, moves from
@@ -246,16 +252,15 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
   }
   const Grid fr = grid();
   const bool vector = vector_isa() == VectorIsa::avx512;
-  const std::size_t blocks = (ng + kSpreadBlock - 1) / kSpreadBlock;
+  const std::size_t block = spread_block(ng), blocks = (ng + block - 1) / block;
   const std::size_t layers = static_cast<std::size_t>(s_.n3), row = nc + layers;  // cells, then the layers' cores
   block_solid_.assign(blocks * row, 0.0);
   if (carry) block_moved_.assign(blocks * row, 0.0);
-  // Block by block of kSpreadBlock grains, each on one thread: the new weights (and the water
-  // carried from the old), then while they are still in the core's cache, the block's row.
+  const auto b8_per_block = static_cast<std::int64_t>(block / 8);
 #pragma omp parallel for schedule(static) if (parallel_for(ng))
   for (std::int64_t b = 0; b < static_cast<std::int64_t>(blocks); ++b) {
-    const std::int64_t b8_end = std::min<std::int64_t>(static_cast<std::int64_t>(nb8), (b + 1) * kSpreadBlock / 8);
-    for (std::int64_t b8 = b * static_cast<std::int64_t>(kSpreadBlock / 8); b8 < b8_end; ++b8) {
+    const std::int64_t b8_end = std::min<std::int64_t>(static_cast<std::int64_t>(nb8), (b + 1) * b8_per_block);
+    for (std::int64_t b8 = b * b8_per_block; b8 < b8_end; ++b8) {
       const std::size_t k0 = 8 * static_cast<std::size_t>(b8), lanes = std::min<std::size_t>(8, ng - k0);
       if (carry) {
         const WeightBlock& old = grain_weights_[b8];
@@ -281,8 +286,8 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
     }
     double* solid = block_solid_.data() + b * row;
     double* water = carry ? block_moved_.data() + b * row : nullptr;
-    const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * kSpreadBlock);
-    for (std::size_t k = static_cast<std::size_t>(b) * kSpreadBlock; k < k1; ++k) {
+    const std::size_t k1 = std::min(ng, static_cast<std::size_t>(b + 1) * block);
+    for (std::size_t k = static_cast<std::size_t>(b) * block; k < k1; ++k) {
       const double r = g.radius[k];
       const double vol = 4.0 / 3.0 * kPi * r * r * r;
       const WeightBlock& wt = next_weights_[k / 8];
@@ -317,16 +322,17 @@ void PoreFluid::spread_solid(const Grains& g, std::vector<double>* moved) {
   grain_weights_.swap(next_weights_);  // the new weights are the forces' and the next spreading's old
   core_.swap(next_core_);
   // The rows' sums in block order; each layer's core, an equal share in its inner sectors.
+  // (Row by row, contiguously: each entry's sum in block order all the same.)
   const auto sum_rows = [&](const std::vector<double>& rows, std::vector<double>& out) {
-    for (std::size_t c = 0; c < row; ++c) {
-      double v = 0;
-      for (std::size_t b = 0; b < blocks; ++b) v += rows[b * row + c];
-      if (c < nc) {
-        out[c] = v;
-        continue;
-      }
-      if (v == 0) continue;
-      const double share = v / s_.n2;
+    row_sum_.assign(row, 0.0);
+    for (std::size_t b = 0; b < blocks; ++b) {
+      const double* r = rows.data() + b * row;
+      for (std::size_t c = 0; c < row; ++c) row_sum_[c] += r[c];
+    }
+    std::copy(row_sum_.begin(), row_sum_.begin() + static_cast<std::ptrdiff_t>(nc), out.begin());
+    for (std::size_t c = nc; c < row; ++c) {
+      if (row_sum_[c] == 0) continue;
+      const double share = row_sum_[c] / s_.n2;
       for (int j = 0; j < s_.n2; ++j) out[index(0, j, static_cast<int>(c - nc))] += share;
     }
   };

@@ -161,6 +161,7 @@ class PoreFluid {
   std::vector<double> carried_;           // per grain, the water it carried in the last spreading
   std::size_t weighted_grains_ = 0;      // the grains the held weights are of
   std::vector<double> block_solid_, block_moved_;  // the spreading's sums per block of grains
+  std::vector<double> row_sum_;                     // and their sum
   std::vector<double> moved_water_;                // per cell, of the last update
   // Face transmissibilities k A / (mu L): neighbours (a < b), and boundary faces to drained sides.
   std::vector<std::uint32_t> face_a_, face_b_;
