@@ -902,6 +902,37 @@ TEST_CASE("drained with real water at k = 1e-10: the cell pressure within 1% on 
   }
 }
 
+namespace {
+
+// Uniform numbers in [0, 1) from a fixed seed: the same grains on every platform.
+struct Uniform {
+  std::uint64_t seed;
+  double operator()() {
+    seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+    return static_cast<double>(seed >> 11) / 9007199254740992.0;
+  }
+};
+
+// A 5 x 10 cm cylinder in the lab's cells for its 3.5 mm grains: 2 rings, 6 sectors, 7 layers.
+struct CylinderCells {
+  FluidDomain domain;
+  PoreFluidSettings settings;
+};
+CylinderCells lab_cylinder(double permeability_m2) {
+  CylinderCells c;
+  c.domain.cylinder = true;
+  c.domain.radius = 0.025;
+  c.domain.z0 = 0;
+  c.domain.z1 = 0.1;
+  c.settings.permeability_m2 = permeability_m2;
+  c.settings.n1 = 2;
+  c.settings.n2 = 6;
+  c.settings.n3 = 7;
+  return c;
+}
+
+}  // namespace
+
 TEST_CASE("the fluid's AVX-512 weights and forces have the scalar loops' bits, in every geometry", "[fluid][vector]") {
   using vgl::engine::VectorIsa;
   if (vgl::engine::vector_isa() != VectorIsa::avx512) {
@@ -913,11 +944,7 @@ TEST_CASE("the fluid's AVX-512 weights and forces have the scalar loops' bits, i
   // beyond every boundary (a grain's centre can sit a little past a wall), and at random.
   const auto grains_for = [](const FluidDomain& d, int shift) {
     vgl::engine::Grains g;
-    std::uint64_t seed = 12345 + static_cast<std::uint64_t>(shift);
-    const auto uniform = [&seed] {
-      seed = seed * 6364136223846793005ull + 1442695040888963407ull;
-      return static_cast<double>(seed >> 11) / 9007199254740992.0;
-    };
+    Uniform uniform{12345 + static_cast<std::uint64_t>(shift)};
     const double zc = 0.5 * (d.z0 + d.z1), h = d.z1 - d.z0;
     const double rx = d.cylinder ? d.radius : 0.5 * (d.x1 - d.x0), cx = d.cylinder ? 0 : 0.5 * (d.x0 + d.x1),
                  cy = d.cylinder ? 0 : 0.5 * (d.y0 + d.y1);
@@ -1002,24 +1029,13 @@ TEST_CASE("a grain passing the cylinder's axis moves its water continuously: no 
   // jumped sectors in a step: a cell's void changed by a large part of a grain, and with real water
   // the cell's pressure by MPa (a bonded clay's sealed cylinder cavitated in single inner cells,
   // at 1 MPa of back pressure, while its mean u stayed above the back pressure).
-  FluidDomain d;
-  d.cylinder = true;
-  d.radius = 0.025;
-  d.z0 = 0;
-  d.z1 = 0.1;
-  PoreFluidSettings s;
-  s.permeability_m2 = 1e-15;
-  s.n1 = 2;
-  s.n2 = 6;
-  s.n3 = 7;
+  const CylinderCells cells = lab_cylinder(1e-15);
+  const FluidDomain& d = cells.domain;
+  const PoreFluidSettings& s = cells.settings;
   const double r = 1.75e-3, delta = 1e-6;
   const auto with_grain_at = [&](double x, double y) {
     vgl::engine::Grains g;
-    std::uint64_t seed = 99;
-    const auto uniform = [&seed] {
-      seed = seed * 6364136223846793005ull + 1442695040888963407ull;
-      return static_cast<double>(seed >> 11) / 9007199254740992.0;
-    };
+    Uniform uniform{99};
     for (int k = 0; k < 2000; ++k) {  // a background of grains, fixed
       const double rho = d.radius * std::sqrt(uniform()), th = 2 * std::numbers::pi * uniform();
       g.add({rho * std::cos(th), rho * std::sin(th), 0.1 * uniform()}, 1.5e-3, 2650);
@@ -1061,23 +1077,12 @@ TEST_CASE("the fluid step over many blocks of grains: the same bits on one threa
   // 5,003 grains: 20 spreading blocks (the last one short, its last eight-grain block three
   // grains), above the per-grain loops' threshold for several threads. The grains move between
   // the updates (the carried water), a quarter of them within the axis core.
-  FluidDomain d;
-  d.cylinder = true;
-  d.radius = 0.025;
-  d.z0 = 0;
-  d.z1 = 0.1;
-  PoreFluidSettings s;
-  s.permeability_m2 = 1e-14;
-  s.n1 = 2;
-  s.n2 = 6;
-  s.n3 = 7;
+  const CylinderCells cells = lab_cylinder(1e-14);
+  const FluidDomain& d = cells.domain;
+  const PoreFluidSettings& s = cells.settings;
   const auto grains_at = [&](int step) {
     vgl::engine::Grains g;
-    std::uint64_t seed = 7;
-    const auto uniform = [&seed] {
-      seed = seed * 6364136223846793005ull + 1442695040888963407ull;
-      return static_cast<double>(seed >> 11) / 9007199254740992.0;
-    };
+    Uniform uniform{7};
     for (int k = 0; k < 5003; ++k) {
       const double rho = d.radius * std::sqrt(uniform()), th = 2 * std::numbers::pi * uniform(), z = 0.1 * uniform();
       const double swirl = 1e-4 * step * (uniform() - 0.5);
