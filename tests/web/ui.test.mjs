@@ -362,6 +362,24 @@ test('the first teaching step runs loose and dense side by side; high contrast',
   await page.click('#contrast');
 });
 
+test('r_u is the excess over the back pressure: a back-pressured test starts at 0', async () => {
+  // The curve's pore pressure is the absolute over the atmosphere (u0 = the back pressure); the
+  // bonded clay preset (500 kPa of back pressure, 200 kPa effective) had plotted r_u from 2.5.
+  await open('#/');
+  const ru = await page.evaluate(async () => {
+    const { curveKinds, curveMeta } = await import('/js/plots.js');
+    const curve = { axial_strain: [0, 0.01, 0.02], time_s: [0, 0.1, 0.2], pore_pressure_pa: [500e3, 560e3, 540e3] };
+    const test = { confining_pressure_pa: 700e3, back_pressure_pa: 500e3, loading: { frequency_hz: 2 } };
+    const meta = curveMeta(curve, test);
+    const pick = (id) => curveKinds(true).find((k) => k.id === id).f(curve, meta);
+    return { u: pick('u'), cycles: pick('ru'), plain: curveKinds(false).find((k) => k.id === 'u').f(curve, curveMeta(curve, { confining_pressure_pa: 100e3 }))[1] };
+  });
+  assert.deepEqual(ru.u[1].map((v) => +v.toFixed(6)), [0, 0.3, 0.2]);
+  assert.deepEqual(ru.cycles[0].map((v) => +v.toFixed(6)), [0, 0.2, 0.4]);
+  assert.deepEqual(ru.cycles[1].map((v) => +v.toFixed(6)), [0, 0.3, 0.2]);
+  assert.deepEqual(ru.plain.map((v) => +v.toFixed(6)), [5, 5.6, 5.4]);  // no back pressure: u / sigma'_3c
+});
+
 test('a cyclic preset\'s estimate says it is the longest the test may run', async () => {
   await open('#/');
   await page.selectOption('#preset', 'cyclic-liquefaction');

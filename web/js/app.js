@@ -3,7 +3,7 @@
 // #/ (lab), #/tests/{id}, #/series/{id}, #/sweeps/{id}, #/compare?ids=1,2, #/teach.
 import { api, onEvent, Curve, seconds, connection } from './api.js';
 import { RequestForm } from './form.js';
-import { XYPlot, curveKinds, criticalStateLine, COLORS } from './plots.js';
+import { XYPlot, curveKinds, curveMeta, criticalStateLine, COLORS } from './plots.js';
 
 const $ = (sel, root = document) => root.querySelector(sel);
 const el = (tag, props = {}, ...children) => {
@@ -200,10 +200,7 @@ class CurveBoard {
     // Pore pressure only where a test has it (undrained, constant volume, or a pore fluid).
     const water = this.entries.some((e) => e.view.request?.fluid || e.view.request?.test?.drainage !== 'drained');
     const kinds = curveKinds(cyclic).filter((k) => (!this.kinds || this.kinds.includes(k.id)) && (water || !['u', 'ru'].includes(k.id)));
-    const meta = this.entries.map((e) => {
-      const t = e.view.request?.test || {};
-      return { curve: e.curve.data, effectiveConfining: (t.confining_pressure_pa || 1) - (t.back_pressure_pa || 0), frequency: t.loading?.frequency_hz || 1 };
-    });
+    const meta = this.entries.map((e) => curveMeta(e.curve.data, e.view.request?.test));
     for (const k of kinds) {
       if (!this.plots.has(k.id)) this.plots.set(k.id, new XYPlot(this.grid, { id: k.id, title: k.title, x: { label: k.x }, y: { label: k.y } }));
       const lines = this.entries.map((e, i) => {

@@ -227,18 +227,27 @@ function save(href, filename) {
   a.remove();
 }
 
+// What the curves need of a test besides its curve: the effective confining pressure and the back
+// pressure (the curve's pore pressure is absolute over the atmosphere: u0 = back pressure, so
+// r_u = (u - u_back) / sigma'_3c), and the cyclic frequency.
+export function curveMeta(curve, test = {}) {
+  const back = test.back_pressure_pa || 0;
+  return { curve, backPressure: back, effectiveConfining: (test.confining_pressure_pa || 1) - back, frequency: test.loading?.frequency_hz || 1 };
+}
+const excessRatio = (c, t) => c.pore_pressure_pa.map((u) => (u - t.backPressure) / t.effectiveConfining);
+
 // The curves a test page shows: [id, title, x label, y label, (test) => {x, y}] from the
 // curve's columns (SI) to the units people read.
 const kPa = (v) => v / 1e3, pct = (v) => v * 100;
 export function curveKinds(cyclic) {
   const list = [
     { id: 'q', title: 'Deviator stress q against axial strain', x: '\u03b5a (%)', y: 'q (kPa)', f: (c) => [c.axial_strain.map(pct), c.q_pa.map(kPa)] },
-    { id: 'u', title: 'Excess pore pressure ratio r_u against axial strain', x: '\u03b5a (%)', y: 'r_u = \u0394u / \u03c3\u2032\u2083c', f: (c, t) => [c.axial_strain.map(pct), c.pore_pressure_pa.map((u) => u / t.effectiveConfining)] },
+    { id: 'u', title: 'Excess pore pressure ratio r_u against axial strain', x: '\u03b5a (%)', y: 'r_u = \u0394u / \u03c3\u2032\u2083c', f: (c, t) => [c.axial_strain.map(pct), excessRatio(c, t)] },
     { id: 'ev', title: 'Volumetric strain against axial strain', x: '\u03b5a (%)', y: '\u03b5v (%)', f: (c) => [c.axial_strain.map(pct), c.volumetric_strain.map(pct)] },
     { id: 'path', title: 'Effective stress path q against p\u2032', x: 'p\u2032 (kPa)', y: 'q (kPa)', f: (c) => [c.p_eff_pa.map(kPa), c.q_pa.map(kPa)], csl: true },
     { id: 'ratio', title: 'Stress ratio q/p\u2032 against axial strain', x: '\u03b5a (%)', y: 'q / p\u2032', f: (c) => [c.axial_strain.map(pct), c.stress_ratio] },
   ];
-  if (cyclic) list.push({ id: 'ru', title: 'r_u against cycles', x: 'cycles', y: 'r_u', f: (c, t) => [c.time_s.map((s) => (s - c.time_s[0]) * t.frequency), c.pore_pressure_pa.map((u) => u / t.effectiveConfining)] });
+  if (cyclic) list.push({ id: 'ru', title: 'r_u against cycles', x: 'cycles', y: 'r_u', f: (c, t) => [c.time_s.map((s) => (s - c.time_s[0]) * t.frequency), excessRatio(c, t)] });
   return list;
 }
 
