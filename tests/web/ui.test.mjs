@@ -380,6 +380,18 @@ test('r_u is the excess over the back pressure: a back-pressured test starts at 
   assert.deepEqual(ru.plain.map((v) => +v.toFixed(6)), [5, 5.6, 5.4]);  // no back pressure: u / sigma'_3c
 });
 
+test('tick labels keep the decimals their spacing needs: a sealed test\'s tiny volumetric strain reads', async () => {
+  await open('#/');
+  const labels = await page.evaluate(async () => {
+    const { tickLabels } = await import('/js/plots.js');
+    return [tickLabels([0, 0.0002, 0.0004, 0.0006]), tickLabels([0, 2e-6, 4e-6]), tickLabels([0, 10, 20]), tickLabels([0, 0.05, 0.1])];
+  });
+  for (const l of labels) assert.equal(new Set(l).size, l.length, `labels told apart: ${l}`);
+  assert.deepEqual(labels[0], ['0.0000', '0.0002', '0.0004', '0.0006']);
+  assert.deepEqual(labels[1], ['0', '2.0e-6', '4.0e-6']);
+  assert.deepEqual(labels[2], ['0', '10', '20']);
+});
+
 test('a cyclic preset\'s estimate says it is the longest the test may run', async () => {
   await open('#/');
   await page.selectOption('#preset', 'cyclic-liquefaction');

@@ -14,6 +14,18 @@ function range(values, pad = 0.05) {
   return [lo - d, hi + d];
 }
 
+// Tick labels with as many decimals as the ticks' spacing needs (uPlot's default keeps three, so
+// a sealed test's volumetric strain read 0.001, 0.001, 0, 0, ...); below 1e-3, powers of ten.
+export function tickLabels(splits) {
+  if (splits.length < 2) return splits.map((v) => fmt(v));
+  const step = Math.abs(splits[1] - splits[0]) || 1;
+  const big = Math.max(...splits.map((v) => Math.abs(v)));
+  const decimals = Math.max(0, Math.ceil(-Math.log10(step) - 1e-9));
+  if (decimals <= 4 || !(big > 0)) return splits.map((v) => (Object.is(v, -0) ? 0 : v).toFixed(Math.min(decimals, 4)));
+  const digits = Math.max(0, Math.ceil(Math.log10(big / step) - 1e-9));
+  return splits.map((v) => (v === 0 ? '0' : v.toExponential(digits)));
+}
+
 const fmt = (v) => (v == null || !Number.isFinite(v) ? '–' : Math.abs(v) >= 1000 || (Math.abs(v) < 0.01 && v !== 0) ? v.toPrecision(4) : (+v.toPrecision(4)).toString());
 
 // spec: {id, title, x: {label}, y: {label}}; lines: [{label, x: [], y: [], dash}]; extra lines
@@ -95,8 +107,11 @@ export class XYPlot {
     const grid = dark ? '#555555' : '#e3e3e3';
     // Axis type follows the page's (the lesson's projector size, the larger-text switch).
     const fs = parseFloat(getComputedStyle(this.figure).fontSize) || 16;
-    const axis = (label) => ({ label, stroke: ink, grid: { stroke: grid, width: 1 }, ticks: { stroke: grid },
-      labelSize: Math.round(fs * 1.5), size: Math.round(fs * 3.5), font: `${Math.round(fs * 0.85)}px system-ui`, labelFont: `${Math.round(fs * 0.95)}px system-ui` });
+    // The y axis as wide as its longest tick label needs (0.0006, 2.0e-6), its title clear of them.
+    const width_for = (values) => Math.round(fs * 2.3 + fs * 0.52 * Math.max(3, ...(values || []).map((v) => String(v).length)));
+    const axis = (label, vertical) => ({ label, stroke: ink, grid: { stroke: grid, width: 1 }, ticks: { stroke: grid }, values: (u, splits) => tickLabels(splits),
+      labelSize: Math.round(fs * 1.5), size: vertical ? (u, values) => width_for(values) : Math.round(fs * 3.5),
+      font: `${Math.round(fs * 0.85)}px system-ui`, labelFont: `${Math.round(fs * 0.95)}px system-ui` });
     const self = this;
     this.u = new uPlot({
       mode: 2,
@@ -108,7 +123,7 @@ export class XYPlot {
         x: { time: false, range: () => range(this.lines.flatMap((l) => l.x)) },
         y: { range: () => range(this.lines.flatMap((l) => l.y)) },
       },
-      axes: [axis(this.spec.x.label), axis(this.spec.y.label)],
+      axes: [axis(this.spec.x.label, false), axis(this.spec.y.label, true)],
       series: [{}, ...this.lines.map((l, i) => ({
         label: l.label,
         stroke: l.color || COLORS[i % COLORS.length],
