@@ -568,19 +568,14 @@ double PoreFluid::interpolate(const Grid& f, const Vec3& p, const std::vector<do
 }
 
 double PoreFluid::centre_pressure() const {
-  const Vec3 c = domain_.cylinder ? Vec3{0, 0, 0.5 * (domain_.z0 + domain_.z1)}
-                                  : Vec3{0.5 * (domain_.x0 + domain_.x1), 0.5 * (domain_.y0 + domain_.y1),
-                                         0.5 * (domain_.z0 + domain_.z1)};
-  if (!domain_.cylinder) return pressure_at(c);
-  // On the axis: the mean over the inner ring's sectors at mid-height.
-  double s = 0;
-  const int k = s_.n3 / 2;
-  for (int j = 0; j < s_.n2; ++j) s += pressure_[index(0, j, k)];
-  return s_.n3 % 2 == 1 ? s / s_.n2 : 0.5 * (s / s_.n2 + [&] {
-                                        double t = 0;
-                                        for (int j = 0; j < s_.n2; ++j) t += pressure_[index(0, j, k - 1)];
-                                        return t / s_.n2;
-                                      }());
+  if (!domain_.cylinder)
+    return pressure_at(
+        {0.5 * (domain_.x0 + domain_.x1), 0.5 * (domain_.y0 + domain_.y1), 0.5 * (domain_.z0 + domain_.z1)});
+  // On the axis: the inner ring's mean at mid-height (of the middle layer, or the two beside it).
+  std::vector<double> core;
+  core_means(pressure_, core);
+  const std::size_t k = static_cast<std::size_t>(s_.n3 / 2);
+  return s_.n3 % 2 == 1 ? core[k] : 0.5 * (core[k] + core[k - 1]);
 }
 
 double PoreFluid::max_pressure() const { return *std::max_element(pressure_.begin(), pressure_.end()); }
