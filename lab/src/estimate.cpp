@@ -29,10 +29,11 @@ struct CostPoint {
 // The model's constants, measured on the project's machine by whole tests (`vgl run`) to 15%
 // axial strain from 1,000 to 100,000 grains, dry and coupled, on one and two threads.
 // BEGIN fitted constants: `bench/whole_test --fit --write` rewrites this block from measured runs.
-// Fitted 2026-12-25 by bench/whole_test --fit from 28 runs (vgl of 5300df6).
-// coupled, one thread, two spinning and two passive), the 100,000-grain runs and the presets of
-// bench/results/whole-test-2026-12-22-s13/ (vgl of 5224488 with the several-thread probe), every
-// run's seconds over its own probe's factor. Step counts are the lab's, the same on any machine.
+// Fitted 2026-12-25 by bench/whole_test --fit from 28 runs (vgl of 5300df6) of
+// bench/results/whole-test-2026-12-25-s17-grid/ (1,000-20,000 grains, dry and coupled, one thread,
+// two spinning and two passive; 100,000 grains both waits) and the presets of
+// bench/results/whole-test-2026-12-25-s17-presets/, every run's seconds over its own probe's
+// factor. Step counts are the lab's, the same on any machine.
 constexpr double kStiffnessPerGrain = 15.86;          // k^n multiples in the critical step (shearing's steps)
 constexpr double kFluidStepFactor = 0.9816;           // shearing steps with the pore fluid over dry ones
 constexpr double kSearchExtraSpecimens = 0.8921;       // a porosity target's trials: 1 + this x (1,000 / N)^0.5
