@@ -1041,8 +1041,7 @@ nlohmann::json Run::fluid_stage_summary() {
   s["cavitation"] = {{"reached", cavitation_strain_ >= 0},
                      {"axial_strain", cavitation_strain_ >= 0 ? nlohmann::json(cavitation_strain_) : nullptr},
                      // The lowest cell at any fluid step (where cavitation starts), and the lowest
-                     // mean of the records: a shear band's cells can reach the vapour pressure while
-                     // the mean stays hundreds of kPa above it.
+                     // mean of the records: a sealed cell can sit hundreds of kPa below the mean.
                      {"min_absolute_pore_pressure_pa",
                       lowest_cell_pressure_ < 1e300
                           ? nlohmann::json(back_pressure_ + lowest_cell_pressure_ + kAtmosphericPa)
