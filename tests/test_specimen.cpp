@@ -682,11 +682,12 @@ TEST_CASE("preset bonded-clayey-silt: bonds break, the sealed clay's pore pressu
   // Sealed and saturated: B from the check near 1.
   CHECK(fl["sealed"].get<bool>());
   CHECK(s["skempton_b"].get<double>() > 0.98);
-  // Bonds: about half break (0.51-0.52 at seeds 1, 2, 3 and 5), and with them the cohesive part
-  // of the strength goes: the mobilised friction angle falls from the peak by 8-9 degrees.
+  // Bonds: about half break (0.52-0.53 at seeds 1 and 5 with the axis core; 0.51-0.52 at seeds
+  // 1, 2, 3 and 5 before it), and with them the cohesive part of the strength goes: the mobilised
+  // friction angle falls from the peak by 7.7-9.3 degrees (seeds 5 and 1).
   CHECK(s["bonds_broken"].get<double>() > 0.4 * s["bonds_installed"].get<double>());
   CHECK(s["friction_angle_peak_deg"].get<double>() > s["friction_angle_end_deg"].get<double>() + 5);
-  // The pore pressure the collapse releases (82-84 kPa of excess at the peak of u).
+  // The pore pressure the collapse releases (82.6-83.6 kPa of excess at the peak of u, seeds 1 and 5).
   CHECK(s["max_pore_pressure_pa"].get<double>() > req.test.back_pressure_pa + 50e3);
   // The water stays liquid: no cell reached the vapour pressure at any fluid step.
   CHECK_FALSE(fl["cavitation"]["reached"].get<bool>());

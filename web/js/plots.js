@@ -108,9 +108,9 @@ export class XYPlot {
     // Axis type follows the page's (the lesson's projector size, the larger-text switch).
     const fs = parseFloat(getComputedStyle(this.figure).fontSize) || 16;
     // The y axis as wide as its longest tick label needs (0.0006, 2.0e-6), its title clear of them.
-    const width_for = (values) => Math.round(fs * 2.3 + fs * 0.52 * Math.max(3, ...(values || []).map((v) => String(v).length)));
+    const widthFor = (values) => Math.round(fs * 2.3 + fs * 0.52 * Math.max(3, ...(values || []).map((v) => String(v).length)));
     const axis = (label, vertical) => ({ label, stroke: ink, grid: { stroke: grid, width: 1 }, ticks: { stroke: grid }, values: (u, splits) => tickLabels(splits),
-      labelSize: Math.round(fs * 1.5), size: vertical ? (u, values) => width_for(values) : Math.round(fs * 3.5),
+      labelSize: Math.round(fs * 1.5), size: vertical ? (u, values) => widthFor(values) : Math.round(fs * 3.5),
       font: `${Math.round(fs * 0.85)}px system-ui`, labelFont: `${Math.round(fs * 0.95)}px system-ui` });
     const self = this;
     this.u = new uPlot({
