@@ -87,7 +87,10 @@ void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::ve
     const int t = omp_get_thread_num();
     const std::size_t chunk = (n + nthreads - 1) / nthreads;
     const std::size_t i0 = std::min(n, chunk * t), i1 = std::min(n, i0 + chunk);
-    auto& out = local[static_cast<std::size_t>(t)];
+    // The thread's row buffer, moved here for the loop and back after it: the vectors of
+    // `local` sit side by side, and resizing them in place (twice a grain) made the cores fight
+    // over the cache line of their sizes (x1.4 per grain on two threads).
+    std::vector<std::uint32_t> out = std::move(local[static_cast<std::size_t>(t)]);
     out.clear();
     out.reserve((i1 - i0) * 8);
     for (std::size_t i = i0; i < i1; ++i) {
@@ -126,6 +129,7 @@ void find_candidates(const Grains& g, const CellGrid& grid, double skin, std::ve
       std::sort(out.begin() + static_cast<std::ptrdiff_t>(row0), out.end());
       row_start[i + 1] = static_cast<std::uint32_t>(count);
     }
+    local[static_cast<std::size_t>(t)] = std::move(out);
   }
   for (std::size_t i = 0; i < n; ++i) row_start[i + 1] += row_start[i];
   js.clear();
