@@ -45,3 +45,8 @@ target_link_libraries(speed_probe PRIVATE vgl_lab vgl_warnings)
 # One fluid step's grain-side cost (spreading, solve, forces) on one and two threads.
 add_executable(fluid_update fluid_update.cpp)
 target_link_libraries(fluid_update PRIVATE vgl_lab vgl_warnings)
+
+# The eigenvalue bound's cost per build (the operator's build, its product, a power iteration)
+# on one and two threads (docs/benchmarks.md, "Session 19").
+add_executable(eigen_bound_cost eigen_bound_cost.cpp)
+target_link_libraries(eigen_bound_cost PRIVATE vgl_lab vgl_warnings)

@@ -130,8 +130,9 @@ TEST_CASE(
 
 TEST_CASE("the power iteration gives bitwise the same estimate on one thread and on two",
           "[engine][time_step][reproducible]") {
-  // apply() sums each grain's terms in pair order whatever the threads: the step it sets, and so
-  // the whole run, do not depend on the thread count.
+  // apply() sums each grain's terms in pair order whatever the threads, and the dot products add
+  // their fixed chunks in chunk order: the step it sets, and so the whole run, do not depend on
+  // the thread count.
   ScaledStiffness op = operator_of(dense_packing());
   op.parallel = true;
   auto estimate = [&](int threads) {

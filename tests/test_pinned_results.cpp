@@ -97,7 +97,10 @@ TEST_CASE("a short drained test gives the pinned results", "[pinned]") {
   // "eigenvalue_safety": 0.75 it gives the hashes before (0x3c92c8d06067dd15, 0x63c9a05ee1d9a676).
   // And when the state search's first guess read the walls and the stress (another preparation
   // friction, so another specimen; with the offset at 0: 0x476d6e513eebb2a7, 0x428f983ca4886a14).
-  check_pinned(short_test("drained"), "0x9f84207443edc649", "0xeff28018fe2a9865");
+  // And when the power iteration's dot products summed in eight lanes per chunk of the vector
+  // (the eigenvalue estimate's last bits, so the step's; before: 0x9f84207443edc649,
+  // 0xeff28018fe2a9865).
+  check_pinned(short_test("drained"), "0xbae2884bbee45f58", "0x63e4913e44597578");
 }
 
 TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]") {
@@ -116,6 +119,7 @@ TEST_CASE("a short coupled undrained test gives the pinned results", "[pinned]")
   // integral gain was held at 0.5 per fluid step (0.02 at fast's interval 25; before, 0.05 per
   // DEM step: 0x19b3ebe1bfc435c6, 0x2059af0de59e41f9). And when the spreading's blocks of grains
   // went from 1,024 to 256 (its 300 grains two blocks; summation order only; before:
-  // 0x3a37251f74ba693b, 0x0e86a8b6eb13426c).
-  check_pinned(r, "0x9a4d5ac3565e3ca8", "0xc3f974011c3cef0f");
+  // 0x3a37251f74ba693b, 0x0e86a8b6eb13426c). And when the power iteration's dot products summed
+  // in eight lanes per chunk (the step's last bits; before: 0x9a4d5ac3565e3ca8, 0xc3f974011c3cef0f).
+  check_pinned(r, "0x2f9c3f92bc266cad", "0x2137e3d5479b19e9");
 }

@@ -24,14 +24,62 @@ void add3(double* y, const Vec3& v) {
   y[2] += v.z;
 }
 
-bool normalise(std::vector<double>& x) {
-  double xx = 0;
-  for (double v : x) xx += v * v;
-  if (!(xx > 0) || !std::isfinite(xx)) return false;
-  const double s = 1 / std::sqrt(xx);
-  for (double& v : x) v *= s;
-  return true;
+// The power iteration's sums per fixed chunk of the vector (added in chunk order: the same bits on
+// any thread count), eight lanes each within a chunk (eight chains of additions in flight).
+constexpr std::int64_t kDotChunk = 384;  // 64 grains' values
+struct Dots {
+  double xy = 0, yy = 0;
+};
+Dots chunk_dots(const double* __restrict xs, const double* __restrict ys, std::int64_t begin, std::int64_t end) {
+  double a[8] = {}, b[8] = {};
+  std::int64_t k = begin;
+  for (; k + 8 <= end; k += 8)
+    for (std::int64_t l = 0; l < 8; ++l) {
+      a[l] += xs[k + l] * ys[k + l];
+      b[l] += ys[k + l] * ys[k + l];
+    }
+  for (std::int64_t l = 0; k < end; ++k, ++l) {
+    a[l] += xs[k] * ys[k];
+    b[l] += ys[k] * ys[k];
+  }
+  const auto tree = [](const double* v) { return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])); };
+  return {tree(a), tree(b)};
 }
+
+// x . y and y . y, and y scaled to unit length where `scale` (and y . y is finite and positive:
+// else y is left as it was). The chunks are dealt to the threads as apply() deals the grains
+// (static, in order), so each thread reads and scales what it wrote.
+Dots dots_and_scale(const std::vector<double>& x, std::vector<double>& y, bool scale, bool parallel,
+                    std::vector<Dots>& part) {
+  const std::int64_t m = static_cast<std::int64_t>(y.size()), chunks = (m + kDotChunk - 1) / kDotChunk;
+  part.resize(static_cast<std::size_t>(chunks));
+  const double* xs = x.data();
+  double* ys = y.data();
+  Dots total;
+#pragma omp parallel if (parallel)
+  {
+#pragma omp for schedule(static)
+    for (std::int64_t c = 0; c < chunks; ++c)
+      part[static_cast<std::size_t>(c)] = chunk_dots(xs, ys, kDotChunk * c, std::min(m, kDotChunk * (c + 1)));
+    Dots d;  // every thread adds the chunks alike
+    for (const Dots& e : part) {
+      d.xy += e.xy;
+      d.yy += e.yy;
+    }
+    const bool ok = d.yy > 0 && std::isfinite(d.yy);
+    const double s = ok ? 1 / std::sqrt(d.yy) : 1.0;
+    if (scale && ok) {
+#pragma omp for schedule(static)
+      for (std::int64_t c = 0; c < chunks; ++c)
+        for (std::int64_t k = kDotChunk * c; k < std::min(m, kDotChunk * (c + 1)); ++k) ys[k] *= s;
+    }
+#pragma omp single nowait
+    total = d;
+  }
+  return total;
+}
+
+bool finite_positive(double v) { return v > 0 && std::isfinite(v); }
 
 }  // namespace
 
@@ -149,18 +197,18 @@ void ScaledStiffness::apply(const std::vector<double>& x, std::vector<double>& y
 
 double power_iteration(const ScaledStiffness& op, std::vector<double>& x, std::vector<double>& y, int iterations) {
   const std::size_t m = 6 * op.a.size();
-  if (x.size() != m || !normalise(x)) {
+  std::vector<Dots> part;
+  if (x.size() != m || !finite_positive(dots_and_scale(x, x, true, op.parallel, part).yy)) {
     x.resize(m);
     for (std::size_t k = 0; k < m; ++k) x[k] = start_value(k);
-    normalise(x);
+    dots_and_scale(x, x, true, op.parallel, part);
   }
   double best = 0;
   for (int it = 0; it < iterations; ++it) {
     op.apply(x, y);
-    double xy = 0;
-    for (std::size_t k = 0; k < m; ++k) xy += x[k] * y[k];
-    best = std::max(best, xy);  // every Rayleigh quotient is a lower bound on lambda_max
-    if (!normalise(y)) break;   // no stiffness at all: keep x
+    const Dots d = dots_and_scale(x, y, true, op.parallel, part);
+    best = std::max(best, d.xy);        // every Rayleigh quotient is a lower bound on lambda_max
+    if (!finite_positive(d.yy)) break;  // no stiffness at all: keep x
     std::swap(x, y);
   }
   return best;

@@ -47,7 +47,9 @@ struct ScaledStiffness {
 
 // Power iteration from x (warm start: the last call's vector; empty or the wrong size: a fixed
 // pseudo-random start). Returns the largest Rayleigh quotient met, a lower bound on lambda_max;
-// x is left normalised, the estimate of the top eigenvector. `y` is scratch.
+// x is left normalised, the estimate of the top eigenvector. `y` is scratch. The dot products
+// run on the threads apply() runs on, over fixed chunks added in order (the same bits on any
+// thread count), each thread on the part of y it wrote.
 double power_iteration(const ScaledStiffness& op, std::vector<double>& x, std::vector<double>& y, int iterations);
 
 // The stability limit for an estimate of lambda_max: 2 / sqrt((1 + alpha) lambda), times
