@@ -349,17 +349,22 @@ void wall_forces_range(Grains& g, const std::vector<Wall>& walls,
 void sum_wall_forces(std::vector<Wall>& walls, const std::vector<std::vector<WallHit>>& hits, double dt) {
   for (std::size_t w = 0; w < walls.size(); ++w) {
     Wall& wall = walls[w];
-    wall.force = {};
-    wall.normal_force = 0;
-    wall.stiffness_sum = 0;
-    wall.contacts = 0;
+    // Summed in locals, stored once: summed in the wall's own fields, every addition went through
+    // memory (the compiler cannot tell the wall from the hits), a chain of store-to-load waits.
+    Vec3 force{};
+    double normal_force = 0, stiffness_sum = 0;
+    int contacts = 0;
     for (const WallHit& hit : hits[w]) {
       if (hit.fn <= 0) continue;
-      wall.force -= hit.f;
-      wall.normal_force += hit.fn;
-      wall.stiffness_sum += hit.kw;
-      ++wall.contacts;
+      force -= hit.f;
+      normal_force += hit.fn;
+      stiffness_sum += hit.kw;
+      ++contacts;
     }
+    wall.force = force;
+    wall.normal_force = normal_force;
+    wall.stiffness_sum = stiffness_sum;
+    wall.contacts = contacts;
     // Power of the wall on the grains: the face moves along +normal (plane) or outward (cylinder).
     const double power = (wall.kind == WallKind::plane ? 1.0 : -1.0) * wall.normal_force * wall.velocity;
     wall.work_on_grains += power * dt;

@@ -2,20 +2,6 @@
 
 namespace vgl::engine {
 
-double Wall::distance(const Vec3& p) const {
-  if (kind == WallKind::plane) return dot(p - point, normal);
-  const double dx = p.x - axis_x, dy = p.y - axis_y;
-  return radius - std::sqrt(dx * dx + dy * dy);
-}
-
-Vec3 Wall::inward_normal(const Vec3& p) const {
-  if (kind == WallKind::plane) return normal;
-  const double dx = p.x - axis_x, dy = p.y - axis_y;
-  const double rho = std::sqrt(dx * dx + dy * dy);
-  if (rho < 1e-300) return {-1, 0, 0};
-  return {-dx / rho, -dy / rho, 0};
-}
-
 void Wall::advance(double dt) {
   if (kind == WallKind::plane)
     point += normal * (velocity * dt);

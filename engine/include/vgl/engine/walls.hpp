@@ -1,6 +1,7 @@
 #pragma once
 // Rigid, frictionless walls: planes (platens, the sides of a cuboid) and the inside of a
 // vertical cylinder (the lateral membrane of the triaxial cell). Position or velocity control.
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -26,10 +27,21 @@ struct Wall {
   int contacts = 0;
   double work_on_grains = 0;  // cumulative work done by the wall on the grains, J
 
-  // Current signed gap between a sphere centre and the wall's face (positive inside).
-  double distance(const Vec3& p) const;
+  // Current signed gap between a sphere centre and the wall's face (positive inside). Inline,
+  // as inward_normal: the grain pass calls both for every candidate at every step.
+  double distance(const Vec3& p) const {
+    if (kind == WallKind::plane) return dot(p - point, normal);
+    const double dx = p.x - axis_x, dy = p.y - axis_y;
+    return radius - std::sqrt(dx * dx + dy * dy);
+  }
   // Unit vector from the wall into the specimen at the point nearest p.
-  Vec3 inward_normal(const Vec3& p) const;
+  Vec3 inward_normal(const Vec3& p) const {
+    if (kind == WallKind::plane) return normal;
+    const double dx = p.x - axis_x, dy = p.y - axis_y;
+    const double rho = std::sqrt(dx * dx + dy * dy);
+    if (rho < 1e-300) return {-1, 0, 0};
+    return {-dx / rho, -dy / rho, 0};
+  }
   void advance(double dt);
   // How far the wall moved since the last neighbour build (a Verlet skin criterion).
   double displacement_since(double ref) const {
