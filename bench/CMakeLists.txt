@@ -50,3 +50,9 @@ target_link_libraries(fluid_update PRIVATE vgl_lab vgl_warnings)
 # on one and two threads (docs/benchmarks.md, "Session 19").
 add_executable(eigen_bound_cost eigen_bound_cost.cpp)
 target_link_libraries(eigen_bound_cost PRIVATE vgl_lab vgl_warnings)
+
+# The paper's main claim (coupled undrained at k = 1e-14 against constant volume) over seeds, on
+# the specimen of tests/test_fluid.cpp (docs/model.md, "The cylinder's axis").
+add_executable(main_claim_seeds main_claim_seeds.cpp)
+target_include_directories(main_claim_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_link_libraries(main_claim_seeds PRIVATE vgl_lab vgl_warnings)

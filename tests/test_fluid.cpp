@@ -20,7 +20,9 @@ using vgl::engine::FluidDomain;
 using vgl::engine::PoreFluid;
 using vgl::engine::PoreFluidSettings;
 using vgl::engine::Vec3;
+using vgl::test::clay_permeability_cylinder;
 using vgl::test::CollectingSink;
+using vgl::test::curve_distance;
 
 namespace {
 
@@ -42,25 +44,6 @@ double terzaghi_pressure(double z_from_drain, double H, double tv) {
     u += 2 / M * std::sin(M * z_from_drain / H) * std::exp(-M * M * tv);
   }
   return u;
-}
-
-// A curve's value at a strain, averaged over +-0.5% axial strain: DEM curves of a few hundred
-// grains carry stick-slip noise at the record scale that no two runs share.
-double value_at(const std::vector<TriaxialRecord>& rec, double eps, double TriaxialRecord::*field) {
-  double s = 0;
-  int n = 0;
-  for (const auto& r : rec)
-    if (std::abs(r.axial_strain - eps) <= 0.005 + 1e-12) {
-      s += r.*field;
-      ++n;
-    }
-  if (n > 0) return s / n;
-  for (std::size_t k = 1; k < rec.size(); ++k)
-    if (rec[k].axial_strain >= eps) {
-      const double f = (eps - rec[k - 1].axial_strain) / (rec[k].axial_strain - rec[k - 1].axial_strain);
-      return rec[k - 1].*field + f * (rec[k].*field - rec[k - 1].*field);
-    }
-  return rec.back().*field;
 }
 
 }  // namespace
@@ -207,18 +190,8 @@ TEST_CASE("coupled undrained and constant volume give the same q and u (the pape
     const auto rc = run_triaxial(undrained, coupled, 1);
     run_triaxial(constant_volume, cv, 1);
     REQUIRE(coupled.records.size() > 20);
-    double q_diff = 0, q_norm = 0, u_diff = 0, mass_err = 0;
-    int points = 0;
-    for (double eps = 0.005; eps <= 0.095 + 1e-9; eps += 0.0025, ++points) {
-      const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa),
-                   qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
-      const double uc = value_at(coupled.records, eps, &TriaxialRecord::pore_pressure_pa);
-      const double uv = value_at(cv.records, eps, &TriaxialRecord::pore_pressure_pa);
-      q_diff += (qc - qv) * (qc - qv);
-      q_norm += qv * qv;
-      u_diff += (uc - uv) * (uc - uv);
-    }
-    const double q_err = std::sqrt(q_diff / q_norm), ru_err = std::sqrt(u_diff / points) / 100e3;
+    const auto [q_err, ru_err] = curve_distance(coupled.records, cv.records, 0.095, 100e3);
+    double mass_err = 0;
     for (const auto& r : coupled.records) mass_err = std::max(mass_err, r.fluid_mass_error);
     const double k_skel_bound = 2.2e9 / 0.40 / 50;  // K_f / n > 50 K_skel holds for K_skel below this
     INFO("seed " << seed << ": relative L2 error of q " << q_err << ", RMS error of u / sigma'_3c " << ru_err);
@@ -319,28 +292,14 @@ std::pair<double, double> range_of(const std::vector<TriaxialRecord>& rec, doubl
 TEST_CASE("real water at k = 1e-14: coupled undrained matches constant volume; an unstable interval is refused",
           "[fluid][permeability]") {
   // The medium-dense cylinder of the main-claim test, with water of 2.2 GPa and a clayey
-  // silt's permeability: the coupling interval is chosen from the fluid's time scale.
-  auto undrained = small_test(0.40, 0.2, Drainage::undrained),
-       constant_volume = small_test(0.40, 0.2, Drainage::constant_volume);
-  undrained.specimen.shape = constant_volume.specimen.shape = SpecimenShape::cylinder;
-  undrained.test.loading.max_axial_strain = constant_volume.test.loading.max_axial_strain = 0.05;
-  undrained.fluid->permeability_m2 = 1e-14;
-  undrained.test.b_check = BCheckSpec{10e3};
+  // silt's permeability: the coupling interval is chosen from the fluid's time scale. Its seeds
+  // 1-6: bench/main_claim_seeds.
+  auto undrained = clay_permeability_cylinder(Drainage::undrained),
+       constant_volume = clay_permeability_cylinder(Drainage::constant_volume);
   CollectingSink coupled, cv;
   const auto rc = run_triaxial(undrained, coupled, 1);
   run_triaxial(constant_volume, cv, 1);
-  double q_diff = 0, q_norm = 0, u_diff = 0;
-  int points = 0;
-  for (double eps = 0.005; eps <= 0.045 + 1e-9; eps += 0.0025, ++points) {
-    const double qc = value_at(coupled.records, eps, &TriaxialRecord::q_pa),
-                 qv = value_at(cv.records, eps, &TriaxialRecord::q_pa);
-    const double uc = value_at(coupled.records, eps, &TriaxialRecord::pore_pressure_pa),
-                 uv = value_at(cv.records, eps, &TriaxialRecord::pore_pressure_pa);
-    q_diff += (qc - qv) * (qc - qv);
-    q_norm += qv * qv;
-    u_diff += (uc - uv) * (uc - uv);
-  }
-  const double q_err = std::sqrt(q_diff / q_norm), ru_err = std::sqrt(u_diff / points) / 100e3;
+  const auto [q_err, ru_err] = curve_distance(coupled.records, cv.records, 0.045, 100e3);
   const auto& fl = rc.summary["fluid"];
   const double k_skel = fl["skeleton_bulk_modulus_pa"].get<double>(),
                n = rc.summary["porosity_after_consolidation"].get<double>();
