@@ -35,6 +35,12 @@ fi
 log "one neighbour build, one and two threads (#17)"
 "$build/bin/neighbour_build" $([[ $quick == 1 ]] && echo "2000 50" || echo "10000 200") > "bench/results/neighbour-build-$day$tag.jsonl"
 
+log "the eigenvalue bound per neighbour build, one and two threads (#17)"
+"$build/bin/eigen_bound_cost" $([[ $quick == 1 ]] && echo "2000 50 3" || echo "10000 200 5") > "bench/results/eigen-bound-cost-$day$tag.jsonl"
+
+log "the paper's main claim at k = 1e-14 over seeds (coupled against constant volume)"
+"$build/bin/main_claim_seeds" 1 $([[ $quick == 1 ]] && echo 2 || echo 6) > "bench/results/main-claim-seeds-$day$tag.jsonl"
+
 log "one fluid step's grain-side cost (spreading, solve, forces), one and two threads (#17)"
 "$build/bin/fluid_update" $([[ $quick == 1 ]] && echo "2000 300" || echo "5000 2000") > "bench/results/fluid-update-$day$tag.jsonl"
 
