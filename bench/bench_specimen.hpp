@@ -18,4 +18,16 @@ inline lab::TestRequest cost_specimen(int particles, double max_axial_strain) {
   return r;
 }
 
+// The settled packing the engine benchmarks step (engine_throughput, time_step_bound,
+// eigen_bound_cost): the defaults, but a dense cuboid of n grains (porosity 0.38 at a
+// preparation friction of 0.1).
+inline lab::TestRequest dense_packing_request(int particles) {
+  lab::TestRequest r;
+  r.specimen.shape = lab::SpecimenShape::cuboid;
+  r.specimen.particles = particles;
+  r.specimen.porosity = 0.38;
+  r.specimen.preparation_friction = 0.1;
+  return r;
+}
+
 }  // namespace vgl::bench

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "vgl/engine/stability.hpp"
+#include "bench_specimen.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
 namespace {
@@ -50,11 +51,7 @@ int main(int argc, char** argv) {
   const int n = argc > 1 ? std::atoi(argv[1]) : 10000;
   const int reps = argc > 2 ? std::atoi(argv[2]) : 200;
   const int repeats = argc > 3 ? std::atoi(argv[3]) : 5;
-  vgl::lab::TestRequest request;
-  request.specimen.shape = vgl::lab::SpecimenShape::cuboid;
-  request.specimen.particles = n;
-  request.specimen.porosity = 0.38;
-  request.specimen.preparation_friction = 0.1;
+  const vgl::lab::TestRequest request = vgl::bench::dense_packing_request(n);
   vgl::lab::TriaxialCell cell(request);
   cell.prepare([](double) {}, [] { return false; });
   cell.stop_walls();

@@ -32,6 +32,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "bench_specimen.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
 namespace {
@@ -93,11 +94,7 @@ struct Settled {
 };
 
 Settled settle(int n, int threads) {
-  vgl::lab::TestRequest request;  // the defaults, but a dense cuboid of n grains
-  request.specimen.shape = vgl::lab::SpecimenShape::cuboid;
-  request.specimen.particles = n;
-  request.specimen.porosity = 0.38;
-  request.specimen.preparation_friction = 0.1;
+  const vgl::lab::TestRequest request = vgl::bench::dense_packing_request(n);
   omp_set_num_threads(threads);
   const auto t0 = Clock::now();
   vgl::lab::TriaxialCell cell(request);  // keeps a reference to the request: both live here

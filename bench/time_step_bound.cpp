@@ -24,6 +24,7 @@
 #include <random>
 #include <vector>
 
+#include "bench_specimen.hpp"
 #include "vgl/lab/triaxial_cell.hpp"
 
 namespace {
@@ -181,11 +182,7 @@ int main(int argc, char** argv) {
   omp_set_num_threads(1);
   const int n = argc > 1 ? std::atoi(argv[1]) : 5000;
   const double safety = argc > 2 ? std::atof(argv[2]) : 0.9;
-  vgl::lab::TestRequest request;  // bench/engine_throughput's packing: a dense cuboid
-  request.specimen.shape = vgl::lab::SpecimenShape::cuboid;
-  request.specimen.particles = n;
-  request.specimen.porosity = 0.38;
-  request.specimen.preparation_friction = 0.1;
+  const vgl::lab::TestRequest request = vgl::bench::dense_packing_request(n);
   vgl::lab::TriaxialCell cell(request);
   cell.prepare([](double) {}, [] { return false; });
   cell.stop_walls();
