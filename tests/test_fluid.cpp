@@ -292,33 +292,36 @@ std::pair<double, double> range_of(const std::vector<TriaxialRecord>& rec, doubl
 TEST_CASE("real water at k = 1e-14: coupled undrained matches constant volume; an unstable interval is refused",
           "[fluid][permeability]") {
   // The medium-dense cylinder of the main-claim test, with water of 2.2 GPa and a clayey
-  // silt's permeability: the coupling interval is chosen from the fluid's time scale. Its seeds
-  // 1-6: bench/main_claim_seeds.
-  auto undrained = clay_permeability_cylinder(Drainage::undrained),
-       constant_volume = clay_permeability_cylinder(Drainage::constant_volume);
-  CollectingSink coupled, cv;
-  const auto rc = run_triaxial(undrained, coupled, 1);
-  run_triaxial(constant_volume, cv, 1);
-  const auto [q_err, ru_err] = curve_distance(coupled.records, cv.records, 0.045, 100e3);
-  const auto& fl = rc.summary["fluid"];
-  const double k_skel = fl["skeleton_bulk_modulus_pa"].get<double>(),
-               n = rc.summary["porosity_after_consolidation"].get<double>();
-  INFO("relative L2 error of q " << q_err << ", RMS error of u / sigma'_3c " << ru_err << "; K_skel " << k_skel
-                                 << ", B " << rc.summary["skempton_b"] << ", intervals " << fl["coupling_interval"]);
-  // The two runs start from one specimen and part as any two realisations do (0.120 in q on other
-  // last bits of every run; the references' chaos floor is 4-8% in peak q).
-  CHECK(q_err < 0.15);
-  CHECK(ru_err < 0.10);
-  // Constant volume stands for undrained only where the water is far stiffer than the skeleton.
-  CHECK(2.2e9 / n > 50 * k_skel);
-  CHECK(rc.summary["skempton_b"].get<double>() == Approx(1 / (1 + n * k_skel / 2.2e9)).margin(0.05));
-  CHECK(fl["coupling_interval"]["max"].get<int>() >= 1);
-  // The lateral servo within 2% of the cell pressure: seeds 1-6 of this specimen spanned 0.03-1.55%
-  // (2026-12-25; 1% held only at some).
-  const auto [s3_lo, s3_hi] = range_of(coupled.records, &TriaxialRecord::sigma3_pa);
-  CHECK(s3_lo > 0.98 * 100e3);
-  CHECK(s3_hi < 1.02 * 100e3);
+  // silt's permeability: the coupling interval is chosen from the fluid's time scale. Six
+  // specimens (seeds 1-6; bench/main_claim_seeds prints their figures: q 0.024-0.076, u's RMS
+  // 0.003-0.020 of sigma'_3c, 2026-12-25), about 2 s each.
+  for (std::uint64_t seed = 1; seed <= 6; ++seed) {
+    CollectingSink coupled, cv;
+    const auto rc = run_triaxial(clay_permeability_cylinder(Drainage::undrained, seed), coupled, 1);
+    run_triaxial(clay_permeability_cylinder(Drainage::constant_volume, seed), cv, 1);
+    const auto [q_err, ru_err] = curve_distance(coupled.records, cv.records, 0.045, 100e3);
+    const auto& fl = rc.summary["fluid"];
+    const double k_skel = fl["skeleton_bulk_modulus_pa"].get<double>(),
+                 n = rc.summary["porosity_after_consolidation"].get<double>();
+    INFO("seed " << seed << ": relative L2 error of q " << q_err << ", RMS error of u / sigma'_3c " << ru_err
+                 << "; K_skel " << k_skel << ", B " << rc.summary["skempton_b"] << ", intervals "
+                 << fl["coupling_interval"]);
+    // The two runs start from one specimen and part as any two realisations do (0.120 in q on
+    // other last bits of every run; the references' chaos floor is 4-8% in peak q).
+    CHECK(q_err < 0.15);
+    CHECK(ru_err < 0.10);
+    // Constant volume stands for undrained only where the water is far stiffer than the skeleton.
+    CHECK(2.2e9 / n > 50 * k_skel);
+    CHECK(rc.summary["skempton_b"].get<double>() == Approx(1 / (1 + n * k_skel / 2.2e9)).margin(0.05));
+    CHECK(fl["coupling_interval"]["max"].get<int>() >= 1);
+    // The lateral servo within 2% of the cell pressure: seeds 1-6 spanned 0.03-1.55% (2026-12-25;
+    // 1% held only at some).
+    const auto [s3_lo, s3_hi] = range_of(coupled.records, &TriaxialRecord::sigma3_pa);
+    CHECK(s3_lo > 0.98 * 100e3);
+    CHECK(s3_hi < 1.02 * 100e3);
+  }
   // Forces held over 10 steps are unstable against this fluid: refused, naming the field and the limit.
+  auto undrained = clay_permeability_cylinder(Drainage::undrained);
   undrained.numerics.fluid_coupling_interval = 10;
   undrained.test.b_check.reset();
   CollectingSink refused;
