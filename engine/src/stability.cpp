@@ -46,11 +46,12 @@ Dots chunk_dots(const double* __restrict xs, const double* __restrict ys, std::i
   return {tree(a), tree(b)};
 }
 
-// x . y and y . y, and y scaled to unit length where `scale` (and y . y is finite and positive:
-// else y is left as it was). The chunks are dealt to the threads as apply() deals the grains
-// (static, in order), so each thread reads and scales what it wrote.
-Dots dots_and_scale(const std::vector<double>& x, std::vector<double>& y, bool scale, bool parallel,
-                    std::vector<Dots>& part) {
+bool finite_positive(double v) { return v > 0 && std::isfinite(v); }
+
+// x . y and y . y, and y scaled to unit length where y . y is finite and positive (else y is
+// left as it was). The chunks are dealt to the threads as apply() deals the grains (static, in
+// order), so each thread reads and scales what it wrote.
+Dots dots_and_scale(const std::vector<double>& x, std::vector<double>& y, bool parallel, std::vector<Dots>& part) {
   const std::int64_t m = static_cast<std::int64_t>(y.size()), chunks = (m + kDotChunk - 1) / kDotChunk;
   part.resize(static_cast<std::size_t>(chunks));
   const double* xs = x.data();
@@ -66,9 +67,8 @@ Dots dots_and_scale(const std::vector<double>& x, std::vector<double>& y, bool s
       d.xy += e.xy;
       d.yy += e.yy;
     }
-    const bool ok = d.yy > 0 && std::isfinite(d.yy);
-    const double s = ok ? 1 / std::sqrt(d.yy) : 1.0;
-    if (scale && ok) {
+    if (finite_positive(d.yy)) {  // alike on every thread: all or none take the loop
+      const double s = 1 / std::sqrt(d.yy);
 #pragma omp for schedule(static)
       for (std::int64_t c = 0; c < chunks; ++c)
         for (std::int64_t k = kDotChunk * c; k < std::min(m, kDotChunk * (c + 1)); ++k) ys[k] *= s;
@@ -78,8 +78,6 @@ Dots dots_and_scale(const std::vector<double>& x, std::vector<double>& y, bool s
   }
   return total;
 }
-
-bool finite_positive(double v) { return v > 0 && std::isfinite(v); }
 
 }  // namespace
 
@@ -198,15 +196,15 @@ void ScaledStiffness::apply(const std::vector<double>& x, std::vector<double>& y
 double power_iteration(const ScaledStiffness& op, std::vector<double>& x, std::vector<double>& y, int iterations) {
   const std::size_t m = 6 * op.a.size();
   std::vector<Dots> part;
-  if (x.size() != m || !finite_positive(dots_and_scale(x, x, true, op.parallel, part).yy)) {
+  if (x.size() != m || !finite_positive(dots_and_scale(x, x, op.parallel, part).yy)) {
     x.resize(m);
     for (std::size_t k = 0; k < m; ++k) x[k] = start_value(k);
-    dots_and_scale(x, x, true, op.parallel, part);
+    dots_and_scale(x, x, op.parallel, part);
   }
   double best = 0;
   for (int it = 0; it < iterations; ++it) {
     op.apply(x, y);
-    const Dots d = dots_and_scale(x, y, true, op.parallel, part);
+    const Dots d = dots_and_scale(x, y, op.parallel, part);
     best = std::max(best, d.xy);        // every Rayleigh quotient is a lower bound on lambda_max
     if (!finite_positive(d.yy)) break;  // no stiffness at all: keep x
     std::swap(x, y);
