@@ -32,11 +32,18 @@ std::string estimate_line(const lab::TestRequest& t, int threads, lab::SpecimenC
   const auto known = lab::known_preparation(t, cache);
   const auto e = lab::estimate_run(t, threads, true, known);
   const bool end = known == lab::PreparationKnown::densest_end || known == lab::PreparationKnown::loosest_end;
-  char buf[400];
+  // The span the specimen's own preparation may take (a state search on few grains), where it
+  // widens the span beyond shearing's model error alone (0.9-1.2).
+  const std::string span = !e.upper_bound && e.seconds_most > 1.5 * e.seconds_least
+                               ? " (" + seconds_text(e.seconds_least) + " to " + seconds_text(e.seconds_most) +
+                                     " as the preparation scatters from seed to seed)"
+                               : "";
+  char buf[520];
   std::snprintf(buf, sizeof buf,
-                "estimated %s%s on %d thread%s: preparation %s, fluid setup %s, shearing %s "
+                "estimated %s%s%s on %d thread%s: preparation %s, fluid setup %s, shearing %s "
                 "(%.3g steps at dt %.3g s)%s%s",
-                e.upper_bound ? "at most " : "", seconds_text(e.seconds).c_str(), threads, threads == 1 ? "" : "s",
+                e.upper_bound ? "at most " : "", seconds_text(e.seconds).c_str(), span.c_str(), threads,
+                threads == 1 ? "" : "s",
                 seconds_text(e.preparation.seconds).c_str(), seconds_text(e.b_check.seconds).c_str(),
                 seconds_text(e.shearing.seconds).c_str(), e.shearing.steps, e.time_step_s,
                 e.upper_bound ? "; it stops earlier where the specimen liquefies" : "",

@@ -535,6 +535,17 @@ TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and
         Approx(d["tests"][0]["estimate"]["seconds"].get<double>() + d["tests"][1]["estimate"]["seconds"].get<double>()));
   CHECK(get(server.port, "/api/tests").json().at("total") == 0);
   CHECK(d.at("estimate").at("upper_bound") == false);
+  // Each estimate's span brackets it; the series' is its tests', one after the other.
+  double least = 0, most = 0;
+  for (const auto& t : d.at("tests")) {
+    const auto& e = t.at("estimate");
+    CHECK(e.at("seconds_range")[0].get<double>() < e.at("seconds").get<double>());
+    CHECK(e.at("seconds").get<double>() < e.at("seconds_range")[1].get<double>());
+    least += e.at("seconds_range")[0].get<double>();
+    most += e.at("seconds_range")[1].get<double>();
+  }
+  CHECK(d.at("estimate").at("seconds_range")[0].get<double>() == Approx(least));
+  CHECK(d.at("estimate").at("seconds_range")[1].get<double>() == Approx(most));
 
   // A cyclic test stops at liquefaction: its estimate (all the cycles) is the longest it may run.
   auto cyclic = vgl::test::quick_request();
@@ -545,6 +556,9 @@ TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and
   REQUIRE(cy.status == 200);
   CHECK(cy.json().at("estimate").at("upper_bound") == true);
   CHECK(cy.json().at("tests")[0].at("estimate").at("upper_bound") == true);
+  // ... and it may stop in its first cycle: its span starts below the preparation's estimate and all.
+  const auto cy_estimate = cy.json().at("estimate");
+  CHECK(cy_estimate.at("seconds_range")[0].get<double>() < 0.5 * cy_estimate.at("seconds").get<double>());
 
   // Once a test has run, the workers' cache holds its specimen: the same request's estimate
   // leaves the preparation out, and says so.

@@ -291,11 +291,12 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
   const auto s = obtain_specimen(other, &reopened, quiet_hooks(), how);
   CHECK(ends_made(how) == 0);
   CHECK(how.cost.specimens >= 1);
-  // The trials alone: within the trials' scatter (1-4 a seed) of the estimate, and far below
-  // the estimate with the ends (those take most of it).
-  INFO("range: made " << steps_of(how) << " steps, estimated " << with_range.preparation.steps);
-  CHECK(steps_of(how) > with_range.preparation.steps / 3);
-  CHECK(steps_of(how) < with_range.preparation.steps * 3);
+  // The trials alone: within the trials' scatter (1-4 a seed), the estimate's range, and far
+  // below the estimate with the ends (those take most of it).
+  INFO("range: made " << steps_of(how) << " steps, estimated " << with_range.preparation.steps << " in ["
+                      << with_range.preparation_steps_least << ", " << with_range.preparation_steps_most << "]");
+  CHECK(steps_of(how) >= with_range.preparation_steps_least);
+  CHECK(steps_of(how) <= with_range.preparation_steps_most);
   CHECK(steps_of(how) < 0.5 * nothing.preparation.steps);
   // Its specimen forgotten, the friction that made it is not: one specimen, remade.
   for (const auto& e : fs::directory_iterator(dir.path))
@@ -309,8 +310,8 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
   CHECK(remade.cost.specimens == 1);
   CHECK(ends_made(remade) == 0);
   INFO("friction: made " << steps_of(remade) << " steps, estimated " << with_friction.preparation.steps);
-  CHECK(steps_of(remade) > with_friction.preparation.steps / 2);  // full specimens: 0.85-1.69 of it
-  CHECK(steps_of(remade) < with_friction.preparation.steps * 2);
+  CHECK(steps_of(remade) >= with_friction.preparation_steps_least);  // full specimens: 0.85-1.69 of it
+  CHECK(steps_of(remade) <= with_friction.preparation_steps_most);
   CHECK(remade.cost.made.front().friction == s->preparation_friction);
   CHECK(s2->porosity == s->porosity);  // the same friction makes the same specimen, bit for bit
   // The loosest state (relative density 0) is the loosest end itself: remade as that end.
@@ -323,8 +324,8 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
   CHECK(end.cost.specimens == 1);
   CHECK(ends_made(end) == 1);
   INFO("loosest end: made " << steps_of(end) << " steps, estimated " << as_end.preparation.steps);
-  CHECK(steps_of(end) > as_end.preparation.steps / 3);
-  CHECK(steps_of(end) < as_end.preparation.steps * 3);
+  CHECK(steps_of(end) >= as_end.preparation_steps_least);
+  CHECK(steps_of(end) <= as_end.preparation_steps_most);
   // A different stress knows nothing yet.
   other.test.confining_pressure_pa = 200e3;
   CHECK(known_preparation(other, &forgetful) == PreparationKnown::nothing);
@@ -342,6 +343,37 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
 // The server's workers share one cache: a specimen asked twice at once is prepared once, the
 // second waits for it (and may be cancelled while it waits); a submission's plan counts what its
 // earlier tests will have prepared.
+// The estimate's range is the scatter its request does not foretell: quick's 600-grain porosity
+// search makes 1 to 6 trials, seed by seed. Its preparation steps fall within the range at all
+// but the tail (the range spans the 5th to 95th percentile of 16 seeds: seed 4's six trials lie
+// above it), while the central estimate misses most seeds by more than 20%.
+TEST_CASE("estimate: the preparation's range holds a 600-grain search's scatter over seeds", "[specimen][estimate]") {
+  const auto presets = load_presets(default_presets_dir());
+  const Preset* p = find_preset(presets, "quick");
+  REQUIRE(p != nullptr);
+  TestRequest r = parse_request(p->request).tests.at(0);
+  int within = 0, near_central = 0;
+  const int seeds = 8;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    r.specimen.seed = seed;
+    const RunEstimate e = estimate_run(r, 1, false);
+    REQUIRE(e.preparation_steps_least < e.preparation.steps);
+    REQUIRE(e.preparation.steps < e.preparation_steps_most);
+    REQUIRE(e.seconds_least < e.seconds);
+    REQUIRE(e.seconds < e.seconds_most);
+    SpecimenReport how;
+    obtain_specimen(r, nullptr, quiet_hooks(), how);
+    const double made = static_cast<double>(how.cost.growth_steps + how.cost.consolidation_steps);
+    INFO("seed " << seed << ": " << how.cost.specimens << " specimens, " << made << " steps; estimated "
+                 << e.preparation.steps << " in [" << e.preparation_steps_least << ", " << e.preparation_steps_most << "]");
+    CHECK(made >= e.preparation_steps_least);  // at least one trial
+    within += made <= e.preparation_steps_most;
+    near_central += std::abs(made / e.preparation.steps - 1) <= 0.2;
+  }
+  CHECK(within >= seeds - 1);
+  CHECK(near_central < seeds);  // what the range is for: one number does not hold this scatter
+}
+
 TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", "[specimen]") {
   TestRequest r = state_test(17, 100e3);
   r.specimen.porosity = 0.44;

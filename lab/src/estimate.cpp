@@ -329,6 +329,40 @@ double preparation_steps(const TestRequest& r, PreparationKnown known) {
   return steps;
 }
 
+// How far a preparation's steps scatter between seeds about the estimate's, which the request
+// does not foretell (measured over estimated steps; bench/preparation_scatter.py, 2026-12-25: 48
+// runs of the six presets that search, at seeds 1-16, 1-8 and 1-4; docs/benchmarks.md):
+// - a porosity search makes one trial or more: quick's 600 grains made 1-6 over 16 seeds
+//   (0.46-2.93 of the estimate; its 95th percentile 1.99, 4.3 trials), the coupled preset's
+//   5,000 grains one at each of 4 seeds (0.68-0.72). From one trial to 1 + this x (1,000 / N)^0.5:
+constexpr double kSearchMostExtraSpecimens = 2.55;
+// - one specimen at a known friction: 51 specimens (2026-12-22) took 0.85-1.69 of trial_steps;
+constexpr double kOneSpecimenLeast = 0.85, kOneSpecimenMost = 1.7;
+// - a relative density's search (its range ends, then a bracket): 0.51-1.51 over 28 runs of
+//   1,000 and 5,000 grains. The densest end's frictionless packing creeps for 18,000 to 45,000
+//   steps on the same 1,000-grain cuboid, seed by seed. One end remade alone scatters the more:
+//   the presets' ends took 0.44-1.68 of their estimate, a 500-grain cuboid's loosest end 2.2.
+constexpr double kRangeSearchLeast = 0.5, kRangeSearchMost = 1.55;
+constexpr double kRangeEndLeast = 0.4, kRangeEndMost = 2.5;
+// Shearing's own model error: measured over estimated 0.91-1.18 in the 28 preset runs of 2026-12-25.
+constexpr double kShearingLeast = 0.9, kShearingMost = 1.2;
+
+struct Spread {
+  double least = 1, most = 1;
+};
+
+Spread preparation_spread(const TestRequest& r, PreparationKnown known) {
+  const SpecimenSpec& sp = r.specimen;
+  if (known == PreparationKnown::specimen) return {};
+  if (known == PreparationKnown::densest_end || known == PreparationKnown::loosest_end)
+    return {kRangeEndLeast, kRangeEndMost};
+  if (sp.preparation_friction || known == PreparationKnown::friction) return {kOneSpecimenLeast, kOneSpecimenMost};
+  if (needs_range(sp) && known != PreparationKnown::range) return {kRangeSearchLeast, kRangeSearchMost};
+  const double trials = search_trials(sp);
+  const double most = 1 + kSearchMostExtraSpecimens * std::sqrt(1000.0 / std::max(sp.particles, 1));
+  return {kOneSpecimenLeast / trials, std::max(most / trials, kOneSpecimenMost)};
+}
+
 double specimens_made(const SpecimenSpec& sp, PreparationKnown known) {
   switch (known) {
     case PreparationKnown::specimen: return 0;
@@ -394,6 +428,12 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.particle_steps = n * steps;
   e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
   e.upper_bound = ld.type == LoadingType::cyclic;  // its stop criteria always apply (request.cpp)
+  const Spread prep = preparation_spread(r, known);
+  e.preparation_steps_least = e.preparation.steps * prep.least;
+  e.preparation_steps_most = e.preparation.steps * prep.most;
+  e.seconds_least = e.preparation.seconds * prep.least + e.b_check.seconds +
+                    (e.upper_bound ? 0.0 : e.shearing.seconds * kShearingLeast);  // a cyclic test may stop at once
+  e.seconds_most = e.preparation.seconds * prep.most + e.b_check.seconds + e.shearing.seconds * kShearingMost;
   e.machine_factor = machine;
   e.probe_threads = probe_threads;
   return e;
@@ -405,6 +445,8 @@ double seconds_for_work_done(const RunEstimate& e, double shearing_fraction_done
 
 nlohmann::json to_json(const RunEstimate& e) {
   const auto phase = [](const PhaseEstimate& p) { return nlohmann::json{{"steps", p.steps}, {"seconds", p.seconds}}; };
+  nlohmann::json preparation = phase(e.preparation);
+  preparation["steps_range"] = {e.preparation_steps_least, e.preparation_steps_most};
   return {{"particles", e.particles},
           {"threads", e.threads},
           {"time_step_s", e.time_step_s},
@@ -412,17 +454,24 @@ nlohmann::json to_json(const RunEstimate& e) {
           {"steps", e.steps},
           {"particle_steps", e.particle_steps},
           {"seconds", e.seconds},
+          {"seconds_range", {e.seconds_least, e.seconds_most}},
           {"upper_bound", e.upper_bound},
           {"machine_factor", e.machine_factor},
           {"probe_threads", e.probe_threads},
           {"cache_holds", name_of(e.known)},
-          {"phases", {{"preparation", phase(e.preparation)}, {"b_check", phase(e.b_check)}, {"shearing", phase(e.shearing)}}}};
+          {"phases", {{"preparation", preparation}, {"b_check", phase(e.b_check)}, {"shearing", phase(e.shearing)}}}};
 }
 
 nlohmann::json to_json(const RunEstimate& e, double shearing_fraction_done) {
   nlohmann::json j = to_json(e);
   j["shearing_fraction_done"] = std::clamp(shearing_fraction_done, 0.0, 1.0);
   j["seconds_for_work_done"] = seconds_for_work_done(e, shearing_fraction_done);
+  // The span of that work: the preparation's and shearing's scatter as in seconds_range.
+  const double done = std::clamp(shearing_fraction_done, 0.0, 1.0) * e.shearing.seconds;
+  const double prep_least = e.preparation.steps > 0 ? e.preparation_steps_least / e.preparation.steps : 1;
+  const double prep_most = e.preparation.steps > 0 ? e.preparation_steps_most / e.preparation.steps : 1;
+  j["seconds_range_for_work_done"] = {e.preparation.seconds * prep_least + e.b_check.seconds + done * kShearingLeast,
+                                      e.preparation.seconds * prep_most + e.b_check.seconds + done * kShearingMost};
   return j;
 }
 

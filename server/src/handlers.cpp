@@ -87,6 +87,11 @@ bool is_json_content_type(std::string_view ct) {
 
 // ---- tests ---------------------------------------------------------------------------
 
+// An estimate's span (lab::RunEstimate's seconds_least and seconds_most, calibrated as its seconds).
+struct SecondsRange {
+  double least = 0, most = 0;
+};
+
 // POST /api/tests?dry_run=true: what would be queued, with the estimates; nothing is stored.
 // `upper_bound[k]`: test k's estimate is the longest it may run (a cyclic test, which stops at
 // liquefaction); `machine_factor[k]`: the speed probe of the threads its steps run on;
@@ -94,21 +99,25 @@ bool is_json_content_type(std::string_view ct) {
 Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, const std::vector<NewTest>& tests,
                         const std::vector<bool>& upper_bound, const std::vector<double>& machine_factor,
                         const std::vector<lab::PreparationKnown>& known, const std::vector<double>& waits,
-                        const EstimateCalibration& calibration) {
+                        const std::vector<SecondsRange>& ranges, const EstimateCalibration& calibration) {
   auto list = nlohmann::json::array();
   double total_s = 0;
+  SecondsRange total_range;
   for (std::size_t k = 0; k < tests.size(); ++k) {
     const auto& t = tests[k];
     list.push_back({{"name", t.name},
                     {"request", t.request},
                     {"estimate",
                      {{"seconds", t.estimated_s},
+                      {"seconds_range", {ranges[k].least + waits[k], ranges[k].most + waits[k]}},
                       {"waiting_s", waits[k]},
                       {"particle_steps", t.particle_steps},
                       {"upper_bound", upper_bound[k]},
                       {"machine_factor", machine_factor[k]},
                       {"cache_holds", lab::name_of(known[k])}}}});
     total_s += t.estimated_s - waits[k];  // one after the other: nobody waits
+    total_range.least += ranges[k].least;
+    total_range.most += ranges[k].most;
   }
   const bool any_upper = std::find(upper_bound.begin(), upper_bound.end(), true) != upper_bound.end();
   return json_response(req, status::ok,
@@ -118,6 +127,7 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
                         {"notes", lab::to_json(parsed.notes)},
                         {"estimate",
                          {{"seconds", total_s},
+                          {"seconds_range", {total_range.least, total_range.most}},
                           {"upper_bound", any_upper},
                           {"machine_factor", machine_factor.empty() ? lab::machine_speed_factor() : machine_factor.front()},
                           {"calibration", calibration.factor},
@@ -286,6 +296,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   std::vector<double> machine_factor;
   std::vector<lab::PreparationKnown> known;
   std::vector<double> waits;
+  std::vector<SecondsRange> ranges;
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   lab::PreparationPlan plan(ctx.specimens);
   SideBySide side_by_side(ctx);
@@ -294,6 +305,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
     auto estimate = estimate_run(t, ctx.engine_threads, true, known.back());
     waits.push_back(side_by_side.add(t, estimate, plan, calibration.factor));
     estimate.seconds *= calibration.factor;
+    ranges.push_back({estimate.seconds_least * calibration.factor, estimate.seconds_most * calibration.factor});
     upper_bound.push_back(estimate.upper_bound);
     machine_factor.push_back(estimate.machine_factor);
     const auto full = limit_estimate(t, estimate, known.back(), ctx, calibration);
@@ -317,7 +329,7 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   if (auto refused = check_request_total(req, total_estimate_s, tests.size(), ctx.limits, parsed.is_series))
     return std::move(*refused);
   for (std::size_t k = 0; k < tests.size(); ++k) tests[k].estimated_s += waits[k];  // each as it will run
-  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, known, waits, calibration);
+  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, known, waits, ranges, calibration);
   if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   announce_queued(ctx, ids, priority);

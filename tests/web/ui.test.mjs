@@ -129,6 +129,12 @@ test('the lab page builds its form from /api/schema and passes axe', async () =>
   assert.match(await page.textContent('label[for="f-test-confining_pressure_pa"]'), /kPa/);
   await page.waitForSelector('#estimate[data-state="ok"]', WAIT);
   assert.match(await page.textContent('#estimate'), /Estimate: \d+/);
+  // The quick preset's 600-grain porosity search makes 1 to 6 trial specimens, seed by seed: the
+  // estimate shows the span that gives, around its central figure.
+  const [least, most] = (await page.getAttribute('#estimate', 'data-range')).split(',').map(Number);
+  const central = Number(await page.getAttribute('#estimate', 'data-seconds'));
+  assert.ok(least < central && central < most && most > 1.5 * least, `${least} < ${central} < ${most}`);
+  assert.match(await page.textContent('#estimate'), /\(\d[\d.]* s–\d[\d.]* s, as the specimen's preparation scatters/);
   await accessible('lab');
   await shot('lab');
 });
