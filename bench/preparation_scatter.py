@@ -10,8 +10,9 @@ preparation's steps (growth and consolidation of every specimen made) and the tr
 the up-front estimate's (cost.estimate.phases.preparation.steps, specimens_made).
 
 It prints the ratio measured / estimated per preset and, pooled by kind (a porosity search, a
-relative density's), its quantiles: the estimate's range (lab/src/estimate.cpp,
-kPreparationSpread) is the 5th to 95th percentile. One JSON line per run to --out.
+relative density's), its quantiles, from which the estimate's range comes (lab/src/estimate.cpp,
+kSearchMostExtraSpecimens and beside it). One JSON line per run to --out, also a bench/whole_test
+record: `bench/whole_test --fit --from` it refits the preparation's steps with these specimens.
 
     /usr/bin/python3 bench/preparation_scatter.py [--vgl build/bin/vgl] [--jobs 2] [--seeds 1-8]
                                                   [--quick-seeds 1-16] [--out FILE]
@@ -64,14 +65,19 @@ def run_one(vgl, name, kind, r):
         p = subprocess.run([vgl, "run", path, "--out", tmp + "/o", "--threads", "1", "--quiet"],
                            capture_output=True, text=True)
         if p.returncode != 0:
-            return {"preset": name, "kind": kind, "seed": r["specimen"]["seed"], "error": p.stderr.strip()[-300:]}
+            return {"status": "failed", "kind": "preparation-scatter", "preset": name, "search": kind,
+                    "seed": r["specimen"]["seed"], "error": p.stderr.strip()[-300:]}
         with open(tmp + "/o/result.json") as f:
             res = json.load(f)
     c = res["cost"]
     prep = c["phases"]["preparation"]
     steps = prep.get("steps", 0) + c["phases"].get("consolidation", {}).get("steps", 0)
     est = c["estimate"]
-    return {"preset": name, "kind": kind, "seed": r["specimen"]["seed"], "grains": c["estimate"]["particles"],
+    # Also a bench/whole_test record (kind "preparation-scatter"): `whole_test --fit --from` this
+    # file counts its specimens' steps in the preparation's fit, and nothing else.
+    return {"status": "done", "kind": "preparation-scatter", "name": res["request"]["name"], "request": res["request"],
+            "threads": 1, "phases": c["phases"], "estimate": est, "pair_kernel": c.get("pair_kernel"),
+            "preset": name, "search": kind, "seed": r["specimen"]["seed"], "grains": c["estimate"]["particles"],
             "steps": steps, "estimate_steps": est["phases"]["preparation"]["steps"],
             "specimens": prep.get("specimens_made"), "estimate_specimens": est["specimens_made"],
             "ends": [s["growth_steps"] + s["consolidation_steps"] for s in prep.get("specimens", []) if s["range_end"]],
@@ -119,7 +125,7 @@ def main():
     print("| kind | runs | min | 5% | median | 95% | max |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for kind in ("porosity", "relative density"):
-        xs = [r["steps"] / r["estimate_steps"] for r in rows if r["kind"] == kind and "error" not in r]
+        xs = [r["steps"] / r["estimate_steps"] for r in rows if r["search"] == kind and "error" not in r]
         if xs:
             print(f"| {kind} | {len(xs)} | {min(xs):.2f} | {quantile(xs, 0.05):.2f} | {quantile(xs, 0.5):.2f} "
                   f"| {quantile(xs, 0.95):.2f} | {max(xs):.2f} |")

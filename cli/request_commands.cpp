@@ -32,12 +32,9 @@ std::string estimate_line(const lab::TestRequest& t, int threads, lab::SpecimenC
   const auto known = lab::known_preparation(t, cache);
   const auto e = lab::estimate_run(t, threads, true, known);
   const bool end = known == lab::PreparationKnown::densest_end || known == lab::PreparationKnown::loosest_end;
-  // The span the specimen's own preparation may take (a state search on few grains), where it
-  // widens the span beyond shearing's model error alone (0.9-1.2).
-  const std::string span = !e.upper_bound && e.seconds_most > 1.5 * e.seconds_least
-                               ? " (" + seconds_text(e.seconds_least) + " to " + seconds_text(e.seconds_most) +
-                                     " as the preparation scatters from seed to seed)"
-                               : "";
+  // The span it may take (a cyclic test's "at most" says its own).
+  const std::string span =
+      e.upper_bound ? "" : " (likely " + seconds_text(e.seconds_least) + " to " + seconds_text(e.seconds_most) + ")";
   char buf[520];
   std::snprintf(buf, sizeof buf,
                 "estimated %s%s%s on %d thread%s: preparation %s, fluid setup %s, shearing %s "

@@ -344,8 +344,10 @@ constexpr double kOneSpecimenLeast = 0.85, kOneSpecimenMost = 1.7;
 //   the presets' ends took 0.44-1.68 of their estimate, a 500-grain cuboid's loosest end 2.2.
 constexpr double kRangeSearchLeast = 0.5, kRangeSearchMost = 1.55;
 constexpr double kRangeEndLeast = 0.4, kRangeEndMost = 2.5;
-// Shearing's own model error: measured over estimated 0.91-1.18 in the 28 preset runs of 2026-12-25.
-constexpr double kShearingLeast = 0.9, kShearingMost = 1.2;
+// A particle-step's seconds against the estimate's, every phase: the cost model's error and this
+// machine's noise, 0.84-1.33 in the preparation and 0.87-1.18 in shearing over the 56 preset runs of
+// 2026-12-25 (bench/results/whole-test-2026-12-25-s19-presets, -s20-presets), most within:
+constexpr double kCostLeast = 0.85, kCostMost = 1.2;
 
 struct Spread {
   double least = 1, most = 1;
@@ -431,9 +433,9 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   const Spread prep = preparation_spread(r, known);
   e.preparation_steps_least = e.preparation.steps * prep.least;
   e.preparation_steps_most = e.preparation.steps * prep.most;
-  e.seconds_least = e.preparation.seconds * prep.least + e.b_check.seconds +
-                    (e.upper_bound ? 0.0 : e.shearing.seconds * kShearingLeast);  // a cyclic test may stop at once
-  e.seconds_most = e.preparation.seconds * prep.most + e.b_check.seconds + e.shearing.seconds * kShearingMost;
+  e.seconds_least = kCostLeast * (e.preparation.seconds * prep.least + e.b_check.seconds +
+                                   (e.upper_bound ? 0.0 : e.shearing.seconds));  // a cyclic test may stop at once
+  e.seconds_most = kCostMost * (e.preparation.seconds * prep.most + e.b_check.seconds + e.shearing.seconds);
   e.machine_factor = machine;
   e.probe_threads = probe_threads;
   return e;
@@ -466,12 +468,12 @@ nlohmann::json to_json(const RunEstimate& e, double shearing_fraction_done) {
   nlohmann::json j = to_json(e);
   j["shearing_fraction_done"] = std::clamp(shearing_fraction_done, 0.0, 1.0);
   j["seconds_for_work_done"] = seconds_for_work_done(e, shearing_fraction_done);
-  // The span of that work: the preparation's and shearing's scatter as in seconds_range.
+  // The span of that work, as seconds_range's.
   const double done = std::clamp(shearing_fraction_done, 0.0, 1.0) * e.shearing.seconds;
   const double prep_least = e.preparation.steps > 0 ? e.preparation_steps_least / e.preparation.steps : 1;
   const double prep_most = e.preparation.steps > 0 ? e.preparation_steps_most / e.preparation.steps : 1;
-  j["seconds_range_for_work_done"] = {e.preparation.seconds * prep_least + e.b_check.seconds + done * kShearingLeast,
-                                      e.preparation.seconds * prep_most + e.b_check.seconds + done * kShearingMost};
+  j["seconds_range_for_work_done"] = {kCostLeast * (e.preparation.seconds * prep_least + e.b_check.seconds + done),
+                                      kCostMost * (e.preparation.seconds * prep_most + e.b_check.seconds + done)};
   return j;
 }
 

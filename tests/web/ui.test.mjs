@@ -133,8 +133,8 @@ test('the lab page builds its form from /api/schema and passes axe', async () =>
   // estimate shows the span that gives, around its central figure.
   const [least, most] = (await page.getAttribute('#estimate', 'data-range')).split(',').map(Number);
   const central = Number(await page.getAttribute('#estimate', 'data-seconds'));
-  assert.ok(least < central && central < most && most > 1.5 * least, `${least} < ${central} < ${most}`);
-  assert.match(await page.textContent('#estimate'), /\(\d[\d.]* s–\d[\d.]* s, as the specimen's preparation scatters/);
+  assert.ok(least < central && central < most && most > 3 * least, `${least} < ${central} < ${most}`);
+  assert.match(await page.textContent('#estimate'), /\(likely \d[\d.]* s–\d[\d.]* s\)/);
   await accessible('lab');
   await shot('lab');
 });

@@ -98,11 +98,9 @@ async function labView() {
       const ready = d.tests.filter((t) => t.estimate.cache_holds === 'specimen').length;
       const cached = !ready ? '' : d.tests.length === 1 ? '; its specimen is ready (prepared before)'
         : `; ${ready} of ${d.tests.length} specimens ready (prepared before)`;
-      // Where the specimen's own preparation scatters (a state search's trials on few grains), the span it may take
-      // (wider than shearing's model error alone, 0.9-1.2).
+      // The span it may take: a state search's trials on few grains scatter from seed to seed, and the estimate errs.
       const [least, longest] = d.estimate.seconds_range || [];
-      const span = !d.estimate.upper_bound && longest > 1.5 * least
-        ? ` (${seconds(least)}–${seconds(longest)}, as the specimen's preparation scatters from seed to seed)` : '';
+      const span = !d.estimate.upper_bound && longest > 0 ? ` (likely ${seconds(least)}–${seconds(longest)})` : '';
       estimate.textContent = `Estimate: ${most}${seconds(d.estimate.seconds)}` + (d.tests.length > 1 ? ` for ${d.tests.length} tests (a series)` : '') + span + why + cached;
       estimate.dataset.cached = ready;
       estimate.dataset.state = 'ok';

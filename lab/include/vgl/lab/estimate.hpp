@@ -51,10 +51,10 @@ struct RunEstimate {
   // foretells: the cycles to it scatter 15 to more than 60 between seeds at the same CSR and
   // D_r (bench/liquefaction_cycles.py). Its estimate is then all the cycles: an upper bound.
   bool upper_bound = false;
-  // The span the test's own course may take, which the request does not foretell: a state
-  // search's trials and its range ends' creep (their steps over the estimate's scatter between
-  // seeds from 0.4x to 2x: bench/preparation_scatter.py), shearing's model error, and a cyclic
-  // test's stop (from its first cycle to the last). The machine's own noise comes on top.
+  // The span the test may take: what the request does not foretell, a state search's trials
+  // and its range ends' creep (their steps scatter between seeds from 0.4x to 2x of the
+  // estimate's: bench/preparation_scatter.py) and a cyclic test's stop (from its first cycle to
+  // the last), and the cost model's error on the tables' machine (0.85-1.2, with its noise).
   double seconds_least = 0, seconds_most = 0;
   double preparation_steps_least = 0, preparation_steps_most = 0;
   double machine_factor = 1;  // this CPU's speed probe over the cost tables' machine (in seconds)
