@@ -57,6 +57,13 @@ def short(r, seed):
     return r
 
 
+def source_commit():
+    """The checkout's commit, "+" where its files differ from it (vgl reports no commit)."""
+    def git(*args):
+        return subprocess.run(["git", "-C", ROOT, *args], capture_output=True, text=True).stdout.strip()
+    return git("rev-parse", "--short", "HEAD") + ("+" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
 def run_one(vgl, name, kind, r):
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "request.json")
@@ -81,8 +88,11 @@ def run_one(vgl, name, kind, r):
             "steps": steps, "estimate_steps": est["phases"]["preparation"]["steps"],
             "specimens": prep.get("specimens_made"), "estimate_specimens": est["specimens_made"],
             "ends": [s["growth_steps"] + s["consolidation_steps"] for s in prep.get("specimens", []) if s["range_end"]],
+            "end_porosities": [s["porosity"] for s in prep.get("specimens", []) if s["range_end"]],
+            "porosity": res["summary"].get("porosity_after_consolidation"),
             "wall_s": prep["wall_s"] + c["phases"].get("consolidation", {}).get("wall_s", 0),
-            "estimate_s": est["phases"]["preparation"]["seconds"], "vgl_version": res.get("vgl_version")}
+            "estimate_s": est["phases"]["preparation"]["seconds"], "vgl_version": res.get("vgl_version"),
+            "source": SOURCE}
 
 
 def quantile(xs, q):
@@ -92,6 +102,9 @@ def quantile(xs, q):
     return xs[k] if k + 1 >= len(xs) else xs[k] + (pos - k) * (xs[k + 1] - xs[k])
 
 
+SOURCE = source_commit()
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vgl", default=os.path.join(ROOT, "build", "bin", "vgl"))
@@ -99,10 +112,13 @@ def main():
     ap.add_argument("--seeds", default="1-8")
     ap.add_argument("--quick-seeds", default="1-16", help="the 600-grain search scatters most: more seeds")
     ap.add_argument("--series-seeds", default="1-4", help="the 5,000-grain series member costs most: fewer")
+    ap.add_argument("--only", default="", help="these presets (comma-separated names; empty: all six)")
     ap.add_argument("--out")
     a = ap.parse_args()
     jobs = []
     for name, kind in PRESETS:
+        if a.only and name not in a.only.split(","):
+            continue
         r = preset_request(a.vgl, name)
         seeds = a.quick_seeds if name == "quick" else a.series_seeds if name in ("drained-series", "coupled-undrained-200kpa") else a.seeds
         jobs += [(name, kind, short(r, s)) for s in seeds_of(seeds)]

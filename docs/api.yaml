@@ -183,8 +183,9 @@ paths:
             apply to the estimate with the whole preparation), and waiting_s: the part of its
             seconds spent waiting for an earlier test of the same submission that prepares what it
             finds (its specimen, or its grains'' range), where the workers run the two side by side,
-            and seconds_range: [least, most], the span the test''s own course may take (a state
-            search''s trials, a range end''s creep, a cyclic test''s stop; docs/request.md).
+            and seconds_range: [least, most], the span the test may take (a state search''s
+            trials, a range end''s creep, a cyclic test''s stop, the cost model''s error;
+            docs/request.md), its wait''s within it (waiting_s_range).
             The total (the tests one after the other, so without the waits) has the first test''s machine_factor'
           schema: {type: boolean, default: false}
       requestBody:

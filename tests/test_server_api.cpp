@@ -535,14 +535,17 @@ TEST_CASE("GET /api/schema is the request's JSON Schema; a dry run validates and
         Approx(d["tests"][0]["estimate"]["seconds"].get<double>() + d["tests"][1]["estimate"]["seconds"].get<double>()));
   CHECK(get(server.port, "/api/tests").json().at("total") == 0);
   CHECK(d.at("estimate").at("upper_bound") == false);
-  // Each estimate's span brackets it; the series' is its tests', one after the other.
+  // Each estimate's span brackets it; the series' is its tests', one after the other (without
+  // the waits, as its seconds).
   double least = 0, most = 0;
   for (const auto& t : d.at("tests")) {
     const auto& e = t.at("estimate");
     CHECK(e.at("seconds_range")[0].get<double>() < e.at("seconds").get<double>());
     CHECK(e.at("seconds").get<double>() < e.at("seconds_range")[1].get<double>());
-    least += e.at("seconds_range")[0].get<double>();
-    most += e.at("seconds_range")[1].get<double>();
+    CHECK(e.at("waiting_s_range")[0].get<double>() <= e.at("waiting_s").get<double>());
+    CHECK(e.at("waiting_s").get<double>() <= e.at("waiting_s_range")[1].get<double>());
+    least += e.at("seconds_range")[0].get<double>() - e.at("waiting_s_range")[0].get<double>();
+    most += e.at("seconds_range")[1].get<double>() - e.at("waiting_s_range")[1].get<double>();
   }
   CHECK(d.at("estimate").at("seconds_range")[0].get<double>() == Approx(least));
   CHECK(d.at("estimate").at("seconds_range")[1].get<double>() == Approx(most));

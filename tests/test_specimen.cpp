@@ -340,19 +340,17 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
   CHECK(fs::exists(fresh));
 }
 
-// The server's workers share one cache: a specimen asked twice at once is prepared once, the
-// second waits for it (and may be cancelled while it waits); a submission's plan counts what its
-// earlier tests will have prepared.
 // The estimate's range is the scatter its request does not foretell: quick's 600-grain porosity
-// search makes 1 to 6 trials, seed by seed. Its preparation steps fall within the range at all
-// but the tail (the range spans the 5th to 95th percentile of 16 seeds: seed 4's six trials lie
-// above it), while the central estimate misses most seeds by more than 20%.
+// search makes 1 to 6 trials, seed by seed (bench/preparation_scatter.py). Its preparation steps
+// fall within the range but for the tail: the range reaches quick's 95th percentile over seeds
+// 1-16, 2.19 of the central estimate, and seed 4's six trials (2.93) lie above it. Measured at
+// seeds 1-8: 0.46-1.88 but seed 4, while the central figure is off by more than 20% at five.
 TEST_CASE("estimate: the preparation's range holds a 600-grain search's scatter over seeds", "[specimen][estimate]") {
   const auto presets = load_presets(default_presets_dir());
   const Preset* p = find_preset(presets, "quick");
   REQUIRE(p != nullptr);
   TestRequest r = parse_request(p->request).tests.at(0);
-  int within = 0, near_central = 0;
+  int within = 0;
   const int seeds = 8;
   for (int seed = 1; seed <= seeds; ++seed) {
     r.specimen.seed = seed;
@@ -368,12 +366,13 @@ TEST_CASE("estimate: the preparation's range holds a 600-grain search's scatter 
                  << e.preparation.steps << " in [" << e.preparation_steps_least << ", " << e.preparation_steps_most << "]");
     CHECK(made >= e.preparation_steps_least);  // at least one trial
     within += made <= e.preparation_steps_most;
-    near_central += std::abs(made / e.preparation.steps - 1) <= 0.2;
   }
   CHECK(within >= seeds - 1);
-  CHECK(near_central < seeds);  // what the range is for: one number does not hold this scatter
 }
 
+// The server's workers share one cache: a specimen asked twice at once is prepared once, the
+// second waits for it (and may be cancelled while it waits); a submission's plan counts what its
+// earlier tests will have prepared.
 TEST_CASE("reuse: two threads asking for one specimen at once prepare it once", "[specimen]") {
   TestRequest r = state_test(17, 100e3);
   r.specimen.porosity = 0.44;

@@ -333,17 +333,21 @@ double preparation_steps(const TestRequest& r, PreparationKnown known) {
 // does not foretell (measured over estimated steps; bench/preparation_scatter.py, 2026-12-25: 48
 // runs of the six presets that search, at seeds 1-16, 1-8 and 1-4; docs/benchmarks.md):
 // - a porosity search makes one trial or more: quick's 600 grains made 1-6 over 16 seeds
-//   (0.46-2.93 of the estimate; its 95th percentile 1.99, 4.3 trials), the coupled preset's
+//   (0.46-2.93 of the estimate, its own 95th percentile 2.19: 4.7 trials), the coupled preset's
 //   5,000 grains one at each of 4 seeds (0.68-0.72). From one trial to 1 + this x (1,000 / N)^0.5:
-constexpr double kSearchMostExtraSpecimens = 2.55;
-// - one specimen at a known friction: 51 specimens (2026-12-22) took 0.85-1.69 of trial_steps;
+constexpr double kSearchMostExtraSpecimens = 2.9;
+// - one specimen at a known friction: 51 specimens (2026-12-22) took 0.85-1.69 of trial_steps
+//   (a fixed preparation friction's kFixedFrictionSteps is the bonded preset's count: taken alike);
 constexpr double kOneSpecimenLeast = 0.85, kOneSpecimenMost = 1.7;
 // - a relative density's search (its range ends, then a bracket): 0.51-1.51 over 28 runs of
 //   1,000 and 5,000 grains. The densest end's frictionless packing creeps for 18,000 to 45,000
 //   steps on the same 1,000-grain cuboid, seed by seed. One end remade alone scatters the more:
 //   the presets' ends took 0.44-1.68 of their estimate, a 500-grain cuboid's loosest end 2.2.
+//   The bracket alone (the range known): 0.46-2.85 of its estimate over the 16 runs that made
+//   one (the cyclic and dense presets at seeds 1-8).
 constexpr double kRangeSearchLeast = 0.5, kRangeSearchMost = 1.55;
 constexpr double kRangeEndLeast = 0.4, kRangeEndMost = 2.5;
+constexpr double kBracketLeast = 0.4, kBracketMost = 2.9;
 // A particle-step's seconds against the estimate's, every phase: the cost model's error and this
 // machine's noise, 0.84-1.33 in the preparation and 0.87-1.18 in shearing over the 56 preset runs of
 // 2026-12-25 (bench/results/whole-test-2026-12-25-s19-presets, -s20-presets), most within:
@@ -359,7 +363,8 @@ Spread preparation_spread(const TestRequest& r, PreparationKnown known) {
   if (known == PreparationKnown::densest_end || known == PreparationKnown::loosest_end)
     return {kRangeEndLeast, kRangeEndMost};
   if (sp.preparation_friction || known == PreparationKnown::friction) return {kOneSpecimenLeast, kOneSpecimenMost};
-  if (needs_range(sp) && known != PreparationKnown::range) return {kRangeSearchLeast, kRangeSearchMost};
+  if (needs_range(sp)) return known == PreparationKnown::range ? Spread{kBracketLeast, kBracketMost}
+                                                               : Spread{kRangeSearchLeast, kRangeSearchMost};
   const double trials = search_trials(sp);
   const double most = 1 + kSearchMostExtraSpecimens * std::sqrt(1000.0 / std::max(sp.particles, 1));
   return {kOneSpecimenLeast / trials, std::max(most / trials, kOneSpecimenMost)};
@@ -433,8 +438,9 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   const Spread prep = preparation_spread(r, known);
   e.preparation_steps_least = e.preparation.steps * prep.least;
   e.preparation_steps_most = e.preparation.steps * prep.most;
-  e.seconds_least = kCostLeast * (e.preparation.seconds * prep.least + e.b_check.seconds +
-                                   (e.upper_bound ? 0.0 : e.shearing.seconds));  // a cyclic test may stop at once
+  // A cyclic test may stop in its first cycle.
+  const double least_shearing = e.upper_bound ? e.shearing.seconds / std::max(ld.cycles, 1) : e.shearing.seconds;
+  e.seconds_least = kCostLeast * (e.preparation.seconds * prep.least + e.b_check.seconds + least_shearing);
   e.seconds_most = kCostMost * (e.preparation.seconds * prep.most + e.b_check.seconds + e.shearing.seconds);
   e.machine_factor = machine;
   e.probe_threads = probe_threads;

@@ -95,11 +95,13 @@ struct SecondsRange {
 // POST /api/tests?dry_run=true: what would be queued, with the estimates; nothing is stored.
 // `upper_bound[k]`: test k's estimate is the longest it may run (a cyclic test, which stops at
 // liquefaction); `machine_factor[k]`: the speed probe of the threads its steps run on;
-// `waits[k]`: the part of its estimate spent waiting for another test's preparation.
+// `waits[k]`: the part of its estimate spent waiting for another test's preparation;
+// `ranges[k]`: its span without that wait, `wait_ranges[k]` the wait's.
 Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, const std::vector<NewTest>& tests,
                         const std::vector<bool>& upper_bound, const std::vector<double>& machine_factor,
                         const std::vector<lab::PreparationKnown>& known, const std::vector<double>& waits,
-                        const std::vector<SecondsRange>& ranges, const EstimateCalibration& calibration) {
+                        const std::vector<SecondsRange>& ranges, const std::vector<SecondsRange>& wait_ranges,
+                        const EstimateCalibration& calibration) {
   auto list = nlohmann::json::array();
   double total_s = 0;
   SecondsRange total_range;
@@ -109,8 +111,9 @@ Response dry_run_answer(const Request& req, const lab::ParsedRequest& parsed, co
                     {"request", t.request},
                     {"estimate",
                      {{"seconds", t.estimated_s},
-                      {"seconds_range", {ranges[k].least + waits[k], ranges[k].most + waits[k]}},
+                      {"seconds_range", {ranges[k].least + wait_ranges[k].least, ranges[k].most + wait_ranges[k].most}},
                       {"waiting_s", waits[k]},
+                      {"waiting_s_range", {wait_ranges[k].least, wait_ranges[k].most}},
                       {"particle_steps", t.particle_steps},
                       {"upper_bound", upper_bound[k]},
                       {"machine_factor", machine_factor[k]},
@@ -232,10 +235,15 @@ class SideBySide {
     at_once_ = workers > 0 ? static_cast<std::size_t>(workers) : std::numeric_limits<std::size_t>::max();
   }
 
-  // The next test of the submission, its (calibrated) estimate and what the plan said of it:
-  // the seconds it waits for another's preparation.
-  double add(const lab::TestRequest& t, const lab::RunEstimate& estimate, const lab::PreparationPlan& plan,
-             double factor) {
+  // The seconds a test waits for another's preparation, and their span (that preparation's).
+  struct Wait {
+    double seconds = 0;
+    SecondsRange range;
+  };
+
+  // The next test of the submission, its (calibrated) estimate and what the plan said of it.
+  Wait add(const lab::TestRequest& t, const lab::RunEstimate& estimate, const lab::PreparationPlan& plan,
+           double factor) {
     const std::size_t k = specimen_s_.size();
     // What a later test waiting on this one waits for: its whole preparation (for its
     // specimen), or the range's ends that it makes (for another state of its grains).
@@ -245,15 +253,20 @@ class SideBySide {
                                       lab::estimate_run(t, threads_, true, lab::PreparationKnown::range).preparation.seconds) *
                                          factor
                                    : 0.0);
+    const double steps = estimate.preparation.steps;
+    spread_.push_back(steps > 0 ? SecondsRange{estimate.preparation_steps_least / steps, estimate.preparation_steps_most / steps}
+                                : SecondsRange{1, 1});
     const auto from = plan.provider();
-    if (!from || k - *from >= at_once_) return 0;  // it starts once that one is done
-    return estimate.known == lab::PreparationKnown::specimen ? specimen_s_[*from] : range_s_[*from];
+    if (!from || k - *from >= at_once_) return {};  // it starts once that one is done
+    const double s = estimate.known == lab::PreparationKnown::specimen ? specimen_s_[*from] : range_s_[*from];
+    return {s, {s * spread_[*from].least, s * spread_[*from].most}};
   }
 
  private:
   int threads_;
   std::size_t at_once_;
   std::vector<double> specimen_s_, range_s_;
+  std::vector<SecondsRange> spread_;  // each test's preparation: least and most over its estimate
 };
 
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
@@ -296,14 +309,16 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   std::vector<double> machine_factor;
   std::vector<lab::PreparationKnown> known;
   std::vector<double> waits;
-  std::vector<SecondsRange> ranges;
+  std::vector<SecondsRange> ranges, wait_ranges;  // each test's span without its wait, and its wait's
   const EstimateCalibration calibration = calibration_from(ctx.store.recent_estimate_ratios());
   lab::PreparationPlan plan(ctx.specimens);
   SideBySide side_by_side(ctx);
   for (const auto& t : parsed.tests) {
     known.push_back(plan.next(t));
     auto estimate = estimate_run(t, ctx.engine_threads, true, known.back());
-    waits.push_back(side_by_side.add(t, estimate, plan, calibration.factor));
+    const auto wait = side_by_side.add(t, estimate, plan, calibration.factor);
+    waits.push_back(wait.seconds);
+    wait_ranges.push_back(wait.range);
     estimate.seconds *= calibration.factor;
     ranges.push_back({estimate.seconds_least * calibration.factor, estimate.seconds_most * calibration.factor});
     upper_bound.push_back(estimate.upper_bound);
@@ -329,7 +344,8 @@ Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {
   if (auto refused = check_request_total(req, total_estimate_s, tests.size(), ctx.limits, parsed.is_series))
     return std::move(*refused);
   for (std::size_t k = 0; k < tests.size(); ++k) tests[k].estimated_s += waits[k];  // each as it will run
-  if (dry_run) return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, known, waits, ranges, calibration);
+  if (dry_run)
+    return dry_run_answer(req, parsed, tests, upper_bound, machine_factor, known, waits, ranges, wait_ranges, calibration);
   if (auto refused = check_capacity(ctx, req, tests.size())) return std::move(*refused);
   const auto ids = ctx.store.insert_tests(tests, parsed.is_series);
   announce_queued(ctx, ids, priority);
@@ -395,7 +411,7 @@ Response post_sweeps(ApiContext& ctx, const Request& req, const RouteMatch&) {
     }
     const auto known = plan.next(parsed.tests.front());
     auto estimate = estimate_run(parsed.tests.front(), ctx.engine_threads, true, known);
-    const double wait_s = side_by_side.add(parsed.tests.front(), estimate, plan, calibration.factor);
+    const double wait_s = side_by_side.add(parsed.tests.front(), estimate, plan, calibration.factor).seconds;
     estimate.seconds *= calibration.factor;
     if (auto reason = refusal(limit_estimate(parsed.tests.front(), estimate, known, ctx, calibration), ctx.limits))
       return error_response(req, status::unprocessable_entity, "test " + std::to_string(k) + ": " + *reason, "");

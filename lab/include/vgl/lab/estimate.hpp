@@ -55,6 +55,7 @@ struct RunEstimate {
   // and its range ends' creep (their steps scatter between seeds from 0.4x to 2x of the
   // estimate's: bench/preparation_scatter.py) and a cyclic test's stop (from its first cycle to
   // the last), and the cost model's error on the tables' machine (0.85-1.2, with its noise).
+  // For a cyclic test the most is that error over its upper bound: above `seconds`.
   double seconds_least = 0, seconds_most = 0;
   double preparation_steps_least = 0, preparation_steps_most = 0;
   double machine_factor = 1;  // this CPU's speed probe over the cost tables' machine (in seconds)
