@@ -25,6 +25,8 @@ import os
 import subprocess
 import tempfile
 
+from seed_sweep import seeds_of  # "1-8,12": seeds 1 to 8 and 12
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, "..")
 
@@ -32,14 +34,6 @@ ROOT = os.path.join(HERE, "..")
 PRESETS = [("quick", "porosity"), ("coupled-undrained-200kpa", "porosity"),
            ("cyclic-liquefaction", "relative density"), ("loose-static-liquefaction", "relative density"),
            ("dense-dilation", "relative density"), ("drained-series", "relative density")]
-
-
-def seeds_of(text):
-    out = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out += list(range(int(a), int(b or a) + 1))
-    return out
 
 
 def preset_request(vgl, name):

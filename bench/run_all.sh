@@ -93,7 +93,7 @@ log "the estimate's speed probe on each kernel, one thread and two, both waits (
 { GOMP_SPINCOUNT=3000 "$build/bin/speed_probe" 3 2 | sed 's/^/spinning /'
   OMP_WAIT_POLICY=passive "$build/bin/speed_probe" 3 2 | sed 's/^/passive /'; } > "bench/results/speed-probe-$day$tag.txt"
 
-log "the estimate's limits: cycles to liquefaction, the search's trials (#17)"
+log "the estimate's limits: cycles to liquefaction, the search's trials, the preparation's scatter (#17)"
 mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-trials-$day$tag"
 /usr/bin/python3 bench/liquefaction_cycles.py $([[ $quick == 1 ]] && echo --csr 0.21,0.3 --dr 0.1,0.3) \
   --out "bench/results/liquefaction-cycles-$day$tag/grid.jsonl" > "bench/results/liquefaction-cycles-$day$tag/grid.md"
@@ -103,6 +103,10 @@ mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-tria
   > "bench/results/search-trials-$day$tag/table.md"
 /usr/bin/python3 bench/search_step_replay.py "bench/results/search-trials-$day$tag/runs.jsonl" \
   > "bench/results/search-trials-$day$tag/step-replay.md"
+# The preparation's scatter over seeds, which the estimate's span is built from.
+mkdir -p "bench/results/preparation-scatter-$day$tag"
+/usr/bin/python3 bench/preparation_scatter.py $([[ $quick == 1 ]] && echo --seeds 1-2 --quick-seeds 1-4 --series-seeds 1) \
+  --out "bench/results/preparation-scatter-$day$tag/runs.jsonl" > "bench/results/preparation-scatter-$day$tag/table.md"
 
 log "requests at many seeds: sigma_3 through cavitation, the loose state search; the spin choice's looks (#17)"
 mkdir -p "bench/results/seed-sweep-$day$tag"
