@@ -345,7 +345,9 @@ TEST_CASE("reuse: the estimate's preparation is what the cache lets the preparat
 // fall within the range but for the tail: the range reaches quick's 95th percentile over seeds
 // 1-16, 2.19 of the central estimate, and seed 4's six trials (2.93) lie above it. Measured at
 // seeds 1-8: 0.46-1.88 but seed 4, while the central figure is off by more than 20% at five.
-TEST_CASE("estimate: the preparation's range holds a 600-grain search's scatter over seeds", "[specimen][estimate]") {
+// And a target near the densest packing may end at the densest end.
+TEST_CASE("estimate: the preparation's range holds a search's scatter over seeds, and a dense target's densest end",
+          "[specimen][estimate]") {
   const auto presets = load_presets(default_presets_dir());
   const Preset* p = find_preset(presets, "quick");
   REQUIRE(p != nullptr);
@@ -368,6 +370,22 @@ TEST_CASE("estimate: the preparation's range holds a 600-grain search's scatter 
     within += made <= e.preparation_steps_most;
   }
   CHECK(within >= seeds - 1);
+  // A target near the densest packing: the search steps to no friction and makes the densest end
+  // in full, whose frictionless packing creeps (1,200 grains at 0.40: a trial, then that end, five
+  // times the trials' estimate). The span makes room for it.
+  nlohmann::json dense = p->request;  // the grain sizes follow the count: resolved anew
+  dense["specimen"]["particles"] = 1200;
+  dense["specimen"]["porosity"] = 0.40;
+  r = parse_request(dense).tests.at(0);
+  const RunEstimate e = estimate_run(r, 1, false);
+  SpecimenReport how;
+  obtain_specimen(r, nullptr, quiet_hooks(), how);
+  const double made = static_cast<double>(how.cost.growth_steps + how.cost.consolidation_steps);
+  INFO("0.40: " << how.cost.specimens << " specimens, " << made << " steps; estimated " << e.preparation.steps << " in ["
+                << e.preparation_steps_least << ", " << e.preparation_steps_most << "]");
+  REQUIRE(std::any_of(how.cost.made.begin(), how.cost.made.end(), [](const SpecimenCost& m) { return m.range_end; }));
+  CHECK(made >= e.preparation_steps_least);
+  CHECK(made <= e.preparation_steps_most);
 }
 
 // The server's workers share one cache: a specimen asked twice at once is prepared once, the

@@ -16,6 +16,7 @@
 
 #include "vgl/engine/pore_fluid.hpp"
 #include "vgl/engine/scene.hpp"
+#include "vgl/lab/specimen.hpp"
 
 namespace vgl::lab {
 
@@ -348,6 +349,9 @@ constexpr double kOneSpecimenLeast = 0.85, kOneSpecimenMost = 1.7;
 constexpr double kRangeSearchLeast = 0.5, kRangeSearchMost = 1.55;
 constexpr double kRangeEndLeast = 0.4, kRangeEndMost = 2.5;
 constexpr double kBracketLeast = 0.4, kBracketMost = 2.9;
+// - a porosity target below the typical densest packing's porosity and this (its error) may end
+//   at the densest end (below), at up to 1.7 of its estimated steps (the presets' took 0.44-1.68).
+constexpr double kDensestReach = 0.01, kDensestEndMost = 1.7;
 // A particle-step's seconds against the estimate's, every phase: the cost model's error and this
 // machine's noise, 0.84-1.33 in the preparation and 0.87-1.18 in shearing over the 56 preset runs of
 // 2026-12-25 (bench/results/whole-test-2026-12-25-s19-presets, -s20-presets), most within:
@@ -367,7 +371,16 @@ Spread preparation_spread(const TestRequest& r, PreparationKnown known) {
                                                                : Spread{kRangeSearchLeast, kRangeSearchMost};
   const double trials = search_trials(sp);
   const double most = 1 + kSearchMostExtraSpecimens * std::sqrt(1000.0 / std::max(sp.particles, 1));
-  return {kOneSpecimenLeast / trials, std::max(most / trials, kOneSpecimenMost)};
+  Spread spread{kOneSpecimenLeast / trials, std::max(most / trials, kOneSpecimenMost)};
+  // A target near the densest packing: the search may step to no friction, the densest end made
+  // in full (a 1,200-grain cuboid asked 0.40 made a trial and that end, 49,000 steps of 58,000).
+  // Where that end lies is known only within about 0.01 (typical_densest_porosity).
+  if (sp.porosity < typical_densest_porosity(r) + kDensestReach) {
+    const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = pressure_ratio(r);
+    const double end = kDensestSteps * std::pow(n, kRangeEndSlope) * std::pow(p, kRangeEndPressureSlope);
+    spread.most += kDensestEndMost * end / preparation_steps(r, known);
+  }
+  return spread;
 }
 
 double specimens_made(const SpecimenSpec& sp, PreparationKnown known) {

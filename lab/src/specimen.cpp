@@ -705,6 +705,9 @@ double typical_offset(const TestRequest& r) {
   return offset + kOffsetPerStressOverModulus * stress_over_modulus;
 }
 
+// The typical curve's porosity at no friction (search_friction's first point).
+constexpr double kTypicalDensestPorosity = 0.385;
+
 // The least slope of porosity over the friction axis that a step from one known point assumes
 // (the search's step_from).
 constexpr double kLeastSearchSlope = 0.08;
@@ -794,7 +797,8 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   // and 10,000 grains at 200 kPa, friction 0.5: 0.391-0.40 at x 0.45, 0.417 at 0.62, 0.422 at
   // 0.73, 0.4435 at 0.83, 0.439-0.445 at the loosest). In a series, the curve these grains
   // gave at another stress is the typical one, where it has two points or more.
-  std::vector<std::pair<double, double>> typical = {{0.0, 0.385}, {0.45, 0.395}, {0.83, 0.44}, {1.0 / 1.1, 0.45}};
+  std::vector<std::pair<double, double>> typical = {
+      {0.0, kTypicalDensestPorosity}, {0.45, 0.395}, {0.83, 0.44}, {1.0 / 1.1, 0.45}};
   double first_offset = typical_offset(request);  // for the generic curve's first guess only
   if (curve.points.empty() && cache) {
     std::vector<std::pair<double, double>> other;
@@ -903,6 +907,10 @@ SpecimenState search_friction(const TestRequest& request, SpecimenCache* cache, 
   best->preparations = made_count;
   best->steps = cost.growth_steps + cost.consolidation_steps;
   return std::move(*best);
+}
+
+double typical_densest_porosity(const TestRequest& request) {
+  return kTypicalDensestPorosity + typical_offset(request);
 }
 
 PreparationKnown known_preparation(const TestRequest& request, SpecimenCache* cache, bool look_for_specimen) {

@@ -209,6 +209,13 @@ test('the same request again: its estimate says the specimen is ready', async ()
 test('the test page: request, summary, hover readout, downloads; axe', async () => {
   await page.waitForSelector('.summary table.kv tr', WAIT);
   assert.match(await page.textContent('.request pre'), /Quick drained demo/);
+  // The run's own estimate of its work, its span, and where the measured time fell.
+  const view = await api(`/api/tests/${first}`);
+  const [lo, hi] = view.cost.estimate.seconds_range_for_work_done;
+  assert.ok(lo < view.cost.estimate.seconds_for_work_done && view.cost.estimate.seconds_for_work_done < hi, `${lo} ${hi}`);
+  const row = await page.textContent('.summary tr:has(th:text-is("estimate of the work done")) td');
+  assert.match(row, /\(likely [\d.]+ s–[\d.]+ s\); measured [\d.]+ s, (within it|quicker than that|longer than that)/);
+  assert.ok(row.endsWith(view.cost.wall_s < lo ? 'quicker than that' : view.cost.wall_s > hi ? 'longer than that' : 'within it'), row);
   const over = page.locator('figure[data-plot="q"] .u-over');
   const box = await over.boundingBox();
   await over.hover({ position: { x: box.width * 0.6, y: box.height * 0.4 } });

@@ -288,6 +288,13 @@ function drawSummary(box, v) {
     if (c && typeof c === 'object' && Number.isFinite(c.wall_s))
       add(`time: ${phase.replace(/_/g, ' ')}`, `${seconds(c.wall_s)}${Number.isFinite(c.steps) && c.steps > 0 ? `, ${c.steps.toLocaleString('en')} steps` : ''}${c.reused ? ' (specimen reused)' : ''}`);
   add('estimate', seconds(v.estimate?.seconds));
+  // The run's own estimate of the work it did, with its span: where the measured time fell.
+  const own = v.cost?.estimate;
+  const span = own?.seconds_range_for_work_done;
+  if (Number.isFinite(own?.seconds_for_work_done) && Array.isArray(span) && Number.isFinite(v.cost.wall_s)) {
+    const where = v.cost.wall_s < span[0] ? 'quicker than that' : v.cost.wall_s > span[1] ? 'longer than that' : 'within it';
+    add('estimate of the work done', `${seconds(own.seconds_for_work_done)} (likely ${seconds(span[0])}–${seconds(span[1])}); measured ${seconds(v.cost.wall_s)}, ${where}`);
+  }
   const table = el('table', { class: 'kv' }, el('tbody', {}, ...rows.map(([k, val]) => el('tr', {}, el('th', { scope: 'row', text: k }), el('td', { text: val })))));
   const notes = (v.notes || []).map((n) => el('li', { text: typeof n === 'string' ? n : `${n.path ? n.path + ': ' : ''}${n.message || JSON.stringify(n)}` }));
   box.replaceChildren(el('h2', { id: 'summary-title', text: 'Summary' }), rows.length ? table : el('p', { text: 'The summary comes when the test is done.' }),

@@ -202,6 +202,12 @@ struct PreparationHooks {
   std::function<void()> poll;            // throws TestCancelled
 };
 
+// The porosity the request's grains likely reach with no preparation friction (the densest
+// end): the search's typical curve at no friction, moved by the walls' and the stress's offset
+// (its first guess's). Off by about 0.01 of porosity: a 1,200-grain cuboid's was 0.4085, its
+// densest end 0.3981. The estimate's span makes room for that end below it (lab/estimate.hpp).
+double typical_densest_porosity(const TestRequest& request);
+
 // What the cache holds towards the request's specimen, as obtain_specimen() would use it: the
 // specimen itself; a preparation friction the search would remake (a measured point within the
 // tolerance of the target); the range's ends at this stress; or nothing. No cache: nothing.
