@@ -11,6 +11,8 @@
 #include <span>
 #include <string>
 #include <thread>
+#include <tuple>
+#include <utility>
 
 #include <omp.h>
 
@@ -314,6 +316,12 @@ double trial_steps(double n, double p) {
   return kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope) * std::pow(p, kStepsPerSpecimenPressureSlope);
 }
 
+// A range end's steps over kDensestSteps' or kLoosestSteps' (theirs at 10,000 grains and 200 kPa).
+double range_end_scale(const TestRequest& r) {
+  const double n = static_cast<double>(std::max(r.specimen.particles, 1)) / 10000;
+  return std::pow(n, kRangeEndSlope) * std::pow(pressure_ratio(r), kRangeEndPressureSlope);
+}
+
 double preparation_steps(const TestRequest& r, PreparationKnown known) {
   const SpecimenSpec& sp = r.specimen;
   if (known == PreparationKnown::specimen) return 0;
@@ -322,7 +330,7 @@ double preparation_steps(const TestRequest& r, PreparationKnown known) {
   // A full specimen at a known friction costs a trial's steps: 51 specimens that the presets and
   // the grid kept (2026-12-22) took 0.85-1.69 of trial_steps, median 1.02.
   if (known == PreparationKnown::friction) return trial_steps(n, p);
-  const double end_scale = std::pow(n, kRangeEndSlope) * std::pow(p, kRangeEndPressureSlope);
+  const double end_scale = range_end_scale(r);
   if (known == PreparationKnown::densest_end) return kDensestSteps * end_scale;
   if (known == PreparationKnown::loosest_end) return kLoosestSteps * end_scale;
   double steps = search_trials(sp) * trial_steps(n, p);
@@ -357,30 +365,33 @@ constexpr double kDensestReach = 0.01, kDensestEndMost = 1.7;
 // 2026-12-25 (bench/results/whole-test-2026-12-25-s19-presets, -s20-presets), most within:
 constexpr double kCostLeast = 0.85, kCostMost = 1.2;
 
-struct Spread {
-  double least = 1, most = 1;
-};
-
-Spread preparation_spread(const TestRequest& r, PreparationKnown known) {
+// The preparation's span over its estimated steps (`steps`, preparation_steps' figure).
+PreparationSpan preparation_spread(const TestRequest& r, PreparationKnown known, double steps) {
   const SpecimenSpec& sp = r.specimen;
   if (known == PreparationKnown::specimen) return {};
   if (known == PreparationKnown::densest_end || known == PreparationKnown::loosest_end)
     return {kRangeEndLeast, kRangeEndMost};
   if (sp.preparation_friction || known == PreparationKnown::friction) return {kOneSpecimenLeast, kOneSpecimenMost};
-  if (needs_range(sp)) return known == PreparationKnown::range ? Spread{kBracketLeast, kBracketMost}
-                                                               : Spread{kRangeSearchLeast, kRangeSearchMost};
+  if (needs_range(sp)) return known == PreparationKnown::range ? PreparationSpan{kBracketLeast, kBracketMost}
+                                                               : PreparationSpan{kRangeSearchLeast, kRangeSearchMost};
   const double trials = search_trials(sp);
   const double most = 1 + kSearchMostExtraSpecimens * std::sqrt(1000.0 / std::max(sp.particles, 1));
-  Spread spread{kOneSpecimenLeast / trials, std::max(most / trials, kOneSpecimenMost)};
+  PreparationSpan spread{kOneSpecimenLeast / trials, std::max(most / trials, kOneSpecimenMost)};
   // A target near the densest packing: the search may step to no friction, the densest end made
   // in full (a 1,200-grain cuboid asked 0.40 made a trial and that end, 49,000 steps of 58,000).
   // Where that end lies is known only within about 0.01 (typical_densest_porosity).
-  if (sp.porosity < typical_densest_porosity(r) + kDensestReach) {
-    const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = pressure_ratio(r);
-    const double end = kDensestSteps * std::pow(n, kRangeEndSlope) * std::pow(p, kRangeEndPressureSlope);
-    spread.most += kDensestEndMost * end / preparation_steps(r, known);
-  }
+  if (sp.porosity < typical_densest_porosity(r) + kDensestReach)
+    spread.most += kDensestEndMost * kDensestSteps * range_end_scale(r) / steps;
   return spread;
+}
+
+// The seconds' span: the cost model's error over the preparation's span, the fluid setup and
+// the shearing seconds given (its least and most: all of it, a cyclic test's first cycle, the
+// share a finished test ran).
+std::pair<double, double> seconds_span(const RunEstimate& e, double shearing_least_s, double shearing_most_s) {
+  const PreparationSpan prep = preparation_span(e);
+  return {kCostLeast * (e.preparation.seconds * prep.least + e.b_check.seconds + shearing_least_s),
+          kCostMost * (e.preparation.seconds * prep.most + e.b_check.seconds + shearing_most_s)};
 }
 
 double specimens_made(const SpecimenSpec& sp, PreparationKnown known) {
@@ -448,16 +459,20 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.particle_steps = n * steps;
   e.seconds = e.preparation.seconds + e.b_check.seconds + e.shearing.seconds;
   e.upper_bound = ld.type == LoadingType::cyclic;  // its stop criteria always apply (request.cpp)
-  const Spread prep = preparation_spread(r, known);
+  const PreparationSpan prep = preparation_spread(r, known, e.preparation.steps);
   e.preparation_steps_least = e.preparation.steps * prep.least;
   e.preparation_steps_most = e.preparation.steps * prep.most;
   // A cyclic test may stop in its first cycle.
   const double least_shearing = e.upper_bound ? e.shearing.seconds / std::max(ld.cycles, 1) : e.shearing.seconds;
-  e.seconds_least = kCostLeast * (e.preparation.seconds * prep.least + e.b_check.seconds + least_shearing);
-  e.seconds_most = kCostMost * (e.preparation.seconds * prep.most + e.b_check.seconds + e.shearing.seconds);
+  std::tie(e.seconds_least, e.seconds_most) = seconds_span(e, least_shearing, e.shearing.seconds);
   e.machine_factor = machine;
   e.probe_threads = probe_threads;
   return e;
+}
+
+PreparationSpan preparation_span(const RunEstimate& e) {
+  if (!(e.preparation.steps > 0)) return {};
+  return {e.preparation_steps_least / e.preparation.steps, e.preparation_steps_most / e.preparation.steps};
 }
 
 double seconds_for_work_done(const RunEstimate& e, double shearing_fraction_done) {
@@ -487,12 +502,9 @@ nlohmann::json to_json(const RunEstimate& e, double shearing_fraction_done) {
   nlohmann::json j = to_json(e);
   j["shearing_fraction_done"] = std::clamp(shearing_fraction_done, 0.0, 1.0);
   j["seconds_for_work_done"] = seconds_for_work_done(e, shearing_fraction_done);
-  // The span of that work, as seconds_range's.
   const double done = std::clamp(shearing_fraction_done, 0.0, 1.0) * e.shearing.seconds;
-  const double prep_least = e.preparation.steps > 0 ? e.preparation_steps_least / e.preparation.steps : 1;
-  const double prep_most = e.preparation.steps > 0 ? e.preparation_steps_most / e.preparation.steps : 1;
-  j["seconds_range_for_work_done"] = {kCostLeast * (e.preparation.seconds * prep_least + e.b_check.seconds + done),
-                                      kCostMost * (e.preparation.seconds * prep_most + e.b_check.seconds + done)};
+  const auto [least, most] = seconds_span(e, done, done);  // the span of that work
+  j["seconds_range_for_work_done"] = {least, most};
   return j;
 }
 

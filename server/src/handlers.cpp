@@ -253,9 +253,7 @@ class SideBySide {
                                       lab::estimate_run(t, threads_, true, lab::PreparationKnown::range).preparation.seconds) *
                                          factor
                                    : 0.0);
-    const double steps = estimate.preparation.steps;
-    spread_.push_back(steps > 0 ? SecondsRange{estimate.preparation_steps_least / steps, estimate.preparation_steps_most / steps}
-                                : SecondsRange{1, 1});
+    spread_.push_back(lab::preparation_span(estimate));
     const auto from = plan.provider();
     if (!from || k - *from >= at_once_) return {};  // it starts once that one is done
     const double s = estimate.known == lab::PreparationKnown::specimen ? specimen_s_[*from] : range_s_[*from];
@@ -266,7 +264,7 @@ class SideBySide {
   int threads_;
   std::size_t at_once_;
   std::vector<double> specimen_s_, range_s_;
-  std::vector<SecondsRange> spread_;  // each test's preparation: least and most over its estimate
+  std::vector<lab::PreparationSpan> spread_;  // each test's preparation
 };
 
 Response post_tests(ApiContext& ctx, const Request& req, const RouteMatch& m) {

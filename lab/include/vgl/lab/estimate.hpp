@@ -63,6 +63,13 @@ struct RunEstimate {
   PreparationKnown known = PreparationKnown::nothing;  // what the cache held (the preparation left out)
 };
 
+// The preparation's span over its estimate: preparation_steps_least and _most over its steps
+// (1 and 1 where it makes nothing).
+struct PreparationSpan {
+  double least = 1, most = 1;
+};
+PreparationSpan preparation_span(const RunEstimate& estimate);
+
 // The estimate of the work a finished test did: its shearing cut to the share of the shearing
 // time it ran (a cyclic test stopped at liquefaction), the rest as estimated. What a run's
 // measured time is compared with (result.json's cost.estimate.seconds_for_work_done, the
