@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 #include "support/run_command.hpp"
+#include "vgl/lab/json_text.hpp"
 #include "vgl/lab/presets.hpp"
 #include "vgl/lab/request.hpp"
 
@@ -532,6 +533,27 @@ TEST_CASE("a message names the allowed values or fields and what was received", 
   const auto* quality = find_path(parsed.errors, "quality");
   REQUIRE(quality != nullptr);
   CHECK_THAT(quality->message, Catch::Contains("\"best\""));
+}
+
+// A received value quoted in a message is cut short, and the cut must not split a character:
+// half a UTF-8 sequence makes the message unwritable as JSON (the fuzzer's find: a string body
+// of two-byte letters, cut at byte 57, threw from the error list's dump).
+TEST_CASE("a quoted value cut short stays UTF-8", "[request][refusal]") {
+  CHECK(clipped("abc", 3) == "abc");
+  CHECK(clipped("abcd", 3) == "abc...");
+  CHECK(clipped("a\xc5\xbf" "b", 2) == "a...");         // not inside the two-byte letter
+  CHECK(clipped("a\xc5\xbf" "b", 3) == "a\xc5\xbf...");  // after it
+  std::string letters;
+  for (int k = 0; k < 40; ++k) letters += "\xc5\xbf";  // 80 bytes of two-byte letters
+  for (const std::string& text : {"\"" + letters + "\"", "\";" + letters + "\"",
+                                  "{\"specimen\": {\"" + letters + "\": 1}}", "{\"name\": [\"" + letters + "\"]}"}) {
+    const JsonText read = parse_json_text(text);
+    REQUIRE(read.ok());
+    const auto parsed = parse_request(request_in(read.value));
+    REQUIRE_FALSE(parsed.errors.empty());
+    INFO(text);
+    CHECK_NOTHROW(to_json(parsed.errors).dump());
+  }
 }
 
 TEST_CASE("name_of spells the JSON strings", "[request]") {

@@ -8,12 +8,6 @@ namespace {
 
 using json = nlohmann::json;
 
-std::string clipped(std::string_view s, std::size_t n) {
-  std::string out(s.substr(0, n));
-  if (s.size() > n) out.append("...");
-  return out;
-}
-
 // Builds the value through nlohmann's own DOM parser and keeps, beside it, the path of the
 // value being read, so that a fault can say where it is. The parser itself is iterative.
 class Reader {
@@ -105,6 +99,12 @@ class Reader {
 };
 
 }  // namespace
+
+std::string clipped(std::string_view s, std::size_t n) {
+  if (s.size() <= n) return std::string(s);
+  while (n > 0 && (static_cast<unsigned char>(s[n]) & 0xC0) == 0x80) --n;  // s[n]: a continuation byte
+  return std::string(s.substr(0, n)) + "...";
+}
 
 JsonText parse_json_text(std::string_view text, int max_depth) {
   JsonText result;

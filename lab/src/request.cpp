@@ -10,6 +10,8 @@
 #include <span>
 #include <stdexcept>
 
+#include "vgl/lab/json_text.hpp"
+
 namespace vgl::lab {
 namespace {
 
@@ -111,7 +113,7 @@ std::string mm(double metres) { return num(metres * 1e3) + " mm"; }
 // A received value, short enough for one line.
 std::string shown(const json& v) {
   std::string s = v.dump();
-  if (s.size() > 60) s = s.substr(0, 57) + "...";
+  if (s.size() > 60) s = clipped(s, 57);
   if (v.is_string() || v.is_array() || v.is_object() || v.is_null() || v.is_boolean())
     return std::string(v.type_name()) + " " + s;
   return s;

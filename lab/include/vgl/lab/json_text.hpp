@@ -25,4 +25,9 @@ struct JsonText {
 
 JsonText parse_json_text(std::string_view text, int max_depth = kMaxJsonDepth);
 
+// s cut to at most n bytes with "..." where it was cut, for a message that quotes what it
+// received. The cut falls at a character's first byte, never inside a UTF-8 sequence: a message
+// with half a character is no longer UTF-8, and a JSON writer refuses it.
+std::string clipped(std::string_view s, std::size_t n);
+
 }  // namespace vgl::lab
