@@ -107,6 +107,12 @@ mkdir -p "bench/results/liquefaction-cycles-$day$tag" "bench/results/search-tria
 mkdir -p "bench/results/preparation-scatter-$day$tag"
 /usr/bin/python3 bench/preparation_scatter.py $([[ $quick == 1 ]] && echo --seeds 1-2 --quick-seeds 1-4 --series-seeds 1) \
   --out "bench/results/preparation-scatter-$day$tag/runs.jsonl" > "bench/results/preparation-scatter-$day$tag/table.md"
+# Stiff grains at a low stress (p'/E 0.0005): the first guess below the fitted stresses.
+/usr/bin/python3 bench/search_trials.py --modulus 2e8 --pressure 100e3 \
+  --out "bench/results/search-trials-$day$tag/stiff.jsonl" > "bench/results/search-trials-$day$tag/stiff.md"
+# The estimate on requests drawn off the grid it was fitted on (seed 18: out of its sample).
+/usr/bin/python3 bench/estimate_holdout.py --seed 18 $([[ $quick == 1 ]] && echo --count 6) \
+  --out "bench/results/estimate-holdout-$day$tag"
 
 log "requests at many seeds: sigma_3 through cavitation, the loose state search; the spin choice's looks (#17)"
 mkdir -p "bench/results/seed-sweep-$day$tag"

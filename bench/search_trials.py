@@ -10,6 +10,7 @@ strain, so that the preparation is nearly all of it). Prints each search's trial
 and the mean by N beside the model; one JSON line per run to --out.
 
     /usr/bin/python3 bench/search_trials.py [--vgl build/bin/vgl] [--jobs 2] [--out FILE]
+                                            [--modulus E] [--pressure P]
 """
 import argparse
 import collections
@@ -62,7 +63,8 @@ def one(vgl, base, case):
     return {"case": case, "trials": len([s for s in made if not s["range_end"]]),
             "porosities": [round(s["porosity"], 4) for s in made],
             "frictions": [round(s["preparation_friction"], 4) for s in made],
-            "preparation_s": prep["wall_s"] + res["cost"]["phases"]["consolidation"]["wall_s"]}
+            "preparation_s": prep["wall_s"] + res["cost"]["phases"]["consolidation"]["wall_s"],
+            "preparation_steps": sum(s["growth_steps"] + s["consolidation_steps"] for s in made)}
 
 
 def main():
@@ -73,9 +75,15 @@ def main():
     ap.add_argument("--seeds", default="1,2", help="the grain sets' seeds (a rule tuned on 1,2 is checked on others)")
     ap.add_argument("--ten-thousand", action="store_true",
                     help="instead: 10,000-grain cylinders at porosity 0.395-0.435, the first seed only")
+    ap.add_argument("--modulus", type=float, help="the contact modulus, Pa (quick's 50 MPa unless given)")
+    ap.add_argument("--pressure", type=float, help="the confining pressure, Pa (quick's 100 kPa unless given)")
     args = ap.parse_args()
     with open(os.path.join(HERE, "..", "presets", "quick.json")) as f:
         base = json.load(f)["request"]
+    if args.modulus:  # e.g. stiff grains at a low stress: --modulus 2e8 --pressure 100e3 (p'/E 0.0005)
+        base["material"]["contact_modulus_pa"] = args.modulus
+    if args.pressure:
+        base["test"]["confining_pressure_pa"] = args.pressure
     with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
         seeds = tuple(int(v) for v in args.seeds.split(","))
         rows = list(pool.map(lambda c: one(args.vgl, base, c), cases(seeds, args.ten_thousand)))

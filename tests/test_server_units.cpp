@@ -314,6 +314,21 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
   CHECK(base.specimens_made >= 1);
   CHECK(tables(dense, 1).specimens_made > base.specimens_made);
   CHECK(tables(dense, 1).preparation.seconds > base.preparation.seconds);
+  // What sets the preparation's steps is p' over the contact modulus (bench/estimate_holdout.py:
+  // stiffer grains at the same stress consolidate for longer): the stress and the modulus
+  // doubled together leave them, the modulus alone raised adds steps, to a search and a range.
+  for (const auto& q : {r, dense}) {
+    auto both = q, stiffer = q;
+    both.test.confining_pressure_pa *= 2;
+    both.material.contact_modulus_pa *= 2;
+    stiffer.material.contact_modulus_pa *= 4;
+    CHECK(tables(both, 1).preparation.steps == Approx(tables(q, 1).preparation.steps));
+    CHECK(tables(stiffer, 1).preparation.steps > 1.2 * tables(q, 1).preparation.steps);
+  }
+  // The fluid's setup is the K_skel and M probes, and the B check where one is asked.
+  auto checked = coupled;
+  checked.test.b_check = vgl::lab::BCheckSpec{};
+  CHECK(tables(checked, 1).b_check.steps > 1.5 * wet.b_check.steps);
 
   // The speed probe: a positive time per particle-step, the same twice within the machine's
   // noise, its factor (held in [0.25, 4]) on every estimate of this process.

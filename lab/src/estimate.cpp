@@ -43,13 +43,14 @@ constexpr double kSearchExtraSpecimens = 0.8921;       // a porosity target's tr
 constexpr double kRangeSearchSpecimens = 1.727;       // trials between the range's ends (a relative density)
 constexpr double kStepsPerSpecimen = 4655.0;         // a trial grown and consolidated, at 10,000 grains
 constexpr double kStepsPerSpecimenSlope = 0.02298;       // ... times (N / 10,000)^slope
-constexpr double kStepsPerSpecimenPressureSlope = -0.2011;  // ... and (p' / 200 kPa)^slope
+constexpr double kStepsPerSpecimenStressSlope = -0.2011;  // ... and ((p' / E) / (200 kPa / 50 MPa))^slope
 constexpr double kDensestSteps = 4.827e+04;            // the range's densest end (no friction), at 10,000 grains
 constexpr double kLoosestSteps = 1.254e+04;            // the range's loosest end, at 10,000 grains
 constexpr double kRangeEndSlope = 0.2528;               // ... both times (N / 10,000)^slope
-constexpr double kRangeEndPressureSlope = -0.5775;        // ... and (p' / 200 kPa)^slope
+constexpr double kRangeEndStressSlope = -0.5775;        // ... and ((p' / E) / (200 kPa / 50 MPa))^slope
 constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
 constexpr double kFluidSetupSteps = 1936.0;          // K_skel, M and the B check, as steps of the specimen
+constexpr double kFluidProbeSteps = 686.9;           // K_skel and M alone (no B check asked), the same (estimate_holdout.py)
 constexpr double kPreparationCostFactor = 0.9399;    // a preparation particle-step over a dry shearing one
 constexpr double kFluidCostFactor = 1.164;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
 constexpr CostPoint kCostOneThread[] = {{1000, 4.665e-08}, {2000, 4.710e-08}, {5000, 5.171e-08}, {10000, 5.249e-08}, {20000, 5.400e-08}};
@@ -304,29 +305,34 @@ double specimens_made(const SpecimenSpec& sp) {
   return search_trials(sp) + (needs_range(sp) ? 2 : 0);
 }
 
-// A specimen is consolidated to the test's effective confining pressure: the lower it is, the
-// slower the grains are pushed together (their acceleration goes as p'), and the more steps its
-// consolidation takes. Relative to 200 kPa, at least 1 kPa.
-double pressure_ratio(const TestRequest& r) {
-  return std::max(r.test.confining_pressure_pa - r.test.back_pressure_pa, 1e3) / 200e3;
+// A specimen is consolidated to the test's effective confining pressure p', and what sets its
+// steps is p' over the contact modulus E (the overlap it makes, a dimensionless stress): the
+// lower, the slower the grains are pushed together for their stiffness, and the more steps its
+// growth's end, its consolidation and a range end's creep take. Relative to the fitted runs'
+// 200 kPa on 50 MPa, p' at least 1 kPa. Per-particle stiffness has no modulus: 50 MPa stands in.
+// (Until 2026-12-25, p' / 200 kPa alone: every fitted run had E = 50 MPa, and the requests of
+// bench/estimate_holdout.py, with E 20-200 MPa, took up to 2.9 times the preparation's steps.)
+double stress_ratio(const TestRequest& r) {
+  const double modulus = r.material.per_particle_stiffness ? 5e7 : r.material.contact_modulus_pa;
+  return std::max(r.test.confining_pressure_pa - r.test.back_pressure_pa, 1e3) / modulus / (200e3 / 5e7);
 }
 
 // A trial's steps, grown and consolidated (a porosity search's, or one remade at a known friction).
 double trial_steps(double n, double p) {
-  return kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope) * std::pow(p, kStepsPerSpecimenPressureSlope);
+  return kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope) * std::pow(p, kStepsPerSpecimenStressSlope);
 }
 
 // A range end's steps over kDensestSteps' or kLoosestSteps' (theirs at 10,000 grains and 200 kPa).
 double range_end_scale(const TestRequest& r) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1)) / 10000;
-  return std::pow(n, kRangeEndSlope) * std::pow(pressure_ratio(r), kRangeEndPressureSlope);
+  return std::pow(n, kRangeEndSlope) * std::pow(stress_ratio(r), kRangeEndStressSlope);
 }
 
 double preparation_steps(const TestRequest& r, PreparationKnown known) {
   const SpecimenSpec& sp = r.specimen;
   if (known == PreparationKnown::specimen) return 0;
   if (sp.preparation_friction) return kFixedFrictionSteps;
-  const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = pressure_ratio(r);
+  const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = stress_ratio(r);
   // A full specimen at a known friction costs a trial's steps: 51 specimens that the presets and
   // the grid kept (2026-12-22) took 0.85-1.69 of trial_steps, median 1.02.
   if (known == PreparationKnown::friction) return trial_steps(n, p);
@@ -437,7 +443,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.known = known;
   e.preparation.seconds = n * e.preparation.steps * dry * kPreparationCostFactor;
   if (r.models_pore_fluid()) {
-    e.b_check.steps = kFluidSetupSteps;
+    e.b_check.steps = r.test.b_check ? kFluidSetupSteps : kFluidProbeSteps;
     e.b_check.seconds = n * e.b_check.steps * dry;
   }
   const auto& ld = r.test.loading;

@@ -697,11 +697,13 @@ double typical_offset(const TestRequest& r) {
   const double area_over_volume = 4 / side + 2 / sp.height_m;  // the sides' and the platens'
   double offset = kOffsetAt0 + kOffsetPerWallShare * area_over_volume * mean_grain_diameter(sp);
   // Per-particle stiffness has no modulus: the stress term is then left at its typical value.
-  // Beyond the fitted stresses (p'/E 0.002-0.008) it is held at their ends: a straight line
-  // there would aim the first guess off the curve (1 MPa on 50 MPa: 0.09 of porosity).
+  // Above the fitted stresses (p'/E up to 0.008) it is held there: a straight line would aim the
+  // first guess off the curve (1 MPa on 50 MPa: 0.09 of porosity). Below them it runs on to
+  // rigid grains (at most 0.009 of porosity): held at 0.002, the guess for stiff grains at a low
+  // stress (p'/E 0.0003-0.002: 24 trials of bench/estimate_holdout.py) lay within the tolerance
+  // of 9 (0.003 too dense on average); run on, of 14.
   const double stress_over_modulus =
-      r.material.per_particle_stiffness ? 0.004
-                                        : std::clamp(effective_stress(r) / r.material.contact_modulus_pa, 0.002, 0.008);
+      r.material.per_particle_stiffness ? 0.004 : std::min(effective_stress(r) / r.material.contact_modulus_pa, 0.008);
   return offset + kOffsetPerStressOverModulus * stress_over_modulus;
 }
 
