@@ -56,3 +56,7 @@ target_link_libraries(eigen_bound_cost PRIVATE vgl_lab vgl_warnings)
 add_executable(main_claim_seeds main_claim_seeds.cpp)
 target_include_directories(main_claim_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(main_claim_seeds PRIVATE vgl_lab vgl_warnings)
+
+# A range end's consolidation step by step: porosity, unbalanced force and wall stress error.
+add_executable(range_end_trace range_end_trace.cpp)
+target_link_libraries(range_end_trace PRIVATE vgl_lab vgl_warnings nlohmann_json::nlohmann_json)
