@@ -28,6 +28,7 @@ import os
 import random
 import re
 import shutil
+import statistics
 import subprocess
 import tempfile
 
@@ -57,10 +58,13 @@ def draw(rng, k):
     side = rng.choice([0.038, 0.05, 0.07, 0.1])
     spec = {"shape": shape, "height_m": round(2 * side, 3), "particles": grains, "seed": rng.randint(1, 1000)}
     spec["diameter_m" if shape == "cylinder" else "width_m"] = side
-    if rng.random() < 0.5:  # a grading: the radii's ratio given (the lab scales them to the volume)
+    if rng.random() < 0.5:  # a grading: the radii's ratio given (the lab grows them to fill the volume)
         ratio = rng.uniform(1.2, 2.5)
         volume = (math.pi / 4 if shape == "cylinder" else 1) * side ** 2 * 2 * side
-        mean = (0.58 * volume / grains / (4 / 3 * math.pi)) ** (1 / 3)
+        # Drawn small enough to fit at any target (the lab grows grains, never shrinks them): a
+        # solid fraction of 0.45 by the mean radius. With 0.58 (ea83d68's draw, the results of
+        # 2026-12-25 s21) the lab refused 29 of 35 graded draws as too large.
+        mean = (0.45 * volume / grains / (4 / 3 * math.pi)) ** (1 / 3)
         spec["radius_min_m"] = float(f"{2 * mean / (1 + ratio):.3g}")
         spec["radius_max_m"] = float(f"{2 * mean * ratio / (1 + ratio):.3g}")
     if rng.random() < 0.35:
@@ -105,16 +109,16 @@ def validate(vgl, req, threads):
     if p.returncode != 0:  # the errors, without the summary line that names the temporary file
         lines = [l for l in (p.stderr or p.stdout).splitlines() if l.strip() and not l.startswith(f.name)]
         return None, " ".join(lines)[:300]
-    m = re.search(r"estimated ([0-9.e+]+) (s|min|h)", p.stderr + p.stdout)
+    m = re.search(r"estimated (?:at most )?([0-9.e+-]+) s", p.stderr + p.stdout)  # cli's seconds_text
     if not m:
         return None, "no estimate in vgl validate's output"
-    return float(m.group(1)) * {"s": 1, "min": 60, "h": 3600}[m.group(2)], None
+    return float(m.group(1)), None
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vgl", default=os.path.join(ROOT, "build", "bin", "vgl"))
-    ap.add_argument("--count", type=int, default=24, help="requests run (drawn until this many ran)")
+    ap.add_argument("--count", type=int, default=24, help="requests run, failures included (drawn until this many ran)")
     ap.add_argument("--seed", type=int, default=17, help="the draw's seed: the same list every run")
     ap.add_argument("--most-s", type=float, default=60, help="leave out a request estimated longer than this")
     ap.add_argument("--out")
@@ -193,7 +197,7 @@ def write_table(out, rows, refused, too_long, a):
         within20 = sum(1 for x in ratios if 0.8 <= x <= 1.2)
         lines += ["", f"Within 20% by the one figure: **{within20} of {len(ratios)}**; within the stated span: "
                       f"**{inside} of {len(ratios)}**; estimate / measured {ratios[0]:.2f}-{ratios[-1]:.2f}, "
-                      f"median {ratios[len(ratios) // 2]:.2f}."]
+                      f"median {statistics.median(ratios):.2f}."]
     if refused:
         lines += ["", "Refused by the lab (`vgl validate`), not run:", ""]
         lines += [f"- {name}: {why}" for name, why in refused]

@@ -12,6 +12,7 @@ up early are left out, repeats are counted.
 """
 import json
 import math
+import os
 import sys
 
 import numpy as np
@@ -19,6 +20,9 @@ import numpy as np
 
 def specimens(paths):
     for path in paths:
+        if not os.path.exists(path):
+            print(f"({path}: not there, left out)", file=sys.stderr)
+            continue
         for line in open(path):
             r = json.loads(line)
             if r.get("status") != "done" or "phases" not in r:

@@ -1,13 +1,15 @@
 // How a range end consolidates: the densest (no friction) or the loosest (friction 1) packing of a
-// request's grains, grown until it jams at the effective confining stress and then held there by
-// the wall servo as lab/src/specimen.cpp's make_jammed does, with the consolidation's criteria
-// (every wall within the stress tolerance and the unbalanced force below its limit, three checks
-// of 100 steps in a row). Every `every` steps it prints the porosity, the unbalanced force ratio
-// and the worst wall's stress error: where the steps go, and how much of the porosity the last
-// of them still moves.
+// request's grains, grown until it jams at the effective confining stress (specimen.cpp's
+// kJamStressFraction is 1) and then held there by the wall servo with its own friction and the
+// consolidation's criteria (every wall within the stress tolerance and the unbalanced force below
+// its limit, three checks of 100 steps in a row): the first of make_jammed's two consolidations,
+// where a range end's creep is (the second, with the material's friction, is not traced). Every
+// `every` steps it prints the porosity, the unbalanced force ratio and the worst wall's stress
+// error: how much of the porosity the last of the steps still moves.
 // Usage: range_end_trace REQUEST.json [densest|loosest] [every]
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>

@@ -111,8 +111,11 @@ mkdir -p "bench/results/preparation-scatter-$day$tag"
 /usr/bin/python3 bench/search_trials.py --modulus 2e8 --pressure 100e3 \
   --out "bench/results/search-trials-$day$tag/stiff.jsonl" > "bench/results/search-trials-$day$tag/stiff.md"
 # The estimate on requests drawn off the grid it was fitted on (seed 18: out of its sample).
-/usr/bin/python3 bench/estimate_holdout.py --seed 18 $([[ $quick == 1 ]] && echo --count 6) \
+/usr/bin/python3 bench/estimate_holdout.py --seed 19 $([[ $quick == 1 ]] && echo --count 6) \
   --out "bench/results/estimate-holdout-$day$tag"
+# Which stress sets the preparation's steps: p' alone or p'/E (the holdout's specimens and the grid's).
+/usr/bin/python3 bench/preparation_stress_variable.py "bench/results/estimate-holdout-$day$tag/runs.jsonl" \
+  "bench/results/whole-test-$day$tag/runs.jsonl" > "bench/results/estimate-holdout-$day$tag/stress-variable.md"
 
 log "requests at many seeds: sigma_3 through cavitation, the loose state search; the spin choice's looks (#17)"
 mkdir -p "bench/results/seed-sweep-$day$tag"

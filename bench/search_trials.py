@@ -10,7 +10,7 @@ strain, so that the preparation is nearly all of it). Prints each search's trial
 and the mean by N beside the model; one JSON line per run to --out.
 
     /usr/bin/python3 bench/search_trials.py [--vgl build/bin/vgl] [--jobs 2] [--out FILE]
-                                            [--modulus E] [--pressure P]
+                                            [--modulus E] [--pressure P] [--radius-ratio R]
 """
 import argparse
 import collections
@@ -39,7 +39,7 @@ def cases(seeds=(1, 2), ten_thousand=False):
     return out + [(5000, "cylinder", target, seeds[0]) for target in (0.395, 0.40, 0.42)]
 
 
-def one(vgl, base, case):
+def one(vgl, base, case, radius_ratio=None):
     n, shape, target, seed = case
     r = copy.deepcopy(base)
     sp = r["specimen"]
@@ -47,6 +47,11 @@ def one(vgl, base, case):
     if shape == "cylinder":
         sp.pop("width_m")
         sp["diameter_m"] = 0.05
+    if radius_ratio:  # the radii at that ratio, small enough to fit (the lab grows them to the porosity)
+        volume = (math.pi / 4 if shape == "cylinder" else 1) * 0.05 ** 2 * sp["height_m"]
+        mean = (0.45 * volume / n / (4 / 3 * math.pi)) ** (1 / 3)
+        sp["radius_min_m"] = 2 * mean / (1 + radius_ratio)
+        sp["radius_max_m"] = radius_ratio * sp["radius_min_m"]
     r["test"]["loading"]["max_axial_strain"] = 0.0005
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "r.json")
@@ -77,6 +82,7 @@ def main():
                     help="instead: 10,000-grain cylinders at porosity 0.395-0.435, the first seed only")
     ap.add_argument("--modulus", type=float, help="the contact modulus, Pa (quick's 50 MPa unless given)")
     ap.add_argument("--pressure", type=float, help="the confining pressure, Pa (quick's 100 kPa unless given)")
+    ap.add_argument("--radius-ratio", type=float, help="a grading: the largest radius over the smallest (quick's 1.5 unless given)")
     args = ap.parse_args()
     with open(os.path.join(HERE, "..", "presets", "quick.json")) as f:
         base = json.load(f)["request"]
@@ -86,7 +92,7 @@ def main():
         base["test"]["confining_pressure_pa"] = args.pressure
     with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
         seeds = tuple(int(v) for v in args.seeds.split(","))
-        rows = list(pool.map(lambda c: one(args.vgl, base, c), cases(seeds, args.ten_thousand)))
+        rows = list(pool.map(lambda c: one(args.vgl, base, c, args.radius_ratio), cases(seeds, args.ten_thousand)))
     if args.out:
         with open(args.out, "w") as f:
             for r in rows:

@@ -283,10 +283,11 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
     CHECK(tables(t, 2).shearing.steps == tables(t, 1).shearing.steps);
   }
 
-  // The coupled fluid: its setup (K_skel, B check) and a dearer shearing step.
+  // The coupled fluid: its setup (the probes the lab runs, below) and a dearer shearing step.
   auto coupled = r;
   coupled.fluid = vgl::lab::FluidSpec{};
   coupled.test.drainage = vgl::lab::Drainage::undrained;
+  coupled.test.b_check = vgl::lab::BCheckSpec{};
   const auto wet = tables(coupled, 1);
   CHECK(wet.b_check.seconds > 0);
   CHECK(wet.shearing.seconds > base.shearing.seconds);
@@ -325,10 +326,20 @@ TEST_CASE("estimate: per phase, monotone in grains, strain and rate; two threads
     CHECK(tables(both, 1).preparation.steps == Approx(tables(q, 1).preparation.steps));
     CHECK(tables(stiffer, 1).preparation.steps > 1.2 * tables(q, 1).preparation.steps);
   }
-  // The fluid's setup is the K_skel and M probes, and the B check where one is asked.
-  auto checked = coupled;
-  checked.test.b_check = vgl::lab::BCheckSpec{};
-  CHECK(tables(checked, 1).b_check.steps > 1.5 * wet.b_check.steps);
+  // The fluid's setup is what lab/src/run.cpp runs before shearing: a B check with its K_skel
+  // probe; without one, K_skel only where K_f may be reduced to a multiple of it; M where the
+  // specimen drains. Sealed, with neither, nothing (a 5,000-grain run: 0 steps; K_skel alone 702,
+  // with the B check 1,504, M alone 1,002).
+  auto sealed = coupled, reduced = coupled, draining = coupled;
+  sealed.test.b_check.reset();
+  reduced.test.b_check.reset();
+  reduced.fluid->max_bulk_modulus_ratio = 50;
+  draining.test.b_check.reset();
+  draining.test.drainage = vgl::lab::Drainage::drained;
+  CHECK(tables(sealed, 1).b_check.steps == 0);
+  CHECK(tables(reduced, 1).b_check.steps > 0);
+  CHECK(wet.b_check.steps > 1.5 * tables(reduced, 1).b_check.steps);
+  CHECK(tables(draining, 1).b_check.steps > 0);
 
   // The speed probe: a positive time per particle-step, the same twice within the machine's
   // noise, its factor (held in [0.25, 4]) on every estimate of this process.

@@ -50,7 +50,8 @@ constexpr double kRangeEndSlope = 0.2528;               // ... both times (N / 1
 constexpr double kRangeEndStressSlope = -0.5775;        // ... and ((p' / E) / (200 kPa / 50 MPa))^slope
 constexpr double kFixedFrictionSteps = 7702.0;      // one specimen at a given preparation friction
 constexpr double kFluidSetupSteps = 1936.0;          // K_skel, M and the B check, as steps of the specimen
-constexpr double kFluidProbeSteps = 686.9;           // K_skel and M alone (no B check asked), the same (estimate_holdout.py)
+constexpr double kFluidProbeSteps = 686.9;           // the K_skel probe alone (no B check asked), the same
+// (kFluidProbeSteps: 2026-12-25, the undrained runs without a B check of bench/results/estimate-holdout-2026-12-25-s21.)
 constexpr double kPreparationCostFactor = 0.9399;    // a preparation particle-step over a dry shearing one
 constexpr double kFluidCostFactor = 1.164;          // a coupled shearing particle-step over a dry one (a fluid step every 10)
 constexpr CostPoint kCostOneThread[] = {{1000, 4.665e-08}, {2000, 4.710e-08}, {5000, 5.171e-08}, {10000, 5.249e-08}, {20000, 5.400e-08}};
@@ -300,19 +301,29 @@ double search_trials(const SpecimenSpec& sp) {
   return 1 + kSearchExtraSpecimens * std::sqrt(1000.0 / std::max(sp.particles, 1));
 }
 
+// The fluid's setup, as lab/src/run.cpp runs it: a B check (with its K_skel probe), or the
+// K_skel probe alone where the fluid's bulk modulus may be reduced to a multiple of the
+// skeleton's; and the constrained modulus M where the specimen drains. An undrained test with
+// neither runs no probe. M is priced as a K_skel probe (one 5,000-grain drained run: 1.4 of it).
+double fluid_setup_steps(const TestRequest& r) {
+  const bool k_skel = r.fluid->max_bulk_modulus_ratio > 0, m = r.test.drainage != Drainage::undrained;
+  return (r.test.b_check ? kFluidSetupSteps : k_skel ? kFluidProbeSteps : 0) + (m ? kFluidProbeSteps : 0);
+}
+
 double specimens_made(const SpecimenSpec& sp) {
   if (sp.preparation_friction) return 1;
   return search_trials(sp) + (needs_range(sp) ? 2 : 0);
 }
 
 // A specimen is consolidated to the test's effective confining pressure p', and what sets its
-// steps is p' over the contact modulus E (the overlap it makes, a dimensionless stress): the
-// lower, the slower the grains are pushed together for their stiffness, and the more steps its
-// growth's end, its consolidation and a range end's creep take. Relative to the fitted runs'
+// steps is p' over the contact modulus E: a grain pushed by p' r^2 against its inertia moves its
+// own size in (E / p')^1/2 time steps of r (rho / E)^1/2, so the lower the stress for the
+// stiffness, the more steps a consolidation's rearrangements and a range end's creep take (fitted
+// with p' and E apart, their exponents come out equal and opposite). Relative to the fitted runs'
 // 200 kPa on 50 MPa, p' at least 1 kPa. Per-particle stiffness has no modulus: 50 MPa stands in.
 // (Until 2026-12-25, p' / 200 kPa alone: every fitted run had E = 50 MPa, and the requests of
 // bench/estimate_holdout.py, with E 20-200 MPa, took up to 2.9 times the preparation's steps.)
-double stress_ratio(const TestRequest& r) {
+double relative_stress(const TestRequest& r) {
   const double modulus = r.material.per_particle_stiffness ? 5e7 : r.material.contact_modulus_pa;
   return std::max(r.test.confining_pressure_pa - r.test.back_pressure_pa, 1e3) / modulus / (200e3 / 5e7);
 }
@@ -322,17 +333,17 @@ double trial_steps(double n, double p) {
   return kStepsPerSpecimen * std::pow(n, kStepsPerSpecimenSlope) * std::pow(p, kStepsPerSpecimenStressSlope);
 }
 
-// A range end's steps over kDensestSteps' or kLoosestSteps' (theirs at 10,000 grains and 200 kPa).
+// A range end's steps over kDensestSteps' or kLoosestSteps' (theirs at 10,000 grains and 200 kPa on 50 MPa).
 double range_end_scale(const TestRequest& r) {
   const double n = static_cast<double>(std::max(r.specimen.particles, 1)) / 10000;
-  return std::pow(n, kRangeEndSlope) * std::pow(stress_ratio(r), kRangeEndStressSlope);
+  return std::pow(n, kRangeEndSlope) * std::pow(relative_stress(r), kRangeEndStressSlope);
 }
 
 double preparation_steps(const TestRequest& r, PreparationKnown known) {
   const SpecimenSpec& sp = r.specimen;
   if (known == PreparationKnown::specimen) return 0;
   if (sp.preparation_friction) return kFixedFrictionSteps;
-  const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = stress_ratio(r);
+  const double n = static_cast<double>(std::max(sp.particles, 1)) / 10000, p = relative_stress(r);
   // A full specimen at a known friction costs a trial's steps: 51 specimens that the presets and
   // the grid kept (2026-12-22) took 0.85-1.69 of trial_steps, median 1.02.
   if (known == PreparationKnown::friction) return trial_steps(n, p);
@@ -443,7 +454,7 @@ RunEstimate estimate_run(const TestRequest& r, int threads, bool with_speed_prob
   e.known = known;
   e.preparation.seconds = n * e.preparation.steps * dry * kPreparationCostFactor;
   if (r.models_pore_fluid()) {
-    e.b_check.steps = r.test.b_check ? kFluidSetupSteps : kFluidProbeSteps;
+    e.b_check.steps = fluid_setup_steps(r);
     e.b_check.seconds = n * e.b_check.steps * dry;
   }
   const auto& ld = r.test.loading;
