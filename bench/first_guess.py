@@ -71,7 +71,8 @@ def trials(paths):
                     continue
                 seen.add(key)
                 yield {"x": mu / (mu + 0.1), "wall_share": wall_share, "stress": stress, "porosity": sp["porosity"],
-                       "given_up": sp["given_up"], "grains": r["grains"], "shape": s["shape"]}
+                       "given_up": sp["given_up"], "grains": r["grains"], "shape": s["shape"],
+                       "radius_ratio": s["radius_max_m"] / s["radius_min_m"]}
 
 
 def main():
@@ -94,7 +95,29 @@ def main():
     print(f"{len(pts)} trials; rms error: typical curve {np.sqrt(np.mean(y ** 2)):.4f}, fitted "
           f"{np.sqrt(np.mean((fit - y) ** 2)):.4f}; within {TOLERANCE}: typical {np.mean(np.abs(y) <= TOLERANCE):.0%}, "
           f"fitted {np.mean(np.abs(fit - y) <= TOLERANCE):.0%}")
+    grading(pts, y, w)
     return 0
+
+
+def grading(pts, y, w):
+    """The grading term alone, the other three as specimen.cpp has them (its stress term held above
+    p'/E 0.008): kOffsetPerRatioAboveTypical per unit of radius ratio above 1.5, held at 2.5."""
+    code = np.array([-0.00405 + 0.0596 * p["wall_share"] - 4.49 * min(p["stress"], 0.008) for p in pts])
+    above = np.array([max(0.0, min(p["radius_ratio"], 2.5) - 1.5) for p in pts])
+    if not above.any():
+        print("no trial with a radius ratio above 1.5: no grading term")
+        return
+    d = float(np.sum(w * w * above * (y - code)) / np.sum(w * w * above * above))
+    print()
+    print("| radius ratio | trials | mean error without the term | within | with it | within |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for lo, hi in ((1.0, 1.45), (1.45, 1.55), (1.55, 1.9), (1.9, 10)):
+        sel = [i for i, p in enumerate(pts) if lo <= p["radius_ratio"] < hi]
+        if sel:
+            e0, e1 = (code - y)[sel], (code + d * above - y)[sel]
+            print(f"| {lo}-{hi} | {len(sel)} | {e0.mean():+.4f} | {np.mean(np.abs(e0) <= TOLERANCE):.0%} | "
+                  f"{e1.mean():+.4f} | {np.mean(np.abs(e1) <= TOLERANCE):.0%} |")
+    print(f"\nkOffsetPerRatioAboveTypical = {d:.4f}")
 
 
 if __name__ == "__main__":

@@ -388,6 +388,43 @@ TEST_CASE("estimate: the preparation's range holds a search's scatter over seeds
   CHECK(made <= e.preparation_steps_most);
 }
 
+// A grading wider than the typical curve's packs denser at the same preparation friction (its
+// small grains in the large ones' voids): at radius ratio 2.2, on these four searches, the guess
+// that knew no grading landed 0.0104 from the target on average (0.4200-0.4316 for 0.43 and
+// 0.44), the one that reads the ratio 0.0043 (bench/search_trials.py --radius-ratio 2.2 over 49
+// searches: 73 trials against 123).
+TEST_CASE("the search's first guess reads the grading: a wide one packs denser", "[specimen]") {
+  const auto presets = load_presets(default_presets_dir());
+  const Preset* p = find_preset(presets, "quick");
+  REQUIRE(p != nullptr);
+  nlohmann::json j = p->request;
+  j["specimen"]["particles"] = 1000;
+  j["specimen"]["radius_min_m"] = 0.00187;  // ratio 2.2, small enough to be grown to the porosity
+  j["specimen"]["radius_max_m"] = 0.00187 * 2.2;
+  double error = 0;
+  int searches = 0;
+  for (const double target : {0.43, 0.44})
+    for (const unsigned seed : {1u, 2u}) {  // unsigned: the seed's JSON type, as parsed from text
+      j["specimen"]["porosity"] = target;
+      j["specimen"]["seed"] = seed;
+      const auto parsed = parse_request(j);
+      INFO(to_json(parsed.errors).dump());
+      REQUIRE(parsed.ok());
+      const TestRequest& r = parsed.tests.at(0);
+      SpecimenReport how;
+      const auto state = obtain_specimen(r, nullptr, quiet_hooks(), how);
+      REQUIRE(!how.cost.made.empty());
+      const double first = how.cost.made.front().porosity;
+      INFO("target " << target << ", seed " << seed << ": first trial " << first << ", " << how.cost.specimens
+                     << " specimens, reached " << state->porosity);
+      CHECK(std::abs(state->porosity - target) <= kPorosityTolerance);
+      error += std::abs(first - target);
+      ++searches;
+    }
+  INFO("mean first-trial error " << error / searches);
+  CHECK(error / searches < 0.006);
+}
+
 // The server's workers share one cache: a specimen asked twice at once is prepared once, the
 // second waits for it (and may be cancelled while it waits); a submission's plan counts what its
 // earlier tests will have prepared.

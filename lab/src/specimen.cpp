@@ -691,6 +691,13 @@ double target_porosity(const SpecimenSpec& s, const PorosityRange& range) {
 // cuboids, 100-400 kPa; `bench/first_guess.py`): the first guess lands within the search's
 // tolerance for 68% of them, against 12% from the typical curve alone.
 constexpr double kOffsetAt0 = -0.00405, kOffsetPerWallShare = 0.0596, kOffsetPerStressOverModulus = -4.49;
+// A grading wider than the typical curve's (radius ratio 1.5) packs denser: its small grains sit
+// in the large ones' voids. -0.012 of porosity per unit of ratio above 1.5, held beyond 2.5: 23
+// trial specimens of ratio 1.56-2.45 (bench/estimate_holdout.py, 2026-12-25) lay 0.012 denser
+// than the guess on average at 1.9-2.45, 7% of them within the tolerance. Narrower ones (1.2-1.5,
+// 14 trials) showed no offset of their own. A sieve curve's ratio is its whole span (its finest
+// to its coarsest size), not this one: no term.
+constexpr double kOffsetPerRatioAboveTypical = -0.012, kTypicalRadiusRatio = 1.5, kMostFittedRadiusRatio = 2.5;
 double typical_offset(const TestRequest& r) {
   const auto& sp = r.specimen;
   const double side = sp.shape == SpecimenShape::cylinder ? sp.diameter_m : sp.width_m;
@@ -704,6 +711,10 @@ double typical_offset(const TestRequest& r) {
   // of 9 (0.003 too dense on average); run on, of 14.
   const double stress_over_modulus =
       r.material.per_particle_stiffness ? 0.004 : std::min(effective_stress(r) / r.material.contact_modulus_pa, 0.008);
+  if (sp.gradation.empty() && sp.radius_min_m > 0) {
+    const double ratio = std::min(sp.radius_max_m / sp.radius_min_m, kMostFittedRadiusRatio);
+    offset += kOffsetPerRatioAboveTypical * std::max(0.0, ratio - kTypicalRadiusRatio);
+  }
   return offset + kOffsetPerStressOverModulus * stress_over_modulus;
 }
 
