@@ -351,6 +351,21 @@ TEST_CASE("alternatives: cuboid, per-particle stiffness, gradation, cyclic", "[r
   }
 }
 
+// JSON parsed from text holds a non-negative integer as unsigned; one built in C++ from an int is
+// signed, and is the same seed.
+TEST_CASE("a seed built in C++ as a signed integer is taken; a negative one is refused", "[request]") {
+  nlohmann::json j = nlohmann::json::object();
+  j["specimen"]["seed"] = 7;  // int: number_integer, not number_unsigned
+  REQUIRE(j["specimen"]["seed"].is_number_unsigned() == false);
+  const auto parsed = parse_request(j);
+  REQUIRE(parsed.ok());
+  CHECK(parsed.tests.at(0).specimen.seed == 7);
+  j["specimen"]["seed"] = -7;
+  const auto refused = parse_request(j);
+  REQUIRE_FALSE(refused.ok());
+  CHECK(refused.errors.at(0).path == "specimen.seed");
+}
+
 TEST_CASE("parse_request(to_json(r)) reproduces r", "[request][roundtrip]") {
   std::vector<std::string> bodies = {
       "{}",

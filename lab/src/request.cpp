@@ -415,6 +415,8 @@ class Fields {
     if (!v) return false;
     if (v->is_number_unsigned()) {
       out = v->get<std::uint64_t>();
+    } else if (v->is_number_integer() && v->get<std::int64_t>() >= 0) {  // a C++ caller's int: text gives unsigned
+      out = static_cast<std::uint64_t>(v->get<std::int64_t>());
     } else if (v->is_number_float() && v->get<double>() >= 0 && v->get<double>() < 0x1p64 &&
                std::floor(v->get<double>()) == v->get<double>()) {
       out = static_cast<std::uint64_t>(v->get<double>());
