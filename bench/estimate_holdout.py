@@ -32,6 +32,8 @@ import statistics
 import subprocess
 import tempfile
 
+from search_trials import graded_radii
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
@@ -61,12 +63,12 @@ def draw(rng, k):
     if rng.random() < 0.5:  # a grading: the radii's ratio given (the lab grows them to fill the volume)
         ratio = rng.uniform(1.2, 2.5)
         volume = (math.pi / 4 if shape == "cylinder" else 1) * side ** 2 * 2 * side
-        # Drawn small enough to fit at any target (the lab grows grains, never shrinks them): a
-        # solid fraction of 0.45 by the mean radius. With 0.58 (ea83d68's draw, the results of
-        # 2026-12-25 s21) the lab refused 29 of 35 graded draws as too large.
-        mean = (0.45 * volume / grains / (4 / 3 * math.pi)) ** (1 / 3)
-        spec["radius_min_m"] = float(f"{2 * mean / (1 + ratio):.3g}")
-        spec["radius_max_m"] = float(f"{2 * mean * ratio / (1 + ratio):.3g}")
+        # Sized to fit at any target (search_trials.graded_radii). ea83d68's draw (seeds 17 and 18
+        # of 2026-12-25) sized them at a solid fraction of 0.58: the lab refused 29 of 35 graded
+        # draws as too large.
+        smallest, largest = graded_radii(volume, grains, ratio)
+        spec["radius_min_m"] = float(f"{smallest:.3g}")
+        spec["radius_max_m"] = float(f"{largest:.3g}")
     if rng.random() < 0.35:
         spec["relative_density"] = round(rng.uniform(0.15, 0.85), 2)
         state = f"D_r {spec['relative_density']}"

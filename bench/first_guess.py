@@ -19,6 +19,7 @@ the search's tolerance (0.003).
 import glob
 import json
 import os
+import re
 import sys
 
 import numpy as np
@@ -99,10 +100,19 @@ def main():
     return 0
 
 
+def specimen_constants():
+    """typical_offset's constants as lab/src/specimen.cpp has them."""
+    text = open(os.path.join(HERE, "..", "lab", "src", "specimen.cpp")).read()
+    return {name: float(re.search(name + r" = ([-\d.e+]+)", text).group(1))
+            for name in ("kOffsetAt0", "kOffsetPerWallShare", "kOffsetPerStressOverModulus")}
+
+
 def grading(pts, y, w):
     """The grading term alone, the other three as specimen.cpp has them (its stress term held above
     p'/E 0.008): kOffsetPerRatioAboveTypical per unit of radius ratio above 1.5, held at 2.5."""
-    code = np.array([-0.00405 + 0.0596 * p["wall_share"] - 4.49 * min(p["stress"], 0.008) for p in pts])
+    c = specimen_constants()
+    code = np.array([c["kOffsetAt0"] + c["kOffsetPerWallShare"] * p["wall_share"]
+                     + c["kOffsetPerStressOverModulus"] * min(p["stress"], 0.008) for p in pts])
     above = np.array([max(0.0, min(p["radius_ratio"], 2.5) - 1.5) for p in pts])
     if not above.any():
         print("no trial with a radius ratio above 1.5: no grading term")

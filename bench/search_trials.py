@@ -39,6 +39,15 @@ def cases(seeds=(1, 2), ten_thousand=False):
     return out + [(5000, "cylinder", target, seeds[0]) for target in (0.395, 0.40, 0.42)]
 
 
+def graded_radii(volume, grains, ratio):
+    """(smallest, largest) radius at `ratio`, small enough for `grains` to fit in `volume` at any
+    porosity asked (a solid fraction of 0.45 by the mean radius): the lab grows grains to the
+    porosity, never shrinks them. bench/estimate_holdout.py draws its gradings with it."""
+    mean = (0.45 * volume / grains / (4 / 3 * math.pi)) ** (1 / 3)
+    smallest = 2 * mean / (1 + ratio)
+    return smallest, ratio * smallest
+
+
 def one(vgl, base, case, radius_ratio=None):
     n, shape, target, seed = case
     r = copy.deepcopy(base)
@@ -47,11 +56,9 @@ def one(vgl, base, case, radius_ratio=None):
     if shape == "cylinder":
         sp.pop("width_m")
         sp["diameter_m"] = 0.05
-    if radius_ratio:  # the radii at that ratio, small enough to fit (the lab grows them to the porosity)
+    if radius_ratio:
         volume = (math.pi / 4 if shape == "cylinder" else 1) * 0.05 ** 2 * sp["height_m"]
-        mean = (0.45 * volume / n / (4 / 3 * math.pi)) ** (1 / 3)
-        sp["radius_min_m"] = 2 * mean / (1 + radius_ratio)
-        sp["radius_max_m"] = radius_ratio * sp["radius_min_m"]
+        sp["radius_min_m"], sp["radius_max_m"] = graded_radii(volume, n, radius_ratio)
     r["test"]["loading"]["max_axial_strain"] = 0.0005
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "r.json")

@@ -301,13 +301,12 @@ double search_trials(const SpecimenSpec& sp) {
   return 1 + kSearchExtraSpecimens * std::sqrt(1000.0 / std::max(sp.particles, 1));
 }
 
-// The fluid's setup, as lab/src/run.cpp runs it: a B check (with its K_skel probe), or the
-// K_skel probe alone where the fluid's bulk modulus may be reduced to a multiple of the
-// skeleton's; and the constrained modulus M where the specimen drains. An undrained test with
-// neither runs no probe. M is priced as a K_skel probe (one 5,000-grain drained run: 1.4 of it).
+// The fluid's setup, the probes lab/src/run.cpp runs (TestRequest's probes_*): a B check with
+// its K_skel probe, K_skel alone, and M; an undrained test with neither probe runs none. M is
+// priced as a K_skel probe (one 5,000-grain drained run: 1.4 of it).
 double fluid_setup_steps(const TestRequest& r) {
-  const bool k_skel = r.fluid->max_bulk_modulus_ratio > 0, m = r.test.drainage != Drainage::undrained;
-  return (r.test.b_check ? kFluidSetupSteps : k_skel ? kFluidProbeSteps : 0) + (m ? kFluidProbeSteps : 0);
+  const double k_skel = r.test.b_check ? kFluidSetupSteps : r.probes_skeleton_bulk_modulus() ? kFluidProbeSteps : 0;
+  return k_skel + (r.probes_constrained_modulus() ? kFluidProbeSteps : 0);
 }
 
 double specimens_made(const SpecimenSpec& sp) {

@@ -1158,7 +1158,7 @@ TestResult Run::execute() {
       std::optional<double> k_skel, m_drained;
       nlohmann::json probe_steps = nlohmann::json::object();
       probe_steps_ = 0;
-      if (req_.test.b_check || f.max_bulk_modulus_ratio > 0) {
+      if (req_.probes_skeleton_bulk_modulus()) {
         k_skel = measure_skeleton_bulk_modulus(increment);
         probe_steps["k_skel"] = probe_steps_;
       }
@@ -1166,7 +1166,7 @@ TestResult Run::execute() {
       const bool step_load = L.type == LoadingType::load_step;
       if (step_load) gauge_ = interior_gauge(cell_);
       std::optional<DrainedStep> held_step;
-      if (!sealed) {
+      if (req_.probes_constrained_modulus()) {
         probe_steps_ = 0;
         // For c_v and the time factor; a load step's M is the skeleton's under that step.
         if (step_load && L.lateral == LateralWall::held) {

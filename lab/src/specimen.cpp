@@ -711,7 +711,7 @@ double typical_offset(const TestRequest& r) {
   // of 9 (0.003 too dense on average); run on, of 14.
   const double stress_over_modulus =
       r.material.per_particle_stiffness ? 0.004 : std::min(effective_stress(r) / r.material.contact_modulus_pa, 0.008);
-  if (sp.gradation.empty() && sp.radius_min_m > 0) {
+  if (sp.gradation.empty()) {
     const double ratio = std::min(sp.radius_max_m / sp.radius_min_m, kMostFittedRadiusRatio);
     offset += kOffsetPerRatioAboveTypical * std::max(0.0, ratio - kTypicalRadiusRatio);
   }

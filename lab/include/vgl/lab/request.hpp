@@ -176,6 +176,13 @@ struct TestRequest {
 
   // The pore fluid is modelled only where the test needs it (not at constant volume).
   bool models_pore_fluid() const { return fluid.has_value() && test.drainage != Drainage::constant_volume; }
+  // The fluid setup's probes before shearing (lab/src/run.cpp runs them, the estimate prices
+  // them): the skeleton's bulk modulus K_skel for a B check or where K_f may be reduced to a
+  // multiple of it; the constrained modulus M where the specimen drains.
+  bool probes_skeleton_bulk_modulus() const {
+    return models_pore_fluid() && (test.b_check || fluid->max_bulk_modulus_ratio > 0);
+  }
+  bool probes_constrained_modulus() const { return models_pore_fluid() && test.drainage != Drainage::undrained; }
 
   bool operator==(const TestRequest&) const = default;
 };
